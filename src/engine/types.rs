@@ -1,0 +1,393 @@
+//! Engine input and output value types, in SI units and named frames; no MAVLink structs here.
+//!
+//! Every quantity carries its unit in its name (`_mps2`, `_rps`, `_m`, `_us`). Body axes are
+//! FRD (forward, right, down), navigation axes NED about the autopilot's EKF origin. Sensor
+//! time (the autopilot's `time_usec` / `time_boot_ms`) travels inside the values; receive time
+//! is the `t_us` passed beside each input to [`crate::engine::Engine::step`].
+
+/// Which MAVLink message an IMU sample came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum ImuSource {
+    /// RAW_IMU (ArduPilot: calibrated IMU0 in mG and mrad/s).
+    RawImu,
+    /// SCALED_IMU (instance 1), SCALED_IMU2 (2) or SCALED_IMU3 (3): mG and mrad/s.
+    ScaledImu(u8),
+    /// HIGHRES_IMU: m/s² and rad/s (PX4; newer ArduPilot boards).
+    HighresImu,
+}
+
+/// One IMU sample in SI units, body FRD.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuSample {
+    /// Autopilot sensor time in µs (since boot, or UNIX time for some firmware).
+    pub sensor_t_us: u64,
+    /// Specific force in m/s², body FRD (at rest and level, z ≈ −9.81).
+    pub acc_frd_mps2: [f64; 3],
+    /// Angular rate in rad/s, body FRD.
+    pub gyro_frd_rps: [f64; 3],
+    /// Origin message.
+    pub source: ImuSource,
+}
+
+/// GNSS fix type, as GPS_FIX_TYPE.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum FixType {
+    /// 0: no GPS connected.
+    NoGps,
+    /// 1: no position information.
+    NoFix,
+    /// 2: 2D fix.
+    Fix2d,
+    /// 3: 3D fix.
+    Fix3d,
+    /// 4: DGPS/SBAS-aided 3D.
+    Dgps,
+    /// 5: RTK float.
+    RtkFloat,
+    /// 6: RTK fixed.
+    RtkFixed,
+    /// 7: static fixed.
+    Static,
+    /// 8: PPP 3D.
+    Ppp,
+}
+
+impl FixType {
+    /// From the GPS_FIX_TYPE number; unknown values map to `NoFix`.
+    pub fn from_u8(v: u8) -> Self {
+        match v {
+            0 => FixType::NoGps,
+            2 => FixType::Fix2d,
+            3 => FixType::Fix3d,
+            4 => FixType::Dgps,
+            5 => FixType::RtkFloat,
+            6 => FixType::RtkFixed,
+            7 => FixType::Static,
+            8 => FixType::Ppp,
+            _ => FixType::NoFix,
+        }
+    }
+    /// True for a 3D fix or better.
+    pub fn is_3d(self) -> bool {
+        self >= FixType::Fix3d
+    }
+}
+
+/// A GNSS report (GPS_RAW_INT).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssFix {
+    /// Sensor time, µs.
+    pub sensor_t_us: u64,
+    /// Fix type.
+    pub fix: FixType,
+    /// Satellites visible, when known.
+    pub satellites: Option<u8>,
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Longitude, degrees.
+    pub lon_deg: f64,
+    /// Altitude above MSL, metres.
+    pub alt_msl_m: f64,
+    /// Horizontal accuracy (1σ), metres, from the `h_acc` extension, when sent.
+    pub h_acc_m: Option<f64>,
+    /// HDOP (unitless), when known. Not a distance.
+    pub hdop: Option<f64>,
+    /// Ground speed, m/s, when known.
+    pub ground_speed_mps: Option<f64>,
+}
+
+/// Attitude (ATTITUDE), aeronautical ZYX Euler angles about NED.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Attitude {
+    /// Autopilot time since boot, µs (from `time_boot_ms`).
+    pub boot_t_us: u64,
+    /// Roll, rad.
+    pub roll_rad: f64,
+    /// Pitch, rad.
+    pub pitch_rad: f64,
+    /// Yaw, rad (−π..π, from north).
+    pub yaw_rad: f64,
+    /// Body rates p, q, r in rad/s.
+    pub rate_frd_rps: [f64; 3],
+}
+
+/// The EKF's local position (LOCAL_POSITION_NED).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalPosition {
+    /// Autopilot time since boot, µs (from `time_boot_ms`).
+    pub boot_t_us: u64,
+    /// Position, m, NED about the EKF origin.
+    pub pos_ned_m: [f64; 3],
+    /// Velocity, m/s, NED.
+    pub vel_ned_mps: [f64; 3],
+}
+
+/// ArduPilot EKF_STATUS_REPORT.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfStatus {
+    /// EKF_STATUS_FLAGS bits.
+    pub flags: u16,
+    /// Velocity test ratio.
+    pub velocity_variance: f64,
+    /// Horizontal position test ratio.
+    pub pos_horiz_variance: f64,
+    /// Vertical position test ratio.
+    pub pos_vert_variance: f64,
+}
+
+impl EkfStatus {
+    /// EKF_POS_HORIZ_ABS.
+    pub const POS_HORIZ_ABS: u16 = 16;
+    /// EKF_GPS_GLITCHING.
+    pub const GPS_GLITCHING: u16 = 32768;
+}
+
+/// PX4 ESTIMATOR_STATUS.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorStatus {
+    /// Sensor time, µs.
+    pub sensor_t_us: u64,
+    /// ESTIMATOR_STATUS_FLAGS bits.
+    pub flags: u16,
+    /// Horizontal position accuracy, m.
+    pub pos_horiz_accuracy_m: f64,
+}
+
+impl EstimatorStatus {
+    /// ESTIMATOR_POS_HORIZ_ABS.
+    pub const POS_HORIZ_ABS: u16 = 16;
+    /// ESTIMATOR_GPS_GLITCH.
+    pub const GPS_GLITCH: u16 = 1024;
+}
+
+/// Which autopilot firmware a heartbeat says it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum AutopilotKind {
+    /// MAV_AUTOPILOT_ARDUPILOTMEGA (3).
+    ArduPilot,
+    /// MAV_AUTOPILOT_PX4 (12).
+    Px4,
+    /// Anything else (the number).
+    Other(u8),
+}
+
+/// The vehicle's HEARTBEAT.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleHeartbeat {
+    /// MAV_TYPE number.
+    pub mav_type: u8,
+    /// Firmware family.
+    pub autopilot: AutopilotKind,
+    /// MAV_MODE_FLAG bits.
+    pub base_mode: u8,
+    /// Autopilot-specific mode (ArduCopter GUIDED = 4).
+    pub custom_mode: u32,
+    /// MAV_STATE number.
+    pub system_status: u8,
+}
+
+impl VehicleHeartbeat {
+    /// MAV_MODE_FLAG_SAFETY_ARMED.
+    pub const ARMED: u8 = 128;
+    /// True when the vehicle reports itself armed.
+    pub fn armed(&self) -> bool {
+        self.base_mode & Self::ARMED != 0
+    }
+}
+
+/// A COMMAND_ACK addressed to us.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CommandAck {
+    /// The command acknowledged.
+    pub command: u16,
+    /// MAV_RESULT number (0 accepted, 1 temporarily rejected, 2 denied, 3 unsupported, 4 failed).
+    pub result: u8,
+}
+
+/// A COMMAND_LONG / COMMAND_INT addressed to us (from a ground station).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandIn {
+    /// Sender system id.
+    pub from_system: u8,
+    /// Sender component id.
+    pub from_component: u8,
+    /// MAV_CMD number.
+    pub command: u16,
+    /// param1..param7.
+    pub params: [f32; 7],
+}
+
+/// Simulator truth (ArduPilot SITL SIM_STATE), for scoring replays.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimTruth {
+    /// Latitude, degrees.
+    pub lat_deg: f64,
+    /// Longitude, degrees.
+    pub lon_deg: f64,
+    /// Altitude, m.
+    pub alt_m: f64,
+    /// Velocity NED, m/s.
+    pub vel_ned_mps: [f64; 3],
+}
+
+/// SYS_STATUS sensor bitmaps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SysStatus {
+    /// MAV_SYS_STATUS_SENSOR bits present.
+    pub present: u32,
+    /// Bits enabled.
+    pub enabled: u32,
+    /// Bits healthy.
+    pub health: u32,
+}
+
+/// A MESSAGE_INTERVAL report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MessageInterval {
+    /// Message id.
+    pub message_id: u16,
+    /// Interval, µs (−1 disabled, 0 not available).
+    pub interval_us: i32,
+}
+
+/// A TIMESYNC message (nanoseconds).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Timesync {
+    /// tc1, ns (0 in a request).
+    pub tc1_ns: i64,
+    /// ts1, ns.
+    pub ts1_ns: i64,
+}
+
+/// What happened to the link, reported by the I/O shell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkEvent {
+    /// The link (re)connected.
+    Up,
+    /// The link dropped or went silent.
+    Down,
+}
+
+/// One engine input. The receive time travels beside it, in `Engine::step`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// An IMU sample.
+    Imu(ImuSample),
+    /// A GNSS report.
+    Gnss(GnssFix),
+    /// An attitude report.
+    Attitude(Attitude),
+    /// The EKF's local position.
+    LocalPosition(LocalPosition),
+    /// ArduPilot EKF status.
+    EkfStatus(EkfStatus),
+    /// PX4 estimator status.
+    EstimatorStatus(EstimatorStatus),
+    /// The vehicle's heartbeat.
+    Heartbeat(VehicleHeartbeat),
+    /// A command acknowledgement addressed to us.
+    CommandAck(CommandAck),
+    /// A command addressed to us.
+    Command(CommandIn),
+    /// SYS_STATUS.
+    SysStatus(SysStatus),
+    /// MESSAGE_INTERVAL.
+    MessageInterval(MessageInterval),
+    /// TIMESYNC from the vehicle.
+    Timesync(Timesync),
+    /// Simulator truth.
+    SimTruth(SimTruth),
+    /// Link state from the I/O shell.
+    Link(LinkEvent),
+    /// Nothing arrived, time passed (the shell sends these at 10 Hz).
+    Tick,
+}
+
+/// A command we send to the autopilot (COMMAND_LONG).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandOut {
+    /// MAV_CMD number.
+    pub command: u16,
+    /// param1..param7.
+    pub params: [f32; 7],
+    /// Retry counter (0 on first send).
+    pub confirmation: u8,
+}
+
+/// A VISION_POSITION_ESTIMATE to send.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VisionEstimate {
+    /// Capture time, µs, in our steady clock (never goes back).
+    pub usec: u64,
+    /// Position, m, NED about the EKF origin (the LOCAL_POSITION_NED frame).
+    pub pos_ned_m: [f32; 3],
+    /// Roll, pitch, yaw in rad (echoed from the autopilot's ATTITUDE).
+    pub rpy_rad: [f32; 3],
+    /// Upper-right triangle of the 6×6 pose covariance, row-major.
+    pub covariance: [f32; 21],
+    /// Bumped (wrapping) on every jump of the estimate.
+    pub reset_counter: u8,
+}
+
+/// STATUSTEXT severity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Severity {
+    /// 0.
+    Emergency,
+    /// 1.
+    Alert,
+    /// 2.
+    Critical,
+    /// 3.
+    Error,
+    /// 4.
+    Warning,
+    /// 5.
+    Notice,
+    /// 6.
+    Info,
+    /// 7.
+    Debug,
+}
+
+/// Our own state as the HEARTBEAT `system_status` says it (MAV_STATE).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DaemonState {
+    /// 0: starting, no vehicle yet.
+    Uninit,
+    /// 3: vehicle seen, GNSS good, standing by.
+    Standby,
+    /// 4: dead reckoning and feeding the autopilot.
+    Active,
+    /// 5: degraded (no IMU, model failing).
+    Critical,
+}
+
+/// One engine output.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// Send our HEARTBEAT with this state.
+    Heartbeat(DaemonState),
+    /// Send a COMMAND_LONG to the vehicle.
+    Command(CommandOut),
+    /// Send a VISION_POSITION_ESTIMATE.
+    Vision(VisionEstimate),
+    /// Send a STATUSTEXT (text under 50 characters).
+    StatusText {
+        /// Severity.
+        severity: Severity,
+        /// Text, at most 50 bytes.
+        text: String,
+    },
+    /// Send a NAMED_VALUE_FLOAT.
+    NamedValue {
+        /// Name, at most 10 bytes.
+        name: String,
+        /// Value.
+        value: f32,
+    },
+    /// Answer or start a TIMESYNC.
+    Timesync(Timesync),
+    /// Something the shell should log (the engine itself never logs).
+    Event(String),
+}

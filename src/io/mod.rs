@@ -1,0 +1,1 @@
+//! The async I/O shell: links, tlog files, recording; it moves bytes and decides nothing.

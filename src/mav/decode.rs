@@ -1,0 +1,388 @@
+//! MAVLink message → engine input, with every unit and frame conversion done here and only here.
+//!
+//! ArduPilot RAW_IMU is not raw: it is the calibrated IMU0 sample in milli-g and mrad/s, as
+//! are SCALED_IMU/2/3. HIGHRES_IMU is SI already and is used only when its `fields_updated`
+//! has all accel and gyro bits (0x3F). MAVLink body axes are FRD, the engine's too, so no axis
+//! flips happen here. Telemetry is taken only from the configured vehicle system id; commands
+//! and acknowledgements only when addressed to us.
+
+use crate::engine::types::{
+    Attitude, AutopilotKind, CommandAck, CommandIn, EkfStatus, EstimatorStatus, FixType, GnssFix,
+    ImuSample, ImuSource, Input, LocalPosition, MessageInterval, SimTruth, SysStatus, Timesync,
+    VehicleHeartbeat,
+};
+use mavlink::dialects::ardupilotmega::{self as apm, MavAutopilot, MavMessage};
+
+/// Standard gravity used by ArduPilot to scale milli-g (GRAVITY_MSS), m/s².
+pub const GRAVITY_MPS2: f64 = 9.80665;
+/// milli-g → m/s².
+pub const MG_TO_MPS2: f64 = GRAVITY_MPS2 / 1000.0;
+/// mrad/s → rad/s.
+pub const MRAD_TO_RAD: f64 = 1e-3;
+/// HIGHRES_IMU `fields_updated` bits for x/y/z accel and gyro.
+pub const HIGHRES_ACC_GYRO_BITS: u16 = 0x3F;
+
+/// Who we are and whom we listen to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Addressing {
+    /// The vehicle's system id; telemetry from any other system is ignored.
+    pub vehicle_system_id: u8,
+    /// Our system id (usually the vehicle's).
+    pub our_system_id: u8,
+    /// Our component id (197 by default).
+    pub our_component_id: u8,
+}
+
+/// Why a message did not become an input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ignored {
+    /// From a system other than the vehicle.
+    OtherSystem,
+    /// Addressed to another component or system.
+    NotForUs,
+    /// A message type the engine does not use.
+    Unused,
+    /// Invalid content (e.g. HIGHRES_IMU without its accel/gyro bits).
+    Invalid,
+}
+
+fn mg(v: i16) -> f64 {
+    v as f64 * MG_TO_MPS2
+}
+
+fn mrad(v: i16) -> f64 {
+    v as f64 * MRAD_TO_RAD
+}
+
+fn addressed_to_us(a: &Addressing, target_system: u8, target_component: u8) -> bool {
+    (target_system == 0 || target_system == a.our_system_id)
+        && (target_component == 0 || target_component == a.our_component_id)
+}
+
+/// The autopilot family from a heartbeat's `autopilot` field.
+pub fn autopilot_kind(a: MavAutopilot) -> AutopilotKind {
+    match a {
+        MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => AutopilotKind::ArduPilot,
+        MavAutopilot::MAV_AUTOPILOT_PX4 => AutopilotKind::Px4,
+        other => AutopilotKind::Other(other as u32 as u8),
+    }
+}
+
+/// Turn a message from (`system_id`, `component_id`) into an engine input.
+pub fn decode(
+    a: &Addressing,
+    system_id: u8,
+    component_id: u8,
+    msg: &MavMessage,
+) -> Result<Input, Ignored> {
+    // Commands and acks are judged by their target; everything else by its sender.
+    match msg {
+        MavMessage::COMMAND_ACK(d) => {
+            if system_id != a.vehicle_system_id {
+                return Err(Ignored::OtherSystem);
+            }
+            // target fields are an extension: 0 when the sender left them out
+            if !addressed_to_us(a, d.target_system, d.target_component) {
+                return Err(Ignored::NotForUs);
+            }
+            return Ok(Input::CommandAck(CommandAck {
+                command: d.command as u32 as u16,
+                result: d.result as u32 as u8,
+            }));
+        }
+        MavMessage::COMMAND_LONG(d) => {
+            if d.target_system != a.our_system_id || d.target_component != a.our_component_id {
+                return Err(Ignored::NotForUs);
+            }
+            return Ok(Input::Command(CommandIn {
+                from_system: system_id,
+                from_component: component_id,
+                command: d.command as u32 as u16,
+                params: [
+                    d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
+                ],
+            }));
+        }
+        MavMessage::COMMAND_INT(d) => {
+            if d.target_system != a.our_system_id || d.target_component != a.our_component_id {
+                return Err(Ignored::NotForUs);
+            }
+            return Ok(Input::Command(CommandIn {
+                from_system: system_id,
+                from_component: component_id,
+                command: d.command as u32 as u16,
+                params: [
+                    d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
+                ],
+            }));
+        }
+        _ => {}
+    }
+    if system_id != a.vehicle_system_id {
+        return Err(Ignored::OtherSystem);
+    }
+    match msg {
+        MavMessage::RAW_IMU(d) => Ok(Input::Imu(ImuSample {
+            sensor_t_us: d.time_usec,
+            acc_frd_mps2: [mg(d.xacc), mg(d.yacc), mg(d.zacc)],
+            gyro_frd_rps: [mrad(d.xgyro), mrad(d.ygyro), mrad(d.zgyro)],
+            source: ImuSource::RawImu,
+        })),
+        MavMessage::SCALED_IMU(d) => Ok(scaled(
+            d.time_boot_ms,
+            [d.xacc, d.yacc, d.zacc],
+            [d.xgyro, d.ygyro, d.zgyro],
+            1,
+        )),
+        MavMessage::SCALED_IMU2(d) => Ok(scaled(
+            d.time_boot_ms,
+            [d.xacc, d.yacc, d.zacc],
+            [d.xgyro, d.ygyro, d.zgyro],
+            2,
+        )),
+        MavMessage::SCALED_IMU3(d) => Ok(scaled(
+            d.time_boot_ms,
+            [d.xacc, d.yacc, d.zacc],
+            [d.xgyro, d.ygyro, d.zgyro],
+            3,
+        )),
+        MavMessage::HIGHRES_IMU(d) => {
+            if d.fields_updated.bits() & HIGHRES_ACC_GYRO_BITS != HIGHRES_ACC_GYRO_BITS {
+                return Err(Ignored::Invalid);
+            }
+            Ok(Input::Imu(ImuSample {
+                sensor_t_us: d.time_usec,
+                acc_frd_mps2: [d.xacc as f64, d.yacc as f64, d.zacc as f64],
+                gyro_frd_rps: [d.xgyro as f64, d.ygyro as f64, d.zgyro as f64],
+                source: ImuSource::HighresImu,
+            }))
+        }
+        MavMessage::GPS_RAW_INT(d) => Ok(Input::Gnss(gnss(d))),
+        MavMessage::ATTITUDE(d) => Ok(Input::Attitude(Attitude {
+            boot_t_us: d.time_boot_ms as u64 * 1000,
+            roll_rad: d.roll as f64,
+            pitch_rad: d.pitch as f64,
+            yaw_rad: d.yaw as f64,
+            rate_frd_rps: [d.rollspeed as f64, d.pitchspeed as f64, d.yawspeed as f64],
+        })),
+        MavMessage::LOCAL_POSITION_NED(d) => Ok(Input::LocalPosition(LocalPosition {
+            boot_t_us: d.time_boot_ms as u64 * 1000,
+            pos_ned_m: [d.x as f64, d.y as f64, d.z as f64],
+            vel_ned_mps: [d.vx as f64, d.vy as f64, d.vz as f64],
+        })),
+        MavMessage::EKF_STATUS_REPORT(d) => Ok(Input::EkfStatus(EkfStatus {
+            flags: d.flags.bits(),
+            velocity_variance: d.velocity_variance as f64,
+            pos_horiz_variance: d.pos_horiz_variance as f64,
+            pos_vert_variance: d.pos_vert_variance as f64,
+        })),
+        MavMessage::ESTIMATOR_STATUS(d) => Ok(Input::EstimatorStatus(EstimatorStatus {
+            sensor_t_us: d.time_usec,
+            flags: d.flags.bits(),
+            pos_horiz_accuracy_m: d.pos_horiz_accuracy as f64,
+        })),
+        MavMessage::HEARTBEAT(d) => {
+            // Only the autopilot itself: cameras, gimbals and companions on the same system
+            // announce MAV_AUTOPILOT_INVALID.
+            if d.autopilot == MavAutopilot::MAV_AUTOPILOT_INVALID {
+                return Err(Ignored::Unused);
+            }
+            Ok(Input::Heartbeat(VehicleHeartbeat {
+                mav_type: d.mavtype as u32 as u8,
+                autopilot: autopilot_kind(d.autopilot),
+                base_mode: d.base_mode.bits(),
+                custom_mode: d.custom_mode,
+                system_status: d.system_status as u32 as u8,
+            }))
+        }
+        MavMessage::SYS_STATUS(d) => Ok(Input::SysStatus(SysStatus {
+            present: d.onboard_control_sensors_present.bits(),
+            enabled: d.onboard_control_sensors_enabled.bits(),
+            health: d.onboard_control_sensors_health.bits(),
+        })),
+        MavMessage::MESSAGE_INTERVAL(d) => Ok(Input::MessageInterval(MessageInterval {
+            message_id: d.message_id,
+            interval_us: d.interval_us,
+        })),
+        MavMessage::TIMESYNC(d) => Ok(Input::Timesync(Timesync {
+            tc1_ns: d.tc1,
+            ts1_ns: d.ts1,
+        })),
+        MavMessage::SIM_STATE(d) => Ok(Input::SimTruth(sim_truth(d))),
+        _ => Err(Ignored::Unused),
+    }
+}
+
+fn scaled(time_boot_ms: u32, acc_mg: [i16; 3], gyro_mrad: [i16; 3], instance: u8) -> Input {
+    Input::Imu(ImuSample {
+        sensor_t_us: time_boot_ms as u64 * 1000,
+        acc_frd_mps2: acc_mg.map(mg),
+        gyro_frd_rps: gyro_mrad.map(mrad),
+        source: ImuSource::ScaledImu(instance),
+    })
+}
+
+fn gnss(d: &apm::GPS_RAW_INT_DATA) -> GnssFix {
+    GnssFix {
+        sensor_t_us: d.time_usec,
+        fix: FixType::from_u8(d.fix_type as u32 as u8),
+        satellites: (d.satellites_visible != u8::MAX).then_some(d.satellites_visible),
+        lat_deg: d.lat as f64 * 1e-7,
+        lon_deg: d.lon as f64 * 1e-7,
+        alt_msl_m: d.alt as f64 * 1e-3,
+        // h_acc is an extension: 0 when the sender left it out (or unknown)
+        h_acc_m: (d.h_acc != 0).then_some(d.h_acc as f64 * 1e-3),
+        hdop: (d.eph != u16::MAX).then_some(d.eph as f64 * 0.01),
+        ground_speed_mps: (d.vel != u16::MAX).then_some(d.vel as f64 * 0.01),
+    }
+}
+
+fn sim_truth(d: &apm::SIM_STATE_DATA) -> SimTruth {
+    // lat_int/lon_int (degE7) are extensions with full precision; the float fields lose
+    // decimetres at this magnitude. ArduPilot 4.x fills both.
+    let (lat_deg, lon_deg) = if d.lat_int != 0 || d.lon_int != 0 {
+        (d.lat_int as f64 * 1e-7, d.lon_int as f64 * 1e-7)
+    } else {
+        (d.lat as f64, d.lon as f64)
+    };
+    SimTruth {
+        lat_deg,
+        lon_deg,
+        alt_m: d.alt as f64,
+        vel_ned_mps: [d.vn as f64, d.ve as f64, d.vd as f64],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use apm::{HighresImuUpdatedFlags, HIGHRES_IMU_DATA, RAW_IMU_DATA, SCALED_IMU2_DATA};
+
+    const A: Addressing = Addressing {
+        vehicle_system_id: 1,
+        our_system_id: 1,
+        our_component_id: 197,
+    };
+
+    fn imu(input: Input) -> ImuSample {
+        match input {
+            Input::Imu(s) => s,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn raw_imu_is_milli_g_and_mrad() {
+        // values seen at rest in the ArduCopter 4.5.5 SITL tlog
+        let m = MavMessage::RAW_IMU(RAW_IMU_DATA {
+            time_usec: 12_345_678,
+            xacc: 2,
+            yacc: -1,
+            zacc: -1000,
+            xgyro: 1,
+            ygyro: 0,
+            zgyro: -2,
+            ..Default::default()
+        });
+        let s = imu(decode(&A, 1, 1, &m).unwrap());
+        assert_eq!(s.sensor_t_us, 12_345_678);
+        assert!((s.acc_frd_mps2[2] + 9.80665).abs() < 1e-9);
+        assert!((s.acc_frd_mps2[0] - 0.0196133).abs() < 1e-7);
+        assert!((s.gyro_frd_rps[2] + 0.002).abs() < 1e-12);
+        assert_eq!(s.source, ImuSource::RawImu);
+    }
+
+    #[test]
+    fn scaled_imu2_uses_boot_ms() {
+        let m = MavMessage::SCALED_IMU2(SCALED_IMU2_DATA {
+            time_boot_ms: 4321,
+            zacc: -998,
+            zgyro: 100,
+            ..Default::default()
+        });
+        let s = imu(decode(&A, 1, 1, &m).unwrap());
+        assert_eq!(s.sensor_t_us, 4_321_000);
+        assert!((s.gyro_frd_rps[2] - 0.1).abs() < 1e-12);
+        assert_eq!(s.source, ImuSource::ScaledImu(2));
+    }
+
+    #[test]
+    fn highres_needs_accel_and_gyro_bits() {
+        let mut d = HIGHRES_IMU_DATA {
+            time_usec: 1,
+            zacc: -9.81,
+            xgyro: 0.5,
+            fields_updated: HighresImuUpdatedFlags::from_bits_truncate(0x1F),
+            ..Default::default()
+        };
+        assert_eq!(
+            decode(&A, 1, 1, &MavMessage::HIGHRES_IMU(d.clone())),
+            Err(Ignored::Invalid)
+        );
+        d.fields_updated = HighresImuUpdatedFlags::from_bits_truncate(0x1FFF);
+        let s = imu(decode(&A, 1, 1, &MavMessage::HIGHRES_IMU(d)).unwrap());
+        assert!((s.acc_frd_mps2[2] + 9.81).abs() < 1e-6);
+        assert!((s.gyro_frd_rps[0] - 0.5).abs() < 1e-7);
+    }
+
+    #[test]
+    fn other_systems_are_ignored() {
+        let m = MavMessage::RAW_IMU(RAW_IMU_DATA::default());
+        assert_eq!(decode(&A, 2, 1, &m), Err(Ignored::OtherSystem));
+    }
+
+    #[test]
+    fn gps_extension_fields_and_unknowns() {
+        let d = apm::GPS_RAW_INT_DATA {
+            fix_type: apm::GpsFixType::GPS_FIX_TYPE_3D_FIX,
+            lat: -353_632_610,
+            lon: 1_491_652_300,
+            alt: 584_000,
+            eph: 121,
+            satellites_visible: 10,
+            h_acc: 1500,
+            ..Default::default()
+        };
+        let Input::Gnss(g) = decode(&A, 1, 1, &MavMessage::GPS_RAW_INT(d.clone())).unwrap() else {
+            panic!()
+        };
+        assert!(g.fix.is_3d());
+        assert_eq!(g.h_acc_m, Some(1.5));
+        assert_eq!(g.hdop, Some(1.21));
+        assert!((g.lat_deg + 35.363261).abs() < 1e-9);
+        let unknown = apm::GPS_RAW_INT_DATA {
+            eph: u16::MAX,
+            satellites_visible: u8::MAX,
+            h_acc: 0,
+            ..d
+        };
+        let Input::Gnss(g) = decode(&A, 1, 1, &MavMessage::GPS_RAW_INT(unknown)).unwrap() else {
+            panic!()
+        };
+        assert_eq!((g.hdop, g.satellites, g.h_acc_m), (None, None, None));
+    }
+
+    #[test]
+    fn acks_only_when_addressed_to_us() {
+        let mut d = apm::COMMAND_ACK_DATA {
+            command: apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            result: apm::MavResult::MAV_RESULT_ACCEPTED,
+            target_system: 1,
+            target_component: 197,
+            ..Default::default()
+        };
+        let got = decode(&A, 1, 1, &MavMessage::COMMAND_ACK(d.clone())).unwrap();
+        assert_eq!(
+            got,
+            Input::CommandAck(CommandAck {
+                command: 511,
+                result: 0
+            })
+        );
+        d.target_component = 190;
+        assert_eq!(
+            decode(&A, 1, 1, &MavMessage::COMMAND_ACK(d)),
+            Err(Ignored::NotForUs)
+        );
+    }
+}

@@ -1,0 +1,412 @@
+//! Sans-IO MAVLink framing: bytes in, validated v1/v2 frames out, garbage counted and skipped.
+//!
+//! The same decoder serves serial and stream links, UDP datagrams and tlog records. It never
+//! blocks, never panics on any byte sequence, and resyncs one byte at a time after a bad start
+//! byte, a bad CRC or an over-long length. Frames whose message id is not in the dialect cannot
+//! have their CRC checked; they are returned as [`FrameEvent::Unknown`] so a caller can count
+//! them without trusting them.
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{MavlinkVersion, Message};
+use std::sync::OnceLock;
+
+/// Start byte of a MAVLink 1 frame.
+pub const STX_V1: u8 = 0xFE;
+/// Start byte of a MAVLink 2 frame.
+pub const STX_V2: u8 = 0xFD;
+/// v1 header length after the start byte (len, seq, sys, comp, msgid).
+const V1_HEADER: usize = 5;
+/// v2 header length after the start byte (len, incompat, compat, seq, sys, comp, msgid×3).
+const V2_HEADER: usize = 9;
+/// MAVLink 2 incompatibility flag: the frame is signed (13 trailing bytes).
+const IFLAG_SIGNED: u8 = 0x01;
+/// Length of a MAVLink 2 signature.
+const SIGNATURE_LEN: usize = 13;
+/// Longest possible frame: v2 header + 255 payload + CRC + signature.
+pub const MAX_FRAME_LEN: usize = 1 + V2_HEADER + 255 + 2 + SIGNATURE_LEN;
+
+/// One validated frame as it was on the wire.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RawFrame {
+    /// Protocol version of the frame.
+    pub version: MavVersion,
+    /// Sender system id.
+    pub system_id: u8,
+    /// Sender component id.
+    pub component_id: u8,
+    /// Sequence number.
+    pub sequence: u8,
+    /// Message id.
+    pub message_id: u32,
+    /// The complete frame bytes, start byte to CRC (and signature, if any).
+    pub bytes: Vec<u8>,
+}
+
+/// MAVLink protocol version of a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum MavVersion {
+    /// MAVLink 1 (0xFE).
+    V1,
+    /// MAVLink 2 (0xFD).
+    V2,
+}
+
+impl From<MavVersion> for MavlinkVersion {
+    fn from(v: MavVersion) -> Self {
+        match v {
+            MavVersion::V1 => MavlinkVersion::V1,
+            MavVersion::V2 => MavlinkVersion::V2,
+        }
+    }
+}
+
+impl RawFrame {
+    /// Payload bytes (as sent; MAVLink 2 may have trimmed trailing zeros).
+    pub fn payload(&self) -> &[u8] {
+        let start = match self.version {
+            MavVersion::V1 => 1 + V1_HEADER,
+            MavVersion::V2 => 1 + V2_HEADER,
+        };
+        let len = self.bytes[1] as usize;
+        &self.bytes[start..start + len]
+    }
+
+    /// Decode the payload into a dialect message.
+    pub fn decode(&self) -> Result<MavMessage, mavlink::error::ParserError> {
+        MavMessage::parse(self.version.into(), self.message_id, self.payload())
+    }
+}
+
+/// What the decoder found next in the byte stream.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FrameEvent {
+    /// A frame of a known message id with a valid CRC.
+    Frame(RawFrame),
+    /// A structurally complete frame whose message id the dialect does not know (CRC unchecked).
+    Unknown(RawFrame),
+}
+
+/// Counters of what the decoder had to throw away.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameStats {
+    /// Valid frames returned.
+    pub frames: u64,
+    /// Frames with an unknown message id.
+    pub unknown: u64,
+    /// Candidate frames rejected for a bad CRC.
+    pub bad_crc: u64,
+    /// Bytes skipped while hunting for a start byte (including those of rejected frames).
+    pub skipped_bytes: u64,
+}
+
+/// Streaming MAVLink frame decoder (sans-IO). Feed bytes with [`FrameDecoder::push`], take
+/// events with [`FrameDecoder::next_event`].
+#[derive(Debug, Default)]
+pub struct FrameDecoder {
+    buf: Vec<u8>,
+    /// Read position in `buf`; bytes before it are consumed.
+    pos: usize,
+    stats: FrameStats,
+}
+
+fn known_ids() -> &'static [bool] {
+    static KNOWN: OnceLock<Vec<bool>> = OnceLock::new();
+    KNOWN.get_or_init(|| {
+        (0..65536u32)
+            .map(|id| MavMessage::default_message_from_id(id).is_some())
+            .collect()
+    })
+}
+
+/// True when the dialect (ardupilotmega, which includes common) knows `message_id`.
+pub fn is_known_message(message_id: u32) -> bool {
+    known_ids()
+        .get(message_id as usize)
+        .copied()
+        .unwrap_or(false)
+}
+
+/// Outcome of looking for a frame at the current position.
+enum Probe {
+    NeedMore,
+    Skip,
+    Got(FrameEvent, usize),
+}
+
+impl FrameDecoder {
+    /// A decoder with empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Append bytes received from a link or file.
+    pub fn push(&mut self, bytes: &[u8]) {
+        if self.pos > 0 && self.pos >= self.buf.len() / 2 {
+            self.buf.drain(..self.pos);
+            self.pos = 0;
+        }
+        self.buf.extend_from_slice(bytes);
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> FrameStats {
+        self.stats
+    }
+
+    /// Bytes buffered but not yet turned into a frame or skipped.
+    pub fn pending(&self) -> usize {
+        self.buf.len() - self.pos
+    }
+
+    /// Drop whatever is buffered (e.g. at end of a UDP datagram or of a file), counting it as
+    /// skipped. Returns how many bytes were dropped.
+    pub fn discard_pending(&mut self) -> usize {
+        let n = self.pending();
+        self.stats.skipped_bytes += n as u64;
+        self.buf.clear();
+        self.pos = 0;
+        n
+    }
+
+    /// The next frame in the buffered bytes, or `None` when more bytes are needed.
+    pub fn next_event(&mut self) -> Option<FrameEvent> {
+        loop {
+            // hunt for a start byte
+            let rest = &self.buf[self.pos..];
+            match rest.iter().position(|&b| b == STX_V1 || b == STX_V2) {
+                None => {
+                    self.stats.skipped_bytes += rest.len() as u64;
+                    self.pos = self.buf.len();
+                    return None;
+                }
+                Some(k) => {
+                    self.stats.skipped_bytes += k as u64;
+                    self.pos += k;
+                }
+            }
+            match self.probe() {
+                Probe::NeedMore => return None,
+                Probe::Skip => {
+                    self.stats.skipped_bytes += 1;
+                    self.pos += 1;
+                }
+                Probe::Got(ev, len) => {
+                    self.pos += len;
+                    match &ev {
+                        FrameEvent::Frame(_) => self.stats.frames += 1,
+                        FrameEvent::Unknown(_) => self.stats.unknown += 1,
+                    }
+                    return Some(ev);
+                }
+            }
+        }
+    }
+
+    fn probe(&mut self) -> Probe {
+        let b = &self.buf[self.pos..];
+        let (version, hdr) = match b[0] {
+            STX_V1 => (MavVersion::V1, V1_HEADER),
+            _ => (MavVersion::V2, V2_HEADER),
+        };
+        if b.len() < 1 + hdr {
+            return Probe::NeedMore;
+        }
+        let payload_len = b[1] as usize;
+        let (seq, sys, comp, msgid, sig_len) = match version {
+            MavVersion::V1 => (b[2], b[3], b[4], b[5] as u32, 0),
+            MavVersion::V2 => {
+                let incompat = b[2];
+                if incompat & !IFLAG_SIGNED != 0 {
+                    // unknown incompatibility flag: we must not parse this frame
+                    return Probe::Skip;
+                }
+                let sig = if incompat & IFLAG_SIGNED != 0 {
+                    SIGNATURE_LEN
+                } else {
+                    0
+                };
+                let id = b[7] as u32 | (b[8] as u32) << 8 | (b[9] as u32) << 16;
+                (b[4], b[5], b[6], id, sig)
+            }
+        };
+        let total = 1 + hdr + payload_len + 2 + sig_len;
+        if b.len() < total {
+            return Probe::NeedMore;
+        }
+        let frame = RawFrame {
+            version,
+            system_id: sys,
+            component_id: comp,
+            sequence: seq,
+            message_id: msgid,
+            bytes: b[..total].to_vec(),
+        };
+        if !is_known_message(msgid) {
+            return Probe::Got(FrameEvent::Unknown(frame), total);
+        }
+        let crc_end = 1 + hdr + payload_len;
+        let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
+        let extra = MavMessage::extra_crc(msgid);
+        if mavlink::calculate_crc(&b[1..crc_end], extra) != crc {
+            self.stats.bad_crc += 1;
+            return Probe::Skip;
+        }
+        Probe::Got(FrameEvent::Frame(frame), total)
+    }
+}
+
+/// Serialise `msg` as a MAVLink 2 frame from (`system_id`, `component_id`) with `sequence`.
+pub fn encode_v2(system_id: u8, component_id: u8, sequence: u8, msg: &MavMessage) -> Vec<u8> {
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    let header = mavlink::MavHeader {
+        system_id: system_id.into(),
+        component_id,
+        sequence,
+    };
+    raw.serialize_message(header, msg);
+    raw.raw_bytes().to_vec()
+}
+
+/// Serialise `msg` as a MAVLink 1 frame (for tests and for replaying to v1-only peers).
+pub fn encode_v1(system_id: u8, component_id: u8, sequence: u8, msg: &MavMessage) -> Vec<u8> {
+    let mut raw = mavlink::MAVLinkV1MessageRaw::new();
+    let header = mavlink::MavHeader {
+        system_id: system_id.into(),
+        component_id,
+        sequence,
+    };
+    raw.serialize_message(header, msg);
+    raw.raw_bytes().to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{HEARTBEAT_DATA, RAW_IMU_DATA};
+
+    fn sample_stream() -> (Vec<u8>, usize) {
+        let mut out = Vec::new();
+        let mut n = 0;
+        for i in 0..20u8 {
+            let imu = MavMessage::RAW_IMU(RAW_IMU_DATA {
+                time_usec: 1_000_000 + i as u64 * 5000,
+                zacc: -1000,
+                xgyro: i as i16,
+                ..Default::default()
+            });
+            let f = if i % 3 == 0 {
+                encode_v1(1, 1, i, &imu)
+            } else {
+                encode_v2(1, 1, i, &imu)
+            };
+            out.extend_from_slice(&f);
+            out.extend_from_slice(&encode_v2(
+                1,
+                1,
+                i,
+                &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+            ));
+            n += 2;
+        }
+        (out, n)
+    }
+
+    fn decode_all(dec: &mut FrameDecoder) -> Vec<FrameEvent> {
+        std::iter::from_fn(|| dec.next_event()).collect()
+    }
+
+    #[test]
+    fn every_chunk_size_gives_the_same_frames() {
+        let (stream, n) = sample_stream();
+        let mut whole = FrameDecoder::new();
+        whole.push(&stream);
+        let reference = decode_all(&mut whole);
+        assert_eq!(reference.len(), n);
+        for chunk in 1..=stream.len() {
+            let mut dec = FrameDecoder::new();
+            let mut got = Vec::new();
+            for c in stream.chunks(chunk) {
+                dec.push(c);
+                got.extend(decode_all(&mut dec));
+            }
+            assert_eq!(got, reference, "chunk size {chunk}");
+            assert_eq!(dec.stats().skipped_bytes, 0);
+        }
+    }
+
+    #[test]
+    fn decoded_values_round_trip_v1_and_v2() {
+        let (stream, _) = sample_stream();
+        let mut dec = FrameDecoder::new();
+        dec.push(&stream);
+        let mut gyros = Vec::new();
+        for ev in decode_all(&mut dec) {
+            let FrameEvent::Frame(f) = ev else {
+                panic!("unknown frame")
+            };
+            if let MavMessage::RAW_IMU(d) = f.decode().unwrap() {
+                assert_eq!(d.zacc, -1000);
+                gyros.push(d.xgyro);
+            }
+        }
+        assert_eq!(gyros, (0..20).collect::<Vec<i16>>());
+    }
+
+    #[test]
+    fn resyncs_after_garbage_and_bad_crc() {
+        let (stream, n) = sample_stream();
+        let mut noisy = vec![0x00, STX_V2, 0x05, STX_V1, 0xFF, 0x12];
+        noisy.extend_from_slice(&stream[..40]);
+        // corrupt one byte of the payload of the first frame: CRC fails
+        noisy[6 + 8] ^= 0x55;
+        noisy.extend_from_slice(&[STX_V2, 3, 0, 0]);
+        noisy.extend_from_slice(&stream[40..]);
+        let mut dec = FrameDecoder::new();
+        dec.push(&noisy);
+        let got = decode_all(&mut dec);
+        // all frames that were not corrupted come through
+        assert!(got.len() >= n - 3, "{} of {n}", got.len());
+        assert!(dec.stats().bad_crc >= 1);
+        assert!(dec.stats().skipped_bytes > 0);
+    }
+
+    #[test]
+    fn unknown_message_id_is_reported_not_trusted() {
+        // msg id 0x00FFFE is not in the dialect
+        let mut f = vec![STX_V2, 1, 0, 0, 7, 1, 1, 0xFE, 0xFF, 0x00, 0x42];
+        f.extend_from_slice(&[0xAA, 0xBB]);
+        let mut dec = FrameDecoder::new();
+        dec.push(&f);
+        match dec.next_event() {
+            Some(FrameEvent::Unknown(raw)) => assert_eq!(raw.message_id, 0xFFFE),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn arbitrary_bytes_never_panic() {
+        // deterministic xorshift so the test is reproducible
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut dec = FrameDecoder::new();
+        for _ in 0..2000 {
+            let mut chunk = [0u8; 97];
+            for b in chunk.iter_mut() {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                *b = match x % 8 {
+                    0 => STX_V2,
+                    1 => STX_V1,
+                    _ => x as u8,
+                };
+            }
+            dec.push(&chunk);
+            while let Some(ev) = dec.next_event() {
+                if let FrameEvent::Frame(f) = ev {
+                    let _ = f.decode();
+                }
+            }
+        }
+        assert!(dec.pending() <= MAX_FRAME_LEN);
+    }
+}

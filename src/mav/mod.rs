@@ -1,0 +1,4 @@
+//! Translation between MAVLink bytes/messages and engine types; the only place that knows MAVLink structs.
+
+pub mod decode;
+pub mod frame;
