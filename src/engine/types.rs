@@ -329,6 +329,23 @@ pub struct VisionEstimate {
     pub reset_counter: u8,
 }
 
+/// A position/velocity/acceleration setpoint (SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setpoint {
+    /// POSITION_TARGET_TYPEMASK (bit set = ignore); 2048 = position+velocity+accel+yaw.
+    pub type_mask: u16,
+    /// Position, m, NED.
+    pub pos_ned_m: [f32; 3],
+    /// Velocity, m/s, NED.
+    pub vel_ned_mps: [f32; 3],
+    /// Acceleration feed-forward, m/s², NED.
+    pub acc_ned_mps2: [f32; 3],
+    /// Yaw, rad.
+    pub yaw_rad: f32,
+    /// Yaw rate, rad/s.
+    pub yaw_rate_rps: f32,
+}
+
 /// STATUSTEXT severity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Severity {
@@ -372,6 +389,8 @@ pub enum Output {
     Command(CommandOut),
     /// Send a VISION_POSITION_ESTIMATE.
     Vision(VisionEstimate),
+    /// Send a SET_POSITION_TARGET_LOCAL_NED.
+    Setpoint(Setpoint),
     /// Send a STATUSTEXT (text under 50 characters).
     StatusText {
         /// Severity.
