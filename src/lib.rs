@@ -1,6 +1,20 @@
 //! quadposnet: GNSS-denied neural dead reckoning for quadrotors, as a MAVLink companion daemon.
+//!
+//! # Layout
+//! - [`engine`]: the pure, synchronous core (no tokio, sockets, files or clocks). One entry
+//!   point, [`engine::Engine::step`], driven by timestamped inputs; live mode and replay call
+//!   it identically.
+//! - [`mav`]: MAVLink framing and the translation MAVLink ⇄ engine types. Units and frames are
+//!   converted here, once.
+//! - [`io`]: the async shell: links, tlog files, recording. Moves bytes, decides nothing.
+//! - [`app`]: run modes (live, replay) wiring engine and I/O together.
+//! - [`config`], [`cli`], [`logging`], [`error`]: configuration, command line, tracing, errors.
 
 pub mod app;
+pub mod cli;
+pub mod config;
 pub mod engine;
+pub mod error;
 pub mod io;
+pub mod logging;
 pub mod mav;

@@ -1,0 +1,409 @@
+//! The one validated configuration: TOML file(s) and CLI flags merged into [`Config`].
+//!
+//! Search order: `--config FILE`, then `$QUADPOSNET_CONFIG`, then `/etc/quadposnet/config.toml`,
+//! then built-in defaults. Every key is documented with its default in `config/default.toml`.
+//! Unknown keys and bad values are errors that name the file, the key and the reason.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A configuration error: which file, which key, why.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The TOML did not parse or did not fit the schema (unknown key, wrong type).
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// toml's message, with line, column and key.
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("{origin}: key `{key}`: {reason}")]
+    Invalid {
+        /// The file, or "command line" / "defaults".
+        origin: String,
+        /// Dotted key, e.g. `rates.imu_hz`.
+        key: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// The flight-controller link.
+    pub link: LinkConfig,
+    /// MAVLink identities.
+    pub mavlink: MavlinkConfig,
+    /// Stream rates requested from the autopilot.
+    pub rates: RatesConfig,
+    /// Session recording.
+    pub record: RecordConfig,
+    /// Logging.
+    pub log: LogConfig,
+}
+
+/// `[link]`: where the flight controller is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LinkConfig {
+    /// `serial:PATH:BAUD` | `udpin:HOST:PORT` | `udpout:HOST:PORT` | `tcpout:HOST:PORT`.
+    pub address: String,
+    /// First reconnect delay, ms.
+    pub reconnect_min_ms: u64,
+    /// Longest reconnect delay (exponential backoff cap), ms.
+    pub reconnect_max_ms: u64,
+    /// No bytes for this long on an open link ⇒ drop and reopen it, ms.
+    pub silence_timeout_ms: u64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self {
+            address: "udpin:0.0.0.0:14550".into(),
+            reconnect_min_ms: 100,
+            reconnect_max_ms: 2000,
+            silence_timeout_ms: 3000,
+        }
+    }
+}
+
+/// `[mavlink]`: who we are and whom we listen to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MavlinkConfig {
+    /// The vehicle's system id; telemetry from other systems is counted and ignored.
+    pub vehicle_system_id: u8,
+    /// Our system id (normally the vehicle's).
+    pub system_id: u8,
+    /// Our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY; 191 = ONBOARD_COMPUTER).
+    pub component_id: u8,
+}
+
+impl Default for MavlinkConfig {
+    fn default() -> Self {
+        Self {
+            vehicle_system_id: 1,
+            system_id: 1,
+            component_id: 197,
+        }
+    }
+}
+
+/// `[rates]`: message rates requested with MAV_CMD_SET_MESSAGE_INTERVAL.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RatesConfig {
+    /// IMU stream (HIGHRES_IMU on PX4, RAW_IMU on ArduPilot), Hz.
+    pub imu_hz: f64,
+    /// ATTITUDE, Hz.
+    pub attitude_hz: f64,
+    /// LOCAL_POSITION_NED, Hz.
+    pub local_position_hz: f64,
+    /// GPS_RAW_INT, Hz.
+    pub gps_hz: f64,
+    /// EKF_STATUS_REPORT (ArduPilot) / ESTIMATOR_STATUS (PX4), Hz.
+    pub estimator_status_hz: f64,
+    /// SYS_STATUS, Hz.
+    pub sys_status_hz: f64,
+    /// How long to wait for COMMAND_ACK before retrying, ms.
+    pub ack_timeout_ms: u64,
+    /// Retries per request before giving up on it (or falling back).
+    pub retries: u8,
+}
+
+impl Default for RatesConfig {
+    fn default() -> Self {
+        Self {
+            imu_hz: 200.0,
+            attitude_hz: 50.0,
+            local_position_hz: 30.0,
+            gps_hz: 5.0,
+            estimator_status_hz: 5.0,
+            sys_status_hz: 2.0,
+            ack_timeout_ms: 1000,
+            retries: 3,
+        }
+    }
+}
+
+/// `[record]`: tlog recording of every session, both directions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordConfig {
+    /// Record sessions at all.
+    pub enabled: bool,
+    /// Directory for `quadposnet-YYYYmmdd-HHMMSS.tlog` files (created if missing).
+    pub dir: PathBuf,
+    /// Start a new file after this many bytes.
+    pub max_file_bytes: u64,
+    /// Keep at most this many files in `dir` (oldest deleted first); 0 = keep all.
+    pub keep_files: u32,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            dir: PathBuf::from("tlogs"),
+            max_file_bytes: 64 * 1024 * 1024,
+            keep_files: 50,
+        }
+    }
+}
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+/// `[log]`: tracing to stderr.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LogConfig {
+    /// trace | debug | info | warn | error (RUST_LOG, when set, wins).
+    pub level: String,
+    /// text | json.
+    pub format: LogFormat,
+}
+
+impl Default for LogConfig {
+    fn default() -> Self {
+        Self {
+            level: "info".into(),
+            format: LogFormat::Text,
+        }
+    }
+}
+
+/// Shape check of a link address (the link layer parses it fully when it connects).
+fn check_link_address(a: &str) -> Result<(), String> {
+    let mut parts = a.splitn(2, ':');
+    let scheme = parts.next().unwrap_or("");
+    let rest = parts.next().unwrap_or("");
+    match scheme {
+        "serial" => {
+            let (path, baud) = rest.rsplit_once(':').ok_or_else(|| {
+                format!("`{a}`: expected serial:PATH:BAUD, e.g. serial:/dev/ttyAMA0:921600")
+            })?;
+            if path.is_empty() || baud.parse::<u32>().map_or(true, |b| b == 0) {
+                return Err(format!(
+                    "`{a}`: expected serial:PATH:BAUD with a numeric baud"
+                ));
+            }
+            Ok(())
+        }
+        "udpin" | "udpout" | "tcpout" | "udp" | "tcp" => {
+            let (host, port) = rest
+                .rsplit_once(':')
+                .ok_or_else(|| format!("`{a}`: expected {scheme}:HOST:PORT"))?;
+            if host.is_empty() || port.parse::<u16>().is_err() {
+                return Err(format!(
+                    "`{a}`: expected {scheme}:HOST:PORT with a port 0..65535"
+                ));
+            }
+            Ok(())
+        }
+        _ => Err(format!(
+            "`{a}`: unknown scheme `{scheme}` (serial, udpin, udpout, tcpout)"
+        )),
+    }
+}
+
+/// Where the system-wide configuration lives.
+pub const SYSTEM_CONFIG: &str = "/etc/quadposnet/config.toml";
+/// Environment variable naming a configuration file.
+pub const CONFIG_ENV: &str = "QUADPOSNET_CONFIG";
+
+impl Config {
+    /// Parse TOML text; `path` is only used in error messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().replace('\n', " | "),
+        })?;
+        cfg.validate(&path.display().to_string())?;
+        Ok(cfg)
+    }
+
+    /// Read and parse one file.
+    pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Load by the search order: explicit file, `$QUADPOSNET_CONFIG`, the system file, defaults.
+    /// Returns the configuration and the file it came from, if any.
+    pub fn load(explicit: Option<&Path>) -> Result<(Config, Option<PathBuf>), ConfigError> {
+        let candidate = explicit
+            .map(Path::to_path_buf)
+            .or_else(|| std::env::var_os(CONFIG_ENV).map(PathBuf::from));
+        if let Some(p) = candidate {
+            return Ok((Self::from_file(&p)?, Some(p)));
+        }
+        let sys = Path::new(SYSTEM_CONFIG);
+        if sys.exists() {
+            return Ok((Self::from_file(sys)?, Some(sys.to_path_buf())));
+        }
+        Ok((Config::default(), None))
+    }
+
+    /// Check ranges and cross-section consistency; `origin` names the source in errors.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |key: &str, reason: String| {
+            Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                key: key.to_string(),
+                reason,
+            })
+        };
+        if let Err(e) = check_link_address(&self.link.address) {
+            return bad("link.address", e);
+        }
+        if self.link.reconnect_min_ms == 0
+            || self.link.reconnect_min_ms > self.link.reconnect_max_ms
+        {
+            return bad(
+                "link.reconnect_min_ms",
+                format!(
+                    "must be > 0 and <= link.reconnect_max_ms ({})",
+                    self.link.reconnect_max_ms
+                ),
+            );
+        }
+        if self.link.silence_timeout_ms < 100 {
+            return bad("link.silence_timeout_ms", "must be at least 100".into());
+        }
+        if self.mavlink.vehicle_system_id == 0 {
+            return bad("mavlink.vehicle_system_id", "0 is the broadcast id".into());
+        }
+        if self.mavlink.system_id == 0 || self.mavlink.component_id == 0 {
+            return bad("mavlink.component_id", "0 is the broadcast id".into());
+        }
+        let rates = [
+            ("rates.imu_hz", self.rates.imu_hz, 10.0, 1000.0),
+            ("rates.attitude_hz", self.rates.attitude_hz, 1.0, 400.0),
+            (
+                "rates.local_position_hz",
+                self.rates.local_position_hz,
+                1.0,
+                400.0,
+            ),
+            ("rates.gps_hz", self.rates.gps_hz, 0.5, 50.0),
+            (
+                "rates.estimator_status_hz",
+                self.rates.estimator_status_hz,
+                0.5,
+                50.0,
+            ),
+            ("rates.sys_status_hz", self.rates.sys_status_hz, 0.1, 50.0),
+        ];
+        for (key, v, lo, hi) in rates {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return bad(key, format!("{v} is outside {lo}..={hi} Hz"));
+            }
+        }
+        if self.rates.ack_timeout_ms < 50 {
+            return bad("rates.ack_timeout_ms", "must be at least 50".into());
+        }
+        if self.record.max_file_bytes < 4096 {
+            return bad("record.max_file_bytes", "must be at least 4096".into());
+        }
+        if !["trace", "debug", "info", "warn", "error"].contains(&self.log.level.as_str()) {
+            return bad(
+                "log.level",
+                format!(
+                    "`{}` is not one of trace|debug|info|warn|error",
+                    self.log.level
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// The merged configuration as TOML (what `check-config` prints).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot render: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_default_toml_equals_built_in_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/default.toml");
+        let cfg = Config::from_file(&path).unwrap();
+        assert_eq!(cfg, Config::default());
+    }
+
+    #[test]
+    fn unknown_key_names_file_and_key() {
+        let e = Config::from_toml(
+            "[link]\nadress = \"udpin:0.0.0.0:1\"\n",
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.starts_with("x.toml:"), "{e}");
+        assert!(e.contains("adress"), "{e}");
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let cases = [
+            ("[rates]\nimu_hz = 0\n", "rates.imu_hz"),
+            ("[link]\naddress = \"serial:/dev/ttyS0\"\n", "link.address"),
+            ("[log]\nlevel = \"loud\"\n", "log.level"),
+            (
+                "[mavlink]\nvehicle_system_id = 0\n",
+                "mavlink.vehicle_system_id",
+            ),
+            ("[link]\nreconnect_min_ms = 5000\n", "link.reconnect_min_ms"),
+        ];
+        for (text, key) in cases {
+            let e = Config::from_toml(text, Path::new("f.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key) && e.starts_with("f.toml"), "{text:?} → {e}");
+        }
+        let e = Config::from_toml("[mavlink]\ncomponent_id = 300\n", Path::new("f.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("component_id"), "{e}");
+    }
+
+    #[test]
+    fn partial_file_keeps_other_defaults() {
+        let cfg = Config::from_toml("[rates]\nimu_hz = 100\n", Path::new("f.toml")).unwrap();
+        assert_eq!(cfg.rates.imu_hz, 100.0);
+        assert_eq!(cfg.link, LinkConfig::default());
+    }
+
+    #[test]
+    fn printed_config_parses_back() {
+        let cfg = Config::default();
+        let again = Config::from_toml(&cfg.to_toml(), Path::new("printed")).unwrap();
+        assert_eq!(again, cfg);
+    }
+}

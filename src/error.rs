@@ -1,0 +1,12 @@
+//! The top-level error: one variant per layer, each naming what failed.
+
+/// Anything that stops a subcommand.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Bad configuration (file, key, reason).
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// An I/O failure outside the link loop (files named in the message).
+    #[error("{0}")]
+    Io(String),
+}
