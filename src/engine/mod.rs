@@ -5,11 +5,13 @@
 //! and appends what must be sent to `out`. Given the same sequence of `(t_us, input)` it
 //! produces the same outputs, bit for bit.
 
+pub mod rates;
 pub mod regressor;
 pub mod types;
 pub mod vehicle;
 
-use types::{DaemonState, Input, Output};
+use rates::{RateEvent, RatePlan, RateRequester};
+use types::{DaemonState, Input, LinkEvent, Output};
 use vehicle::{VehicleEvent, VehicleTracker};
 
 /// Engine settings (plain values; the config layer fills them).
@@ -19,6 +21,8 @@ pub struct EngineConfig {
     pub heartbeat_period_us: u64,
     /// The vehicle is considered lost after this long without its heartbeat, µs.
     pub vehicle_timeout_us: u64,
+    /// Streams to request from the autopilot.
+    pub rates: RatePlan,
 }
 
 impl Default for EngineConfig {
@@ -26,6 +30,7 @@ impl Default for EngineConfig {
         Self {
             heartbeat_period_us: 1_000_000,
             vehicle_timeout_us: 3_000_000,
+            rates: RatePlan::default(),
         }
     }
 }
@@ -36,6 +41,7 @@ pub struct Engine {
     cfg: EngineConfig,
     clock: time::MonotonicClock,
     vehicle: VehicleTracker,
+    rates: RateRequester,
     next_heartbeat_us: Option<u64>,
     state: DaemonState,
 }
@@ -46,10 +52,12 @@ impl Engine {
     /// A new engine.
     pub fn new(cfg: EngineConfig) -> Self {
         let vehicle = VehicleTracker::new(cfg.vehicle_timeout_us);
+        let rates = RateRequester::new(cfg.rates.clone());
         Self {
             cfg,
             clock: time::MonotonicClock::default(),
             vehicle,
+            rates,
             next_heartbeat_us: None,
             state: DaemonState::Uninit,
         }
@@ -60,10 +68,36 @@ impl Engine {
         let t_us = self.clock.advance(t_us);
         for ev in self.vehicle.step(t_us, input) {
             out.push(Output::Event(ev.describe()));
-            if let VehicleEvent::Connected(_) = ev {
-                if self.state == DaemonState::Uninit {
-                    self.state = DaemonState::Standby;
+            match ev {
+                VehicleEvent::Connected(ap) => {
+                    if self.state == DaemonState::Uninit {
+                        self.state = DaemonState::Standby;
+                    }
+                    self.rates.start(ap);
                 }
+                VehicleEvent::Rebooted => {
+                    if let Some(ap) = self.vehicle.autopilot() {
+                        self.rates.start(ap);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if let Input::Link(LinkEvent::Up) = input {
+            if let Some(ap) = self.vehicle.autopilot() {
+                self.rates.start(ap);
+            }
+        }
+        let (mut cmds, mut rate_events) = (Vec::new(), Vec::new());
+        self.rates.step(t_us, input, &mut cmds, &mut rate_events);
+        out.extend(cmds.into_iter().map(Output::Command));
+        for ev in rate_events {
+            out.push(Output::Event(format!("rates: {ev:?}")));
+            if let RateEvent::NoImu = ev {
+                out.push(Output::StatusText {
+                    severity: types::Severity::Critical,
+                    text: "QPN: autopilot sends no IMU stream".into(),
+                });
             }
         }
         let due = self.next_heartbeat_us.is_none_or(|n| t_us >= n);
@@ -82,6 +116,11 @@ impl Engine {
     /// What the vehicle tracker knows.
     pub fn vehicle(&self) -> &VehicleTracker {
         &self.vehicle
+    }
+
+    /// Stream requests and achieved rates.
+    pub fn rates(&self) -> &RateRequester {
+        &self.rates
     }
 
     /// Our state as announced in HEARTBEAT.

@@ -93,11 +93,9 @@ impl VehicleTracker {
             }
             Input::Attitude(a) => self.boot_time(a.boot_t_us, &mut ev),
             Input::LocalPosition(p) => self.boot_time(p.boot_t_us, &mut ev),
-            Input::Link(LinkEvent::Down) => {
-                if self.connected {
-                    self.connected = false;
-                    ev.push(VehicleEvent::Lost);
-                }
+            Input::Link(LinkEvent::Down) if self.connected => {
+                self.connected = false;
+                ev.push(VehicleEvent::Lost);
             }
             _ => {}
         }

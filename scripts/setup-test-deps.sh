@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Installs what the test suite needs beyond cargo: the independent MAVLink judge (pymavlink).
+# Idempotent; run by .ci/run and by a developer once after cloning.
+set -euo pipefail
+PY=${PYTHON:-python3}
+if ! "$PY" -c 'import pymavlink, sys; sys.exit(0 if pymavlink.__version__ == "2.4.50" else 1)' 2>/dev/null; then
+    "$PY" -m pip install --disable-pip-version-check -q "pymavlink==2.4.50"
+fi
+"$PY" -c 'import pymavlink; print("pymavlink", pymavlink.__version__)'

@@ -1,0 +1,521 @@
+//! Asks the autopilot for the streams the daemon needs and checks that they really arrive.
+//!
+//! One MAV_CMD_SET_MESSAGE_INTERVAL (511) is outstanding at a time, because COMMAND_ACK names
+//! only the command, not the message. Each request is retried on ACK timeout with
+//! `confirmation` stepped, and the IMU request falls back along a per-autopilot chain when
+//! refused, unanswered, or accepted but never streamed (ArduPilot does not stream HIGHRES_IMU
+//! on most boards; PX4 prefers it). The whole plan starts again after a reconnect or reboot.
+//! The achieved rate of every stream is measured from the inputs themselves.
+
+use crate::engine::types::{AutopilotKind, CommandOut, ImuSource, Input};
+use std::collections::BTreeMap;
+
+/// MAV_CMD_SET_MESSAGE_INTERVAL.
+pub const CMD_SET_MESSAGE_INTERVAL: u16 = 511;
+/// MAVLink message ids we request.
+pub mod msg_id {
+    /// SYS_STATUS.
+    pub const SYS_STATUS: u32 = 1;
+    /// GPS_RAW_INT.
+    pub const GPS_RAW_INT: u32 = 24;
+    /// SCALED_IMU.
+    pub const SCALED_IMU: u32 = 26;
+    /// RAW_IMU.
+    pub const RAW_IMU: u32 = 27;
+    /// ATTITUDE.
+    pub const ATTITUDE: u32 = 30;
+    /// LOCAL_POSITION_NED.
+    pub const LOCAL_POSITION_NED: u32 = 32;
+    /// HIGHRES_IMU.
+    pub const HIGHRES_IMU: u32 = 105;
+    /// EKF_STATUS_REPORT (ArduPilot).
+    pub const EKF_STATUS_REPORT: u32 = 193;
+    /// ESTIMATOR_STATUS (PX4).
+    pub const ESTIMATOR_STATUS: u32 = 230;
+}
+
+/// The rates wanted, Hz (from `[rates]`), and the retry policy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RatePlan {
+    /// IMU stream, Hz.
+    pub imu_hz: f64,
+    /// ATTITUDE, Hz.
+    pub attitude_hz: f64,
+    /// LOCAL_POSITION_NED, Hz.
+    pub local_position_hz: f64,
+    /// GPS_RAW_INT, Hz.
+    pub gps_hz: f64,
+    /// EKF_STATUS_REPORT / ESTIMATOR_STATUS, Hz.
+    pub estimator_status_hz: f64,
+    /// SYS_STATUS, Hz.
+    pub sys_status_hz: f64,
+    /// ACK timeout, µs.
+    pub ack_timeout_us: u64,
+    /// Retries per request.
+    pub retries: u8,
+    /// Accepted but nothing arrived for this long ⇒ treat as refused, µs.
+    pub verify_timeout_us: u64,
+}
+
+impl Default for RatePlan {
+    fn default() -> Self {
+        Self {
+            imu_hz: 200.0,
+            attitude_hz: 50.0,
+            local_position_hz: 30.0,
+            gps_hz: 5.0,
+            estimator_status_hz: 5.0,
+            sys_status_hz: 2.0,
+            ack_timeout_us: 1_000_000,
+            retries: 3,
+            verify_timeout_us: 3_000_000,
+        }
+    }
+}
+
+/// Where one request stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RequestState {
+    /// Not sent yet.
+    Queued,
+    /// Sent, waiting for COMMAND_ACK.
+    AwaitingAck {
+        /// When it was sent, µs.
+        sent_us: u64,
+        /// Sends so far (1 = first).
+        attempts: u8,
+    },
+    /// Accepted; waiting for the first message of the stream.
+    Verifying {
+        /// When the ACK came, µs.
+        since_us: u64,
+    },
+    /// Streaming as requested.
+    Streaming,
+    /// Refused (MAV_RESULT number), unanswered (None) or accepted but silent.
+    Failed(Option<u8>),
+}
+
+/// One message stream the plan asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Request {
+    /// Message id.
+    pub message_id: u32,
+    /// Rate wanted, Hz.
+    pub rate_hz: f64,
+    /// Progress.
+    pub state: RequestState,
+    /// True for the IMU request (which has fallbacks).
+    pub is_imu: bool,
+}
+
+/// Something the requester wants reported.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RateEvent {
+    /// A stream is confirmed.
+    Streaming(u32),
+    /// A request failed (message id, MAV_RESULT if refused).
+    Failed(u32, Option<u8>),
+    /// The IMU request moved to the next message in the chain.
+    ImuFallback {
+        /// Message id given up.
+        from: u32,
+        /// Message id tried next.
+        to: u32,
+    },
+    /// No IMU message could be had at all.
+    NoImu,
+}
+
+/// The IMU message preference per autopilot.
+pub fn imu_chain(ap: AutopilotKind) -> &'static [u32] {
+    match ap {
+        AutopilotKind::ArduPilot => &[msg_id::RAW_IMU, msg_id::SCALED_IMU, msg_id::HIGHRES_IMU],
+        AutopilotKind::Px4 => &[msg_id::HIGHRES_IMU, msg_id::SCALED_IMU, msg_id::RAW_IMU],
+        AutopilotKind::Other(_) => &[msg_id::HIGHRES_IMU, msg_id::RAW_IMU, msg_id::SCALED_IMU],
+    }
+}
+
+/// Message id an input came from, for the rate meter and stream verification.
+pub fn input_message_id(input: &Input) -> Option<u32> {
+    Some(match input {
+        Input::Imu(s) => match s.source {
+            ImuSource::RawImu => msg_id::RAW_IMU,
+            ImuSource::ScaledImu(1) => msg_id::SCALED_IMU,
+            ImuSource::ScaledImu(2) => 116,
+            ImuSource::ScaledImu(_) => 129,
+            ImuSource::HighresImu => msg_id::HIGHRES_IMU,
+        },
+        Input::Gnss(_) => msg_id::GPS_RAW_INT,
+        Input::Attitude(_) => msg_id::ATTITUDE,
+        Input::LocalPosition(_) => msg_id::LOCAL_POSITION_NED,
+        Input::EkfStatus(_) => msg_id::EKF_STATUS_REPORT,
+        Input::EstimatorStatus(_) => msg_id::ESTIMATOR_STATUS,
+        Input::SysStatus(_) => msg_id::SYS_STATUS,
+        Input::Heartbeat(_) => 0,
+        _ => return None,
+    })
+}
+
+/// Counts arrivals per message id over a sliding window to report achieved rates.
+#[derive(Debug, Clone, Default)]
+pub struct RateMeter {
+    window_start_us: Option<u64>,
+    counts: BTreeMap<u32, u32>,
+    last_rates_hz: BTreeMap<u32, f64>,
+}
+
+/// The measuring window of [`RateMeter`], µs.
+pub const RATE_WINDOW_US: u64 = 2_000_000;
+
+impl RateMeter {
+    /// Count one arrival of `message_id` at `t_us`.
+    pub fn count(&mut self, t_us: u64, message_id: u32) {
+        self.roll(t_us);
+        *self.counts.entry(message_id).or_insert(0) += 1;
+    }
+
+    /// Close the window if it is over.
+    pub fn roll(&mut self, t_us: u64) {
+        let start = *self.window_start_us.get_or_insert(t_us);
+        let span = t_us.saturating_sub(start);
+        if span >= RATE_WINDOW_US {
+            let secs = span as f64 / 1e6;
+            self.last_rates_hz = self
+                .counts
+                .iter()
+                .map(|(&id, &n)| (id, n as f64 / secs))
+                .collect();
+            self.counts.clear();
+            self.window_start_us = Some(t_us);
+        }
+    }
+
+    /// Achieved rates over the last complete window, Hz by message id.
+    pub fn rates_hz(&self) -> &BTreeMap<u32, f64> {
+        &self.last_rates_hz
+    }
+}
+
+/// The request state machine.
+#[derive(Debug, Clone)]
+pub struct RateRequester {
+    plan: RatePlan,
+    autopilot: Option<AutopilotKind>,
+    requests: Vec<Request>,
+    imu_chain_pos: usize,
+    meter: RateMeter,
+}
+
+impl RateRequester {
+    /// A requester that does nothing until [`RateRequester::start`].
+    pub fn new(plan: RatePlan) -> Self {
+        Self {
+            plan,
+            autopilot: None,
+            requests: Vec::new(),
+            imu_chain_pos: 0,
+            meter: RateMeter::default(),
+        }
+    }
+
+    /// (Re)start the whole plan for `ap` (after connect, reconnect or reboot).
+    pub fn start(&mut self, ap: AutopilotKind) {
+        self.autopilot = Some(ap);
+        self.imu_chain_pos = 0;
+        let est = match ap {
+            AutopilotKind::Px4 => msg_id::ESTIMATOR_STATUS,
+            _ => msg_id::EKF_STATUS_REPORT,
+        };
+        let p = &self.plan;
+        let mut reqs = vec![Request {
+            message_id: imu_chain(ap)[0],
+            rate_hz: p.imu_hz,
+            state: RequestState::Queued,
+            is_imu: true,
+        }];
+        for (id, hz) in [
+            (msg_id::ATTITUDE, p.attitude_hz),
+            (msg_id::LOCAL_POSITION_NED, p.local_position_hz),
+            (msg_id::GPS_RAW_INT, p.gps_hz),
+            (est, p.estimator_status_hz),
+            (msg_id::SYS_STATUS, p.sys_status_hz),
+        ] {
+            reqs.push(Request {
+                message_id: id,
+                rate_hz: hz,
+                state: RequestState::Queued,
+                is_imu: false,
+            });
+        }
+        self.requests = reqs;
+    }
+
+    /// The requests and where they stand.
+    pub fn requests(&self) -> &[Request] {
+        &self.requests
+    }
+
+    /// Achieved rates, Hz by message id.
+    pub fn achieved_hz(&self) -> &BTreeMap<u32, f64> {
+        self.meter.rates_hz()
+    }
+
+    /// Feed an input at `t_us`; push commands to send and events to report.
+    pub fn step(
+        &mut self,
+        t_us: u64,
+        input: &Input,
+        cmds: &mut Vec<CommandOut>,
+        events: &mut Vec<RateEvent>,
+    ) {
+        if let Some(id) = input_message_id(input) {
+            self.meter.count(t_us, id);
+            for r in self.requests.iter_mut() {
+                if r.message_id == id && matches!(r.state, RequestState::Verifying { .. }) {
+                    r.state = RequestState::Streaming;
+                    events.push(RateEvent::Streaming(id));
+                }
+            }
+        } else {
+            self.meter.roll(t_us);
+        }
+        if let Input::CommandAck(ack) = input {
+            if ack.command == CMD_SET_MESSAGE_INTERVAL {
+                self.on_ack(t_us, ack.result, events);
+            }
+        }
+        self.on_time(t_us, events);
+        self.send_next(t_us, cmds);
+    }
+
+    fn on_ack(&mut self, t_us: u64, result: u8, events: &mut Vec<RateEvent>) {
+        let Some(i) = self
+            .requests
+            .iter()
+            .position(|r| matches!(r.state, RequestState::AwaitingAck { .. }))
+        else {
+            return; // a stray or duplicate ACK
+        };
+        match result {
+            0 => self.requests[i].state = RequestState::Verifying { since_us: t_us },
+            // MAV_RESULT_IN_PROGRESS: keep waiting
+            5 => {}
+            // TEMPORARILY_REJECTED: retry later, counted as an attempt
+            1 => {
+                if let RequestState::AwaitingAck { attempts, .. } = self.requests[i].state {
+                    self.requests[i].state = RequestState::AwaitingAck {
+                        sent_us: t_us,
+                        attempts,
+                    };
+                }
+            }
+            r => self.fail(i, Some(r), events),
+        }
+    }
+
+    fn on_time(&mut self, t_us: u64, events: &mut Vec<RateEvent>) {
+        for i in 0..self.requests.len() {
+            match self.requests[i].state {
+                RequestState::AwaitingAck { sent_us, attempts }
+                    if t_us.saturating_sub(sent_us) >= self.plan.ack_timeout_us =>
+                {
+                    if attempts > self.plan.retries {
+                        self.fail(i, None, events);
+                    } else {
+                        // resend: mark queued with the attempt count kept by send_next
+                        self.requests[i].state = RequestState::AwaitingAck {
+                            sent_us: u64::MAX,
+                            attempts,
+                        };
+                    }
+                }
+                RequestState::Verifying { since_us }
+                    if t_us.saturating_sub(since_us) >= self.plan.verify_timeout_us =>
+                {
+                    self.fail(i, Some(0), events);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn fail(&mut self, i: usize, result: Option<u8>, events: &mut Vec<RateEvent>) {
+        let id = self.requests[i].message_id;
+        events.push(RateEvent::Failed(id, result));
+        if self.requests[i].is_imu {
+            let chain = imu_chain(self.autopilot.unwrap_or(AutopilotKind::Other(0)));
+            if self.imu_chain_pos + 1 < chain.len() {
+                self.imu_chain_pos += 1;
+                let to = chain[self.imu_chain_pos];
+                events.push(RateEvent::ImuFallback { from: id, to });
+                self.requests[i].message_id = to;
+                self.requests[i].state = RequestState::Queued;
+                return;
+            }
+            events.push(RateEvent::NoImu);
+        }
+        self.requests[i].state = RequestState::Failed(result);
+    }
+
+    fn send_next(&mut self, t_us: u64, cmds: &mut Vec<CommandOut>) {
+        // a resend is due?
+        for r in self.requests.iter_mut() {
+            if let RequestState::AwaitingAck { sent_us, attempts } = r.state {
+                if sent_us == u64::MAX {
+                    r.state = RequestState::AwaitingAck {
+                        sent_us: t_us,
+                        attempts: attempts + 1,
+                    };
+                    cmds.push(command(r, attempts));
+                }
+                return; // one outstanding at a time
+            }
+        }
+        if let Some(r) = self
+            .requests
+            .iter_mut()
+            .find(|r| r.state == RequestState::Queued)
+        {
+            r.state = RequestState::AwaitingAck {
+                sent_us: t_us,
+                attempts: 1,
+            };
+            cmds.push(command(r, 0));
+        }
+    }
+}
+
+fn command(r: &Request, confirmation: u8) -> CommandOut {
+    let interval_us = (1e6 / r.rate_hz).round() as f32;
+    CommandOut {
+        command: CMD_SET_MESSAGE_INTERVAL,
+        params: [r.message_id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
+        confirmation,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::types::{CommandAck, ImuSample};
+
+    fn ack(result: u8) -> Input {
+        Input::CommandAck(CommandAck {
+            command: CMD_SET_MESSAGE_INTERVAL,
+            result,
+        })
+    }
+
+    fn imu(source: ImuSource) -> Input {
+        Input::Imu(ImuSample {
+            sensor_t_us: 0,
+            acc_frd_mps2: [0.0, 0.0, -9.8],
+            gyro_frd_rps: [0.0; 3],
+            source,
+        })
+    }
+
+    fn check_invariants(r: &RateRequester) {
+        let outstanding = r
+            .requests()
+            .iter()
+            .filter(|q| matches!(q.state, RequestState::AwaitingAck { .. }))
+            .count();
+        assert!(outstanding <= 1, "more than one request outstanding");
+        assert_eq!(r.requests().iter().filter(|q| q.is_imu).count(), 1);
+    }
+
+    /// Drive a script and return every (command message id, interval, confirmation) sent.
+    fn run(
+        ap: AutopilotKind,
+        script: &[(u64, Input)],
+    ) -> (Vec<(u32, f32, u8)>, Vec<RateEvent>, RateRequester) {
+        let mut r = RateRequester::new(RatePlan::default());
+        r.start(ap);
+        let (mut cmds, mut evs) = (Vec::new(), Vec::new());
+        for (t, input) in script {
+            r.step(*t, input, &mut cmds, &mut evs);
+            check_invariants(&r);
+        }
+        let sent = cmds
+            .iter()
+            .map(|c| (c.params[0] as u32, c.params[1], c.confirmation))
+            .collect();
+        (sent, evs, r)
+    }
+
+    #[test]
+    fn ardupilot_happy_path_requests_raw_imu_at_200_hz_first() {
+        let (sent, evs, r) = run(
+            AutopilotKind::ArduPilot,
+            &[
+                (0, Input::Tick),
+                (10_000, ack(0)),
+                (20_000, imu(ImuSource::RawImu)),
+                (30_000, ack(0)),
+            ],
+        );
+        assert_eq!(sent[0], (27, 5000.0, 0));
+        assert_eq!(sent[1], (30, 20000.0, 0));
+        assert_eq!(sent[2].0, 32);
+        assert!(evs.contains(&RateEvent::Streaming(27)));
+        assert_eq!(r.requests()[0].state, RequestState::Streaming);
+    }
+
+    #[test]
+    fn px4_falls_back_from_highres_when_refused() {
+        let (sent, evs, r) = run(
+            AutopilotKind::Px4,
+            &[(0, Input::Tick), (5_000, ack(3)), (6_000, Input::Tick)],
+        );
+        assert_eq!(sent[0].0, 105);
+        assert!(evs.contains(&RateEvent::ImuFallback { from: 105, to: 26 }));
+        assert_eq!(sent[1].0, 26, "fallback is asked next");
+        assert_eq!(r.requests()[0].message_id, 26);
+    }
+
+    #[test]
+    fn retries_with_confirmation_then_falls_back() {
+        let script: Vec<(u64, Input)> = (0..6).map(|k| (k * 1_000_000, Input::Tick)).collect();
+        let (sent, evs, _) = run(AutopilotKind::ArduPilot, &script);
+        // first send + 3 retries of RAW_IMU with confirmation 0,1,2,3
+        let raw: Vec<u8> = sent.iter().filter(|s| s.0 == 27).map(|s| s.2).collect();
+        assert_eq!(raw, vec![0, 1, 2, 3]);
+        assert!(evs.contains(&RateEvent::Failed(27, None)));
+        assert!(evs.contains(&RateEvent::ImuFallback { from: 27, to: 26 }));
+    }
+
+    #[test]
+    fn accepted_but_silent_stream_falls_back() {
+        let (_, evs, _) = run(
+            AutopilotKind::ArduPilot,
+            &[(0, Input::Tick), (1_000, ack(0)), (3_100_000, Input::Tick)],
+        );
+        assert!(evs.contains(&RateEvent::Failed(27, Some(0))));
+        assert!(evs.contains(&RateEvent::ImuFallback { from: 27, to: 26 }));
+    }
+
+    #[test]
+    fn restart_asks_again_from_the_top() {
+        let mut r = RateRequester::new(RatePlan::default());
+        r.start(AutopilotKind::ArduPilot);
+        let (mut c, mut e) = (Vec::new(), Vec::new());
+        r.step(0, &Input::Tick, &mut c, &mut e);
+        r.step(1, &ack(0), &mut c, &mut e);
+        r.start(AutopilotKind::ArduPilot);
+        c.clear();
+        r.step(2, &Input::Tick, &mut c, &mut e);
+        assert_eq!(c[0].params[0] as u32, 27);
+    }
+
+    #[test]
+    fn meter_reports_achieved_rate() {
+        let mut m = RateMeter::default();
+        for k in 0..=400u64 {
+            m.count(k * 5_000, 27);
+        }
+        let hz = m.rates_hz()[&27];
+        assert!((hz - 200.0).abs() < 1.0, "{hz}");
+    }
+}
