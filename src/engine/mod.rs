@@ -5,6 +5,7 @@
 //! and appends what must be sent to `out`. Given the same sequence of `(t_us, input)` it
 //! produces the same outputs, bit for bit.
 
+pub mod gnss;
 pub mod rates;
 pub mod regressor;
 pub mod types;
