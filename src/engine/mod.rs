@@ -5,11 +5,13 @@
 //! and appends what must be sent to `out`. Given the same sequence of `(t_us, input)` it
 //! produces the same outputs, bit for bit.
 
+pub mod dr;
 pub mod gnss;
 pub mod rates;
 pub mod regressor;
 pub mod types;
 pub mod vehicle;
+pub mod window;
 
 use rates::{RateEvent, RatePlan, RateRequester};
 use types::{DaemonState, Input, LinkEvent, Output};

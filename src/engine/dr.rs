@@ -1,0 +1,287 @@
+//! Dead-reckoning arithmetic: clock mapping, the position track, and the error-growth model.
+//!
+//! The network predicts Δp over a window of length L ending at `t_end`. Windows overlap
+//! (stride < L), so the estimate is a recursion over window ends with a look-back of L:
+//! `p(t_end) = P(t_end − L) + Δp`, where `P` interpolates the [`Track`] — the EKF's
+//! LOCAL_POSITION_NED while GNSS was good, our own window-end estimates after the anchor.
+//! Every overlapping chain is therefore anchored once and never double-counts motion.
+
+use std::collections::VecDeque;
+
+/// Maps a sensor clock (the autopilot's `time_usec`/`time_boot_ms`) onto engine time.
+///
+/// The offset `engine − sensor` is tracked as a running minimum (the least-delayed sample
+/// wins), allowed to creep up by `drift_ppm` to follow clock drift; a sensor clock that
+/// jumps (reboot) by more than a second resets it.
+#[derive(Debug, Clone, Default)]
+pub struct ClockMap {
+    offset_us: Option<i64>,
+    last_sensor_us: u64,
+}
+
+/// Allowed drift between the autopilot's and our clock.
+const DRIFT_PPM: i64 = 200;
+
+impl ClockMap {
+    /// Observe a sample stamped `sensor_us` that arrived at engine time `t_us`.
+    pub fn observe(&mut self, t_us: u64, sensor_us: u64) {
+        let sample = t_us as i64 - sensor_us as i64;
+        let jumped = sensor_us.abs_diff(self.last_sensor_us) > 1_000_000_000
+            || sensor_us + 1_000_000 < self.last_sensor_us;
+        self.offset_us = Some(match self.offset_us {
+            Some(off) if !jumped => {
+                let dt = sensor_us.saturating_sub(self.last_sensor_us) as i64;
+                (off + dt * DRIFT_PPM / 1_000_000).min(sample)
+            }
+            _ => sample,
+        });
+        self.last_sensor_us = sensor_us;
+    }
+    /// Engine time of sensor time `sensor_us`, once an offset is known.
+    pub fn to_engine(&self, sensor_us: u64) -> Option<u64> {
+        self.offset_us
+            .map(|off| (sensor_us as i64 + off).max(0) as u64)
+    }
+    /// Forget the offset.
+    pub fn reset(&mut self) {
+        self.offset_us = None;
+        self.last_sensor_us = 0;
+    }
+}
+
+/// A bounded time series of NED positions (engine time, µs).
+#[derive(Debug, Clone, Default)]
+pub struct Track {
+    points: VecDeque<(u64, [f64; 3])>,
+    max_len: usize,
+}
+
+impl Track {
+    /// A track keeping at most `max_len` points.
+    pub fn new(max_len: usize) -> Self {
+        Self {
+            points: VecDeque::with_capacity(max_len),
+            max_len,
+        }
+    }
+    /// Append a point; points out of time order are dropped (returns false).
+    pub fn push(&mut self, t_us: u64, p: [f64; 3]) -> bool {
+        if self.points.back().is_some_and(|&(t, _)| t_us < t) {
+            return false;
+        }
+        self.points.push_back((t_us, p));
+        if self.points.len() > self.max_len {
+            self.points.pop_front();
+        }
+        true
+    }
+    /// The last point.
+    pub fn last(&self) -> Option<(u64, [f64; 3])> {
+        self.points.back().copied()
+    }
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+    /// Forget all points.
+    pub fn clear(&mut self) {
+        self.points.clear();
+    }
+    /// Drop points after `t_us` (keep the history up to the anchor).
+    pub fn truncate_after(&mut self, t_us: u64) {
+        while self.points.back().is_some_and(|&(t, _)| t > t_us) {
+            self.points.pop_back();
+        }
+    }
+    /// Position at `t_us`, linearly interpolated; clamped to the ends.
+    pub fn at(&self, t_us: u64) -> Option<[f64; 3]> {
+        let (first, last) = (self.points.front()?, self.points.back()?);
+        if t_us <= first.0 {
+            return Some(first.1);
+        }
+        if t_us >= last.0 {
+            return Some(last.1);
+        }
+        let i = self.points.partition_point(|&(t, _)| t <= t_us);
+        let (ta, a) = self.points[i - 1];
+        let (tb, b) = self.points[i];
+        let w = if tb > ta {
+            (t_us - ta) as f64 / (tb - ta) as f64
+        } else {
+            0.0
+        };
+        Some([0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * w))
+    }
+}
+
+/// How the estimate's uncertainty grows while dead reckoning.
+///
+/// Horizontal variance after `n` windows and `extra_s` of extrapolation or dropped data:
+/// `σ² = σ0² + n·σw² + (v_err·extra_s)²` — independent per-window errors (a random walk over
+/// windows) on top of the anchor's own error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorModel {
+    /// Anchor error (1σ), m. ArduPilot floors per-axis errors at VISO_POS_M_NSE = 0.2 m.
+    pub anchor_sigma_m: f64,
+    /// Error of one window's Δp (1σ per horizontal axis), m.
+    pub window_sigma_m: f64,
+    /// Velocity error used for extrapolation and gaps, m/s.
+    pub extrapolation_mps: f64,
+    /// Vertical error (z is the EKF's own height), m.
+    pub vertical_sigma_m: f64,
+}
+
+impl Default for ErrorModel {
+    fn default() -> Self {
+        Self {
+            anchor_sigma_m: 0.2,
+            window_sigma_m: 0.5,
+            extrapolation_mps: 1.0,
+            vertical_sigma_m: 0.3,
+        }
+    }
+}
+
+impl ErrorModel {
+    /// Horizontal 1σ after `windows` windows and `extra_s` seconds without a window.
+    pub fn horizontal_sigma_m(&self, windows: u64, extra_s: f64) -> f64 {
+        (self.anchor_sigma_m.powi(2)
+            + windows as f64 * self.window_sigma_m.powi(2)
+            + (self.extrapolation_mps * extra_s).powi(2))
+        .sqrt()
+    }
+
+    /// The VPE covariance (upper-right triangle of the 6×6, row-major) for these sigmas.
+    /// Diagonal indices are 0, 6, 11 (x, y, z) and 15, 18, 20 (roll, pitch, yaw).
+    pub fn covariance(sigma_h_m: f64, sigma_v_m: f64, sigma_att_rad: f64) -> [f32; 21] {
+        let mut c = [0.0f32; 21];
+        let (h, v, a) = (
+            sigma_h_m.powi(2) as f32,
+            sigma_v_m.powi(2) as f32,
+            sigma_att_rad.powi(2) as f32,
+        );
+        c[0] = h;
+        c[6] = h;
+        c[11] = v;
+        c[15] = a;
+        c[18] = a;
+        c[20] = a;
+        c
+    }
+}
+
+/// Running RMS of the last `n` residuals (model vs EKF per window, while GNSS is good).
+#[derive(Debug, Clone, Default)]
+pub struct Residuals {
+    values: VecDeque<f64>,
+    cap: usize,
+}
+
+impl Residuals {
+    /// Keep the last `cap` values.
+    pub fn new(cap: usize) -> Self {
+        Self {
+            values: VecDeque::with_capacity(cap),
+            cap,
+        }
+    }
+    /// Add a residual magnitude, m.
+    pub fn push(&mut self, v: f64) {
+        if !v.is_finite() {
+            return;
+        }
+        self.values.push_back(v);
+        if self.values.len() > self.cap {
+            self.values.pop_front();
+        }
+    }
+    /// RMS over the kept values, if any.
+    pub fn rms(&self) -> Option<f64> {
+        if self.values.is_empty() {
+            return None;
+        }
+        Some((self.values.iter().map(|v| v * v).sum::<f64>() / self.values.len() as f64).sqrt())
+    }
+    /// Number of values kept.
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+    /// True when none.
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clock_map_takes_the_least_delayed_sample() {
+        let mut c = ClockMap::default();
+        c.observe(10_000_500, 500); // 10 s offset, 0 delay
+        c.observe(10_010_900, 10_500); // 400 µs late
+                                       // the drift allowance lets the offset creep by 200 ppm of elapsed sensor time
+        let t = c.to_engine(10_500).unwrap();
+        assert!((10_010_500..=10_010_502).contains(&t), "{t}");
+        // reboot: sensor clock restarts
+        c.observe(20_000_000, 100);
+        assert_eq!(c.to_engine(100), Some(20_000_000));
+    }
+
+    #[test]
+    fn track_interpolates_and_clamps() {
+        let mut t = Track::new(10);
+        t.push(0, [0.0, 0.0, 0.0]);
+        t.push(1_000_000, [10.0, -2.0, 1.0]);
+        assert_eq!(t.at(500_000), Some([5.0, -1.0, 0.5]));
+        assert_eq!(t.at(2_000_000), Some([10.0, -2.0, 1.0]));
+        assert!(!t.push(10, [0.0; 3]), "out of order refused");
+        t.truncate_after(0);
+        assert_eq!(t.len(), 1);
+    }
+
+    #[test]
+    fn overlapping_windows_integrate_without_double_counting() {
+        // constant velocity 2 m/s north; L = 1 s, stride 0.5 s
+        let mut track = Track::new(100);
+        for k in 0..=4u64 {
+            let t = k * 250_000;
+            track.push(t, [2.0 * t as f64 * 1e-6, 0.0, 0.0]);
+        }
+        // anchor at t = 1 s; windows end at 1.5, 2.0, ... each Δp = 2 m over 1 s
+        for k in 3..=20u64 {
+            let t_end = k * 500_000;
+            let base = track.at(t_end - 1_000_000).unwrap();
+            track.push(t_end, [base[0] + 2.0, 0.0, 0.0]);
+        }
+        let (t, p) = track.last().unwrap();
+        assert!((p[0] - 2.0 * t as f64 * 1e-6).abs() < 1e-9, "{p:?} at {t}");
+    }
+
+    #[test]
+    fn error_grows_as_a_random_walk() {
+        let m = ErrorModel::default();
+        assert!((m.horizontal_sigma_m(0, 0.0) - 0.2).abs() < 1e-12);
+        let s100 = m.horizontal_sigma_m(100, 0.0);
+        assert!((s100 - (0.04f64 + 25.0).sqrt()).abs() < 1e-12);
+        let c = ErrorModel::covariance(1.0, 0.5, 0.1);
+        assert_eq!((c[0], c[6], c[11]), (1.0, 1.0, 0.25));
+        assert!(c.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn residual_rms() {
+        let mut r = Residuals::new(2);
+        r.push(3.0);
+        r.push(4.0);
+        r.push(f64::NAN);
+        assert!((r.rms().unwrap() - 12.5f64.sqrt()).abs() < 1e-12);
+        r.push(0.0);
+        assert_eq!(r.len(), 2);
+    }
+}
