@@ -228,9 +228,10 @@ mod tests {
                                        // the drift allowance lets the offset creep by 200 ppm of elapsed sensor time
         let t = c.to_engine(10_500).unwrap();
         assert!((10_010_500..=10_010_502).contains(&t), "{t}");
-        // reboot: sensor clock restarts
-        c.observe(20_000_000, 100);
-        assert_eq!(c.to_engine(100), Some(20_000_000));
+        // reboot: a sensor clock restarting from near zero after a minute is a jump
+        c.observe(70_000_000, 60_000_000);
+        c.observe(71_000_000, 100);
+        assert_eq!(c.to_engine(100), Some(71_000_000));
     }
 
     #[test]
