@@ -8,6 +8,7 @@
 pub mod dr;
 pub mod gnss;
 pub mod rates;
+pub mod switching;
 pub mod regressor;
 pub mod types;
 pub mod vehicle;
