@@ -485,7 +485,7 @@ mod tests {
                 1 => ekf(0x0025),
                 2 => Input::Tick,
                 3 => {
-                    m.set_denied(t, (x >> 8) % 2 == 0);
+                    m.set_denied(t, (x >> 8).is_multiple_of(2));
                     Input::Tick
                 }
                 _ => good(),

@@ -3,20 +3,59 @@
 //! [`Engine::step`] is the single entry point, identical in live mode and replay: it takes the
 //! receive time `t_us` (µs, from the I/O shell's clock or the tlog record) and one [`Input`],
 //! and appends what must be sent to `out`. Given the same sequence of `(t_us, input)` it
-//! produces the same outputs, bit for bit.
+//! produces the same outputs, bit for bit. The engine never logs: it reports
+//! [`Output::Event`]s and the shell logs them.
+//!
+//! Ground-station commands the engine answers (COMMAND_LONG to our system/component):
+//! - `31010` (MAV_CMD_USER_1) param1 = 1: deny GNSS to the daemon (field trial: dead reckoning
+//!   starts as if GNSS were lost); param1 = 0: lift the denial (recovery then needs good GNSS).
+//! - `31012` (MAV_CMD_USER_3): approve switching back to GNSS when `recovery = "hold"`;
+//!   param1 = 0 switches at once, param1 = 1 blends first.
 
 pub mod dr;
 pub mod gnss;
+pub mod nav;
 pub mod rates;
-pub mod switching;
 pub mod regressor;
+pub mod switching;
+pub mod time;
 pub mod types;
 pub mod vehicle;
 pub mod window;
 
+use gnss::{GnssConfig, GnssMonitor, GnssState, GnssTransition};
+use nav::{NavConfig, NavMode, Navigator};
 use rates::{RateEvent, RatePlan, RateRequester};
-use types::{DaemonState, Input, LinkEvent, Output};
+use regressor::Regressor;
+use std::collections::VecDeque;
+use switching::{SourceSet, SourceSwitcher, SwitchConfig, SwitchEvent};
+use types::{AutopilotKind, CommandIn, DaemonState, Input, LinkEvent, Output, Severity, Timesync};
 use vehicle::{VehicleEvent, VehicleTracker};
+
+/// MAV_CMD_USER_1: deny / restore GNSS (param1 1 / 0).
+pub const CMD_DENY_GNSS: u16 = 31010;
+/// MAV_CMD_USER_3: approve the switch back to GNSS (param1 0 = now, 1 = blend).
+pub const CMD_APPROVE_SWITCH_BACK: u16 = 31012;
+
+/// What to do when GNSS comes back after dead reckoning.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RecoveryPolicy {
+    /// Slide the VPE to the GNSS position at a bounded speed, then switch back.
+    Blend,
+    /// Switch back at once (the vehicle flies the whole offset).
+    Immediate,
+    /// Stay on dead reckoning until the operator approves (command 31012).
+    Hold,
+}
+
+/// A scheduled GNSS denial, relative to the first input (µs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DenySchedule {
+    /// Deny from this long after the first input.
+    pub from_us: u64,
+    /// Lift the denial this long after the first input (never, if None).
+    pub until_us: Option<u64>,
+}
 
 /// Engine settings (plain values; the config layer fills them).
 #[derive(Debug, Clone, PartialEq)]
@@ -27,6 +66,22 @@ pub struct EngineConfig {
     pub vehicle_timeout_us: u64,
     /// Streams to request from the autopilot.
     pub rates: RatePlan,
+    /// GNSS-loss thresholds.
+    pub gnss: GnssConfig,
+    /// Navigator settings.
+    pub nav: NavConfig,
+    /// Source-set switching (ArduPilot).
+    pub switching: SwitchConfig,
+    /// VISION_POSITION_ESTIMATE period, µs (30 Hz by default).
+    pub vision_period_us: u64,
+    /// NAMED_VALUE_FLOAT telemetry period, µs.
+    pub telemetry_period_us: u64,
+    /// Shortest interval between two STATUSTEXTs, µs.
+    pub statustext_interval_us: u64,
+    /// What to do when GNSS returns.
+    pub recovery: RecoveryPolicy,
+    /// A scheduled denial (field trials, replay scoring).
+    pub deny: Option<DenySchedule>,
 }
 
 impl Default for EngineConfig {
@@ -35,8 +90,63 @@ impl Default for EngineConfig {
             heartbeat_period_us: 1_000_000,
             vehicle_timeout_us: 3_000_000,
             rates: RatePlan::default(),
+            gnss: GnssConfig::default(),
+            nav: NavConfig::default(),
+            switching: SwitchConfig::default(),
+            vision_period_us: 33_333,
+            telemetry_period_us: 1_000_000,
+            statustext_interval_us: 1_000_000,
+            recovery: RecoveryPolicy::Blend,
+            deny: None,
         }
     }
+}
+
+/// A fixed-cadence deadline on engine time.
+#[derive(Debug, Clone, Copy, Default)]
+struct Cadence {
+    next_us: Option<u64>,
+}
+
+impl Cadence {
+    fn due(&mut self, t_us: u64, period_us: u64) -> bool {
+        match self.next_us {
+            Some(n) if t_us < n => false,
+            Some(n) => {
+                let mut next = n + period_us;
+                if next <= t_us {
+                    next = t_us + period_us; // fell behind: do not burst
+                }
+                self.next_us = Some(next);
+                true
+            }
+            None => {
+                self.next_us = Some(t_us + period_us);
+                true
+            }
+        }
+    }
+}
+
+/// A snapshot of the engine for logs, replay summaries and the watch channel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineStatus {
+    /// Our announced state.
+    pub state: DaemonState,
+    /// GNSS monitor state.
+    pub gnss: GnssState,
+    /// Navigator mode.
+    pub nav: NavMode,
+    /// Seconds since dead reckoning started (0 when tracking).
+    pub dr_time_s: f64,
+    /// Horizontal 1σ of the estimate, m.
+    pub sigma_h_m: f64,
+    /// Model residual against the EKF while GNSS was good, m RMS per window.
+    pub residual_rms_m: Option<f64>,
+    /// Windows run through the model.
+    pub windows: u64,
+    /// Windows dropped because the model failed.
+    pub failed_windows: u64,
 }
 
 /// The core state machine owner.
@@ -44,32 +154,125 @@ impl Default for EngineConfig {
 pub struct Engine {
     cfg: EngineConfig,
     clock: time::MonotonicClock,
+    first_t_us: Option<u64>,
     vehicle: VehicleTracker,
     rates: RateRequester,
-    next_heartbeat_us: Option<u64>,
+    gnss: GnssMonitor,
+    nav: Navigator,
+    switcher: SourceSwitcher,
+    heartbeat: Cadence,
+    vision: Cadence,
+    telemetry: Cadence,
+    texts: VecDeque<(Severity, String)>,
+    last_text_us: Option<u64>,
     state: DaemonState,
+    dr_started_us: Option<u64>,
+    deny_started: bool,
+    deny_lifted: bool,
+    awaiting_approval: bool,
+    last_vpe_pos: Option<[f64; 3]>,
+    last_t_us: u64,
 }
 
-pub mod time;
-
 impl Engine {
-    /// A new engine.
-    pub fn new(cfg: EngineConfig) -> Self {
-        let vehicle = VehicleTracker::new(cfg.vehicle_timeout_us);
-        let rates = RateRequester::new(cfg.rates.clone());
+    /// A new engine; without a regressor it tracks and reports but cannot dead-reckon.
+    pub fn new(cfg: EngineConfig, regressor: Option<Box<dyn Regressor>>) -> Self {
         Self {
+            vehicle: VehicleTracker::new(cfg.vehicle_timeout_us),
+            rates: RateRequester::new(cfg.rates.clone()),
+            gnss: GnssMonitor::new(cfg.gnss.clone()),
+            nav: Navigator::new(cfg.nav.clone(), regressor),
+            switcher: SourceSwitcher::new(cfg.switching.clone()),
             cfg,
             clock: time::MonotonicClock::default(),
-            vehicle,
-            rates,
-            next_heartbeat_us: None,
+            first_t_us: None,
+            heartbeat: Cadence::default(),
+            vision: Cadence::default(),
+            telemetry: Cadence::default(),
+            texts: VecDeque::new(),
+            last_text_us: None,
             state: DaemonState::Uninit,
+            dr_started_us: None,
+            deny_started: false,
+            deny_lifted: false,
+            awaiting_approval: false,
+            last_vpe_pos: None,
+            last_t_us: 0,
         }
+    }
+
+    fn say(&mut self, severity: Severity, text: String) {
+        if self.texts.len() >= 8 {
+            self.texts.pop_front(); // keep the newest when flooded
+        }
+        self.texts.push_back((severity, text));
     }
 
     /// Advance to receive time `t_us` with one input; append outputs to `out`.
     pub fn step(&mut self, t_us: u64, input: &Input, out: &mut Vec<Output>) {
         let t_us = self.clock.advance(t_us);
+        let dt_s = t_us.saturating_sub(self.last_t_us) as f64 * 1e-6;
+        self.last_t_us = t_us;
+        let first = *self.first_t_us.get_or_insert(t_us);
+
+        self.step_vehicle(t_us, input, out);
+        let mut transitions = self.step_denial(t_us, first);
+
+        match input {
+            Input::LocalPosition(p) => self.nav.on_local_position(t_us, p),
+            Input::Attitude(a) => self.nav.on_attitude(t_us, a),
+            Input::Imu(s) => {
+                if let Some(Err(e)) = self.nav.on_imu(t_us, s) {
+                    out.push(Output::Event(format!("model: window dropped: {e}")));
+                }
+            }
+            Input::Timesync(ts) if ts.tc1_ns == 0 => {
+                out.push(Output::Timesync(Timesync {
+                    tc1_ns: t_us as i64 * 1000,
+                    ts1_ns: ts.ts1_ns,
+                }));
+            }
+            Input::Command(c) => transitions.extend(self.on_command(t_us, c, out)),
+            _ => {}
+        }
+        transitions.extend(self.gnss.step(t_us, input));
+        for tr in transitions {
+            self.on_gnss_transition(t_us, tr, out);
+        }
+        self.step_blend(t_us, dt_s, out);
+
+        let (mut cmds, mut sw_events) = (Vec::new(), Vec::new());
+        self.switcher
+            .step(t_us, input, self.last_vpe_pos, &mut cmds, &mut sw_events);
+        out.extend(cmds.into_iter().map(Output::Command));
+        for ev in sw_events {
+            self.on_switch_event(ev, out);
+        }
+
+        if self.vision.due(t_us, self.cfg.vision_period_us) {
+            if let Some(v) = self.nav.vision_estimate(t_us) {
+                self.last_vpe_pos = Some(v.pos_ned_m.map(|x| x as f64));
+                out.push(Output::Vision(v));
+            }
+        }
+        if self.telemetry.due(t_us, self.cfg.telemetry_period_us) && self.vehicle.connected() {
+            self.push_telemetry(t_us, out);
+        }
+        if self.heartbeat.due(t_us, self.cfg.heartbeat_period_us) {
+            out.push(Output::Heartbeat(self.state));
+        }
+        let text_due = self
+            .last_text_us
+            .is_none_or(|l| t_us.saturating_sub(l) >= self.cfg.statustext_interval_us);
+        if text_due {
+            if let Some((severity, text)) = self.texts.pop_front() {
+                self.last_text_us = Some(t_us);
+                out.push(Output::StatusText { severity, text });
+            }
+        }
+    }
+
+    fn step_vehicle(&mut self, t_us: u64, input: &Input, out: &mut Vec<Output>) {
         for ev in self.vehicle.step(t_us, input) {
             out.push(Output::Event(ev.describe()));
             match ev {
@@ -80,10 +283,13 @@ impl Engine {
                     self.rates.start(ap);
                 }
                 VehicleEvent::Rebooted => {
+                    self.nav.on_reboot();
+                    self.say(Severity::Warning, "QPN: autopilot rebooted".into());
                     if let Some(ap) = self.vehicle.autopilot() {
                         self.rates.start(ap);
                     }
                 }
+                VehicleEvent::Lost => {}
                 _ => {}
             }
         }
@@ -98,22 +304,242 @@ impl Engine {
         for ev in rate_events {
             out.push(Output::Event(format!("rates: {ev:?}")));
             if let RateEvent::NoImu = ev {
-                out.push(Output::StatusText {
-                    severity: types::Severity::Critical,
-                    text: "QPN: autopilot sends no IMU stream".into(),
-                });
+                self.say(Severity::Critical, "QPN: autopilot sends no IMU".into());
             }
         }
-        let due = self.next_heartbeat_us.is_none_or(|n| t_us >= n);
-        if due {
-            out.push(Output::Heartbeat(self.state));
-            let base = self.next_heartbeat_us.unwrap_or(t_us);
-            // keep the cadence, but never fall behind by more than one period
-            let mut next = base + self.cfg.heartbeat_period_us;
-            if next <= t_us {
-                next = t_us + self.cfg.heartbeat_period_us;
+    }
+
+    fn step_denial(&mut self, t_us: u64, first_us: u64) -> Vec<GnssTransition> {
+        let mut tr = Vec::new();
+        if let Some(d) = self.cfg.deny {
+            let rel = t_us - first_us;
+            if !self.deny_started && rel >= d.from_us {
+                self.deny_started = true;
+                tr.extend(self.gnss.set_denied(t_us, true));
             }
-            self.next_heartbeat_us = Some(next);
+            if let Some(u) = d.until_us {
+                if self.deny_started && !self.deny_lifted && rel >= u {
+                    self.deny_lifted = true;
+                    tr.extend(self.gnss.set_denied(t_us, false));
+                }
+            }
+        }
+        tr
+    }
+
+    fn on_command(
+        &mut self,
+        t_us: u64,
+        c: &CommandIn,
+        out: &mut Vec<Output>,
+    ) -> Vec<GnssTransition> {
+        let mut tr = Vec::new();
+        let result = match c.command {
+            CMD_DENY_GNSS => {
+                let deny = c.params[0] >= 0.5;
+                tr.extend(self.gnss.set_denied(t_us, deny));
+                self.say(
+                    Severity::Notice,
+                    if deny {
+                        "QPN: GNSS denied by GCS"
+                    } else {
+                        "QPN: GNSS denial lifted"
+                    }
+                    .into(),
+                );
+                0
+            }
+            CMD_APPROVE_SWITCH_BACK if self.awaiting_approval => {
+                self.awaiting_approval = false;
+                self.begin_switch_back(t_us, c.params[0] < 0.5, out);
+                0
+            }
+            CMD_APPROVE_SWITCH_BACK => 1, // temporarily rejected: nothing to approve
+            _ => 3,                       // unsupported
+        };
+        out.push(Output::Ack {
+            to_system: c.from_system,
+            to_component: c.from_component,
+            command: c.command,
+            result,
+        });
+        tr
+    }
+
+    fn on_gnss_transition(&mut self, t_us: u64, tr: GnssTransition, out: &mut Vec<Output>) {
+        out.push(Output::Event(format!(
+            "gnss: {:?} -> {:?} ({:?})",
+            tr.from, tr.to, tr.reason
+        )));
+        match tr.to {
+            GnssState::Lost => {
+                let why = tr.reason.map(|r| format!("{r:?}")).unwrap_or_default();
+                match self.nav.mode() {
+                    NavMode::Tracking => {
+                        let fix = self.gnss.last_good_fix().map(|f| f.1);
+                        if self.nav.start_dead_reckoning(t_us, fix) {
+                            self.dr_started_us = Some(t_us);
+                            self.state = DaemonState::Active;
+                            self.say(Severity::Warning, format!("QPN: GNSS lost ({why}), DR on"));
+                            if self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot) {
+                                self.request_source(t_us, SourceSet::ExtNav, out);
+                            }
+                        } else {
+                            self.state = DaemonState::Critical;
+                            let what = if self.nav.has_model() {
+                                "no EKF pos"
+                            } else {
+                                "no model"
+                            };
+                            self.say(Severity::Critical, format!("QPN: GNSS lost, {what}: no DR"));
+                        }
+                    }
+                    NavMode::Blending => {
+                        self.nav.resume_dead_reckoning();
+                        self.awaiting_approval = false;
+                        self.say(Severity::Warning, format!("QPN: GNSS lost again ({why})"));
+                    }
+                    NavMode::DeadReckoning => {}
+                }
+            }
+            GnssState::Recovering => {
+                self.say(Severity::Notice, "QPN: GNSS back, checking".into());
+            }
+            GnssState::Healthy if self.nav.mode() == NavMode::DeadReckoning => {
+                match self.cfg.recovery {
+                    RecoveryPolicy::Hold => {
+                        self.awaiting_approval = true;
+                        let ofs = self
+                            .gnss
+                            .last_good_fix()
+                            .and_then(|f| self.nav.gnss_offset(t_us, &f.1))
+                            .map(|o| o[0].hypot(o[1]));
+                        self.say(
+                            Severity::Warning,
+                            format!("QPN: GNSS ok, ofs {}, hold: cmd 31012", fmt_m(ofs)),
+                        );
+                    }
+                    RecoveryPolicy::Blend => self.begin_switch_back(t_us, false, out),
+                    RecoveryPolicy::Immediate => self.begin_switch_back(t_us, true, out),
+                }
+            }
+            GnssState::Healthy => {
+                if self.state == DaemonState::Critical && self.nav.mode() == NavMode::Tracking {
+                    self.state = DaemonState::Standby;
+                }
+                if tr.from != GnssState::Waiting && tr.from != GnssState::Degraded {
+                    self.say(Severity::Info, "QPN: GNSS healthy".into());
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn begin_switch_back(&mut self, t_us: u64, immediate: bool, out: &mut Vec<Output>) {
+        let Some(fix) = self.gnss.last_good_fix().map(|f| f.1) else {
+            return;
+        };
+        let ofs = self.nav.start_recovery(t_us, &fix, immediate);
+        self.say(
+            Severity::Warning,
+            format!(
+                "QPN: GNSS back, ofs {} {}",
+                fmt_m(ofs),
+                if immediate || self.nav.mode() == NavMode::Tracking {
+                    "switch"
+                } else {
+                    "blend"
+                }
+            ),
+        );
+        if self.nav.mode() == NavMode::Tracking {
+            self.end_dead_reckoning(t_us, out);
+        }
+    }
+
+    fn step_blend(&mut self, t_us: u64, dt_s: f64, out: &mut Vec<Output>) {
+        if self.nav.mode() == NavMode::Blending && self.nav.advance_blend(dt_s) {
+            self.nav.finish_recovery();
+            self.end_dead_reckoning(t_us, out);
+        }
+    }
+
+    fn end_dead_reckoning(&mut self, t_us: u64, out: &mut Vec<Output>) {
+        self.dr_started_us = None;
+        self.state = DaemonState::Standby;
+        if self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot) {
+            self.request_source(t_us, SourceSet::Gps, out);
+        }
+    }
+
+    fn request_source(&mut self, t_us: u64, set: SourceSet, out: &mut Vec<Output>) {
+        if let Some((cmd, ev)) = self.switcher.request(t_us, set) {
+            out.push(Output::Command(cmd));
+            out.push(Output::Event(format!("switch: {ev:?}")));
+        }
+    }
+
+    fn on_switch_event(&mut self, ev: SwitchEvent, out: &mut Vec<Output>) {
+        out.push(Output::Event(format!("switch: {ev:?}")));
+        match ev {
+            SwitchEvent::Confirmed(SourceSet::ExtNav) => {
+                self.say(Severity::Info, "QPN: EKF on ExtNav (set 2)".into())
+            }
+            SwitchEvent::Confirmed(SourceSet::Gps) => {
+                self.say(Severity::Info, "QPN: EKF on GPS (set 1)".into())
+            }
+            SwitchEvent::Refused(s, r) => self.say(
+                Severity::Critical,
+                format!("QPN: set {} refused ({r})", s as u8),
+            ),
+            SwitchEvent::Failed(s) => self.say(
+                Severity::Critical,
+                format!("QPN: set {} not confirmed", s as u8),
+            ),
+            SwitchEvent::Sent(..) => {}
+        }
+    }
+
+    fn push_telemetry(&mut self, t_us: u64, out: &mut Vec<Output>) {
+        let st = self.status();
+        out.push(Output::NamedValue {
+            name: "QPN_DRT".into(),
+            value: st.dr_time_s as f32,
+        });
+        out.push(Output::NamedValue {
+            name: "QPN_SIG".into(),
+            value: st.sigma_h_m as f32,
+        });
+        if let Some(r) = st.residual_rms_m {
+            out.push(Output::NamedValue {
+                name: "QPN_RES".into(),
+                value: r as f32,
+            });
+        }
+        if self.nav.mode() == NavMode::Blending {
+            out.push(Output::NamedValue {
+                name: "QPN_OFS".into(),
+                value: self.nav.blend_offset_m() as f32,
+            });
+        }
+        let _ = t_us;
+    }
+
+    /// A snapshot for logs and summaries.
+    pub fn status(&self) -> EngineStatus {
+        let stats = self.nav.stats();
+        EngineStatus {
+            state: self.state,
+            gnss: self.gnss.state(),
+            nav: self.nav.mode(),
+            dr_time_s: self
+                .dr_started_us
+                .map(|s| self.last_t_us.saturating_sub(s) as f64 * 1e-6)
+                .unwrap_or(0.0),
+            sigma_h_m: self.nav.sigma_h_m(self.last_t_us),
+            residual_rms_m: self.nav.residual_rms_m(),
+            windows: stats.windows,
+            failed_windows: stats.failed_windows,
         }
     }
 
@@ -127,8 +553,22 @@ impl Engine {
         &self.rates
     }
 
+    /// The GNSS monitor.
+    pub fn gnss(&self) -> &GnssMonitor {
+        &self.gnss
+    }
+
+    /// The navigator.
+    pub fn nav(&self) -> &Navigator {
+        &self.nav
+    }
+
     /// Our state as announced in HEARTBEAT.
     pub fn state(&self) -> DaemonState {
         self.state
     }
+}
+
+fn fmt_m(v: Option<f64>) -> String {
+    v.map(|m| format!("{m:.1}m")).unwrap_or_else(|| "?".into())
 }

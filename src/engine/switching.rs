@@ -164,9 +164,12 @@ impl SourceSwitcher {
     ) {
         let tol = self.cfg.confirm_tolerance_m;
         match (&mut self.state, input) {
-            (SwitchState::AwaitingAck { target, attempts, .. }, Input::CommandAck(a))
-                if a.command == CMD_SET_EKF_SOURCE_SET =>
-            {
+            (
+                SwitchState::AwaitingAck {
+                    target, attempts, ..
+                },
+                Input::CommandAck(a),
+            ) if a.command == CMD_SET_EKF_SOURCE_SET => {
                 let (target, attempts) = (*target, *attempts);
                 if a.result == 0 {
                     self.state = SwitchState::Confirming {
@@ -204,8 +207,9 @@ impl SourceSwitcher {
                 Input::LocalPosition(p),
             ) => {
                 if let Some(ours) = our_pos_ned_m {
-                    let d = ((p.pos_ned_m[0] - ours[0]).powi(2) + (p.pos_ned_m[1] - ours[1]).powi(2))
-                        .sqrt();
+                    let d = ((p.pos_ned_m[0] - ours[0]).powi(2)
+                        + (p.pos_ned_m[1] - ours[1]).powi(2))
+                    .sqrt();
                     if d <= tol {
                         *position_agrees = true;
                     }
@@ -287,7 +291,11 @@ mod tests {
         })
     }
 
-    fn drive(s: &mut SourceSwitcher, rows: &[(u64, Input)], ours: [f64; 3]) -> (Vec<CommandOut>, Vec<SwitchEvent>) {
+    fn drive(
+        s: &mut SourceSwitcher,
+        rows: &[(u64, Input)],
+        ours: [f64; 3],
+    ) -> (Vec<CommandOut>, Vec<SwitchEvent>) {
         let (mut c, mut e) = (Vec::new(), Vec::new());
         for (t, i) in rows {
             s.step(*t, i, Some(ours), &mut c, &mut e);
@@ -299,13 +307,24 @@ mod tests {
     fn ack_alone_does_not_confirm_telemetry_does() {
         let mut s = SourceSwitcher::new(SwitchConfig::default());
         let (cmd, _) = s.request(0, SourceSet::ExtNav).unwrap();
-        assert_eq!((cmd.command, cmd.params[0], cmd.confirmation), (42007, 2.0, 0));
-        let (_, ev) = drive(&mut s, &[(6_000, ack(0)), (50_000, ekf(0.01))], [5.0, 0.0, -10.0]);
+        assert_eq!(
+            (cmd.command, cmd.params[0], cmd.confirmation),
+            (42007, 2.0, 0)
+        );
+        let (_, ev) = drive(
+            &mut s,
+            &[(6_000, ack(0)), (50_000, ekf(0.01))],
+            [5.0, 0.0, -10.0],
+        );
         assert!(ev.is_empty());
         assert!(matches!(s.state(), SwitchState::Confirming { .. }));
         let (_, ev) = drive(
             &mut s,
-            &[(100_000, ekf(0.02)), (150_000, lpn(5.3)), (200_000, ekf(0.015))],
+            &[
+                (100_000, ekf(0.02)),
+                (150_000, lpn(5.3)),
+                (200_000, ekf(0.015)),
+            ],
             [5.0, 0.0, -10.0],
         );
         assert_eq!(ev, vec![SwitchEvent::Confirmed(SourceSet::ExtNav)]);
@@ -325,7 +344,10 @@ mod tests {
             }
         }
         let (cmds, ev) = drive(&mut s, &rows, [0.0; 3]);
-        assert_eq!(cmds.iter().map(|c| c.confirmation).collect::<Vec<_>>(), vec![1, 2, 3]);
+        assert_eq!(
+            cmds.iter().map(|c| c.confirmation).collect::<Vec<_>>(),
+            vec![1, 2, 3]
+        );
         assert!(ev.contains(&SwitchEvent::Failed(SourceSet::ExtNav)));
         // a later request starts over
         assert!(s.request(20_000_000, SourceSet::ExtNav).is_some());

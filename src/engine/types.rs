@@ -407,6 +407,17 @@ pub enum Output {
     },
     /// Answer or start a TIMESYNC.
     Timesync(Timesync),
+    /// Acknowledge a command a ground station sent us.
+    Ack {
+        /// The sender to answer.
+        to_system: u8,
+        /// Its component.
+        to_component: u8,
+        /// The command acknowledged.
+        command: u16,
+        /// MAV_RESULT number.
+        result: u8,
+    },
     /// Something the shell should log (the engine itself never logs).
     Event(String),
 }

@@ -137,6 +137,19 @@ pub fn encode(out: &Output, ids: &Addressing, boot_t_ms: u32) -> Option<MavMessa
             target_system: ids.vehicle_system_id,
             target_component: AUTOPILOT_COMPONENT_ID,
         }),
+        Output::Ack {
+            to_system,
+            to_component,
+            command,
+            result,
+        } => MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
+            command: MavCmd::from_u32(*command as u32)?,
+            result: apm::MavResult::from_u32(*result as u32)?,
+            progress: 0,
+            result_param2: 0,
+            target_system: *to_system,
+            target_component: *to_component,
+        }),
         Output::Event(_) => return None,
     })
 }

@@ -1,0 +1,546 @@
+//! The navigator: keeps the VPE in the EKF's frame while GNSS is good and dead-reckons with the
+//! network when it is not.
+//!
+//! Modes: `Tracking` (VPE = the EKF's LOCAL_POSITION_NED, so it already lives in the EKF frame
+//! when the source switches), `DeadReckoning` (anchored at the last good LOCAL_POSITION_NED,
+//! integrated window by window, see [`crate::engine::dr`]), and `Blending` (GNSS is back: the
+//! VPE slides from our estimate to the GNSS-derived position at a bounded speed before the
+//! source switches back, so the vehicle does not jump by the accumulated offset).
+//! The model runs on every window in every mode; while GNSS is good its Δp is compared with the
+//! EKF's, which gives a live residual (a health figure of the model).
+
+use crate::engine::dr::{ClockMap, ErrorModel, Residuals, Track};
+use crate::engine::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
+use crate::engine::types::{Attitude, GnssFix, ImuSample, LocalPosition, VisionEstimate};
+use crate::engine::window::{TimedWindow, Windower};
+use std::collections::VecDeque;
+
+/// Where the VPE comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NavMode {
+    /// Echoing the EKF's own position (GNSS good).
+    Tracking,
+    /// Integrating the network since the anchor.
+    DeadReckoning,
+    /// Sliding from our estimate to the GNSS position.
+    Blending,
+}
+
+/// Where the VPE's z comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ZSource {
+    /// The EKF's own LOCAL_POSITION_NED z (baro): what ArduPilot expects with EK3_SRCn_POSZ=1.
+    Ekf,
+    /// The network's integrated Δz.
+    Model,
+}
+
+/// Navigator settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NavConfig {
+    /// VPE z source.
+    pub z_source: ZSource,
+    /// Error-growth model (window σ is replaced by the live residual once known).
+    pub error: ErrorModel,
+    /// Longest extrapolation past the last estimate before holding still, µs.
+    pub max_extrapolation_us: u64,
+    /// IMU gap that restarts the window buffer, µs.
+    pub max_imu_gap_us: u64,
+    /// Speed at which the blend removes the offset, m/s.
+    pub blend_mps: f64,
+    /// The blend is done when the remaining offset is below this, m.
+    pub blend_done_m: f64,
+}
+
+impl Default for NavConfig {
+    fn default() -> Self {
+        Self {
+            z_source: ZSource::Ekf,
+            error: ErrorModel::default(),
+            max_extrapolation_us: 1_000_000,
+            max_imu_gap_us: 100_000,
+            blend_mps: 0.5,
+            blend_done_m: 0.3,
+        }
+    }
+}
+
+/// Counters and figures for telemetry.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct NavStats {
+    /// Windows run through the model.
+    pub windows: u64,
+    /// Windows the model failed on (dropped, covariance widened).
+    pub failed_windows: u64,
+    /// Windows integrated in the current dead-reckoning run.
+    pub dr_windows: u64,
+    /// Seconds of missing estimate in the current run (gaps, failures).
+    pub dr_missing_s: f64,
+    /// Anchors / re-anchors so far (= reset_counter bumps).
+    pub anchors: u64,
+}
+
+/// The navigator.
+pub struct Navigator {
+    cfg: NavConfig,
+    regressor: Option<Box<dyn Regressor>>,
+    windower: Option<Windower>,
+    imu_clock: ClockMap,
+    lpn_clock: ClockMap,
+    att_clock: ClockMap,
+    /// EKF positions (engine time).
+    ekf_track: Track,
+    /// Our estimates: EKF history up to the anchor, window ends after it.
+    est_track: Track,
+    last_lpn: Option<(u64, LocalPosition)>,
+    attitudes: VecDeque<(u64, Attitude)>,
+    mode: NavMode,
+    anchor: Option<Anchor>,
+    last_velocity_ned_mps: [f64; 3],
+    last_est_us: Option<u64>,
+    residuals: Residuals,
+    reset_counter: u8,
+    blend_offset_m: [f64; 2],
+    blend_start_m: [f64; 2],
+    stats: NavStats,
+    last_error: Option<RegressorError>,
+}
+
+/// The point dead reckoning started from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Anchor {
+    /// Engine time, µs.
+    pub t_us: u64,
+    /// EKF position there, m NED.
+    pub pos_ned_m: [f64; 3],
+    /// The last good GNSS fix before it, when known.
+    pub fix: Option<GnssFix>,
+}
+
+impl std::fmt::Debug for Navigator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Navigator")
+            .field("mode", &self.mode)
+            .field("anchor", &self.anchor)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+/// WGS-84 equatorial radius, m (for small NED offsets between fixes).
+const EARTH_RADIUS_M: f64 = 6_378_137.0;
+
+/// North/east metres from fix `a` to fix `b` (flat-earth, fine over kilometres).
+pub fn ne_offset_m(a: &GnssFix, b: &GnssFix) -> [f64; 2] {
+    let dlat = (b.lat_deg - a.lat_deg).to_radians();
+    let dlon = (b.lon_deg - a.lon_deg).to_radians();
+    [
+        dlat * EARTH_RADIUS_M,
+        dlon * EARTH_RADIUS_M * a.lat_deg.to_radians().cos(),
+    ]
+}
+
+impl Navigator {
+    /// A navigator; without a regressor it can track but not dead-reckon.
+    pub fn new(cfg: NavConfig, regressor: Option<Box<dyn Regressor>>) -> Self {
+        let windower = regressor
+            .as_ref()
+            .map(|r| Windower::new(r.spec(), cfg.max_imu_gap_us));
+        Self {
+            cfg,
+            regressor,
+            windower,
+            imu_clock: ClockMap::default(),
+            lpn_clock: ClockMap::default(),
+            att_clock: ClockMap::default(),
+            ekf_track: Track::new(2000),
+            est_track: Track::new(2000),
+            last_lpn: None,
+            attitudes: VecDeque::with_capacity(256),
+            mode: NavMode::Tracking,
+            anchor: None,
+            last_velocity_ned_mps: [0.0; 3],
+            last_est_us: None,
+            residuals: Residuals::new(40),
+            reset_counter: 0,
+            blend_offset_m: [0.0; 2],
+            blend_start_m: [0.0; 2],
+            stats: NavStats::default(),
+            last_error: None,
+        }
+    }
+
+    /// True when a model is loaded.
+    pub fn has_model(&self) -> bool {
+        self.regressor.is_some()
+    }
+    /// Current mode.
+    pub fn mode(&self) -> NavMode {
+        self.mode
+    }
+    /// Counters.
+    pub fn stats(&self) -> NavStats {
+        self.stats
+    }
+    /// The anchor of the current dead-reckoning run.
+    pub fn anchor(&self) -> Option<Anchor> {
+        self.anchor
+    }
+    /// RMS residual of the model against the EKF while GNSS was good, m per window.
+    pub fn residual_rms_m(&self) -> Option<f64> {
+        self.residuals.rms()
+    }
+    /// The last model error, if any.
+    pub fn last_error(&self) -> Option<&RegressorError> {
+        self.last_error.as_ref()
+    }
+    /// Window counters of the resampler.
+    pub fn window_stats(&self) -> Option<crate::engine::window::WindowStats> {
+        self.windower.as_ref().map(|w| w.stats())
+    }
+
+    /// An autopilot reboot: sensor clocks restart, buffers are stale.
+    pub fn on_reboot(&mut self) {
+        self.imu_clock.reset();
+        self.lpn_clock.reset();
+        self.att_clock.reset();
+        if let Some(w) = self.windower.as_mut() {
+            w.reset();
+        }
+        self.ekf_track.clear();
+        self.last_lpn = None;
+        self.attitudes.clear();
+        if self.mode != NavMode::Tracking {
+            // the EKF frame is new: continue from its first position with a reset
+            self.anchor = None;
+        }
+    }
+
+    /// The EKF's position.
+    pub fn on_local_position(&mut self, t_us: u64, p: &LocalPosition) {
+        self.lpn_clock.observe(t_us, p.boot_t_us);
+        let te = self.lpn_clock.to_engine(p.boot_t_us).unwrap_or(t_us);
+        self.ekf_track.push(te, p.pos_ned_m);
+        if self.mode == NavMode::Tracking {
+            self.est_track.push(te, p.pos_ned_m);
+        }
+        if self.mode != NavMode::Tracking && self.anchor.is_none() {
+            // dead reckoning without an anchor (after a reboot): take the EKF's position
+            self.anchor_at(te, p.pos_ned_m, None);
+        }
+        self.last_lpn = Some((t_us, *p));
+    }
+
+    /// An attitude report.
+    pub fn on_attitude(&mut self, t_us: u64, a: &Attitude) {
+        self.att_clock.observe(t_us, a.boot_t_us);
+        let te = self.att_clock.to_engine(a.boot_t_us).unwrap_or(t_us);
+        self.attitudes.push_back((te, *a));
+        if self.attitudes.len() > 256 {
+            self.attitudes.pop_front();
+        }
+    }
+
+    fn yaw_at(&self, t_us: u64) -> Option<f64> {
+        let i = self.attitudes.partition_point(|&(t, _)| t <= t_us);
+        let a = if i == 0 {
+            self.attitudes.front()
+        } else {
+            self.attitudes.get(i - 1)
+        }?;
+        Some(a.1.yaw_rad)
+    }
+
+    fn anchor_at(&mut self, t_us: u64, pos: [f64; 3], fix: Option<GnssFix>) {
+        self.est_track.truncate_after(t_us);
+        self.est_track.push(t_us, pos);
+        self.anchor = Some(Anchor {
+            t_us,
+            pos_ned_m: pos,
+            fix,
+        });
+        self.last_est_us = Some(t_us);
+        self.stats.dr_windows = 0;
+        self.stats.dr_missing_s = 0.0;
+        self.stats.anchors += 1;
+        self.reset_counter = self.reset_counter.wrapping_add(1);
+    }
+
+    /// Start dead reckoning at engine time `t_us`, anchored at the last EKF position.
+    /// Returns false (and stays tracking) without a model or an EKF position.
+    pub fn start_dead_reckoning(&mut self, t_us: u64, last_good_fix: Option<GnssFix>) -> bool {
+        if self.regressor.is_none() {
+            return false;
+        }
+        let Some((t_anchor, pos)) = self.ekf_track.last() else {
+            return false;
+        };
+        self.mode = NavMode::DeadReckoning;
+        self.anchor_at(t_anchor.min(t_us), pos, last_good_fix);
+        true
+    }
+
+    /// GNSS is good again: start blending toward `fix` (or jump straight back when
+    /// `immediate`). Returns the horizontal offset our estimate has from GNSS, m.
+    pub fn start_recovery(&mut self, t_us: u64, fix: &GnssFix, immediate: bool) -> Option<f64> {
+        if self.mode == NavMode::Tracking {
+            return None;
+        }
+        let offset = self.gnss_offset(t_us, fix);
+        match (offset, immediate) {
+            (Some(o), false) => {
+                self.blend_offset_m = o;
+                self.blend_start_m = o;
+                self.mode = NavMode::Blending;
+            }
+            _ => self.finish_recovery(),
+        }
+        offset.map(|o| o[0].hypot(o[1]))
+    }
+
+    /// Our estimate minus the GNSS-derived position (north, east), m.
+    pub fn gnss_offset(&self, t_us: u64, fix: &GnssFix) -> Option<[f64; 2]> {
+        let anchor = self.anchor?;
+        let anchor_fix = anchor.fix?;
+        let ne = ne_offset_m(&anchor_fix, fix);
+        let gnss = [anchor.pos_ned_m[0] + ne[0], anchor.pos_ned_m[1] + ne[1]];
+        let ours = self.estimate_at(t_us)?;
+        Some([ours[0] - gnss[0], ours[1] - gnss[1]])
+    }
+
+    /// GNSS went bad again while blending: keep dead reckoning from the same anchor.
+    pub fn resume_dead_reckoning(&mut self) {
+        if self.mode == NavMode::Blending {
+            self.mode = NavMode::DeadReckoning;
+            self.blend_offset_m = [0.0; 2];
+            self.blend_start_m = [0.0; 2];
+        }
+    }
+
+    /// Blend finished (or skipped): back to tracking the EKF, with a reset.
+    pub fn finish_recovery(&mut self) {
+        self.mode = NavMode::Tracking;
+        self.anchor = None;
+        self.blend_offset_m = [0.0; 2];
+        self.blend_start_m = [0.0; 2];
+        self.reset_counter = self.reset_counter.wrapping_add(1);
+        self.stats.anchors += 1;
+        if let Some((t, p)) = self.ekf_track.last() {
+            self.est_track.push(t, p);
+        }
+    }
+
+    /// Advance the blend by `dt_s`; true when the remaining offset is small enough.
+    pub fn advance_blend(&mut self, dt_s: f64) -> bool {
+        let [n, e] = self.blend_offset_m;
+        let d = n.hypot(e);
+        let step = self.cfg.blend_mps * dt_s;
+        if d <= step || d <= self.cfg.blend_done_m {
+            self.blend_offset_m = [0.0; 2];
+            return true;
+        }
+        let k = (d - step) / d;
+        self.blend_offset_m = [n * k, e * k];
+        false
+    }
+
+    /// Remaining blend offset, m.
+    pub fn blend_offset_m(&self) -> f64 {
+        self.blend_offset_m[0].hypot(self.blend_offset_m[1])
+    }
+
+    /// An IMU sample: resample, and run the model when a window completes.
+    pub fn on_imu(
+        &mut self,
+        t_us: u64,
+        s: &ImuSample,
+    ) -> Option<Result<Prediction, RegressorError>> {
+        self.imu_clock.observe(t_us, s.sensor_t_us);
+        let win = self.windower.as_mut()?.push(s)?;
+        Some(self.run_window(&win))
+    }
+
+    fn run_window(&mut self, win: &TimedWindow) -> Result<Prediction, RegressorError> {
+        let reg = self
+            .regressor
+            .as_mut()
+            .ok_or_else(|| RegressorError::Backend("no model".into()))?;
+        self.stats.windows += 1;
+        let res = reg.predict(&win.window).and_then(|p| {
+            if p.dp_m.iter().all(|v| v.is_finite()) {
+                Ok(p)
+            } else {
+                Err(RegressorError::NonFinite)
+            }
+        });
+        let frame = reg.output_frame();
+        let spec = reg.spec();
+        let t0 = self.imu_clock.to_engine(win.start_sensor_us).unwrap_or(0);
+        let t1 = self.imu_clock.to_engine(win.end_sensor_us).unwrap_or(0);
+        let p = match res {
+            Ok(p) => p,
+            Err(e) => {
+                self.stats.failed_windows += 1;
+                if self.mode != NavMode::Tracking {
+                    self.stats.dr_missing_s += spec.stride as f64 / spec.rate_hz;
+                }
+                self.last_error = Some(e.clone());
+                return Err(e);
+            }
+        };
+        let dp_ned = match frame {
+            OutputFrame::Ned => p.dp_m,
+            OutputFrame::Heading => {
+                let yaw = self.yaw_at(t0).unwrap_or(0.0);
+                let (s, c) = yaw.sin_cos();
+                [
+                    c * p.dp_m[0] - s * p.dp_m[1],
+                    s * p.dp_m[0] + c * p.dp_m[1],
+                    p.dp_m[2],
+                ]
+            }
+        };
+        let span_s = (t1.saturating_sub(t0)) as f64 * 1e-6;
+        if span_s > 0.0 {
+            self.last_velocity_ned_mps = dp_ned.map(|v| v / span_s);
+        }
+        match self.mode {
+            NavMode::Tracking => {
+                if let (Some(a), Some(b)) = (self.ekf_track.at(t0), self.ekf_track.at(t1)) {
+                    if self.ekf_track.last().is_some_and(|(t, _)| t >= t1) {
+                        let r = ((dp_ned[0] - (b[0] - a[0])).powi(2)
+                            + (dp_ned[1] - (b[1] - a[1])).powi(2))
+                        .sqrt();
+                        self.residuals.push(r);
+                    }
+                }
+            }
+            NavMode::DeadReckoning | NavMode::Blending => {
+                let anchor_t = self.anchor.map(|a| a.t_us).unwrap_or(0);
+                if t1 > anchor_t {
+                    // before the anchor the EKF's own history stands in
+                    let base = if t0 <= anchor_t {
+                        self.ekf_track.at(t0)
+                    } else {
+                        self.bridge_to(t0);
+                        self.est_track.at(t0)
+                    };
+                    if let Some(b) = base {
+                        let pos = [b[0] + dp_ned[0], b[1] + dp_ned[1], b[2] + dp_ned[2]];
+                        if self.est_track.push(t1, pos) {
+                            self.last_est_us = Some(t1);
+                            self.stats.dr_windows += 1;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(p)
+    }
+
+    /// A window starting after our last estimate (a gap): extrapolate up to its start so the
+    /// recursion has a base, and count the missing time.
+    fn bridge_to(&mut self, t0: u64) {
+        let Some((tl, pl)) = self.est_track.last() else {
+            return;
+        };
+        if t0 > tl + 50_000 {
+            let dt = (t0 - tl).min(self.cfg.max_extrapolation_us) as f64 * 1e-6;
+            let v = self.last_velocity_ned_mps;
+            self.est_track.push(
+                t0,
+                [pl[0] + v[0] * dt, pl[1] + v[1] * dt, pl[2] + v[2] * dt],
+            );
+            self.stats.dr_missing_s += (t0 - tl) as f64 * 1e-6;
+        }
+    }
+
+    /// Our horizontal+vertical estimate at engine time `t_us` (extrapolated past the last
+    /// window end by the last velocity, up to the limit).
+    pub fn estimate_at(&self, t_us: u64) -> Option<[f64; 3]> {
+        let (tl, pl) = self.est_track.last()?;
+        if t_us <= tl {
+            return self.est_track.at(t_us);
+        }
+        let dt = (t_us - tl).min(self.cfg.max_extrapolation_us) as f64 * 1e-6;
+        let v = self.last_velocity_ned_mps;
+        Some([pl[0] + v[0] * dt, pl[1] + v[1] * dt, pl[2] + v[2] * dt])
+    }
+
+    /// Horizontal 1σ of what we would send at `t_us`, m.
+    pub fn sigma_h_m(&self, t_us: u64) -> f64 {
+        let mut em = self.cfg.error;
+        if self.residuals.len() >= 10 {
+            if let Some(r) = self.residuals.rms() {
+                // per-axis σ from the 2-D residual magnitude
+                em.window_sigma_m = (r / std::f64::consts::SQRT_2).max(0.05);
+            }
+        }
+        match self.mode {
+            NavMode::Tracking => em.anchor_sigma_m,
+            _ => {
+                let extra_s = self.stats.dr_missing_s
+                    + self
+                        .last_est_us
+                        .map(|t| t_us.saturating_sub(t) as f64 * 1e-6)
+                        .unwrap_or(0.0);
+                em.horizontal_sigma_m(self.stats.dr_windows, extra_s)
+            }
+        }
+    }
+
+    /// The VPE to send at `t_us`, or None when there is nothing sound to send (no EKF
+    /// position yet, or no attitude).
+    pub fn vision_estimate(&self, t_us: u64) -> Option<VisionEstimate> {
+        let (_, att) = self.attitudes.back()?;
+        let (lpn_rx_us, lpn) = self.last_lpn?;
+        let pos = match self.mode {
+            NavMode::Tracking => {
+                let dt = t_us.saturating_sub(lpn_rx_us).min(200_000) as f64 * 1e-6;
+                [0, 1, 2].map(|k| lpn.pos_ned_m[k] + lpn.vel_ned_mps[k] * dt)
+            }
+            NavMode::DeadReckoning => {
+                let mut p = self.estimate_at(t_us)?;
+                if self.cfg.z_source == ZSource::Ekf {
+                    p[2] = lpn.pos_ned_m[2];
+                }
+                p
+            }
+            NavMode::Blending => {
+                // our estimate minus the part of the offset already removed: it ends on the
+                // GNSS-derived position when nothing remains
+                let mut p = self.estimate_at(t_us)?;
+                let removed = self.blend_removed_m();
+                p[0] -= removed[0];
+                p[1] -= removed[1];
+                if self.cfg.z_source == ZSource::Ekf {
+                    p[2] = lpn.pos_ned_m[2];
+                }
+                p
+            }
+        };
+        let sigma_h = self.sigma_h_m(t_us);
+        let sigma_v = match (self.mode, self.cfg.z_source) {
+            (NavMode::Tracking, _) | (_, ZSource::Ekf) => self.cfg.error.vertical_sigma_m,
+            _ => sigma_h,
+        };
+        Some(VisionEstimate {
+            usec: t_us,
+            pos_ned_m: pos.map(|v| v as f32),
+            rpy_rad: [
+                att.roll_rad as f32,
+                att.pitch_rad as f32,
+                att.yaw_rad as f32,
+            ],
+            covariance: ErrorModel::covariance(sigma_h, sigma_v, 0.1),
+            reset_counter: self.reset_counter,
+        })
+    }
+
+    fn blend_removed_m(&self) -> [f64; 2] {
+        [
+            self.blend_start_m[0] - self.blend_offset_m[0],
+            self.blend_start_m[1] - self.blend_offset_m[1],
+        ]
+    }
+}
