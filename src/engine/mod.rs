@@ -376,8 +376,8 @@ impl Engine {
                 let why = tr.reason.map(|r| format!("{r:?}")).unwrap_or_default();
                 match self.nav.mode() {
                     NavMode::Tracking => {
-                        let fix = self.gnss.last_good_fix().map(|f| f.1);
-                        if self.nav.start_dead_reckoning(t_us, fix) {
+                        let last_good = self.gnss.last_good_fix().copied();
+                        if self.nav.start_dead_reckoning(t_us, last_good) {
                             self.dr_started_us = Some(t_us);
                             self.state = DaemonState::Active;
                             self.say(Severity::Warning, format!("QPN: GNSS lost ({why}), DR on"));

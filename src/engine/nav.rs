@@ -99,6 +99,8 @@ pub struct Navigator {
     last_velocity_ned_mps: [f64; 3],
     last_est_us: Option<u64>,
     residuals: Residuals,
+    /// Windows waiting for the EKF track to pass their end (t0, t1, Δp NED).
+    pending_residuals: VecDeque<(u64, u64, [f64; 3])>,
     reset_counter: u8,
     blend_offset_m: [f64; 2],
     blend_start_m: [f64; 2],
@@ -126,6 +128,9 @@ impl std::fmt::Debug for Navigator {
             .finish_non_exhaustive()
     }
 }
+
+/// Longest IMU gap bridged by extrapolation, µs; longer gaps hold the last position.
+const BRIDGE_MAX_US: u64 = 5_000_000;
 
 /// WGS-84 equatorial radius, m (for small NED offsets between fixes).
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
@@ -162,6 +167,7 @@ impl Navigator {
             last_velocity_ned_mps: [0.0; 3],
             last_est_us: None,
             residuals: Residuals::new(40),
+            pending_residuals: VecDeque::new(),
             reset_counter: 0,
             blend_offset_m: [0.0; 2],
             blend_start_m: [0.0; 2],
@@ -223,6 +229,19 @@ impl Navigator {
         self.ekf_track.push(te, p.pos_ned_m);
         if self.mode == NavMode::Tracking {
             self.est_track.push(te, p.pos_ned_m);
+            while let Some(&(t0, t1, dp)) = self.pending_residuals.front() {
+                if t1 > te {
+                    break;
+                }
+                self.pending_residuals.pop_front();
+                if let (Some(a), Some(b)) = (self.ekf_track.at(t0), self.ekf_track.at(t1)) {
+                    let r =
+                        ((dp[0] - (b[0] - a[0])).powi(2) + (dp[1] - (b[1] - a[1])).powi(2)).sqrt();
+                    self.residuals.push(r);
+                }
+            }
+        } else {
+            self.pending_residuals.clear();
         }
         if self.mode != NavMode::Tracking && self.anchor.is_none() {
             // dead reckoning without an anchor (after a reboot): take the EKF's position
@@ -266,17 +285,27 @@ impl Navigator {
         self.reset_counter = self.reset_counter.wrapping_add(1);
     }
 
-    /// Start dead reckoning at engine time `t_us`, anchored at the last EKF position.
-    /// Returns false (and stays tracking) without a model or an EKF position.
-    pub fn start_dead_reckoning(&mut self, t_us: u64, last_good_fix: Option<GnssFix>) -> bool {
+    /// Start dead reckoning, anchored at the EKF's position at the last moment GNSS was
+    /// good (`last_good`: engine time and fix of the last good report; the EKF's latest
+    /// position when unknown). Returns false (and stays tracking) without a model or an EKF
+    /// position.
+    pub fn start_dead_reckoning(&mut self, t_us: u64, last_good: Option<(u64, GnssFix)>) -> bool {
         if self.regressor.is_none() {
             return false;
         }
-        let Some((t_anchor, pos)) = self.ekf_track.last() else {
+        let Some((t_last, _)) = self.ekf_track.last() else {
+            return false;
+        };
+        let t_anchor = last_good
+            .map(|g| g.0)
+            .unwrap_or(t_last)
+            .min(t_last)
+            .min(t_us);
+        let Some(pos) = self.ekf_track.at(t_anchor) else {
             return false;
         };
         self.mode = NavMode::DeadReckoning;
-        self.anchor_at(t_anchor.min(t_us), pos, last_good_fix);
+        self.anchor_at(t_anchor, pos, last_good.map(|g| g.1));
         true
     }
 
@@ -406,13 +435,9 @@ impl Navigator {
         }
         match self.mode {
             NavMode::Tracking => {
-                if let (Some(a), Some(b)) = (self.ekf_track.at(t0), self.ekf_track.at(t1)) {
-                    if self.ekf_track.last().is_some_and(|(t, _)| t >= t1) {
-                        let r = ((dp_ned[0] - (b[0] - a[0])).powi(2)
-                            + (dp_ned[1] - (b[1] - a[1])).powi(2))
-                        .sqrt();
-                        self.residuals.push(r);
-                    }
+                self.pending_residuals.push_back((t0, t1, dp_ned));
+                if self.pending_residuals.len() > 8 {
+                    self.pending_residuals.pop_front();
                 }
             }
             NavMode::DeadReckoning | NavMode::Blending => {
@@ -445,7 +470,8 @@ impl Navigator {
             return;
         };
         if t0 > tl + 50_000 {
-            let dt = (t0 - tl).min(self.cfg.max_extrapolation_us) as f64 * 1e-6;
+            // bridge at the last velocity (a hover stays a hover); σ grows by the gap
+            let dt = (t0 - tl).min(BRIDGE_MAX_US) as f64 * 1e-6;
             let v = self.last_velocity_ned_mps;
             self.est_track.push(
                 t0,

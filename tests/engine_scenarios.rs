@@ -1,0 +1,395 @@
+//! Scripted GNSS-loss scenarios driven through `Engine::step` (no I/O): loss, DR, recovery.
+
+mod common;
+
+use common::{straight_flight, ConstantVelocity};
+use quadposnet::engine::gnss::GnssState;
+use quadposnet::engine::nav::NavMode;
+use quadposnet::engine::types::{CommandAck, Input, Output, VisionEstimate};
+use quadposnet::engine::{Engine, EngineConfig, RecoveryPolicy};
+
+struct Run {
+    outputs: Vec<(u64, Output)>,
+    engine: Engine,
+}
+
+fn run(cfg: EngineConfig, model: Option<ConstantVelocity>, inputs: &[(u64, Input)]) -> Run {
+    let mut e = Engine::new(cfg, model.map(|m| Box::new(m) as _));
+    let mut outputs = Vec::new();
+    let mut out = Vec::new();
+    for (t, input) in inputs {
+        e.step(*t, input, &mut out);
+        // answer our own commands like ArduCopter does: always ACCEPTED, 6 ms later
+        for o in out.drain(..) {
+            if let Output::Command(c) = &o {
+                let mut ack_out = Vec::new();
+                e.step(
+                    t + 6_000,
+                    &Input::CommandAck(CommandAck {
+                        command: c.command,
+                        result: 0,
+                    }),
+                    &mut ack_out,
+                );
+                outputs.extend(ack_out.into_iter().map(|a| (t + 6_000, a)));
+            }
+            outputs.push((*t, o));
+        }
+    }
+    Run { outputs, engine: e }
+}
+
+fn vpes(r: &Run) -> Vec<(u64, VisionEstimate)> {
+    r.outputs
+        .iter()
+        .filter_map(|(t, o)| match o {
+            Output::Vision(v) => Some((*t, *v)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn source_set_commands(r: &Run) -> Vec<(u64, f32)> {
+    r.outputs
+        .iter()
+        .filter_map(|(t, o)| match o {
+            Output::Command(c) if c.command == 42007 => Some((*t, c.params[0])),
+            _ => None,
+        })
+        .collect()
+}
+
+const T0: u64 = 1_700_000_000_000_000;
+
+#[test]
+fn gnss_loss_switches_to_set_2_within_a_second_and_dr_tracks_the_vehicle() {
+    let speed = 3.0;
+    // GNSS lost from 20 s to 40 s; the EKF's own LPN freezes (as if it had no aiding)
+    let inputs = straight_flight(60.0, speed, |t| !(20.0..40.0).contains(&t), false);
+    let r = run(
+        EngineConfig {
+            recovery: RecoveryPolicy::Immediate,
+            ..EngineConfig::default()
+        },
+        Some(ConstantVelocity::new([speed, 0.0, 0.0])),
+        &inputs,
+    );
+    let sets = source_set_commands(&r);
+    assert!(!sets.is_empty(), "no 42007 sent");
+    let (t_switch, set) = sets[0];
+    assert_eq!(set, 2.0);
+    let loss_t = T0 + 20_000_000;
+    assert!(
+        t_switch >= loss_t && t_switch - loss_t <= 1_000_000 + 300_000,
+        "switch at +{} µs",
+        t_switch - loss_t
+    );
+    // ... and back to set 1 after recovery (3 s hysteresis)
+    let back: Vec<_> = sets.iter().filter(|s| s.1 == 1.0).collect();
+    assert!(!back.is_empty(), "never switched back: {sets:?}");
+    assert!(back[0].0 >= T0 + 43_000_000);
+
+    // VPE during the outage follows the true motion (the model is perfect here)
+    let v = vpes(&r);
+    let mut max_err: f64 = 0.0;
+    for (t, e) in &v {
+        let ts = (t - T0) as f64 * 1e-6;
+        if (22.0..39.0).contains(&ts) {
+            let truth = speed * ts;
+            max_err = max_err.max((e.pos_ned_m[0] as f64 - truth).abs());
+            assert!((e.pos_ned_m[2] + 10.0).abs() < 1e-3, "z is the EKF's");
+        }
+    }
+    assert!(max_err < 0.5, "DR error {max_err} m");
+    // VPE rate ≈ 30 Hz, timestamps monotonic
+    let span_s = (v.last().unwrap().0 - v[0].0) as f64 * 1e-6;
+    let hz = v.len() as f64 / span_s;
+    assert!((hz - 30.0).abs() < 1.5, "VPE rate {hz}");
+    assert!(v.windows(2).all(|w| w[1].1.usec > w[0].1.usec));
+    // reset_counter: bumped at anchor and at re-anchor
+    let first = v[0].1.reset_counter;
+    let last = v.last().unwrap().1.reset_counter;
+    assert_eq!(last.wrapping_sub(first), 2, "anchors: {first} → {last}");
+    // covariance grows during DR, all finite
+    let cov_at = |ts: f64| {
+        v.iter()
+            .find(|(t, _)| (*t - T0) as f64 * 1e-6 >= ts)
+            .map(|(_, e)| e.covariance[0])
+            .unwrap()
+    };
+    assert!(cov_at(38.0) > cov_at(22.0));
+    assert!(v
+        .iter()
+        .all(|(_, e)| e.covariance.iter().all(|c| c.is_finite())));
+    assert_eq!(r.engine.gnss().state(), GnssState::Healthy);
+    assert_eq!(r.engine.nav().mode(), NavMode::Tracking);
+}
+
+#[test]
+fn health_texts_and_named_values_are_sent() {
+    let inputs = straight_flight(30.0, 2.0, |t| t < 10.0, false);
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let texts: Vec<&str> = r
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::StatusText { text, .. } => Some(text.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.contains("GNSS lost")), "{texts:?}");
+    assert!(texts.iter().all(|t| t.len() <= 50));
+    let names: std::collections::BTreeSet<&str> = r
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::NamedValue { name, .. } => Some(name.as_str()),
+            _ => None,
+        })
+        .collect();
+    for n in ["QPN_DRT", "QPN_SIG", "QPN_RES"] {
+        assert!(names.contains(n), "{n} missing from {names:?}");
+    }
+    // heartbeat announces Active while dead reckoning
+    let active = r.outputs.iter().any(|(_, o)| {
+        matches!(
+            o,
+            Output::Heartbeat(quadposnet::engine::types::DaemonState::Active)
+        )
+    });
+    assert!(active);
+}
+
+#[test]
+fn blend_removes_the_offset_at_bounded_speed_before_switching_back() {
+    // the model over-estimates speed by 10 %: an offset builds up during the outage
+    let inputs = straight_flight(70.0, 3.0, |t| !(10.0..30.0).contains(&t), false);
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([3.3, 0.0, 0.0])),
+        &inputs,
+    );
+    let v = vpes(&r);
+    // VPE speed never exceeds true speed + blend speed (+ margin) after recovery
+    for w in v.windows(2) {
+        let ts = (w[0].0 - T0) as f64 * 1e-6;
+        if ts > 33.5 {
+            let dt = (w[1].0 - w[0].0) as f64 * 1e-6;
+            let dx = (w[1].1.pos_ned_m[0] - w[0].1.pos_ned_m[0]) as f64;
+            if w[1].1.reset_counter == w[0].1.reset_counter {
+                assert!(dx / dt < 3.3 + 0.5 + 0.3, "jump at {ts}: {} m/s", dx / dt);
+            }
+        }
+    }
+    let sets = source_set_commands(&r);
+    assert_eq!(sets.last().map(|s| s.1), Some(1.0), "{sets:?}");
+    assert_eq!(r.engine.nav().mode(), NavMode::Tracking);
+}
+
+#[test]
+fn without_a_model_loss_is_critical_and_no_switch_is_sent() {
+    let inputs = straight_flight(20.0, 2.0, |t| t < 10.0, false);
+    let r = run(EngineConfig::default(), None, &inputs);
+    assert!(source_set_commands(&r).is_empty());
+    assert_eq!(
+        r.engine.state(),
+        quadposnet::engine::types::DaemonState::Critical
+    );
+}
+
+#[test]
+fn non_finite_model_output_drops_the_window_and_widens_covariance() {
+    let inputs = straight_flight(30.0, 2.0, |t| t < 10.0, false);
+    let mut m = ConstantVelocity::new([2.0, 0.0, 0.0]);
+    m.fail_on = (25..35).collect();
+    let r = run(EngineConfig::default(), Some(m), &inputs);
+    let st = r.engine.status();
+    assert_eq!(st.failed_windows, 10);
+    let mut m2 = ConstantVelocity::new([2.0, 0.0, 0.0]);
+    m2.fail_on = vec![];
+    let clean = run(EngineConfig::default(), Some(m2), &inputs);
+    assert!(st.sigma_h_m > clean.engine.status().sigma_h_m);
+}
+
+#[test]
+fn same_inputs_same_outputs() {
+    let inputs = straight_flight(25.0, 2.0, |t| t < 12.0, false);
+    let a = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let b = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    assert_eq!(a.outputs, b.outputs);
+}
+#[test]
+fn gcs_denial_command_starts_dr_and_is_acked() {
+    use quadposnet::engine::types::CommandIn;
+    let mut inputs = straight_flight(20.0, 2.0, |_| true, true);
+    let deny_at = T0 + 8_000_000;
+    let pos = inputs.iter().position(|(t, _)| *t >= deny_at).unwrap();
+    inputs.insert(
+        pos,
+        (
+            deny_at,
+            Input::Command(CommandIn {
+                from_system: 255,
+                from_component: 190,
+                command: 31010,
+                params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            }),
+        ),
+    );
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let ack = r.outputs.iter().find_map(|(_, o)| match o {
+        Output::Ack {
+            to_system,
+            to_component,
+            command,
+            result,
+        } => Some((*to_system, *to_component, *command, *result)),
+        _ => None,
+    });
+    assert_eq!(ack, Some((255, 190, 31010, 0)));
+    let sets = source_set_commands(&r);
+    assert!(
+        sets[0].0 >= deny_at && sets[0].0 - deny_at < 100_000,
+        "{sets:?}"
+    );
+    // GNSS stays good, but the denial holds DR until lifted
+    assert_eq!(r.engine.nav().mode(), NavMode::DeadReckoning);
+}
+
+#[test]
+fn scheduled_denial_with_until_recovers() {
+    use quadposnet::engine::DenySchedule;
+    let inputs = straight_flight(40.0, 2.0, |_| true, true);
+    let cfg = EngineConfig {
+        deny: Some(DenySchedule {
+            from_us: 10_000_000,
+            until_us: Some(20_000_000),
+        }),
+        ..EngineConfig::default()
+    };
+    let r = run(cfg, Some(ConstantVelocity::new([2.0, 0.0, 0.0])), &inputs);
+    let sets: Vec<f32> = source_set_commands(&r).iter().map(|s| s.1).collect();
+    assert_eq!(sets.first(), Some(&2.0));
+    assert_eq!(sets.last(), Some(&1.0));
+    assert_eq!(r.engine.nav().mode(), NavMode::Tracking);
+}
+
+#[test]
+fn timesync_requests_are_answered() {
+    use quadposnet::engine::types::Timesync;
+    let mut e = Engine::new(EngineConfig::default(), None);
+    let mut out = Vec::new();
+    e.step(
+        5_000_000,
+        &Input::Timesync(Timesync {
+            tc1_ns: 0,
+            ts1_ns: 777,
+        }),
+        &mut out,
+    );
+    assert!(out.contains(&Output::Timesync(Timesync {
+        tc1_ns: 5_000_000_000,
+        ts1_ns: 777
+    })));
+    out.clear();
+    // a response (tc1 != 0) is not answered
+    e.step(
+        5_100_000,
+        &Input::Timesync(Timesync {
+            tc1_ns: 9,
+            ts1_ns: 777,
+        }),
+        &mut out,
+    );
+    assert!(!out.iter().any(|o| matches!(o, Output::Timesync(_))));
+}
+
+#[test]
+fn receive_time_going_backwards_and_imu_gaps_do_not_break_dr() {
+    let mut inputs = straight_flight(40.0, 2.0, |t| t < 10.0, false);
+    // drop 1.5 s of IMU (longer than a window) in the outage
+    inputs.retain(|(t, i)| {
+        let ts = (*t - T0) as f64 * 1e-6;
+        !(matches!(i, Input::Imu(_)) && (20.0..21.5).contains(&ts))
+    });
+    // and a receive stamp that goes back 2 s
+    let k = inputs.len() / 2;
+    inputs[k].0 -= 2_000_000;
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let v = vpes(&r);
+    assert!(
+        v.windows(2).all(|w| w[1].1.usec >= w[0].1.usec),
+        "usec must not go back"
+    );
+    let (t_last, e) = v.last().unwrap();
+    let truth = 2.0 * (*t_last - T0) as f64 * 1e-6;
+    // the gap is bridged by extrapolation at the last velocity: small error
+    assert!(
+        (e.pos_ned_m[0] as f64 - truth).abs() < 1.0,
+        "{} vs {truth}",
+        e.pos_ned_m[0]
+    );
+    assert!(r.engine.nav().window_stats().unwrap().gaps >= 1);
+}
+
+#[test]
+fn autopilot_reboot_mid_dr_reanchors_with_a_reset() {
+    let mut inputs = straight_flight(30.0, 2.0, |t| t < 10.0, false);
+    // from 20 s on the autopilot's boot clock restarts near zero
+    for (t, i) in inputs.iter_mut() {
+        if *t >= T0 + 20_000_000 {
+            let shift = 24_000_000u64;
+            match i {
+                Input::Imu(s) => s.sensor_t_us -= shift,
+                Input::Attitude(a) => a.boot_t_us -= shift,
+                Input::LocalPosition(p) => p.boot_t_us -= shift,
+                _ => {}
+            }
+        }
+    }
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let texts: Vec<String> = r
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::StatusText { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.contains("rebooted")), "{texts:?}");
+    let v = vpes(&r);
+    let before = v
+        .iter()
+        .rev()
+        .find(|(t, _)| *t < T0 + 20_000_000)
+        .unwrap()
+        .1
+        .reset_counter;
+    let after = v.last().unwrap().1.reset_counter;
+    assert_ne!(before, after, "re-anchor must bump reset_counter");
+    assert_eq!(r.engine.nav().mode(), NavMode::DeadReckoning);
+}
