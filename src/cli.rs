@@ -26,12 +26,12 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Print the merged configuration (file + flags) as TOML and exit.
-    CheckConfig(LinkOverrides),
+    CheckConfig(Overrides),
 }
 
-/// Flags that override `[link]`, `[mavlink]`, `[rates]` and `[record]`.
+/// Flags that override the configuration file.
 #[derive(Debug, Clone, Default, Args)]
-pub struct LinkOverrides {
+pub struct Overrides {
     /// Flight-controller link: serial:PATH:BAUD | udpin:HOST:PORT | udpout:HOST:PORT | tcpout:HOST:PORT.
     #[arg(long, value_name = "ADDR")]
     pub link: Option<String>,
@@ -50,6 +50,39 @@ pub struct LinkOverrides {
     /// Do not record the session.
     #[arg(long)]
     pub no_record: bool,
+    /// ONNX model to run (its .toml metadata sidecar beside it).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Field trial: deny GNSS to the daemon this long after start (e.g. 60s, 1.5m, 90).
+    #[arg(long, value_name = "DURATION", value_parser = parse_duration_s)]
+    pub deny_gnss_after: Option<f64>,
+    /// ... and lift the denial this long after start.
+    #[arg(long, value_name = "DURATION", value_parser = parse_duration_s)]
+    pub deny_gnss_until: Option<f64>,
+}
+
+/// Parse `90`, `90s`, `1.5m`, `250ms` into seconds.
+pub fn parse_duration_s(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    let (num, scale) = if let Some(n) = t.strip_suffix("ms") {
+        (n, 1e-3)
+    } else if let Some(n) = t.strip_suffix('s') {
+        (n, 1.0)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 60.0)
+    } else if let Some(n) = t.strip_suffix('h') {
+        (n, 3600.0)
+    } else {
+        (t, 1.0)
+    };
+    let v: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a duration (e.g. 60s, 1.5m, 250ms)"))?;
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(format!("`{s}`: a duration must be >= 0"));
+    }
+    Ok(v * scale)
 }
 
 impl Cli {
@@ -67,7 +100,7 @@ impl Cli {
     }
 }
 
-impl LinkOverrides {
+impl Overrides {
     /// Apply these flags on top of `cfg` and re-validate.
     pub fn apply(&self, cfg: &mut Config) -> Result<(), ConfigError> {
         if let Some(a) = &self.link {
@@ -89,6 +122,51 @@ impl LinkOverrides {
         if self.no_record {
             cfg.record.enabled = false;
         }
+        if let Some(m) = &self.model {
+            cfg.model.path = m.clone();
+        }
+        if let Some(s) = self.deny_gnss_after {
+            cfg.gnss.deny_after_s = s;
+        }
+        if let Some(s) = self.deny_gnss_until {
+            cfg.gnss.deny_until_s = s;
+        }
         cfg.validate("command line")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations() {
+        assert_eq!(parse_duration_s("60s"), Ok(60.0));
+        assert_eq!(parse_duration_s("1.5m"), Ok(90.0));
+        assert_eq!(parse_duration_s("250ms"), Ok(0.25));
+        assert_eq!(parse_duration_s("42"), Ok(42.0));
+        assert!(parse_duration_s("soon").is_err());
+        assert!(parse_duration_s("-3s").is_err());
+    }
+
+    #[test]
+    fn flags_override_the_file() {
+        let cli = Cli::parse_from([
+            "quadposnet",
+            "check-config",
+            "--link",
+            "serial:/dev/ttyAMA0:921600",
+            "--deny-gnss-after",
+            "60s",
+            "--imu-rate-hz",
+            "100",
+        ]);
+        let Command::CheckConfig(o) = &cli.command;
+        let mut cfg = Config::default();
+        o.apply(&mut cfg).unwrap();
+        assert_eq!(cfg.link.address, "serial:/dev/ttyAMA0:921600");
+        assert_eq!(cfg.gnss.deny_after_s, 60.0);
+        assert_eq!(cfg.rates.imu_hz, 100.0);
+        assert_eq!(cfg.engine_config().deny.unwrap().from_us, 60_000_000);
     }
 }

@@ -52,6 +52,155 @@ pub struct Config {
     pub record: RecordConfig,
     /// Logging.
     pub log: LogConfig,
+    /// GNSS-loss detection.
+    pub gnss: GnssSection,
+    /// The network.
+    pub model: ModelConfig,
+    /// VISION_POSITION_ESTIMATE output and dead reckoning.
+    pub vision: VisionConfig,
+    /// Autopilot source switching and recovery.
+    pub switching: SwitchingConfig,
+}
+
+/// `[gnss]`: when GNSS counts as lost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GnssSection {
+    /// Fewer satellites than this is bad.
+    pub min_satellites: u8,
+    /// GPS_RAW_INT `h_acc` above this is bad, m.
+    pub max_h_acc_m: f64,
+    /// HDOP above this is bad (only when `h_acc` is not sent; eph is HDOP, not metres).
+    pub max_hdop: f64,
+    /// No GPS_RAW_INT for this long ⇒ lost, ms.
+    pub timeout_ms: u64,
+    /// Bad reports for this long ⇒ lost, ms.
+    pub confirm_ms: u64,
+    /// Good for this long before GNSS is trusted again, ms.
+    pub recover_hold_ms: u64,
+    /// Also use EKF_STATUS_REPORT / ESTIMATOR_STATUS (GPS glitch, lost absolute position).
+    pub use_estimator_flags: bool,
+    /// Field trials: deny GNSS to the daemon this many seconds after start (0 = never).
+    pub deny_after_s: f64,
+    /// ... and lift the denial this many seconds after start (0 = never).
+    pub deny_until_s: f64,
+}
+
+impl Default for GnssSection {
+    fn default() -> Self {
+        Self {
+            min_satellites: 6,
+            max_h_acc_m: 5.0,
+            max_hdop: 3.0,
+            timeout_ms: 1000,
+            confirm_ms: 300,
+            recover_hold_ms: 3000,
+            use_estimator_flags: true,
+            deny_after_s: 0.0,
+            deny_until_s: 0.0,
+        }
+    }
+}
+
+/// `[model]`: which network to run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// ONNX file; its metadata sidecar (`.toml` beside it) is read too. Empty = no model
+    /// (the daemon then tracks and reports but cannot dead-reckon).
+    pub path: PathBuf,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            path: PathBuf::new(),
+        }
+    }
+}
+
+/// Where the VPE z comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ZSourceName {
+    /// The EKF's own LOCAL_POSITION_NED z (baro).
+    Ekf,
+    /// The network's Δz.
+    Model,
+}
+
+/// `[vision]`: the VPE stream and the dead-reckoning error model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VisionConfig {
+    /// VISION_POSITION_ESTIMATE rate, Hz (ArduPilot: at least 4, no use above 50).
+    pub rate_hz: f64,
+    /// z source: "ekf" (safe with EK3_SRCn_POSZ = baro) or "model".
+    pub z_source: ZSourceName,
+    /// Anchor error (1σ), m.
+    pub anchor_sigma_m: f64,
+    /// Error of one window's Δp (1σ per axis), m, until the live residual is known.
+    pub window_sigma_m: f64,
+    /// Velocity error assumed while extrapolating or bridging gaps, m/s.
+    pub extrapolation_sigma_mps: f64,
+    /// IMU gap that restarts the window buffer, ms.
+    pub max_imu_gap_ms: u64,
+}
+
+impl Default for VisionConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 30.0,
+            z_source: ZSourceName::Ekf,
+            anchor_sigma_m: 0.2,
+            window_sigma_m: 0.5,
+            extrapolation_sigma_mps: 1.0,
+            max_imu_gap_ms: 100,
+        }
+    }
+}
+
+/// What to do when GNSS returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RecoveryName {
+    /// Slide to the GNSS position at `blend_mps`, then switch back.
+    Blend,
+    /// Switch back at once.
+    Immediate,
+    /// Wait for the operator (MAVLink command 31012).
+    Hold,
+}
+
+/// `[switching]`: ArduPilot EKF source sets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SwitchingConfig {
+    /// Send MAV_CMD_SET_EKF_SOURCE_SET (42007): set 2 on loss, set 1 after recovery.
+    pub enabled: bool,
+    /// Wait this long for COMMAND_ACK, ms.
+    pub ack_timeout_ms: u64,
+    /// Confirm the switch from telemetry within this long after the ACK, ms.
+    pub confirm_timeout_ms: u64,
+    /// Re-sends before giving up.
+    pub retries: u8,
+    /// When GNSS returns: "blend", "immediate" or "hold".
+    pub recovery: RecoveryName,
+    /// Blend speed, m/s.
+    pub blend_mps: f64,
+}
+
+impl Default for SwitchingConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            ack_timeout_ms: 1000,
+            confirm_timeout_ms: 3000,
+            retries: 3,
+            recovery: RecoveryName::Blend,
+            blend_mps: 0.5,
+        }
+    }
 }
 
 /// `[link]`: where the flight controller is.
@@ -328,6 +477,42 @@ impl Config {
         if self.record.max_file_bytes < 4096 {
             return bad("record.max_file_bytes", "must be at least 4096".into());
         }
+        if !(self.vision.rate_hz.is_finite() && (4.0..=50.0).contains(&self.vision.rate_hz)) {
+            return bad(
+                "vision.rate_hz",
+                format!(
+                    "{} is outside 4..=50 Hz (ArduPilot needs >= 4 Hz and drops samples < 20 ms apart)",
+                    self.vision.rate_hz
+                ),
+            );
+        }
+        for (key, v) in [
+            ("vision.anchor_sigma_m", self.vision.anchor_sigma_m),
+            ("vision.window_sigma_m", self.vision.window_sigma_m),
+            (
+                "vision.extrapolation_sigma_mps",
+                self.vision.extrapolation_sigma_mps,
+            ),
+            ("gnss.max_h_acc_m", self.gnss.max_h_acc_m),
+            ("gnss.max_hdop", self.gnss.max_hdop),
+            ("switching.blend_mps", self.switching.blend_mps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("{v} must be a positive number"));
+            }
+        }
+        if self.gnss.timeout_ms < 200 {
+            return bad("gnss.timeout_ms", "must be at least 200".into());
+        }
+        if self.gnss.deny_after_s < 0.0 || !self.gnss.deny_after_s.is_finite() {
+            return bad("gnss.deny_after_s", "must be >= 0".into());
+        }
+        if self.gnss.deny_until_s != 0.0 && self.gnss.deny_until_s <= self.gnss.deny_after_s {
+            return bad(
+                "gnss.deny_until_s",
+                "must be 0 (never) or after gnss.deny_after_s".into(),
+            );
+        }
         if !["trace", "debug", "info", "warn", "error"].contains(&self.log.level.as_str()) {
             return bad(
                 "log.level",
@@ -338,6 +523,69 @@ impl Config {
             );
         }
         Ok(())
+    }
+
+    /// The engine's plain settings from this configuration.
+    pub fn engine_config(&self) -> crate::engine::EngineConfig {
+        use crate::engine::{dr::ErrorModel, gnss::GnssConfig, nav, rates::RatePlan};
+        use crate::engine::{switching::SwitchConfig, DenySchedule, EngineConfig, RecoveryPolicy};
+        let ms = |v: u64| v * 1000;
+        let g = &self.gnss;
+        EngineConfig {
+            rates: RatePlan {
+                imu_hz: self.rates.imu_hz,
+                attitude_hz: self.rates.attitude_hz,
+                local_position_hz: self.rates.local_position_hz,
+                gps_hz: self.rates.gps_hz,
+                estimator_status_hz: self.rates.estimator_status_hz,
+                sys_status_hz: self.rates.sys_status_hz,
+                ack_timeout_us: ms(self.rates.ack_timeout_ms),
+                retries: self.rates.retries,
+                ..RatePlan::default()
+            },
+            gnss: GnssConfig {
+                min_satellites: g.min_satellites,
+                max_h_acc_m: g.max_h_acc_m,
+                max_hdop: g.max_hdop,
+                timeout_us: ms(g.timeout_ms),
+                confirm_us: ms(g.confirm_ms),
+                recover_hold_us: ms(g.recover_hold_ms),
+                use_estimator_flags: g.use_estimator_flags,
+            },
+            nav: nav::NavConfig {
+                z_source: match self.vision.z_source {
+                    ZSourceName::Ekf => nav::ZSource::Ekf,
+                    ZSourceName::Model => nav::ZSource::Model,
+                },
+                error: ErrorModel {
+                    anchor_sigma_m: self.vision.anchor_sigma_m,
+                    window_sigma_m: self.vision.window_sigma_m,
+                    extrapolation_mps: self.vision.extrapolation_sigma_mps,
+                    ..ErrorModel::default()
+                },
+                max_imu_gap_us: ms(self.vision.max_imu_gap_ms),
+                blend_mps: self.switching.blend_mps,
+                ..nav::NavConfig::default()
+            },
+            switching: SwitchConfig {
+                enabled: self.switching.enabled,
+                ack_timeout_us: ms(self.switching.ack_timeout_ms),
+                confirm_timeout_us: ms(self.switching.confirm_timeout_ms),
+                retries: self.switching.retries,
+                ..SwitchConfig::default()
+            },
+            vision_period_us: (1e6 / self.vision.rate_hz).round() as u64,
+            recovery: match self.switching.recovery {
+                RecoveryName::Blend => RecoveryPolicy::Blend,
+                RecoveryName::Immediate => RecoveryPolicy::Immediate,
+                RecoveryName::Hold => RecoveryPolicy::Hold,
+            },
+            deny: (g.deny_after_s > 0.0).then(|| DenySchedule {
+                from_us: (g.deny_after_s * 1e6) as u64,
+                until_us: (g.deny_until_s > 0.0).then_some((g.deny_until_s * 1e6) as u64),
+            }),
+            ..EngineConfig::default()
+        }
     }
 
     /// The merged configuration as TOML (what `check-config` prints).
@@ -398,6 +646,31 @@ mod tests {
         let cfg = Config::from_toml("[rates]\nimu_hz = 100\n", Path::new("f.toml")).unwrap();
         assert_eq!(cfg.rates.imu_hz, 100.0);
         assert_eq!(cfg.link, LinkConfig::default());
+    }
+
+    #[test]
+    fn engine_config_carries_units_over() {
+        let cfg = Config::from_toml(
+            "[vision]\nrate_hz = 25\n[gnss]\ntimeout_ms = 1500\ndeny_after_s = 60\n",
+            Path::new("f.toml"),
+        )
+        .unwrap();
+        let e = cfg.engine_config();
+        assert_eq!(e.vision_period_us, 40_000);
+        assert_eq!(e.gnss.timeout_us, 1_500_000);
+        assert_eq!(e.deny.unwrap().from_us, 60_000_000);
+        assert_eq!(e.deny.unwrap().until_us, None);
+        let e = Config::default().engine_config();
+        assert_eq!(e.deny, None);
+        assert_eq!(e.vision_period_us, 33_333);
+    }
+
+    #[test]
+    fn vision_rate_limits_follow_ardupilot() {
+        for (rate, ok) in [(3.0, false), (4.0, true), (50.0, true), (60.0, false)] {
+            let r = Config::from_toml(&format!("[vision]\nrate_hz = {rate}\n"), Path::new("f"));
+            assert_eq!(r.is_ok(), ok, "{rate}");
+        }
     }
 
     #[test]
