@@ -30,7 +30,7 @@ for arg in "$@"; do
         --no-smoke) smoke=0 ;;
         --smoke-only) prereqs=0 build=0 ;;
         -h | --help)
-            sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'
+            awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"
             exit 0
             ;;
         *)

@@ -1,0 +1,175 @@
+#!/usr/bin/env bash
+# Packaging checks: shell scripts, the systemd unit, a staging install, and the sandbox's
+# system-call filter against what the daemon really calls. No root needed except for the apt
+# installs of the tools (shellcheck, strace; systemd-analyze comes with systemd).
+#
+#   scripts/check-packaging.sh               install missing tools, run every check
+#   scripts/check-packaging.sh --no-prereqs  skip checks whose tool is missing instead
+#
+# Checks:
+#   1. shellcheck on scripts/*.sh (and .ci/run)
+#   2. systemd-analyze verify of packaging/quadposnet.service (ExecStart pointed at the built
+#      binary, since /usr/bin/quadposnet does not exist here)
+#   3. systemd-analyze security --offline: exposure score must stay <= 2.5
+#   4. cargo test --test packaging: unit keys, Pi config, TOML snippets in docs/, and a staging
+#      install-pi.sh --prefix run (tree, modes, idempotence, config kept, uninstall, purge)
+#   5. a staging install driven from here, the installed config checked by the installed binary
+#   6. strace of the native binary (check-config, replay of tests/data/*.tlog): every system call
+#      it makes must pass the unit's SystemCallFilter= (the unit kills it with EPERM otherwise)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+prereqs=1
+case "${1:-}" in
+    --no-prereqs) prereqs=0 ;;
+    "") ;;
+    *)
+        echo "check-packaging.sh: unknown option '$1'" >&2
+        exit 2
+        ;;
+esac
+
+say() { printf '== %s\n' "$*"; }
+fail() {
+    printf 'check-packaging.sh: FAIL: %s\n' "$*" >&2
+    exit 1
+}
+UNIT=packaging/quadposnet.service
+
+apt_updated=0
+need() { # need TOOL PACKAGE: make TOOL available or return 1
+    command -v "$1" >/dev/null 2>&1 && return 0
+    [ "$prereqs" -eq 1 ] || return 1
+    command -v apt-get >/dev/null 2>&1 || return 1
+    local sudo=()
+    [ "$(id -u)" -eq 0 ] || sudo=(sudo)
+    if [ "$apt_updated" -eq 0 ]; then
+        "${sudo[@]}" apt-get update -qq
+        apt_updated=1
+    fi
+    "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$2" >/dev/null
+    command -v "$1" >/dev/null 2>&1
+}
+
+WORK=$(mktemp -d)
+trap 'rm -rf "$WORK"' EXIT
+
+# ---------------------------------------------------------------------------- 1. shellcheck
+if need shellcheck shellcheck; then
+    say "shellcheck ($(shellcheck --version | sed -n 's/^version: //p'))"
+    shellcheck scripts/*.sh .ci/run
+else
+    say "SKIP shellcheck (not installed)"
+fi
+
+# ---------------------------------------------------------------------------- the binary
+say "cargo build (native, for the staging install and the syscall check)"
+cargo build --locked --quiet --bin quadposnet
+BIN=target/debug/quadposnet
+
+# ---------------------------------------------------------------------------- 2./3. systemd-analyze
+if need systemd-analyze systemd; then
+    sed "s|^ExecStart=/usr/bin/quadposnet |ExecStart=$PWD/$BIN |" "$UNIT" >"$WORK/quadposnet.service"
+    grep -q "^ExecStart=$PWD/$BIN run --config /etc/quadposnet/config.toml$" "$WORK/quadposnet.service" ||
+        fail "ExecStart is not '/usr/bin/quadposnet run --config /etc/quadposnet/config.toml'"
+    say "systemd-analyze verify $UNIT ($(systemd-analyze --version | head -1))"
+    if ! out=$(systemd-analyze verify "$WORK/quadposnet.service" 2>&1); then
+        printf '%s\n' "$out"
+        fail "systemd-analyze verify"
+    fi
+    # Warnings are printed even with exit 0; treat any line about our unit as a failure.
+    if printf '%s\n' "$out" | grep -q 'quadposnet.service'; then
+        printf '%s\n' "$out"
+        fail "systemd-analyze verify printed warnings for the unit"
+    fi
+    echo "   ok"
+    say "systemd-analyze security --offline"
+    score=$(systemd-analyze security --offline=true "$WORK/quadposnet.service" 2>/dev/null |
+        sed -n 's/.*Overall exposure level for quadposnet.service: \([0-9.]*\).*/\1/p')
+    [ -n "$score" ] || fail "no exposure score from systemd-analyze security"
+    echo "   exposure $score (systemd scale 0 = locked down … 10 = unprotected; limit 2.5)"
+    awk -v s="$score" 'BEGIN { exit !(s <= 2.5) }' || fail "exposure $score > 2.5"
+else
+    say "SKIP systemd-analyze (not installed)"
+fi
+
+# ---------------------------------------------------------------------------- 4. cargo test
+say "cargo test --test packaging"
+cargo test --locked --quiet --test packaging
+
+# ---------------------------------------------------------------------------- 5. staging install
+say "staging install (install-pi.sh --prefix)"
+STAGE=$WORK/stage
+before=$(ls -d /usr/bin/quadposnet /etc/quadposnet /etc/systemd/system/quadposnet.service /var/lib/quadposnet 2>/dev/null || true)
+bash scripts/install-pi.sh --prefix "$STAGE" --bin "$BIN" --no-start | sed 's/^/   | /'
+for f in usr/bin/quadposnet etc/quadposnet/config.toml etc/systemd/system/quadposnet.service \
+    usr/share/doc/quadposnet/default.toml var/lib/quadposnet/tlogs; do
+    [ -e "$STAGE/$f" ] || fail "staging tree lacks $f"
+done
+"$STAGE/usr/bin/quadposnet" --config "$STAGE/etc/quadposnet/config.toml" check-config >/dev/null ||
+    fail "the staged binary rejects the staged config"
+cmp -s "$STAGE/etc/systemd/system/quadposnet.service" "$UNIT" || fail "staged unit differs"
+after=$(ls -d /usr/bin/quadposnet /etc/quadposnet /etc/systemd/system/quadposnet.service /var/lib/quadposnet 2>/dev/null || true)
+[ "$before" = "$after" ] || fail "the staging install created files outside its root: $after"
+! id quadposnet >/dev/null 2>&1 || [ -n "$before" ] || fail "the staging install created a user"
+echo "   ok: $(find "$STAGE" -type f -o -type l | wc -l) files, nothing outside $STAGE"
+
+# ---------------------------------------------------------------------------- 6. syscall filter
+if need strace strace && command -v systemd-analyze >/dev/null 2>&1; then
+    say "system calls vs the unit's SystemCallFilter="
+    # Expand a filter group (and nested groups) into syscall names.
+    expand() {
+        systemd-analyze syscall-filter "$1" 2>/dev/null | awk '
+            /^@/ { next }
+            { gsub(/^[ \t]+/, ""); }
+            /^#/ || $0 == "" { next }
+            { print }'
+    }
+    expand_all() {
+        local g todo=("$@") seen=" " out=""
+        while [ "${#todo[@]}" -gt 0 ]; do
+            g=${todo[0]}
+            todo=("${todo[@]:1}")
+            case "$seen" in *" $g "*) continue ;; esac
+            seen="$seen$g "
+            while read -r n; do
+                if [ "${n#@}" != "$n" ]; then todo+=("$n"); else out="$out$n"$'\n'; fi
+            done < <(expand "$g")
+        done
+        printf '%s' "$out" | sort -u
+    }
+    allow_groups=$(sed -n 's/^SystemCallFilter=\([^~].*\)/\1/p' "$UNIT" | tr ' ' '\n')
+    deny_groups=$(sed -n 's/^SystemCallFilter=~\(.*\)/\1/p' "$UNIT" | tr ' ' '\n')
+    # shellcheck disable=SC2086 # word splitting of the group lists is intended
+    expand_all $allow_groups >"$WORK/allow"
+    # shellcheck disable=SC2086
+    expand_all $deny_groups >"$WORK/deny"
+    comm -23 "$WORK/allow" "$WORK/deny" >"$WORK/allowed"
+    [ -s "$WORK/allowed" ] || fail "could not expand the unit's SystemCallFilter="
+    runs=("--config config/default.toml check-config"
+        "--config packaging/config.pi.toml check-config")
+    if "$BIN" --help | grep -q '^  replay'; then
+        for t in tests/data/*.tlog; do
+            [ -f "$t" ] && runs+=("--config config/default.toml replay $t")
+        done
+    fi
+    : >"$WORK/called"
+    for r in "${runs[@]}"; do
+        # shellcheck disable=SC2086 # $r is a word list on purpose
+        strace -f -qq -o "$WORK/trace" -e trace=all "$BIN" $r >/dev/null 2>&1 || true
+        sed -n 's/^\([0-9]* \)\{0,1\}\([a-z_0-9]*\)(.*/\2/p' "$WORK/trace" >>"$WORK/called"
+    done
+    sort -u "$WORK/called" -o "$WORK/called"
+    # execve is the exec of the binary itself (systemd applies the filter before it).
+    missing=$(comm -23 "$WORK/called" "$WORK/allowed" | grep -vx 'execve' || true)
+    echo "   $(wc -l <"$WORK/called") distinct syscalls in ${#runs[@]} runs; allowed set $(wc -l <"$WORK/allowed")"
+    if [ -n "$missing" ]; then
+        printf '   not allowed by the unit: %s\n' "$(echo "$missing" | tr '\n' ' ')"
+        fail "the daemon makes system calls the unit's filter forbids"
+    fi
+    echo "   ok"
+else
+    say "SKIP syscall check (strace or systemd-analyze missing)"
+fi
+
+say "packaging checks passed"
