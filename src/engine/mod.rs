@@ -19,6 +19,7 @@ pub mod rates;
 pub mod regressor;
 pub mod switching;
 pub mod time;
+pub mod trajectory;
 pub mod types;
 pub mod vehicle;
 pub mod window;
