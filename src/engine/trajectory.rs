@@ -330,7 +330,7 @@ impl Trajectory {
         let tau = t - leg as f64 * self.leg_s;
         let [s, sd, sdd, sddd] = self.leg_profile(tau);
         // even legs go out, odd legs come back over the same stretch
-        let (x, xd, xdd, xddd) = if leg % 2 == 0 {
+        let (x, xd, xdd, xddd) = if leg.is_multiple_of(2) {
             (s, sd, sdd, sddd)
         } else {
             (self.params.leg_m - s, -sd, -sdd, -sddd)
