@@ -59,6 +59,10 @@ pub struct Overrides {
     /// ... and lift the denial this long after start.
     #[arg(long, value_name = "DURATION", value_parser = parse_duration_s)]
     pub deny_gnss_until: Option<f64>,
+    /// Fly the configured trajectory as soon as the vehicle is armed and in GUIDED/OFFBOARD
+    /// (needs `[trajectory] enabled = true`).
+    #[arg(long)]
+    pub fly: bool,
 }
 
 /// Parse `90`, `90s`, `1.5m`, `250ms` into seconds.

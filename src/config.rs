@@ -60,6 +60,111 @@ pub struct Config {
     pub vision: VisionConfig,
     /// Autopilot source switching and recovery.
     pub switching: SwitchingConfig,
+    /// The periodic-trajectory generator and its safety envelope.
+    pub trajectory: TrajectoryConfig,
+}
+
+/// `[trajectory]`: the periodic trajectory the daemon can fly, and its envelope.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrajectoryConfig {
+    /// Allow flying at all (it still needs a command, armed, and GUIDED/OFFBOARD).
+    pub enabled: bool,
+    /// "vertical" or "horizontal".
+    pub shape: String,
+    /// Amplitude A, m.
+    pub amplitude_m: f64,
+    /// Distance between two peaks P, m.
+    pub peak_to_peak_m: f64,
+    /// Cruise speed, m/s.
+    pub speed_mps: f64,
+    /// Heading from north, degrees; ignored when `heading_from_vehicle`.
+    pub heading_deg: f64,
+    /// Keep the vehicle's heading at start.
+    pub heading_from_vehicle: bool,
+    /// Length of one leg, m.
+    pub leg_m: f64,
+    /// Number of legs (back and forth).
+    pub legs: u32,
+    /// Setpoint rate, Hz (10–50).
+    pub setpoint_rate_hz: f64,
+    /// Half-size of the box around the start, m.
+    pub box_half_size_m: f64,
+    /// Lowest altitude relative to the start, m (negative = below).
+    pub min_rel_alt_m: f64,
+    /// Highest altitude relative to the start, m.
+    pub max_rel_alt_m: f64,
+    /// Speed limit, m/s.
+    pub max_speed_mps: f64,
+    /// Acceleration limit, m/s².
+    pub max_accel_mps2: f64,
+    /// Jerk limit, m/s³.
+    pub max_jerk_mps3: f64,
+    /// Abort when the estimate's horizontal σ exceeds this, m.
+    pub max_sigma_m: f64,
+    /// Abort this close to the envelope's edge, m.
+    pub margin_m: f64,
+    /// On abort: "hold" (one hold setpoint, then silence) or "stop" (silence only).
+    pub abort: String,
+}
+
+impl Default for TrajectoryConfig {
+    fn default() -> Self {
+        let p = crate::engine::trajectory::TrajectoryParams::preset_outdoor_horizontal();
+        let e = crate::engine::trajectory::Envelope::default();
+        Self {
+            enabled: false,
+            shape: "horizontal".into(),
+            amplitude_m: p.amplitude_m,
+            peak_to_peak_m: p.peak_to_peak_m,
+            speed_mps: p.speed_mps,
+            heading_deg: 0.0,
+            heading_from_vehicle: true,
+            leg_m: p.leg_m,
+            legs: p.legs,
+            setpoint_rate_hz: 20.0,
+            box_half_size_m: e.half_box_m,
+            min_rel_alt_m: e.min_rel_alt_m,
+            max_rel_alt_m: e.max_rel_alt_m,
+            max_speed_mps: e.max_speed_mps,
+            max_accel_mps2: e.max_accel_mps2,
+            max_jerk_mps3: e.max_jerk_mps3,
+            max_sigma_m: 10.0,
+            margin_m: 1.0,
+            abort: "hold".into(),
+        }
+    }
+}
+
+impl TrajectoryConfig {
+    /// The generator's parameters.
+    pub fn params(&self) -> crate::engine::trajectory::TrajectoryParams {
+        use crate::engine::trajectory::{Shape, TrajectoryParams};
+        TrajectoryParams {
+            shape: if self.shape == "vertical" {
+                Shape::Vertical
+            } else {
+                Shape::Horizontal
+            },
+            amplitude_m: self.amplitude_m,
+            peak_to_peak_m: self.peak_to_peak_m,
+            speed_mps: self.speed_mps,
+            heading_rad: self.heading_deg.to_radians(),
+            leg_m: self.leg_m,
+            legs: self.legs,
+        }
+    }
+    /// The envelope.
+    pub fn envelope(&self) -> crate::engine::trajectory::Envelope {
+        crate::engine::trajectory::Envelope {
+            half_box_m: self.box_half_size_m,
+            min_rel_alt_m: self.min_rel_alt_m,
+            max_rel_alt_m: self.max_rel_alt_m,
+            max_speed_mps: self.max_speed_mps,
+            max_accel_mps2: self.max_accel_mps2,
+            max_jerk_mps3: self.max_jerk_mps3,
+        }
+    }
 }
 
 /// `[gnss]`: when GNSS counts as lost.
@@ -501,6 +606,55 @@ impl Config {
                 return bad(key, format!("{v} must be a positive number"));
             }
         }
+        let tr = &self.trajectory;
+        if !["vertical", "horizontal"].contains(&tr.shape.as_str()) {
+            return bad(
+                "trajectory.shape",
+                format!("`{}` is not vertical|horizontal", tr.shape),
+            );
+        }
+        if !["hold", "stop"].contains(&tr.abort.as_str()) {
+            return bad(
+                "trajectory.abort",
+                format!("`{}` is not hold|stop", tr.abort),
+            );
+        }
+        if !(tr.setpoint_rate_hz.is_finite() && (10.0..=50.0).contains(&tr.setpoint_rate_hz)) {
+            return bad(
+                "trajectory.setpoint_rate_hz",
+                format!("{} is outside 10..=50 Hz", tr.setpoint_rate_hz),
+            );
+        }
+        if tr.min_rel_alt_m >= tr.max_rel_alt_m {
+            return bad(
+                "trajectory.min_rel_alt_m",
+                "must be below trajectory.max_rel_alt_m".into(),
+            );
+        }
+        for (key, v) in [
+            ("trajectory.box_half_size_m", tr.box_half_size_m),
+            ("trajectory.max_speed_mps", tr.max_speed_mps),
+            ("trajectory.max_accel_mps2", tr.max_accel_mps2),
+            ("trajectory.max_jerk_mps3", tr.max_jerk_mps3),
+            ("trajectory.max_sigma_m", tr.max_sigma_m),
+            ("trajectory.speed_mps", tr.speed_mps),
+            ("trajectory.leg_m", tr.leg_m),
+            ("trajectory.peak_to_peak_m", tr.peak_to_peak_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("{v} must be a positive number"));
+            }
+        }
+        if let Err(e) =
+            crate::engine::trajectory::Trajectory::plan(tr.params(), tr.envelope(), [0.0; 3])
+        {
+            if tr.enabled {
+                return bad(
+                    "trajectory",
+                    format!("the configured trajectory does not fit its envelope: {e}"),
+                );
+            }
+        }
         if self.gnss.timeout_ms < 200 {
             return bad("gnss.timeout_ms", "must be at least 200".into());
         }
@@ -584,6 +738,21 @@ impl Config {
                 from_us: (g.deny_after_s * 1e6) as u64,
                 until_us: (g.deny_until_s > 0.0).then_some((g.deny_until_s * 1e6) as u64),
             }),
+            flight: crate::engine::flight::FlightConfig {
+                enabled: self.trajectory.enabled,
+                params: self.trajectory.params(),
+                heading_from_vehicle: self.trajectory.heading_from_vehicle,
+                envelope: self.trajectory.envelope(),
+                setpoint_period_us: (1e6 / self.trajectory.setpoint_rate_hz).round() as u64,
+                abort: if self.trajectory.abort == "stop" {
+                    crate::engine::flight::AbortAction::Stop
+                } else {
+                    crate::engine::flight::AbortAction::Hold
+                },
+                max_sigma_m: self.trajectory.max_sigma_m,
+                margin_m: self.trajectory.margin_m,
+                ..crate::engine::flight::FlightConfig::default()
+            },
             ..EngineConfig::default()
         }
     }

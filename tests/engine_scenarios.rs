@@ -393,3 +393,108 @@ fn autopilot_reboot_mid_dr_reanchors_with_a_reset() {
     assert_ne!(before, after, "re-anchor must bump reset_counter");
     assert_eq!(r.engine.nav().mode(), NavMode::DeadReckoning);
 }
+
+#[test]
+fn trajectory_by_gcs_command_streams_and_aborts_on_mode_change() {
+    use quadposnet::engine::flight::FlightConfig;
+    use quadposnet::engine::types::{AutopilotKind, CommandIn, VehicleHeartbeat};
+    let cmd = |p1: f32| {
+        Input::Command(CommandIn {
+            from_system: 255,
+            from_component: 190,
+            command: 31011,
+            params: [p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        })
+    };
+    let mut inputs = straight_flight(12.0, 0.0, |_| true, true);
+    inputs.push((T0 + 5_000_000, cmd(1.0)));
+    // at 8 s the pilot switches to LOITER (5)
+    inputs.push((
+        T0 + 8_000_000,
+        Input::Heartbeat(VehicleHeartbeat {
+            mav_type: 2,
+            autopilot: AutopilotKind::ArduPilot,
+            base_mode: 129,
+            custom_mode: 5,
+            system_status: 4,
+        }),
+    ));
+    inputs.sort_by_key(|(t, _)| *t);
+    // the scripted heartbeats say GUIDED (4) until then; drop the later GUIDED ones
+    inputs.retain(|(t, i)| !(*t > T0 + 8_000_000 && matches!(i, Input::Heartbeat(_))));
+    let cfg = EngineConfig {
+        flight: FlightConfig {
+            enabled: true,
+            ..FlightConfig::default()
+        },
+        ..EngineConfig::default()
+    };
+    let r = run(cfg, Some(ConstantVelocity::new([0.0; 3])), &inputs);
+    let sps: Vec<u64> = r
+        .outputs
+        .iter()
+        .filter_map(|(t, o)| matches!(o, Output::Setpoint(_)).then_some(*t))
+        .collect();
+    assert!(sps.len() >= 55, "about 20 Hz for 3 s: {}", sps.len());
+    let last_sp = *sps.last().unwrap();
+    assert!(
+        last_sp <= T0 + 8_000_000 + 100_000,
+        "stopped within 100 ms of the mode change"
+    );
+    assert!(last_sp >= T0 + 8_000_000, "hold setpoint sent at the abort");
+    let texts: Vec<String> = r
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::StatusText { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.contains("ModeChanged")), "{texts:?}");
+    let acks: Vec<u8> = r
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::Ack {
+                command: 31011,
+                result,
+                ..
+            } => Some(*result),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(acks, vec![0]);
+}
+
+#[test]
+fn trajectory_refused_when_disabled_with_reason() {
+    use quadposnet::engine::types::CommandIn;
+    let mut inputs = straight_flight(3.0, 0.0, |_| true, true);
+    inputs.push((
+        T0 + 2_000_000,
+        Input::Command(CommandIn {
+            from_system: 255,
+            from_component: 190,
+            command: 31011,
+            params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        }),
+    ));
+    inputs.sort_by_key(|(t, _)| *t);
+    let r = run(EngineConfig::default(), None, &inputs);
+    assert!(!r
+        .outputs
+        .iter()
+        .any(|(_, o)| matches!(o, Output::Setpoint(_))));
+    assert!(r.outputs.iter().any(|(_, o)| matches!(
+        o,
+        Output::Ack {
+            command: 31011,
+            result: 4,
+            ..
+        }
+    )));
+    assert!(r
+        .outputs
+        .iter()
+        .any(|(_, o)| matches!(o, Output::StatusText { text, .. } if text.contains("disabled"))));
+}

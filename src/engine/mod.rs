@@ -9,10 +9,13 @@
 //! Ground-station commands the engine answers (COMMAND_LONG to our system/component):
 //! - `31010` (MAV_CMD_USER_1) param1 = 1: deny GNSS to the daemon (field trial: dead reckoning
 //!   starts as if GNSS were lost); param1 = 0: lift the denial (recovery then needs good GNSS).
+//! - `31011` (MAV_CMD_USER_2) param1 = 1: fly the configured periodic trajectory (only when
+//!   `[trajectory] enabled`, armed and in GUIDED/OFFBOARD); param1 = 0: stop it.
 //! - `31012` (MAV_CMD_USER_3): approve switching back to GNSS when `recovery = "hold"`;
 //!   param1 = 0 switches at once, param1 = 1 blends first.
 
 pub mod dr;
+pub mod flight;
 pub mod gnss;
 pub mod nav;
 pub mod rates;
@@ -24,6 +27,7 @@ pub mod types;
 pub mod vehicle;
 pub mod window;
 
+use flight::{FlightConfig, FlightContext, FlightOutput, FlightRunner, StopReason};
 use gnss::{GnssConfig, GnssMonitor, GnssState, GnssTransition};
 use nav::{NavConfig, NavMode, Navigator};
 use rates::{RateEvent, RatePlan, RateRequester};
@@ -35,6 +39,8 @@ use vehicle::{VehicleEvent, VehicleTracker};
 
 /// MAV_CMD_USER_1: deny / restore GNSS (param1 1 / 0).
 pub const CMD_DENY_GNSS: u16 = 31010;
+/// MAV_CMD_USER_2: start (param1 1) / stop (param1 0) the periodic trajectory.
+pub const CMD_TRAJECTORY: u16 = 31011;
 /// MAV_CMD_USER_3: approve the switch back to GNSS (param1 0 = now, 1 = blend).
 pub const CMD_APPROVE_SWITCH_BACK: u16 = 31012;
 
@@ -83,6 +89,10 @@ pub struct EngineConfig {
     pub recovery: RecoveryPolicy,
     /// A scheduled denial (field trials, replay scoring).
     pub deny: Option<DenySchedule>,
+    /// The periodic-trajectory generator.
+    pub flight: FlightConfig,
+    /// Fly as soon as the vehicle is armed and in GUIDED/OFFBOARD (CLI `--fly`).
+    pub fly_when_ready: bool,
 }
 
 impl Default for EngineConfig {
@@ -99,6 +109,8 @@ impl Default for EngineConfig {
             statustext_interval_us: 1_000_000,
             recovery: RecoveryPolicy::Blend,
             deny: None,
+            flight: FlightConfig::default(),
+            fly_when_ready: false,
         }
     }
 }
@@ -161,6 +173,7 @@ pub struct Engine {
     gnss: GnssMonitor,
     nav: Navigator,
     switcher: SourceSwitcher,
+    flight: FlightRunner,
     heartbeat: Cadence,
     vision: Cadence,
     telemetry: Cadence,
@@ -178,7 +191,12 @@ pub struct Engine {
 impl Engine {
     /// A new engine; without a regressor it tracks and reports but cannot dead-reckon.
     pub fn new(cfg: EngineConfig, regressor: Option<Box<dyn Regressor>>) -> Self {
+        let mut flight = FlightRunner::new(cfg.flight.clone());
+        if cfg.fly_when_ready {
+            flight.command_from_cli();
+        }
         Self {
+            flight,
             vehicle: VehicleTracker::new(cfg.vehicle_timeout_us),
             rates: RateRequester::new(cfg.rates.clone()),
             gnss: GnssMonitor::new(cfg.gnss.clone()),
@@ -249,6 +267,8 @@ impl Engine {
         for ev in sw_events {
             self.on_switch_event(ev, out);
         }
+
+        self.step_flight(t_us, input, out);
 
         if self.vision.due(t_us, self.cfg.vision_period_us) {
             if let Some(v) = self.nav.vision_estimate(t_us) {
@@ -356,7 +376,23 @@ impl Engine {
                 0
             }
             CMD_APPROVE_SWITCH_BACK => 1, // temporarily rejected: nothing to approve
-            _ => 3,                       // unsupported
+            CMD_TRAJECTORY => {
+                let ctx = self.flight_context(t_us);
+                let mut fo = Vec::new();
+                if c.params[0] >= 0.5 {
+                    self.flight.command_start(&ctx, &mut fo);
+                } else {
+                    self.flight.command_stop(&ctx, &mut fo);
+                }
+                let refused = fo.iter().any(|o| matches!(o, FlightOutput::Refused(_)));
+                self.flight_outputs(fo, out);
+                if refused {
+                    4 // failed: the reason went out as STATUSTEXT
+                } else {
+                    0
+                }
+            }
+            _ => 3, // unsupported
         };
         out.push(Output::Ack {
             to_system: c.from_system,
@@ -501,6 +537,67 @@ impl Engine {
         }
     }
 
+    fn flight_context(&self, t_us: u64) -> FlightContext {
+        let dr_ok = self.nav.mode() != NavMode::Tracking;
+        FlightContext {
+            t_us,
+            heartbeat: if self.vehicle.connected() {
+                self.vehicle.heartbeat().copied()
+            } else {
+                None
+            },
+            autopilot: self.vehicle.autopilot(),
+            position: self.nav.ekf_position(),
+            yaw_rad: self.nav.yaw_rad(),
+            estimate_ok: self.gnss.usable() || dr_ok,
+            sigma_h_m: self.nav.sigma_h_m(t_us),
+        }
+    }
+
+    fn step_flight(&mut self, t_us: u64, input: &Input, out: &mut Vec<Output>) {
+        let ctx = self.flight_context(t_us);
+        let mut fo = Vec::new();
+        match input {
+            Input::RcOverride => self.flight.abort(&ctx, StopReason::RcOverride, &mut fo),
+            Input::Link(LinkEvent::Down) => self.flight.abort(&ctx, StopReason::LinkLost, &mut fo),
+            _ => {}
+        }
+        self.flight.step(&ctx, &mut fo);
+        self.flight_outputs(fo, out);
+    }
+
+    fn flight_outputs(&mut self, fo: Vec<FlightOutput>, out: &mut Vec<Output>) {
+        for o in fo {
+            match o {
+                FlightOutput::Setpoint(s) => out.push(Output::Setpoint(s)),
+                FlightOutput::Started(d) => {
+                    out.push(Output::Event(format!("trajectory: started ({d:.0} s)")));
+                    self.say(
+                        Severity::Notice,
+                        if d > 0.0 {
+                            format!("QPN: trajectory start, {d:.0}s")
+                        } else {
+                            "QPN: trajectory primed, set OFFBOARD".into()
+                        },
+                    );
+                }
+                FlightOutput::Refused(r) => {
+                    out.push(Output::Event(format!("trajectory: refused: {r}")));
+                    self.say(Severity::Warning, format!("QPN: traj refused: {r}"));
+                }
+                FlightOutput::Stopped(r) => {
+                    out.push(Output::Event(format!("trajectory: stopped: {r:?}")));
+                    let sev = if r == StopReason::Finished {
+                        Severity::Notice
+                    } else {
+                        Severity::Warning
+                    };
+                    self.say(sev, format!("QPN: traj stop: {r:?}"));
+                }
+            }
+        }
+    }
+
     fn push_telemetry(&mut self, t_us: u64, out: &mut Vec<Output>) {
         let st = self.status();
         out.push(Output::NamedValue {
@@ -557,6 +654,11 @@ impl Engine {
     /// The GNSS monitor.
     pub fn gnss(&self) -> &GnssMonitor {
         &self.gnss
+    }
+
+    /// The trajectory runner.
+    pub fn flight(&self) -> &FlightRunner {
+        &self.flight
     }
 
     /// The navigator.

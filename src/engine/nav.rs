@@ -176,6 +176,16 @@ impl Navigator {
         }
     }
 
+    /// The EKF's latest position: (engine receive time, position, velocity).
+    pub fn ekf_position(&self) -> Option<(u64, [f64; 3], [f64; 3])> {
+        self.last_lpn.map(|(t, p)| (t, p.pos_ned_m, p.vel_ned_mps))
+    }
+
+    /// The vehicle's latest yaw, rad.
+    pub fn yaw_rad(&self) -> Option<f64> {
+        self.attitudes.back().map(|a| a.1.yaw_rad)
+    }
+
     /// True when a model is loaded.
     pub fn has_model(&self) -> bool {
         self.regressor.is_some()

@@ -299,6 +299,8 @@ pub enum Input {
     SimTruth(SimTruth),
     /// Link state from the I/O shell.
     Link(LinkEvent),
+    /// Someone is overriding the vehicle's RC channels (RC_CHANNELS_OVERRIDE to the vehicle).
+    RcOverride,
     /// Nothing arrived, time passed (the shell sends these at 10 Hz).
     Tick,
 }

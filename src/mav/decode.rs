@@ -116,6 +116,29 @@ pub fn decode(
                 ],
             }));
         }
+        MavMessage::RC_CHANNELS_OVERRIDE(d) => {
+            // from a ground station to the vehicle: a pilot taking over
+            if d.target_system != a.vehicle_system_id {
+                return Err(Ignored::NotForUs);
+            }
+            let active = [
+                d.chan1_raw,
+                d.chan2_raw,
+                d.chan3_raw,
+                d.chan4_raw,
+                d.chan5_raw,
+                d.chan6_raw,
+                d.chan7_raw,
+                d.chan8_raw,
+            ]
+            .iter()
+            .any(|&c| c != 0 && c != u16::MAX);
+            return if active {
+                Ok(Input::RcOverride)
+            } else {
+                Err(Ignored::Unused)
+            };
+        }
         _ => {}
     }
     if system_id != a.vehicle_system_id {
