@@ -535,7 +535,8 @@ mod tests {
     #[test]
     fn every_abort_cause_stops_on_the_same_step() {
         let g = hb(4, true);
-        let cases: Vec<(StopReason, Box<dyn Fn(&mut FlightContext)>)> = vec![
+        type Tweak = Box<dyn Fn(&mut FlightContext)>;
+        let cases: Vec<(StopReason, Tweak)> = vec![
             (StopReason::Disarmed, Box::new(|_c| {})),
             (StopReason::VehicleLost, Box::new(|c| c.heartbeat = None)),
             (
