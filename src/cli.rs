@@ -27,6 +27,25 @@ pub struct Cli {
 pub enum Command {
     /// Print the merged configuration (file + flags) as TOML and exit.
     CheckConfig(Overrides),
+    /// Plan the periodic trajectory; with --dry-run write it as CSV + SVG and send nothing.
+    Fly(FlyArgs),
+}
+
+/// `fly` arguments.
+#[derive(Debug, Clone, Args)]
+pub struct FlyArgs {
+    /// Only plan and write the path; send nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// A preset instead of `[trajectory]`: d4, d5, outdoor-horizontal, outdoor-vertical.
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Output directory for trajectory.csv and trajectory.svg.
+    #[arg(long, default_value = "out/fly")]
+    pub out: PathBuf,
+    /// Configuration overrides.
+    #[command(flatten)]
+    pub overrides: Overrides,
 }
 
 /// Flags that override the configuration file.
@@ -165,7 +184,9 @@ mod tests {
             "--imu-rate-hz",
             "100",
         ]);
-        let Command::CheckConfig(o) = &cli.command;
+        let Command::CheckConfig(o) = &cli.command else {
+            panic!("parsed the wrong subcommand")
+        };
         let mut cfg = Config::default();
         o.apply(&mut cfg).unwrap();
         assert_eq!(cfg.link.address, "serial:/dev/ttyAMA0:921600");

@@ -18,3 +18,4 @@ pub mod error;
 pub mod io;
 pub mod logging;
 pub mod mav;
+pub mod report;

@@ -1,5 +1,7 @@
 //! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
 
+pub mod fly;
+
 use crate::cli::{Cli, Command};
 use crate::error::Error;
 use std::process::ExitCode;
@@ -11,6 +13,21 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
         Command::CheckConfig(o) => {
             o.apply(&mut cfg)?;
             print!("{}", cfg.to_toml());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Fly(args) => {
+            args.overrides.apply(&mut cfg)?;
+            if !args.dry_run {
+                return Err(Error::Io(
+                    "fly without --dry-run is `quadposnet run --fly`".into(),
+                ));
+            }
+            let r = fly::dry_run(&cfg, args.preset.as_deref(), &args.out)?;
+            println!(
+                "planned {:.1} s, {} setpoints, peak {:.2} m/s, {:.2} m/s^2; nothing sent",
+                r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
+            );
+            println!("wrote {} and {}", r.csv.display(), r.svg.display());
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -1,0 +1,3 @@
+//! Reports for people: small dependency-free SVG plots and CSV writing helpers.
+
+pub mod svg;
