@@ -1,6 +1,7 @@
 //! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
 
 pub mod fly;
+pub mod score;
 
 use crate::cli::{Cli, Command};
 use crate::error::Error;
