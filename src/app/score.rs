@@ -120,18 +120,17 @@ pub fn score(
         samples.push(((s.0 - t0.0) as f64 * 1e-6, err, ekf_err));
     }
     let last = samples.last()?;
-    let rms = |f: &dyn Fn(&(f64, f64, Option<f64>)) -> Option<f64>| {
-        let v: Vec<f64> = samples.iter().filter_map(f).collect();
+    let rms = |v: Vec<f64>| {
         (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
     };
     Some(Score {
         from_us: t0.0,
         until_us: tr.last().map(|s| s.0).unwrap_or(t0.0),
         final_m: last.1,
-        rmse_m: rms(&|s| Some(s.1)).unwrap_or(0.0),
+        rmse_m: rms(samples.iter().map(|s| s.1).collect()).unwrap_or(0.0),
         max_m: samples.iter().map(|s| s.1).fold(0.0, f64::max),
         ekf_final_m: last.2,
-        ekf_rmse_m: rms(&|s| s.2),
+        ekf_rmse_m: rms(samples.iter().filter_map(|s| s.2).collect()),
         ekf_max_m: samples.iter().filter_map(|s| s.2).reduce(f64::max),
         truth_path_m: path,
         samples: samples.clone(),
