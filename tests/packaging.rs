@@ -78,7 +78,7 @@ fn span_s(v: &str) -> f64 {
 #[test]
 fn unit_runs_the_daemon_as_a_dialout_user_and_restarts_it() {
     let u = unit();
-    // Exactly the live daemon with the system config: nothing that flies or denies GNSS.
+    // Exactly the live daemon with the system config: nothing that flies (`--fly`) or denies GNSS.
     assert_eq!(
         one(&u, "Service", "ExecStart"),
         "/usr/bin/quadposnet run --config /etc/quadposnet/config.toml"
@@ -136,6 +136,9 @@ fn pi_config_is_valid_and_does_nothing_on_its_own() {
     let path = repo().join("packaging/config.pi.toml");
     let cfg = Config::from_file(&path).expect("packaging/config.pi.toml must validate");
     assert_eq!(cfg.link.address, "serial:/dev/ttyAMA0:921600");
+    // The service never flies on its own: the trajectory generator stays disabled (it also needs
+    // command 31011 or `run --fly`, armed, GUIDED/OFFBOARD).
+    assert!(!cfg.trajectory.enabled, "[trajectory] enabled must stay false");
     // No scheduled denial: a field trial is started explicitly (flag or GCS command 31010).
     assert_eq!(cfg.gnss.deny_after_s, 0.0);
     assert_eq!(cfg.gnss.deny_until_s, 0.0);
