@@ -57,7 +57,12 @@ fn one<'a>(u: &'a Unit, section: &str, key: &str) -> &'a str {
 fn words(u: &Unit, section: &str, key: &str) -> Vec<String> {
     u.get(section)
         .and_then(|s| s.get(key))
-        .map(|vs| vs.iter().flat_map(|v| v.split_whitespace()).map(String::from).collect())
+        .map(|vs| {
+            vs.iter()
+                .flat_map(|v| v.split_whitespace())
+                .map(String::from)
+                .collect()
+        })
         .unwrap_or_default()
 }
 
@@ -92,12 +97,17 @@ fn unit_runs_the_daemon_as_a_dialout_user_and_restarts_it() {
     // Enough start attempts that a crash loop in flight keeps being restarted for a while.
     let burst: u32 = one(&u, "Unit", "StartLimitBurst").parse().unwrap();
     let interval = span_s(one(&u, "Unit", "StartLimitIntervalSec"));
-    assert!(f64::from(burst) * rs >= interval * 0.5, "start limit too tight");
+    assert!(
+        f64::from(burst) * rs >= interval * 0.5,
+        "start limit too tight"
+    );
     assert!(words(&u, "Unit", "After").contains(&"network.target".to_string()));
     assert_eq!(one(&u, "Install", "WantedBy"), "multi-user.target");
     // journald.
     assert_eq!(one(&u, "Service", "StandardError"), "journal");
-    assert!(u["Service"]["Environment"].iter().any(|e| e == "NO_COLOR=1"));
+    assert!(u["Service"]["Environment"]
+        .iter()
+        .any(|e| e == "NO_COLOR=1"));
 }
 
 #[test]
@@ -114,14 +124,20 @@ fn unit_hardening_keeps_the_serial_port_reachable() {
         assert_eq!(one(&u, "Service", k), v, "{k}");
     }
     // These hide or block /dev/ttyAMA0, /dev/ttyACM0 (see the comments in the unit).
-    assert!(!s.contains_key("PrivateDevices"), "PrivateDevices hides the tty");
+    assert!(
+        !s.contains_key("PrivateDevices"),
+        "PrivateDevices hides the tty"
+    );
     assert!(
         !s.contains_key("ProtectClock"),
         "ProtectClock implies DeviceAllow=char-rtc (systemd <= 252 then blocks ttys)"
     );
     assert!(!s.contains_key("DeviceAllow") && !s.contains_key("DevicePolicy"));
     assert!(!s.contains_key("PrivateNetwork") && !s.contains_key("IPAddressDeny"));
-    assert!(!s.contains_key("PrivateUsers"), "PrivateUsers unmaps group dialout");
+    assert!(
+        !s.contains_key("PrivateUsers"),
+        "PrivateUsers unmaps group dialout"
+    );
     // The capability bounding set is empty: serial access needs no capability.
     assert_eq!(one(&u, "Service", "CapabilityBoundingSet"), "");
     // UDP/TCP links need these families.
@@ -138,7 +154,10 @@ fn pi_config_is_valid_and_does_nothing_on_its_own() {
     assert_eq!(cfg.link.address, "serial:/dev/ttyAMA0:921600");
     // The service never flies on its own: the trajectory generator stays disabled (it also needs
     // command 31011 or `run --fly`, armed, GUIDED/OFFBOARD).
-    assert!(!cfg.trajectory.enabled, "[trajectory] enabled must stay false");
+    assert!(
+        !cfg.trajectory.enabled,
+        "[trajectory] enabled must stay false"
+    );
     // No scheduled denial: a field trial is started explicitly (flag or GCS command 31010).
     assert_eq!(cfg.gnss.deny_after_s, 0.0);
     assert_eq!(cfg.gnss.deny_until_s, 0.0);
@@ -176,7 +195,9 @@ fn toml_snippets_in_the_guides_validate() {
         let mut block: Option<(usize, String)> = None;
         for (i, line) in text.lines().enumerate() {
             match &mut block {
-                None if line.trim_start().starts_with("```toml") => block = Some((i + 1, String::new())),
+                None if line.trim_start().starts_with("```toml") => {
+                    block = Some((i + 1, String::new()))
+                }
                 Some((start, body)) if line.trim_start().starts_with("```") => {
                     let origin = PathBuf::from(format!("{}:{start}", f.display()));
                     if let Err(e) = Config::from_toml(body, &origin) {
@@ -192,7 +213,11 @@ fn toml_snippets_in_the_guides_validate() {
                 None => {}
             }
         }
-        assert!(block.is_none(), "{}: unterminated ```toml block", f.display());
+        assert!(
+            block.is_none(),
+            "{}: unterminated ```toml block",
+            f.display()
+        );
     }
     eprintln!("{checked} TOML snippets validated");
 }
@@ -220,14 +245,20 @@ fn install(root: &Path, extra: &[&str]) -> std::process::Output {
 fn tree(root: &Path) -> Vec<String> {
     fn walk(root: &Path, dir: &Path, out: &mut Vec<String>) {
         use std::os::unix::fs::PermissionsExt;
-        let mut entries: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap()).collect();
+        let mut entries: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap())
+            .collect();
         entries.sort_by_key(|e| e.file_name());
         for e in entries {
             let p = e.path();
             let rel = p.strip_prefix(root).unwrap().display().to_string();
             let md = std::fs::symlink_metadata(&p).unwrap();
             if md.file_type().is_symlink() {
-                out.push(format!("{rel} -> {}", std::fs::read_link(&p).unwrap().display()));
+                out.push(format!(
+                    "{rel} -> {}",
+                    std::fs::read_link(&p).unwrap().display()
+                ));
             } else if md.is_dir() {
                 out.push(format!("{rel}/ {:o}", md.permissions().mode() & 0o7777));
                 walk(root, &p, out);
@@ -294,7 +325,10 @@ fn install_script_stages_a_complete_tree_and_uninstalls() {
         for m in &committed {
             assert!(models.join(m.file_name()).is_file(), "{:?}", m.file_name());
         }
-        assert!(models.join("default.onnx").is_file(), "default.onnx resolves");
+        assert!(
+            models.join("default.onnx").is_file(),
+            "default.onnx resolves"
+        );
         assert_eq!(
             installed.model.path,
             Path::new("/usr/share/quadposnet/models/default.onnx")
