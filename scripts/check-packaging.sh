@@ -14,8 +14,10 @@
 #   4. cargo test --test packaging: unit keys, Pi config, TOML snippets in docs/, and a staging
 #      install-pi.sh --prefix run (tree, modes, idempotence, config kept, uninstall, purge)
 #   5. a staging install driven from here, the installed config checked by the installed binary
-#   6. strace of the native binary (check-config, replay of tests/data/*.tlog): every system call
-#      it makes must pass the unit's SystemCallFilter= (the unit kills it with EPERM otherwise)
+#   6. strace of the native binary (check-config, replay of tests/data/*.tlog, and `run` for 3 s on
+#      a UDP and a pseudo-terminal serial link once `run` exists): every system call it makes must
+#      pass the unit's SystemCallFilter= (it would fail with EPERM under the unit otherwise). x86-64
+#      syscall names; the aarch64 set is the same minus legacy calls (open, poll, ...).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -157,8 +159,37 @@ if need strace strace && command -v systemd-analyze >/dev/null 2>&1; then
     for r in "${runs[@]}"; do
         # shellcheck disable=SC2086 # $r is a word list on purpose
         strace -f -qq -o "$WORK/trace" -e trace=all "$BIN" $r >/dev/null 2>&1 || true
-        sed -n 's/^\([0-9]* \)\{0,1\}\([a-z_0-9]*\)(.*/\2/p' "$WORK/trace" >>"$WORK/called"
+        sed -nE 's/^([0-9]+ +)?([a-z_0-9]+)\(.*/\2/p' "$WORK/trace" >>"$WORK/called"
     done
+    # The live daemon (once `run` exists): a few seconds on a UDP link and on a pseudo-terminal
+    # serial link (open, termios ioctls), then SIGTERM, all under strace.
+    if "$BIN" --help | grep -q '^  run ' && "$BIN" run --help 2>/dev/null | grep -q -- '--link'; then
+        live_links=("udpin:127.0.0.1:14599")
+        pty_pid=""
+        if command -v python3 >/dev/null 2>&1; then
+            python3 -c 'import os, pty, sys, time
+m, s = pty.openpty()
+print(os.ttyname(s), flush=True)
+time.sleep(30)' >"$WORK/pty" &
+            pty_pid=$!
+            for _ in 1 2 3 4 5 6 7 8 9 10; do [ -s "$WORK/pty" ] && break; sleep 0.2; done
+            [ -s "$WORK/pty" ] && live_links+=("serial:$(head -1 "$WORK/pty"):921600")
+        fi
+        for l in "${live_links[@]}"; do
+            strace -f -qq -o "$WORK/trace" "$BIN" --config config/default.toml run --link "$l" \
+                --no-record >/dev/null 2>&1 &
+            st=$!
+            sleep 3
+            child=$(pgrep -P "$st" | head -1 || true)
+            [ -z "$child" ] || kill -TERM "$child" 2>/dev/null || true
+            wait "$st" 2>/dev/null || true
+            sed -nE 's/^([0-9]+ +)?([a-z_0-9]+)\(.*/\2/p' "$WORK/trace" >>"$WORK/called"
+            runs+=("run --link $l")
+        done
+        [ -z "$pty_pid" ] || kill "$pty_pid" 2>/dev/null || true
+    else
+        echo "   (no 'run' subcommand with --link in this build: live mode not traced yet)"
+    fi
     sort -u "$WORK/called" -o "$WORK/called"
     # execve is the exec of the binary itself (systemd applies the filter before it).
     missing=$(comm -23 "$WORK/called" "$WORK/allowed" | grep -vx 'execve' || true)

@@ -165,7 +165,7 @@ if [ -z "$BIN" ]; then
         die "no binary: run scripts/build-pi.sh (cross build) or cargo build --release, or pass --bin FILE"
     fi
 fi
-[ -f "$BIN" ] && [ -x "$BIN" ] || die "$BIN is not an executable file"
+if [ ! -f "$BIN" ] || [ ! -x "$BIN" ]; then die "$BIN is not an executable file"; fi
 machine=$(elf_machine "$BIN")
 case "$machine" in
     b700) arch=aarch64 ;;
