@@ -18,6 +18,8 @@
 #      a UDP and a pseudo-terminal serial link once `run` exists): every system call it makes must
 #      pass the unit's SystemCallFilter= (it would fail with EPERM under the unit otherwise). x86-64
 #      syscall names; the aarch64 set is the same minus legacy calls (open, poll, ...).
+#   7. as root: the real install (user, dialout, owners, modes, uninstall, purge) inside a private
+#      mount namespace with throw-away overlays on /etc, /usr, /var (nothing reaches the host)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -201,6 +203,46 @@ time.sleep(30)' >"$WORK/pty" &
     echo "   ok"
 else
     say "SKIP syscall check (strace or systemd-analyze missing)"
+fi
+
+# ---------------------------------------------------------------------------- 7. real install
+# The real (non-staging) path: system user, dialout, ownership, modes, the service user reading
+# its config and writing tlogs, idempotence, --uninstall --purge. Run as root inside a private
+# mount namespace with throw-away overlays on /etc, /usr and /var, so nothing reaches this machine.
+if [ "$(id -u)" -eq 0 ] && unshare -m --propagation private true 2>/dev/null &&
+    grep -qw overlay /proc/filesystems && command -v runuser >/dev/null 2>&1; then
+    say "real install in a throw-away mount namespace (overlays on /etc /usr /var)"
+    cat >"$WORK/real.sh" <<'REAL'
+set -euo pipefail
+bin=$1
+t=$(mktemp -d)
+mount -t tmpfs tmpfs "$t"
+for d in etc usr var; do
+    mkdir -p "$t/$d.up" "$t/$d.work"
+    mount -t overlay overlay -o "lowerdir=/$d,upperdir=$t/$d.up,workdir=$t/$d.work" "/$d"
+done
+check() { [ "$(stat -c '%U:%G %a' "$1")" = "$2" ] || { echo "   $1: $(stat -c '%U:%G %a' "$1"), want $2"; exit 1; }; }
+bash scripts/install-pi.sh --bin "$bin" --no-start >/dev/null
+id -nG quadposnet | tr ' ' '\n' | grep -qx dialout || { echo "   quadposnet not in dialout"; exit 1; }
+[ "$(getent passwd quadposnet | cut -d: -f6,7)" = "/var/lib/quadposnet:/usr/sbin/nologin" ] || { echo "   bad home/shell"; exit 1; }
+check /usr/bin/quadposnet "root:root 755"
+check /etc/quadposnet/config.toml "root:quadposnet 640"
+check /var/lib/quadposnet "quadposnet:quadposnet 750"
+check /var/lib/quadposnet/tlogs "quadposnet:quadposnet 750"
+check /etc/systemd/system/quadposnet.service "root:root 644"
+runuser -u quadposnet -- /usr/bin/quadposnet --config /etc/quadposnet/config.toml check-config >/dev/null
+runuser -u quadposnet -- touch /var/lib/quadposnet/tlogs/probe
+bash scripts/install-pi.sh --bin "$bin" --no-start >/dev/null   # idempotent, user exists
+bash scripts/install-pi.sh --uninstall >/dev/null
+[ ! -e /usr/bin/quadposnet ] && [ -f /etc/quadposnet/config.toml ] && [ -f /var/lib/quadposnet/tlogs/probe ] || { echo "   uninstall removed too much or too little"; exit 1; }
+bash scripts/install-pi.sh --uninstall --purge >/dev/null
+! id quadposnet >/dev/null 2>&1 && [ ! -e /etc/quadposnet ] && [ ! -e /var/lib/quadposnet ] || { echo "   purge left something"; exit 1; }
+echo "   ok: user quadposnet in dialout, owners and modes, service user reads config and writes tlogs, uninstall keeps config/tlogs, purge removes all"
+REAL
+    unshare -m --propagation private bash "$WORK/real.sh" "$BIN" || fail "real install in a namespace"
+    ! id quadposnet >/dev/null 2>&1 || [ -n "$before" ] || fail "the namespace test leaked a user"
+else
+    say "SKIP real install test (needs root, unshare and overlayfs)"
 fi
 
 say "packaging checks passed"
