@@ -1,0 +1,873 @@
+//! Telemetry logs (`.tlog`): a sans-IO record decoder, sync/async readers and a writer.
+//!
+//! A tlog is a plain sequence of records: an 8-byte big-endian UNIX time in µs (when the
+//! recorder received or sent the frame), then one raw MAVLink frame (v1 `0xFE` or v2 `0xFD`,
+//! possibly signed). There is no header, no index and no direction flag. MAVProxy, Mission
+//! Planner, QGroundControl, mavlink-router and our own recorder all write this format.
+//!
+//! [`TlogDecoder`] accepts arbitrary chunks and yields [`TlogEvent`]s. A candidate record is
+//! accepted only when the byte at offset 8 is a start byte, the frame is complete and passes
+//! the CRC check of [`FrameDecoder`] (frames of an unknown message id cannot be checked and are
+//! reported as [`TlogEvent::Unknown`], counted by id), and its timestamp is plausible: within
+//! ±1 day of the previous record, or — for the first record or after a clock jump — inside
+//! 2000..2100 (or at offset 0 of the stream). Anything else is skipped one byte at a time and
+//! counted, so a timestamp that happens to contain `0xFD`/`0xFE` or a run of garbage never
+//! produces phantom records. A truncated last record is reported with its byte offset by
+//! [`TlogDecoder::finish`]. No byte sequence makes it panic.
+
+use crate::mav::frame::{FrameDecoder, FrameEvent, MavVersion, RawFrame, STX_V1, STX_V2};
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+
+/// Length of the big-endian µs timestamp in front of every frame.
+pub const TIMESTAMP_LEN: usize = 8;
+/// A record timestamp may differ from its predecessor by at most this much (1 day), µs.
+pub const MAX_NEIGHBOUR_JUMP_US: u64 = 86_400 * 1_000_000;
+/// Earliest plausible record time: 2000-01-01T00:00:00Z, µs.
+pub const EPOCH_MIN_US: u64 = 946_684_800 * 1_000_000;
+/// Latest plausible record time: 2100-01-01T00:00:00Z, µs.
+pub const EPOCH_MAX_US: u64 = 4_102_444_800 * 1_000_000;
+/// A reader that found no record in this many leading bytes gives up: not a tlog.
+pub const SNIFF_LEN: u64 = 64 * 1024;
+/// MAVLink 2 incompatibility flag for a signed frame.
+const IFLAG_SIGNED: u8 = 0x01;
+
+/// One record: receive time, the frame, and where it started in the stream.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TlogRecord {
+    /// Record time, UNIX µs (big-endian on disk).
+    pub t_us: u64,
+    /// The raw frame as it was on the wire.
+    pub frame: RawFrame,
+    /// Byte offset of the record (its timestamp) from the start of the stream.
+    pub offset: u64,
+}
+
+/// What the decoder found next.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TlogEvent {
+    /// A record whose frame has a known message id and a valid CRC.
+    Record(TlogRecord),
+    /// A record whose frame has a message id the dialect does not know: CRC unchecked, so
+    /// it is counted but must not be decoded or trusted.
+    Unknown(TlogRecord),
+}
+
+impl TlogEvent {
+    /// The record, whichever kind it is.
+    pub fn record(&self) -> &TlogRecord {
+        match self {
+            TlogEvent::Record(r) | TlogEvent::Unknown(r) => r,
+        }
+    }
+}
+
+/// Bytes left over at the end of a stream that look like the start of a record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct TruncatedTail {
+    /// Offset of the incomplete record.
+    pub offset: u64,
+    /// How many bytes of it are present.
+    pub len: u64,
+}
+
+/// Counters of what the decoder accepted and what it had to throw away.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct TlogStats {
+    /// Records with a known, CRC-checked frame.
+    pub records: u64,
+    /// Records with an unknown message id.
+    pub unknown: u64,
+    /// Unknown-id records by message id.
+    pub unknown_by_id: BTreeMap<u32, u64>,
+    /// MAVLink 1 frames accepted (both kinds of record).
+    pub v1_frames: u64,
+    /// MAVLink 2 frames accepted.
+    pub v2_frames: u64,
+    /// Signed MAVLink 2 frames accepted.
+    pub signed_frames: u64,
+    /// Candidate records rejected for a bad CRC.
+    pub bad_crc: u64,
+    /// Candidate records (known frame, good CRC) rejected for an implausible timestamp.
+    pub bad_time: u64,
+    /// Accepted records whose time jumped by more than a day from the previous record.
+    pub time_jumps: u64,
+    /// Bytes skipped while resyncing (not counting a truncated tail).
+    pub skipped_bytes: u64,
+    /// Runs of skipped bytes (each resync counts once).
+    pub resyncs: u64,
+    /// Offset of the first skipped byte, if any.
+    pub first_skip_offset: Option<u64>,
+    /// A truncated last record, once [`TlogDecoder::finish`] found one.
+    pub truncated_tail: Option<TruncatedTail>,
+}
+
+/// Streaming tlog decoder (sans-IO). Feed bytes with [`TlogDecoder::push`], take events with
+/// [`TlogDecoder::next_event`], call [`TlogDecoder::finish`] at end of stream.
+#[derive(Debug, Default)]
+pub struct TlogDecoder {
+    buf: Vec<u8>,
+    /// Read position in `buf`.
+    pos: usize,
+    /// Stream offset of `buf[0]`.
+    base: u64,
+    /// Time of the last accepted record.
+    last_t_us: Option<u64>,
+    /// True while skipping bytes (so a run counts as one resync).
+    skipping: bool,
+    /// Validates one candidate frame at a time.
+    probe: FrameDecoder,
+    stats: TlogStats,
+}
+
+enum Candidate {
+    NeedMore,
+    Reject,
+    Accept(TlogEvent, usize),
+}
+
+/// Length of the frame starting at `b[0]` (a start byte), if the header is complete and sane.
+/// `Err(())` when the header cannot start a frame we can parse.
+fn frame_len(b: &[u8]) -> Option<Result<usize, ()>> {
+    match b.first()? {
+        &STX_V1 => {
+            let len = *b.get(1)? as usize;
+            Some(Ok(1 + 5 + len + 2))
+        }
+        &STX_V2 => {
+            let len = *b.get(1)? as usize;
+            let incompat = *b.get(2)?;
+            if incompat & !IFLAG_SIGNED != 0 {
+                return Some(Err(()));
+            }
+            let sig = if incompat & IFLAG_SIGNED != 0 { 13 } else { 0 };
+            Some(Ok(1 + 9 + len + 2 + sig))
+        }
+        _ => Some(Err(())),
+    }
+}
+
+fn epoch_plausible(t_us: u64) -> bool {
+    (EPOCH_MIN_US..EPOCH_MAX_US).contains(&t_us)
+}
+
+impl TlogDecoder {
+    /// A decoder at stream offset 0.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Append bytes read from a file or socket.
+    pub fn push(&mut self, bytes: &[u8]) {
+        if self.pos > 0 && self.pos >= self.buf.len() / 2 {
+            self.buf.drain(..self.pos);
+            self.base += self.pos as u64;
+            self.pos = 0;
+        }
+        self.buf.extend_from_slice(bytes);
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> &TlogStats {
+        &self.stats
+    }
+
+    /// Bytes buffered but not yet turned into a record or skipped.
+    pub fn pending(&self) -> usize {
+        self.buf.len() - self.pos
+    }
+
+    /// Stream offset of the next byte to be examined.
+    pub fn offset(&self) -> u64 {
+        self.base + self.pos as u64
+    }
+
+    /// Records (of both kinds) accepted so far.
+    pub fn records_seen(&self) -> u64 {
+        self.stats.records + self.stats.unknown
+    }
+
+    fn skip_one(&mut self) {
+        if !self.skipping {
+            self.skipping = true;
+            self.stats.resyncs += 1;
+            if self.stats.first_skip_offset.is_none() {
+                self.stats.first_skip_offset = Some(self.offset());
+            }
+        }
+        self.stats.skipped_bytes += 1;
+        self.pos += 1;
+    }
+
+    /// The next record in the buffered bytes, or `None` when more bytes are needed.
+    pub fn next_event(&mut self) -> Option<TlogEvent> {
+        loop {
+            match self.candidate() {
+                Candidate::NeedMore => return None,
+                Candidate::Reject => self.skip_one(),
+                Candidate::Accept(ev, len) => {
+                    self.skipping = false;
+                    self.pos += len;
+                    let rec = ev.record();
+                    if let Some(prev) = self.last_t_us {
+                        if rec.t_us.abs_diff(prev) > MAX_NEIGHBOUR_JUMP_US {
+                            self.stats.time_jumps += 1;
+                        }
+                    }
+                    self.last_t_us = Some(rec.t_us);
+                    match rec.frame.version {
+                        MavVersion::V1 => self.stats.v1_frames += 1,
+                        MavVersion::V2 => self.stats.v2_frames += 1,
+                    }
+                    if rec.frame.version == MavVersion::V2
+                        && rec
+                            .frame
+                            .bytes
+                            .get(2)
+                            .is_some_and(|f| f & IFLAG_SIGNED != 0)
+                    {
+                        self.stats.signed_frames += 1;
+                    }
+                    match &ev {
+                        TlogEvent::Record(_) => self.stats.records += 1,
+                        TlogEvent::Unknown(r) => {
+                            self.stats.unknown += 1;
+                            *self
+                                .stats
+                                .unknown_by_id
+                                .entry(r.frame.message_id)
+                                .or_insert(0) += 1;
+                        }
+                    }
+                    return Some(ev);
+                }
+            }
+        }
+    }
+
+    /// Examine the record that would start at the current position.
+    fn candidate(&mut self) -> Candidate {
+        let b = &self.buf[self.pos..];
+        if b.len() <= TIMESTAMP_LEN {
+            return Candidate::NeedMore;
+        }
+        let magic = b[TIMESTAMP_LEN];
+        if magic != STX_V1 && magic != STX_V2 {
+            return Candidate::Reject;
+        }
+        let total = match frame_len(&b[TIMESTAMP_LEN..]) {
+            None => return Candidate::NeedMore,
+            Some(Err(())) => return Candidate::Reject,
+            Some(Ok(n)) => n,
+        };
+        if b.len() < TIMESTAMP_LEN + total {
+            return Candidate::NeedMore;
+        }
+        let mut ts = [0u8; TIMESTAMP_LEN];
+        ts.copy_from_slice(&b[..TIMESTAMP_LEN]);
+        let t_us = u64::from_be_bytes(ts);
+        let near_prev = self
+            .last_t_us
+            .is_some_and(|p| t_us.abs_diff(p) <= MAX_NEIGHBOUR_JUMP_US);
+        let at_start = self.offset() == 0;
+
+        // CRC (and structure) through the frame decoder, on exactly this frame's bytes.
+        self.probe.discard_pending();
+        let before = self.probe.stats();
+        self.probe.push(&b[TIMESTAMP_LEN..TIMESTAMP_LEN + total]);
+        let ev = self.probe.next_event();
+        let after = self.probe.stats();
+        let clean = after.skipped_bytes == before.skipped_bytes;
+        let frame_ok = |f: &RawFrame| clean && f.bytes.len() == total;
+        let offset = self.offset();
+        match ev {
+            Some(FrameEvent::Frame(frame)) if frame_ok(&frame) => {
+                // A checked frame: accept a clock jump to a plausible epoch, never garbage time.
+                if near_prev || epoch_plausible(t_us) || (self.last_t_us.is_none() && at_start) {
+                    let rec = TlogRecord {
+                        t_us,
+                        frame,
+                        offset,
+                    };
+                    Candidate::Accept(TlogEvent::Record(rec), TIMESTAMP_LEN + total)
+                } else {
+                    self.stats.bad_time += 1;
+                    Candidate::Reject
+                }
+            }
+            Some(FrameEvent::Unknown(frame)) if frame_ok(&frame) => {
+                // Unchecked: only where the time fits its neighbours (or opens the stream).
+                let first_ok = self.last_t_us.is_none() && (epoch_plausible(t_us) || at_start);
+                if near_prev || first_ok {
+                    let rec = TlogRecord {
+                        t_us,
+                        frame,
+                        offset,
+                    };
+                    Candidate::Accept(TlogEvent::Unknown(rec), TIMESTAMP_LEN + total)
+                } else {
+                    Candidate::Reject
+                }
+            }
+            _ => {
+                if after.bad_crc > before.bad_crc {
+                    self.stats.bad_crc += 1;
+                }
+                Candidate::Reject
+            }
+        }
+    }
+
+    /// End of stream: whatever is left is a truncated record (if it could still become one)
+    /// or garbage. Returns the truncated tail, also kept in the stats.
+    pub fn finish(&mut self) -> Option<TruncatedTail> {
+        // Anything that can never complete is skipped first.
+        while self.pending() > 0 {
+            let b = &self.buf[self.pos..];
+            let could_be_record = if b.len() <= TIMESTAMP_LEN {
+                true
+            } else {
+                let magic = b[TIMESTAMP_LEN];
+                (magic == STX_V1 || magic == STX_V2)
+                    && !matches!(frame_len(&b[TIMESTAMP_LEN..]), Some(Err(())))
+            };
+            if could_be_record {
+                break;
+            }
+            self.skip_one();
+        }
+        let len = self.pending() as u64;
+        self.skipping = false;
+        if len == 0 {
+            return None;
+        }
+        let tail = TruncatedTail {
+            offset: self.offset(),
+            len,
+        };
+        self.pos = self.buf.len();
+        self.stats.truncated_tail = Some(tail);
+        Some(tail)
+    }
+}
+
+/// What went wrong reading or writing a tlog.
+#[derive(Debug, thiserror::Error)]
+pub enum TlogErrorKind {
+    /// The operating system refused or failed.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// Not a single record in the leading bytes.
+    #[error("no MAVLink records in the first {scanned} bytes — is this a tlog?")]
+    NotATlog {
+        /// How many bytes were examined.
+        scanned: u64,
+    },
+    /// A frame too long for a record (writer side).
+    #[error("frame of {0} bytes is not a MAVLink frame")]
+    BadFrame(usize),
+}
+
+/// An error reading or writing a tlog, naming the file and the byte offset.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: at byte {offset}: {kind}", path.display())]
+pub struct TlogError {
+    /// The file (or a description of the stream).
+    pub path: PathBuf,
+    /// Byte offset at which it happened.
+    pub offset: u64,
+    /// What happened.
+    #[source]
+    pub kind: TlogErrorKind,
+}
+
+/// Blocking tlog reader over any [`Read`]; an iterator of events.
+///
+/// Fails with [`TlogErrorKind::NotATlog`] when the first [`SNIFF_LEN`] bytes (or the whole,
+/// shorter, stream) hold no record. After end of stream, [`TlogReader::stats`] holds the
+/// counters including a truncated tail.
+pub struct TlogReader<R> {
+    inner: R,
+    path: PathBuf,
+    dec: TlogDecoder,
+    read_bytes: u64,
+    eof: bool,
+    failed: bool,
+    chunk: Vec<u8>,
+}
+
+impl TlogReader<std::io::BufReader<std::fs::File>> {
+    /// Open a file for reading.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, TlogError> {
+        let path = path.as_ref();
+        let f = std::fs::File::open(path).map_err(|e| TlogError {
+            path: path.to_path_buf(),
+            offset: 0,
+            kind: e.into(),
+        })?;
+        Ok(Self::new(std::io::BufReader::new(f), path))
+    }
+}
+
+impl<R: Read> TlogReader<R> {
+    /// Wrap a reader; `path` names it in errors.
+    pub fn new(inner: R, path: impl Into<PathBuf>) -> Self {
+        Self {
+            inner,
+            path: path.into(),
+            dec: TlogDecoder::new(),
+            read_bytes: 0,
+            eof: false,
+            failed: false,
+            chunk: vec![0; 64 * 1024],
+        }
+    }
+
+    /// Decoder counters so far.
+    pub fn stats(&self) -> &TlogStats {
+        self.dec.stats()
+    }
+
+    /// Bytes read from the underlying reader so far.
+    pub fn bytes_read(&self) -> u64 {
+        self.read_bytes
+    }
+
+    fn not_a_tlog(&self) -> Option<TlogError> {
+        (self.dec.records_seen() == 0 && self.dec.offset() >= SNIFF_LEN.min(self.read_bytes)).then(
+            || TlogError {
+                path: self.path.clone(),
+                offset: 0,
+                kind: TlogErrorKind::NotATlog {
+                    scanned: self.read_bytes.min(SNIFF_LEN.max(self.dec.offset())),
+                },
+            },
+        )
+    }
+}
+
+impl<R: Read> Iterator for TlogReader<R> {
+    type Item = Result<TlogEvent, TlogError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.failed {
+            return None;
+        }
+        loop {
+            if let Some(ev) = self.dec.next_event() {
+                return Some(Ok(ev));
+            }
+            if self.dec.records_seen() == 0 && self.dec.offset() >= SNIFF_LEN {
+                self.failed = true;
+                return self.not_a_tlog().map(Err);
+            }
+            if self.eof {
+                self.dec.finish();
+                self.failed = true;
+                if self.read_bytes > 0 {
+                    return self.not_a_tlog().map(Err);
+                }
+                return None;
+            }
+            match self.inner.read(&mut self.chunk) {
+                Ok(0) => self.eof = true,
+                Ok(n) => {
+                    self.read_bytes += n as u64;
+                    self.dec.push(&self.chunk[..n]);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    self.failed = true;
+                    return Some(Err(TlogError {
+                        path: self.path.clone(),
+                        offset: self.read_bytes,
+                        kind: e.into(),
+                    }));
+                }
+            }
+        }
+    }
+}
+
+/// Async tlog reader over any [`AsyncRead`] (same rules as [`TlogReader`]).
+pub struct AsyncTlogReader<R> {
+    inner: R,
+    path: PathBuf,
+    dec: TlogDecoder,
+    read_bytes: u64,
+    done: bool,
+    chunk: Vec<u8>,
+}
+
+impl<R: AsyncRead + Unpin> AsyncTlogReader<R> {
+    /// Wrap a reader; `path` names it in errors.
+    pub fn new(inner: R, path: impl Into<PathBuf>) -> Self {
+        Self {
+            inner,
+            path: path.into(),
+            dec: TlogDecoder::new(),
+            read_bytes: 0,
+            done: false,
+            chunk: vec![0; 64 * 1024],
+        }
+    }
+
+    /// Decoder counters so far.
+    pub fn stats(&self) -> &TlogStats {
+        self.dec.stats()
+    }
+
+    fn not_a_tlog(&self) -> TlogError {
+        TlogError {
+            path: self.path.clone(),
+            offset: 0,
+            kind: TlogErrorKind::NotATlog {
+                scanned: self.dec.offset().max(self.read_bytes.min(SNIFF_LEN)),
+            },
+        }
+    }
+
+    /// The next event, `Ok(None)` at end of stream.
+    pub async fn next_event(&mut self) -> Result<Option<TlogEvent>, TlogError> {
+        if self.done {
+            return Ok(None);
+        }
+        loop {
+            if let Some(ev) = self.dec.next_event() {
+                return Ok(Some(ev));
+            }
+            if self.dec.records_seen() == 0 && self.dec.offset() >= SNIFF_LEN {
+                self.done = true;
+                return Err(self.not_a_tlog());
+            }
+            match self.inner.read(&mut self.chunk).await {
+                Ok(0) => {
+                    self.dec.finish();
+                    self.done = true;
+                    if self.read_bytes > 0 && self.dec.records_seen() == 0 {
+                        return Err(self.not_a_tlog());
+                    }
+                    return Ok(None);
+                }
+                Ok(n) => {
+                    self.read_bytes += n as u64;
+                    self.dec.push(&self.chunk[..n]);
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    self.done = true;
+                    return Err(TlogError {
+                        path: self.path.clone(),
+                        offset: self.read_bytes,
+                        kind: e.into(),
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// Append one record (timestamp + frame bytes) to `out`.
+pub fn encode_record(t_us: u64, frame: &[u8], out: &mut Vec<u8>) {
+    out.extend_from_slice(&t_us.to_be_bytes());
+    out.extend_from_slice(frame);
+}
+
+fn check_frame(frame: &[u8]) -> Result<(), TlogErrorKind> {
+    match frame_len(frame) {
+        Some(Ok(n)) if n == frame.len() => Ok(()),
+        _ => Err(TlogErrorKind::BadFrame(frame.len())),
+    }
+}
+
+/// Blocking tlog writer: records of v1 or v2 frames, as given.
+pub struct TlogWriter<W> {
+    inner: W,
+    path: PathBuf,
+    written: u64,
+    buf: Vec<u8>,
+}
+
+impl<W: Write> TlogWriter<W> {
+    /// Wrap a writer; `path` names it in errors.
+    pub fn new(inner: W, path: impl Into<PathBuf>) -> Self {
+        Self {
+            inner,
+            path: path.into(),
+            written: 0,
+            buf: Vec::with_capacity(512),
+        }
+    }
+
+    /// Write one record. `frame` must be one complete frame (start byte to CRC/signature).
+    pub fn write_record(&mut self, t_us: u64, frame: &[u8]) -> Result<(), TlogError> {
+        check_frame(frame).map_err(|kind| TlogError {
+            path: self.path.clone(),
+            offset: self.written,
+            kind,
+        })?;
+        self.buf.clear();
+        encode_record(t_us, frame, &mut self.buf);
+        self.inner.write_all(&self.buf).map_err(|e| TlogError {
+            path: self.path.clone(),
+            offset: self.written,
+            kind: e.into(),
+        })?;
+        self.written += self.buf.len() as u64;
+        Ok(())
+    }
+
+    /// Bytes written so far.
+    pub fn bytes_written(&self) -> u64 {
+        self.written
+    }
+
+    /// Flush the underlying writer.
+    pub fn flush(&mut self) -> Result<(), TlogError> {
+        self.inner.flush().map_err(|e| TlogError {
+            path: self.path.clone(),
+            offset: self.written,
+            kind: e.into(),
+        })
+    }
+
+    /// The underlying writer.
+    pub fn into_inner(self) -> W {
+        self.inner
+    }
+}
+
+/// Async tlog writer (same format as [`TlogWriter`]).
+pub struct AsyncTlogWriter<W> {
+    inner: W,
+    path: PathBuf,
+    written: u64,
+    buf: Vec<u8>,
+}
+
+impl<W: AsyncWrite + Unpin> AsyncTlogWriter<W> {
+    /// Wrap a writer; `path` names it in errors.
+    pub fn new(inner: W, path: impl Into<PathBuf>) -> Self {
+        Self {
+            inner,
+            path: path.into(),
+            written: 0,
+            buf: Vec::with_capacity(512),
+        }
+    }
+
+    /// Write one record.
+    pub async fn write_record(&mut self, t_us: u64, frame: &[u8]) -> Result<(), TlogError> {
+        check_frame(frame).map_err(|kind| TlogError {
+            path: self.path.clone(),
+            offset: self.written,
+            kind,
+        })?;
+        self.buf.clear();
+        encode_record(t_us, frame, &mut self.buf);
+        self.inner
+            .write_all(&self.buf)
+            .await
+            .map_err(|e| TlogError {
+                path: self.path.clone(),
+                offset: self.written,
+                kind: e.into(),
+            })?;
+        self.written += self.buf.len() as u64;
+        Ok(())
+    }
+
+    /// Flush the underlying writer.
+    pub async fn flush(&mut self) -> Result<(), TlogError> {
+        self.inner.flush().await.map_err(|e| TlogError {
+            path: self.path.clone(),
+            offset: self.written,
+            kind: e.into(),
+        })
+    }
+}
+
+/// Decode a whole in-memory tlog: events, then the final counters (after `finish`).
+pub fn decode_all(bytes: &[u8]) -> (Vec<TlogEvent>, TlogStats) {
+    let mut dec = TlogDecoder::new();
+    dec.push(bytes);
+    let events: Vec<TlogEvent> = std::iter::from_fn(|| dec.next_event()).collect();
+    dec.finish();
+    (events, dec.stats().clone())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mav::frame::{encode_v1, encode_v2};
+    use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA, RAW_IMU_DATA};
+
+    const T0: u64 = 1_765_000_000_000_000;
+
+    fn sample() -> (Vec<u8>, usize) {
+        let mut out = Vec::new();
+        let mut n = 0;
+        for i in 0..30u8 {
+            let imu = MavMessage::RAW_IMU(RAW_IMU_DATA {
+                time_usec: 1_000_000 + i as u64 * 10_000,
+                zacc: -1000,
+                xgyro: i as i16,
+                ..Default::default()
+            });
+            let f = if i % 4 == 0 {
+                encode_v1(1, 1, i, &imu)
+            } else {
+                encode_v2(1, 1, i, &imu)
+            };
+            // timestamps full of start bytes
+            let t = T0 + ((i as u64) << 8 | 0xFD) * 1000 + 0xFE;
+            encode_record(t, &f, &mut out);
+            let hb = encode_v2(1, 1, i, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+            encode_record(t + 0xFDFE, &hb, &mut out);
+            n += 2;
+        }
+        (out, n)
+    }
+
+    #[test]
+    fn every_chunk_size_gives_the_same_records() {
+        let (bytes, n) = sample();
+        let (reference, stats) = decode_all(&bytes);
+        assert_eq!(reference.len(), n);
+        assert_eq!(stats.skipped_bytes, 0);
+        assert_eq!(stats.truncated_tail, None);
+        assert_eq!(reference[0].record().offset, 0);
+        for chunk in 1..=bytes.len() {
+            let mut dec = TlogDecoder::new();
+            let mut got = Vec::new();
+            for c in bytes.chunks(chunk) {
+                dec.push(c);
+                got.extend(std::iter::from_fn(|| dec.next_event()));
+            }
+            assert_eq!(dec.finish(), None, "chunk {chunk}");
+            assert_eq!(got, reference, "chunk size {chunk}");
+        }
+    }
+
+    #[test]
+    fn resyncs_after_garbage_without_phantoms() {
+        let (bytes, n) = sample();
+        let mut noisy = vec![0xFD; 3];
+        noisy.extend_from_slice(&[0, 0, 1, 2, 3, 4, 5, 6, 0xFE, 9, 9, 9]);
+        let cut = 8 + 40; // inside the second record
+        noisy.extend_from_slice(&bytes[..cut]);
+        noisy.extend_from_slice(&[0xFE, 0xFD, 0x00, 0xFD, 0x10]);
+        noisy.extend_from_slice(&bytes[cut..]);
+        let (events, stats) = decode_all(&noisy);
+        assert!(stats.skipped_bytes > 0);
+        // the garbled first/second records are lost, everything else is intact and real
+        assert!(events.len() >= n - 2, "{} of {n}", events.len());
+        let (reference, _) = decode_all(&bytes);
+        for ev in &events {
+            assert!(
+                reference
+                    .iter()
+                    .any(|r| r.record().frame == ev.record().frame),
+                "phantom {ev:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn truncated_tail_reported_with_offset() {
+        let (bytes, n) = sample();
+        let cut = bytes.len() - 5;
+        let (events, stats) = decode_all(&bytes[..cut]);
+        assert_eq!(events.len(), n - 1);
+        let last_end = {
+            let r = events.last().unwrap().record();
+            r.offset + 8 + r.frame.bytes.len() as u64
+        };
+        assert_eq!(
+            stats.truncated_tail,
+            Some(TruncatedTail {
+                offset: last_end,
+                len: cut as u64 - last_end
+            })
+        );
+    }
+
+    #[test]
+    fn unknown_ids_are_counted_by_id() {
+        let mut bytes = Vec::new();
+        let hb = encode_v2(1, 1, 0, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        encode_record(T0, &hb, &mut bytes);
+        let unknown = [0xFD, 1, 0, 0, 7, 1, 1, 0xFE, 0xFF, 0x00, 0x42, 0xAA, 0xBB];
+        encode_record(T0 + 10, &unknown, &mut bytes);
+        encode_record(T0 + 20, &hb, &mut bytes);
+        let (events, stats) = decode_all(&bytes);
+        assert_eq!(events.len(), 3);
+        assert!(matches!(events[1], TlogEvent::Unknown(_)));
+        assert_eq!(stats.unknown_by_id.get(&0xFFFE), Some(&1));
+        assert_eq!(stats.records, 2);
+    }
+
+    #[test]
+    fn implausible_time_is_rejected_mid_stream() {
+        let mut bytes = Vec::new();
+        let hb = encode_v2(1, 1, 0, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        encode_record(T0, &hb, &mut bytes);
+        encode_record(12345, &hb, &mut bytes); // 1970: a garbage timestamp
+        encode_record(T0 + 30 * MAX_NEIGHBOUR_JUMP_US, &hb, &mut bytes); // clock jump
+        let (events, stats) = decode_all(&bytes);
+        assert_eq!(events.len(), 2);
+        assert_eq!(stats.bad_time, 1);
+        assert_eq!(stats.time_jumps, 1);
+    }
+
+    #[test]
+    fn writer_round_trips_and_rejects_non_frames() {
+        let (bytes, _) = sample();
+        let (events, _) = decode_all(&bytes);
+        let mut w = TlogWriter::new(Vec::new(), "mem");
+        for ev in &events {
+            let r = ev.record();
+            w.write_record(r.t_us, &r.frame.bytes).unwrap();
+        }
+        assert_eq!(w.bytes_written(), bytes.len() as u64);
+        assert_eq!(w.into_inner(), bytes);
+        let mut w = TlogWriter::new(Vec::new(), "mem");
+        let err = w.write_record(T0, &[0xFD, 3, 0]).unwrap_err();
+        assert!(matches!(err.kind, TlogErrorKind::BadFrame(3)));
+    }
+
+    #[test]
+    fn not_a_tlog_names_the_file() {
+        let text = b"This is not a tlog, just some text.\n".repeat(100);
+        let err = TlogReader::new(&text[..], "notes.txt")
+            .collect::<Result<Vec<_>, _>>()
+            .unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("notes.txt"), "{msg}");
+        assert!(msg.contains("is this a tlog?"), "{msg}");
+        // a raw frame stream without timestamps is not a tlog either
+        let hb = encode_v2(1, 1, 0, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        let raw = hb.repeat(50);
+        assert!(TlogReader::new(&raw[..], "raw.bin").any(|r| r.is_err()));
+        // empty is fine: no records
+        assert_eq!(TlogReader::new(&[][..], "empty").count(), 0);
+    }
+
+    #[tokio::test]
+    async fn async_reader_and_writer_agree_with_sync() {
+        let (bytes, n) = sample();
+        let mut r = AsyncTlogReader::new(&bytes[..], "mem");
+        let mut w = AsyncTlogWriter::new(Vec::new(), "mem");
+        let mut count = 0;
+        while let Some(ev) = r.next_event().await.unwrap() {
+            let rec = ev.record();
+            w.write_record(rec.t_us, &rec.frame.bytes).await.unwrap();
+            count += 1;
+        }
+        w.flush().await.unwrap();
+        assert_eq!(count, n);
+        assert_eq!(w.inner, bytes);
+    }
+}
