@@ -1,0 +1,960 @@
+//! Replay: a tlog through `mav::decode` into `Engine::step`, exactly as live mode does it,
+//! with a summary of what the file holds and an optional CSV export of the decoded streams.
+//!
+//! Every record's time is the engine time (the tlog record time is the receive stamp the live
+//! recorder wrote). `Input::Tick` is synthesised whenever record time advances by the tick
+//! period (100 ms, as the live shell's 10 Hz tick) without an input. The vehicle's system id
+//! comes from the options or is detected: the system id of the first HEARTBEAT whose autopilot
+//! is not `MAV_AUTOPILOT_INVALID` (ground stations, radios and companions announce INVALID).
+//! Replay runs as fast as possible unless a speed factor paces it by record time; pacing never
+//! changes results.
+
+use crate::engine::types::{ImuSource, Input, Output};
+use crate::engine::Engine;
+use crate::io::tlog::{TlogError, TlogEvent, TlogReader, TlogStats, TruncatedTail};
+use crate::mav::decode::{decode, Addressing, Ignored};
+use crate::mav::frame::RawFrame;
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
+use mavlink::Message;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// Default period of synthesised ticks, µs (the live shell ticks at 10 Hz).
+pub const TICK_PERIOD_US: u64 = 100_000;
+/// Longest silence filled with ticks, µs; beyond it ticks resume at the next record.
+pub const MAX_TICK_FILL_US: u64 = 60_000_000;
+/// Largest gaps kept per stream in the summary.
+pub const GAPS_KEPT: usize = 3;
+
+/// How to replay.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayOptions {
+    /// The vehicle's system id; `None` detects it from the first autopilot HEARTBEAT.
+    pub vehicle_system_id: Option<u8>,
+    /// Our system id; `None` uses the vehicle's.
+    pub our_system_id: Option<u8>,
+    /// Our component id (197 by default).
+    pub our_component_id: u8,
+    /// Pacing factor by record time: 0 = as fast as possible, 1 = real time.
+    pub speed: f64,
+    /// Tick period, µs.
+    pub tick_period_us: u64,
+    /// Write decoded IMU / GPS / attitude / local-position / SIM_STATE CSV files here.
+    pub csv_dir: Option<PathBuf>,
+}
+
+impl Default for ReplayOptions {
+    fn default() -> Self {
+        Self {
+            vehicle_system_id: None,
+            our_system_id: None,
+            our_component_id: 197,
+            speed: 0.0,
+            tick_period_us: TICK_PERIOD_US,
+            csv_dir: None,
+        }
+    }
+}
+
+/// Replay failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The tlog could not be read (or is not a tlog).
+    #[error(transparent)]
+    Tlog(#[from] TlogError),
+    /// An output file (CSV, JSONL, stdout) could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The CSV file.
+        path: PathBuf,
+        /// What failed.
+        source: std::io::Error,
+    },
+    /// A bad option value.
+    #[error("invalid option: {0}")]
+    Option(String),
+}
+
+/// How the vehicle system id was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VehicleIdSource {
+    /// Given in the options.
+    Configured,
+    /// From the first autopilot HEARTBEAT.
+    Detected,
+    /// No autopilot HEARTBEAT found; nothing was fed to the engine.
+    NotFound,
+}
+
+/// Frames from one (system, component).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SourceSummary {
+    /// All frames.
+    pub frames: u64,
+    /// By message name.
+    pub by_type: BTreeMap<String, u64>,
+}
+
+/// Achieved rate of one message type from the vehicle (over its own active span).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RateSummary {
+    /// Messages.
+    pub count: u64,
+    /// First record time, µs.
+    pub first_t_us: u64,
+    /// Last record time, µs.
+    pub last_t_us: u64,
+    /// (count − 1) / span, Hz (0 for fewer than two messages).
+    pub rate_hz: f64,
+}
+
+/// One inter-arrival gap.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Gap {
+    /// Record time of the message before the gap, µs.
+    pub after_t_us: u64,
+    /// Seconds from the first record of the file to the start of the gap.
+    pub after_s: f64,
+    /// Gap length, ms.
+    pub gap_ms: f64,
+}
+
+/// Inter-arrival gaps (record time) of one stream from the vehicle.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct GapSummary {
+    /// Messages in the stream.
+    pub count: u64,
+    /// Median gap, ms.
+    pub median_ms: f64,
+    /// The largest gaps, largest first.
+    pub largest: Vec<Gap>,
+}
+
+/// A span of constant GNSS fix type.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FixInterval {
+    /// First report's record time, µs.
+    pub from_t_us: u64,
+    /// Last report's record time, µs.
+    pub to_t_us: u64,
+    /// `from_t_us` in seconds from the first record of the file.
+    pub from_s: f64,
+    /// `to_t_us` in seconds from the first record of the file.
+    pub to_s: f64,
+    /// GPS_FIX_TYPE number.
+    pub fix_type: u8,
+    /// Its name.
+    pub fix_name: String,
+    /// Fewest satellites seen in the span (None when never reported).
+    pub satellites_min: Option<u8>,
+    /// Most satellites seen in the span.
+    pub satellites_max: Option<u8>,
+    /// Reports in the span.
+    pub reports: u64,
+}
+
+/// Frames that could not be used.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct BadFrames {
+    /// Candidate records rejected for a bad CRC.
+    pub bad_crc: u64,
+    /// Records with message ids the dialect does not know, by id.
+    pub unknown_by_id: BTreeMap<u32, u64>,
+    /// Bytes skipped while resyncing.
+    pub skipped_bytes: u64,
+    /// Number of resyncs.
+    pub resyncs: u64,
+    /// Offset of the first skipped byte.
+    pub first_skip_offset: Option<u64>,
+    /// Good frames rejected for an implausible record time.
+    pub bad_time: u64,
+    /// Record-time jumps of more than a day.
+    pub time_jumps: u64,
+    /// CRC-valid frames whose payload would not decode.
+    pub decode_errors: u64,
+    /// An incomplete last record.
+    pub truncated_tail: Option<TruncatedTail>,
+}
+
+/// What reached the engine.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct EngineFeed {
+    /// Inputs by kind (including ticks).
+    pub inputs: BTreeMap<String, u64>,
+    /// Vehicle frames the decoder does not turn into inputs, by message name.
+    pub unused: BTreeMap<String, u64>,
+    /// Frames from other systems.
+    pub other_system: u64,
+    /// Commands/acks addressed to someone else.
+    pub not_for_us: u64,
+    /// Invalid content (e.g. HIGHRES_IMU without accel/gyro bits).
+    pub invalid: u64,
+    /// Outputs by kind.
+    pub outputs: BTreeMap<String, u64>,
+}
+
+/// Everything `replay` reports about a file. Maps are ordered (BTreeMap): output is stable.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ReplaySummary {
+    /// The file replayed.
+    pub file: String,
+    /// Its size, bytes.
+    pub bytes: u64,
+    /// Records accepted (known and unknown ids).
+    pub records: u64,
+    /// MAVLink 1 frames.
+    pub v1_frames: u64,
+    /// MAVLink 2 frames.
+    pub v2_frames: u64,
+    /// Signed MAVLink 2 frames.
+    pub signed_frames: u64,
+    /// First record time, µs (0 if none).
+    pub first_t_us: u64,
+    /// Last record time, µs.
+    pub last_t_us: u64,
+    /// last − first, s.
+    pub duration_s: f64,
+    /// The vehicle's system id, if known.
+    pub vehicle_system_id: Option<u8>,
+    /// How it was chosen.
+    pub vehicle_id_source: Option<VehicleIdSource>,
+    /// Frames by message name, all sources (unknown ids as `UNKNOWN_<id>`).
+    pub by_type: BTreeMap<String, u64>,
+    /// Frames by source, keyed `"sysid/compid"`.
+    pub by_source: BTreeMap<String, SourceSummary>,
+    /// Achieved rates of the vehicle's message types.
+    pub rates: BTreeMap<String, RateSummary>,
+    /// Inter-arrival gaps of the important vehicle streams.
+    pub gaps: BTreeMap<String, GapSummary>,
+    /// GNSS fix type over time (vehicle GPS_RAW_INT).
+    pub gnss_fix: Vec<FixInterval>,
+    /// Unusable frames.
+    pub bad: BadFrames,
+    /// What reached the engine and what came out.
+    pub engine: EngineFeed,
+    /// CSV files written.
+    pub csv_files: Vec<String>,
+}
+
+/// Streams whose gaps the summary reports.
+pub const GAP_STREAMS: &[&str] = &[
+    "RAW_IMU",
+    "SCALED_IMU",
+    "SCALED_IMU2",
+    "SCALED_IMU3",
+    "HIGHRES_IMU",
+    "GPS_RAW_INT",
+    "ATTITUDE",
+    "LOCAL_POSITION_NED",
+    "HEARTBEAT",
+];
+
+/// The dialect name of a message id, if known.
+pub fn message_name(message_id: u32) -> Option<&'static str> {
+    static NAMES: OnceLock<BTreeMap<u32, &'static str>> = OnceLock::new();
+    NAMES
+        .get_or_init(|| {
+            (0..65536u32)
+                .filter_map(|id| MavMessage::default_message_from_id(id).map(|m| (id, m.message_name())))
+                .collect()
+        })
+        .get(&message_id)
+        .copied()
+}
+
+fn type_key(frame: &RawFrame) -> String {
+    match message_name(frame.message_id) {
+        Some(n) => n.to_string(),
+        None => format!("UNKNOWN_{}", frame.message_id),
+    }
+}
+
+fn fix_number(f: crate::engine::types::FixType) -> u8 {
+    use crate::engine::types::FixType;
+    match f {
+        FixType::NoGps => 0,
+        FixType::NoFix => 1,
+        FixType::Fix2d => 2,
+        FixType::Fix3d => 3,
+        FixType::Dgps => 4,
+        FixType::RtkFloat => 5,
+        FixType::RtkFixed => 6,
+        FixType::Static => 7,
+        FixType::Ppp => 8,
+    }
+}
+
+fn imu_source_name(s: ImuSource) -> String {
+    match s {
+        ImuSource::RawImu => "RAW_IMU".to_string(),
+        ImuSource::ScaledImu(1) => "SCALED_IMU".to_string(),
+        ImuSource::ScaledImu(n) => format!("SCALED_IMU{n}"),
+        ImuSource::HighresImu => "HIGHRES_IMU".to_string(),
+    }
+}
+
+/// The variant name of a `Debug` rendering (`"Heartbeat(Standby)"` → `"Heartbeat"`).
+fn variant_name(debug: &str) -> String {
+    debug
+        .split(|c: char| !c.is_alphanumeric() && c != '_')
+        .next()
+        .unwrap_or("")
+        .to_string()
+}
+
+fn input_kind(input: &Input) -> &'static str {
+    match input {
+        Input::Imu(_) => "Imu",
+        Input::Gnss(_) => "Gnss",
+        Input::Attitude(_) => "Attitude",
+        Input::LocalPosition(_) => "LocalPosition",
+        Input::EkfStatus(_) => "EkfStatus",
+        Input::EstimatorStatus(_) => "EstimatorStatus",
+        Input::Heartbeat(_) => "Heartbeat",
+        Input::CommandAck(_) => "CommandAck",
+        Input::Command(_) => "Command",
+        Input::SysStatus(_) => "SysStatus",
+        Input::MessageInterval(_) => "MessageInterval",
+        Input::Timesync(_) => "Timesync",
+        Input::SimTruth(_) => "SimTruth",
+        Input::Link(_) => "Link",
+        Input::Tick => "Tick",
+    }
+}
+
+/// One JSON line for an engine output: `{"t_us":…,"output":"<Debug rendering>"}`.
+/// The Debug rendering of floats is the shortest round-trip form, so lines are exact and stable.
+pub fn output_jsonl(t_us: u64, output: &Output) -> String {
+    let text = format!("{output:?}");
+    let quoted = serde_json::to_string(&text).unwrap_or_else(|_| "\"?\"".to_string());
+    format!("{{\"t_us\":{t_us},\"output\":{quoted}}}")
+}
+
+/// Find the vehicle: the system id of the first HEARTBEAT whose autopilot is not INVALID.
+pub fn detect_vehicle_system_id(path: &Path) -> Result<Option<u8>, TlogError> {
+    for ev in TlogReader::open(path)? {
+        if let TlogEvent::Record(r) = ev? {
+            if r.frame.message_id != 0 {
+                continue;
+            }
+            if let Ok(MavMessage::HEARTBEAT(hb)) = r.frame.decode() {
+                if hb.autopilot != MavAutopilot::MAV_AUTOPILOT_INVALID {
+                    return Ok(Some(r.frame.system_id));
+                }
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// CSV files of the decoded vehicle streams, units in the headers.
+struct CsvExport {
+    dir: PathBuf,
+    files: BTreeMap<&'static str, std::io::BufWriter<std::fs::File>>,
+}
+
+const CSV_HEADERS: &[(&str, &str)] = &[
+    ("imu.csv", "t_us,sensor_t_us,source,acc_x_mps2,acc_y_mps2,acc_z_mps2,gyro_x_rps,gyro_y_rps,gyro_z_rps"),
+    ("gps.csv", "t_us,sensor_t_us,fix_type,satellites,lat_deg,lon_deg,alt_msl_m,h_acc_m,hdop,ground_speed_mps"),
+    ("attitude.csv", "t_us,boot_t_us,roll_rad,pitch_rad,yaw_rad,roll_rate_rps,pitch_rate_rps,yaw_rate_rps"),
+    ("local_position.csv", "t_us,boot_t_us,x_ned_m,y_ned_m,z_ned_m,vx_ned_mps,vy_ned_mps,vz_ned_mps"),
+    ("sim_state.csv", "t_us,lat_deg,lon_deg,alt_m,vn_mps,ve_mps,vd_mps"),
+];
+
+fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
+    v.map(|v| v.to_string()).unwrap_or_default()
+}
+
+impl CsvExport {
+    fn create(dir: &Path) -> Result<Self, ReplayError> {
+        std::fs::create_dir_all(dir).map_err(|source| ReplayError::Write {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+        let mut me = Self {
+            dir: dir.to_path_buf(),
+            files: BTreeMap::new(),
+        };
+        // the four main streams always exist (possibly header-only); SIM_STATE only if present
+        for (name, _) in &CSV_HEADERS[..4] {
+            me.file(name)?;
+        }
+        Ok(me)
+    }
+
+    fn err(&self, name: &str, source: std::io::Error) -> ReplayError {
+        ReplayError::Write {
+            path: self.dir.join(name),
+            source,
+        }
+    }
+
+    fn file(&mut self, name: &'static str) -> Result<&mut std::io::BufWriter<std::fs::File>, ReplayError> {
+        if !self.files.contains_key(name) {
+            let path = self.dir.join(name);
+            let f = std::fs::File::create(&path).map_err(|e| self.err(name, e))?;
+            let mut w = std::io::BufWriter::new(f);
+            let header = CSV_HEADERS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, h)| *h)
+                .unwrap_or("");
+            writeln!(w, "{header}").map_err(|e| self.err(name, e))?;
+            self.files.insert(name, w);
+        }
+        match self.files.get_mut(name) {
+            Some(w) => Ok(w),
+            None => Err(self.err(name, std::io::Error::other("csv file vanished"))),
+        }
+    }
+
+    fn row(&mut self, t_us: u64, input: &Input) -> Result<(), ReplayError> {
+        let (name, line): (&'static str, String) = match input {
+            Input::Imu(s) => (
+                "imu.csv",
+                format!(
+                    "{t_us},{},{},{},{},{},{},{},{}",
+                    s.sensor_t_us,
+                    imu_source_name(s.source),
+                    s.acc_frd_mps2[0],
+                    s.acc_frd_mps2[1],
+                    s.acc_frd_mps2[2],
+                    s.gyro_frd_rps[0],
+                    s.gyro_frd_rps[1],
+                    s.gyro_frd_rps[2]
+                ),
+            ),
+            Input::Gnss(g) => (
+                "gps.csv",
+                format!(
+                    "{t_us},{},{},{},{},{},{},{},{},{}",
+                    g.sensor_t_us,
+                    fix_number(g.fix),
+                    opt(g.satellites),
+                    g.lat_deg,
+                    g.lon_deg,
+                    g.alt_msl_m,
+                    opt(g.h_acc_m),
+                    opt(g.hdop),
+                    opt(g.ground_speed_mps)
+                ),
+            ),
+            Input::Attitude(a) => (
+                "attitude.csv",
+                format!(
+                    "{t_us},{},{},{},{},{},{},{}",
+                    a.boot_t_us,
+                    a.roll_rad,
+                    a.pitch_rad,
+                    a.yaw_rad,
+                    a.rate_frd_rps[0],
+                    a.rate_frd_rps[1],
+                    a.rate_frd_rps[2]
+                ),
+            ),
+            Input::LocalPosition(p) => (
+                "local_position.csv",
+                format!(
+                    "{t_us},{},{},{},{},{},{},{}",
+                    p.boot_t_us,
+                    p.pos_ned_m[0],
+                    p.pos_ned_m[1],
+                    p.pos_ned_m[2],
+                    p.vel_ned_mps[0],
+                    p.vel_ned_mps[1],
+                    p.vel_ned_mps[2]
+                ),
+            ),
+            Input::SimTruth(s) => (
+                "sim_state.csv",
+                format!(
+                    "{t_us},{},{},{},{},{},{}",
+                    s.lat_deg, s.lon_deg, s.alt_m, s.vel_ned_mps[0], s.vel_ned_mps[1], s.vel_ned_mps[2]
+                ),
+            ),
+            _ => return Ok(()),
+        };
+        let w = self.file(name)?;
+        let res = writeln!(w, "{line}");
+        res.map_err(|e| self.err(name, e))
+    }
+
+    fn finish(mut self) -> Result<Vec<String>, ReplayError> {
+        let mut names = Vec::new();
+        let files = std::mem::take(&mut self.files);
+        for (name, mut w) in files {
+            w.flush().map_err(|e| self.err(name, e))?;
+            names.push(self.dir.join(name).display().to_string());
+        }
+        Ok(names)
+    }
+}
+
+#[derive(Default)]
+struct StreamTrack {
+    count: u64,
+    first_t_us: u64,
+    last_t_us: u64,
+    gaps_us: Vec<u64>,
+    largest: Vec<(u64, u64)>, // (gap_us, after_t_us)
+}
+
+impl StreamTrack {
+    fn see(&mut self, t_us: u64, keep_gaps: bool) {
+        if self.count == 0 {
+            self.first_t_us = t_us;
+        } else if keep_gaps {
+            let gap = t_us.saturating_sub(self.last_t_us);
+            self.gaps_us.push(gap);
+            self.largest.push((gap, self.last_t_us));
+            // largest first; ties: earliest first
+            self.largest
+                .sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+            self.largest.truncate(GAPS_KEPT);
+        }
+        self.count += 1;
+        self.last_t_us = t_us;
+    }
+}
+
+/// Drives one replay; exposed so callers can feed records themselves (e.g. from a socket).
+pub struct Replayer<'e> {
+    engine: &'e mut Engine,
+    addressing: Option<Addressing>,
+    tick_period_us: u64,
+    last_step_t_us: Option<u64>,
+    out: Vec<Output>,
+    summary: ReplaySummary,
+    streams: BTreeMap<String, StreamTrack>,
+    csv: Option<CsvExport>,
+}
+
+impl<'e> Replayer<'e> {
+    /// A replayer feeding `engine`, taking telemetry from `vehicle_system_id` (None: nothing
+    /// reaches the engine, only the summary is built).
+    pub fn new(engine: &'e mut Engine, vehicle_system_id: Option<u8>, opts: &ReplayOptions) -> Result<Self, ReplayError> {
+        if opts.tick_period_us == 0 {
+            return Err(ReplayError::Option("tick period must be > 0".to_string()));
+        }
+        let addressing = vehicle_system_id.map(|v| Addressing {
+            vehicle_system_id: v,
+            our_system_id: opts.our_system_id.unwrap_or(v),
+            our_component_id: opts.our_component_id,
+        });
+        let csv = match &opts.csv_dir {
+            Some(d) => Some(CsvExport::create(d)?),
+            None => None,
+        };
+        Ok(Self {
+            engine,
+            addressing,
+            tick_period_us: opts.tick_period_us,
+            last_step_t_us: None,
+            out: Vec::new(),
+            summary: ReplaySummary {
+                vehicle_system_id,
+                ..Default::default()
+            },
+            streams: BTreeMap::new(),
+            csv,
+        })
+    }
+
+    fn step(&mut self, t_us: u64, input: &Input, on_output: &mut dyn FnMut(u64, &Output)) {
+        *self
+            .summary
+            .engine
+            .inputs
+            .entry(input_kind(input).to_string())
+            .or_insert(0) += 1;
+        self.engine.step(t_us, input, &mut self.out);
+        self.last_step_t_us = Some(t_us);
+        for o in self.out.drain(..) {
+            *self
+                .summary
+                .engine
+                .outputs
+                .entry(variant_name(&format!("{o:?}")))
+                .or_insert(0) += 1;
+            on_output(t_us, &o);
+        }
+    }
+
+    /// Ticks for the silence before record time `t_us`.
+    fn ticks_until(&mut self, t_us: u64, on_output: &mut dyn FnMut(u64, &Output)) {
+        let Some(mut last) = self.last_step_t_us else {
+            return;
+        };
+        let fill_end = last.saturating_add(MAX_TICK_FILL_US);
+        while t_us >= last.saturating_add(self.tick_period_us) {
+            last += self.tick_period_us;
+            if last > fill_end {
+                // a silence longer than the fill: resume ticking from the next record
+                break;
+            }
+            self.step(last, &Input::Tick, on_output);
+        }
+    }
+
+    /// Feed one tlog event (record time is engine time).
+    pub fn feed(&mut self, ev: &TlogEvent, on_output: &mut dyn FnMut(u64, &Output)) -> Result<(), ReplayError> {
+        let rec = ev.record();
+        let t_us = rec.t_us;
+        let frame = &rec.frame;
+        if self.summary.records == 0 {
+            self.summary.first_t_us = t_us;
+        }
+        self.summary.records += 1;
+        self.summary.last_t_us = t_us;
+        let key = type_key(frame);
+        *self.summary.by_type.entry(key.clone()).or_insert(0) += 1;
+        let src = self
+            .summary
+            .by_source
+            .entry(format!("{}/{}", frame.system_id, frame.component_id))
+            .or_default();
+        src.frames += 1;
+        *src.by_type.entry(key.clone()).or_insert(0) += 1;
+
+        if self.addressing.is_some() {
+            self.ticks_until(t_us, on_output);
+        }
+        let TlogEvent::Record(rec) = ev else {
+            return Ok(());
+        };
+        let msg = match rec.frame.decode() {
+            Ok(m) => m,
+            Err(_) => {
+                self.summary.bad.decode_errors += 1;
+                return Ok(());
+            }
+        };
+        let Some(a) = self.addressing else {
+            return Ok(());
+        };
+        if frame.system_id == a.vehicle_system_id {
+            let keep_gaps = GAP_STREAMS.contains(&key.as_str());
+            self.streams.entry(key.clone()).or_default().see(t_us, keep_gaps);
+        }
+        match decode(&a, frame.system_id, frame.component_id, &msg) {
+            Ok(input) => {
+                if let Input::Gnss(g) = &input {
+                    self.see_fix(t_us, fix_number(g.fix), format!("{:?}", g.fix), g.satellites);
+                }
+                if let Some(csv) = self.csv.as_mut() {
+                    csv.row(t_us, &input)?;
+                }
+                self.step(t_us, &input, on_output);
+            }
+            Err(Ignored::OtherSystem) => self.summary.engine.other_system += 1,
+            Err(Ignored::NotForUs) => self.summary.engine.not_for_us += 1,
+            Err(Ignored::Invalid) => self.summary.engine.invalid += 1,
+            Err(Ignored::Unused) => {
+                *self.summary.engine.unused.entry(key).or_insert(0) += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn see_fix(&mut self, t_us: u64, fix_type: u8, fix_name: String, sats: Option<u8>) {
+        let minmax = |a: Option<u8>, b: Option<u8>, f: fn(u8, u8) -> u8| match (a, b) {
+            (Some(x), Some(y)) => Some(f(x, y)),
+            (x, None) => x,
+            (None, y) => y,
+        };
+        match self.summary.gnss_fix.last_mut() {
+            Some(iv) if iv.fix_type == fix_type => {
+                iv.to_t_us = t_us;
+                iv.satellites_min = minmax(iv.satellites_min, sats, u8::min);
+                iv.satellites_max = minmax(iv.satellites_max, sats, u8::max);
+                iv.reports += 1;
+            }
+            _ => self.summary.gnss_fix.push(FixInterval {
+                from_t_us: t_us,
+                to_t_us: t_us,
+                from_s: 0.0,
+                to_s: 0.0,
+                fix_type,
+                fix_name,
+                satellites_min: sats,
+                satellites_max: sats,
+                reports: 1,
+            }),
+        }
+    }
+
+    /// Close the replay: fold in the decoder counters and write the CSV files.
+    pub fn finish(mut self, stats: &TlogStats) -> Result<ReplaySummary, ReplayError> {
+        let s = &mut self.summary;
+        s.v1_frames = stats.v1_frames;
+        s.v2_frames = stats.v2_frames;
+        s.signed_frames = stats.signed_frames;
+        s.duration_s = (s.last_t_us.saturating_sub(s.first_t_us)) as f64 * 1e-6;
+        s.bad.bad_crc = stats.bad_crc;
+        s.bad.unknown_by_id = stats.unknown_by_id.clone();
+        s.bad.skipped_bytes = stats.skipped_bytes;
+        s.bad.resyncs = stats.resyncs;
+        s.bad.first_skip_offset = stats.first_skip_offset;
+        s.bad.bad_time = stats.bad_time;
+        s.bad.time_jumps = stats.time_jumps;
+        s.bad.truncated_tail = stats.truncated_tail;
+        let t0 = s.first_t_us;
+        let rel = |t: u64| (t.saturating_sub(t0)) as f64 * 1e-6;
+        for iv in &mut s.gnss_fix {
+            iv.from_s = rel(iv.from_t_us);
+            iv.to_s = rel(iv.to_t_us);
+        }
+        for (name, st) in &mut self.streams {
+            let span_us = st.last_t_us - st.first_t_us;
+            let rate_hz = if st.count > 1 && span_us > 0 {
+                (st.count - 1) as f64 / (span_us as f64 * 1e-6)
+            } else {
+                0.0
+            };
+            s.rates.insert(
+                name.clone(),
+                RateSummary {
+                    count: st.count,
+                    first_t_us: st.first_t_us,
+                    last_t_us: st.last_t_us,
+                    rate_hz,
+                },
+            );
+            if GAP_STREAMS.contains(&name.as_str()) && st.count > 0 {
+                st.gaps_us.sort_unstable();
+                let median_ms = st
+                    .gaps_us
+                    .get(st.gaps_us.len() / 2)
+                    .map(|&g| g as f64 * 1e-3)
+                    .unwrap_or(0.0);
+                s.gaps.insert(
+                    name.clone(),
+                    GapSummary {
+                        count: st.count,
+                        median_ms,
+                        largest: st
+                            .largest
+                            .iter()
+                            .map(|&(gap_us, after)| Gap {
+                                after_t_us: after,
+                                after_s: rel(after),
+                                gap_ms: gap_us as f64 * 1e-3,
+                            })
+                            .collect(),
+                    },
+                );
+            }
+        }
+        if let Some(csv) = self.csv.take() {
+            self.summary.csv_files = csv.finish()?;
+        }
+        Ok(self.summary)
+    }
+}
+
+/// Replay `path` into `engine`: every output goes to `on_output` with its engine time.
+/// This is the entry point the `replay` subcommand uses.
+pub fn replay_file(
+    path: &Path,
+    opts: &ReplayOptions,
+    engine: &mut Engine,
+    on_output: &mut dyn FnMut(u64, &Output),
+) -> Result<ReplaySummary, ReplayError> {
+    if !(opts.speed >= 0.0 && opts.speed.is_finite()) {
+        return Err(ReplayError::Option(format!(
+            "speed must be a finite number >= 0, got {}",
+            opts.speed
+        )));
+    }
+    let (vehicle, source) = match opts.vehicle_system_id {
+        Some(v) => (Some(v), VehicleIdSource::Configured),
+        None => match detect_vehicle_system_id(path)? {
+            Some(v) => (Some(v), VehicleIdSource::Detected),
+            None => (None, VehicleIdSource::NotFound),
+        },
+    };
+    let mut reader = TlogReader::open(path)?;
+    let mut rp = Replayer::new(engine, vehicle, opts)?;
+    let pace = (opts.speed > 0.0).then(std::time::Instant::now);
+    let mut first_t_us = None;
+    for ev in reader.by_ref() {
+        let ev = ev?;
+        if let Some(start) = pace {
+            let t = ev.record().t_us;
+            let t0 = *first_t_us.get_or_insert(t);
+            let due = std::time::Duration::from_secs_f64(t.saturating_sub(t0) as f64 * 1e-6 / opts.speed);
+            let now = start.elapsed();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        rp.feed(&ev, on_output)?;
+    }
+    let stats = reader.stats().clone();
+    let bytes = reader.bytes_read();
+    let mut summary = rp.finish(&stats)?;
+    summary.file = path.display().to_string();
+    summary.bytes = bytes;
+    summary.vehicle_id_source = Some(source);
+    Ok(summary)
+}
+
+fn fmt_t(t_us: u64) -> String {
+    // UTC date-time of a UNIX µs stamp, e.g. 2024-05-01T12:00:00.123Z
+    let secs = t_us / 1_000_000;
+    let ms = (t_us % 1_000_000) / 1000;
+    let (y, mo, d, h, mi, s) = crate::io::tlog::civil_utc(secs);
+    format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{ms:03}Z")
+}
+
+impl ReplaySummary {
+    /// Pretty JSON (the `--json` output).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+    }
+
+    /// Human-readable summary (the default output).
+    pub fn to_text(&self) -> String {
+        let mut o = String::new();
+        let _ = writeln!(o, "file        {} ({} bytes)", self.file, self.bytes);
+        let _ = writeln!(
+            o,
+            "records     {} (v1 {}, v2 {}, signed {})",
+            self.records, self.v1_frames, self.v2_frames, self.signed_frames
+        );
+        if self.records > 0 {
+            let _ = writeln!(
+                o,
+                "time        {} .. {} ({:.1} s)",
+                fmt_t(self.first_t_us),
+                fmt_t(self.last_t_us),
+                self.duration_s
+            );
+        }
+        let _ = match (self.vehicle_system_id, self.vehicle_id_source) {
+            (Some(v), Some(src)) => writeln!(o, "vehicle     system {v} ({src:?})"),
+            _ => writeln!(
+                o,
+                "vehicle     not found: no autopilot HEARTBEAT; pass --vehicle-sysid"
+            ),
+        };
+        let _ = writeln!(o, "\nframes by source");
+        for (k, s) in &self.by_source {
+            let _ = writeln!(o, "  {k:<8} {:>8}", s.frames);
+        }
+        let _ = writeln!(o, "\nframes by type (all sources) | vehicle rate");
+        for (k, n) in &self.by_type {
+            match self.rates.get(k) {
+                Some(r) => {
+                    let _ = writeln!(o, "  {k:<28} {n:>8}   {:>8.2} Hz", r.rate_hz);
+                }
+                None => {
+                    let _ = writeln!(o, "  {k:<28} {n:>8}");
+                }
+            }
+        }
+        if !self.gaps.is_empty() {
+            let _ = writeln!(o, "\ngaps (record time)         median   largest (at s)");
+            for (k, g) in &self.gaps {
+                let largest: Vec<String> = g
+                    .largest
+                    .iter()
+                    .map(|x| format!("{:.1} ms @{:.1}", x.gap_ms, x.after_s))
+                    .collect();
+                let _ = writeln!(
+                    o,
+                    "  {k:<22} {:>8.1} ms  {}",
+                    g.median_ms,
+                    largest.join(", ")
+                );
+            }
+        }
+        if !self.gnss_fix.is_empty() {
+            let _ = writeln!(o, "\nGNSS fix over time");
+            for iv in &self.gnss_fix {
+                let sats = match (iv.satellites_min, iv.satellites_max) {
+                    (Some(a), Some(b)) if a == b => format!("{a} sats"),
+                    (Some(a), Some(b)) => format!("{a}-{b} sats"),
+                    _ => "sats unknown".to_string(),
+                };
+                let _ = writeln!(
+                    o,
+                    "  {:>8.1} .. {:>8.1} s  fix {} {:<9} {}",
+                    iv.from_s, iv.to_s, iv.fix_type, iv.fix_name, sats
+                );
+            }
+        }
+        let b = &self.bad;
+        let _ = writeln!(o, "\nbad frames");
+        let _ = writeln!(
+            o,
+            "  bad CRC {}, decode errors {}, skipped bytes {} in {} resyncs, bad times {}, time jumps {}",
+            b.bad_crc, b.decode_errors, b.skipped_bytes, b.resyncs, b.bad_time, b.time_jumps
+        );
+        if !b.unknown_by_id.is_empty() {
+            let ids: Vec<String> = b
+                .unknown_by_id
+                .iter()
+                .map(|(id, n)| format!("{id}×{n}"))
+                .collect();
+            let _ = writeln!(o, "  unknown ids: {}", ids.join(", "));
+        }
+        if let Some(t) = b.truncated_tail {
+            let _ = writeln!(
+                o,
+                "  truncated last record at byte {} ({} bytes)",
+                t.offset, t.len
+            );
+        }
+        let e = &self.engine;
+        let _ = writeln!(o, "\nengine");
+        let inputs: Vec<String> = e.inputs.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        let _ = writeln!(o, "  inputs: {}", inputs.join(", "));
+        let outputs: Vec<String> = e.outputs.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        let _ = writeln!(o, "  outputs: {}", outputs.join(", "));
+        let _ = writeln!(
+            o,
+            "  ignored: other systems {}, not for us {}, invalid {}, unused types {}",
+            e.other_system,
+            e.not_for_us,
+            e.invalid,
+            e.unused.values().sum::<u64>()
+        );
+        for f in &self.csv_files {
+            let _ = writeln!(o, "csv         {f}");
+        }
+        o
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variant_names() {
+        assert_eq!(variant_name("Heartbeat(Standby)"), "Heartbeat");
+        assert_eq!(variant_name("StatusText { severity: Info }"), "StatusText");
+        assert_eq!(variant_name("Tick"), "Tick");
+    }
+
+    #[test]
+    fn message_names_from_ids() {
+        assert_eq!(message_name(0), Some("HEARTBEAT"));
+        assert_eq!(message_name(27), Some("RAW_IMU"));
+        assert_eq!(message_name(0xFFFE), None);
+    }
+
+    #[test]
+    fn output_lines_are_json() {
+        let line = output_jsonl(5, &Output::Event("a \"quoted\" word".to_string()));
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+        assert_eq!(v["t_us"], 5);
+        assert!(v["output"].as_str().unwrap().starts_with("Event("));
+    }
+}

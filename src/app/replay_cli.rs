@@ -1,0 +1,95 @@
+//! The `replay` subcommand: clap arguments and the driver that prints the summary.
+
+use crate::app::replay::{output_jsonl, replay_file, ReplayError, ReplayOptions, ReplaySummary};
+use crate::engine::{Engine, EngineConfig};
+use clap::Args;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// `quadposnet replay FILE.tlog`: feed a tlog through the engine and summarise it.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The tlog to replay (ours, MAVProxy's, Mission Planner's, mavlink-router's, QGC's).
+    #[arg(value_name = "FILE.tlog")]
+    pub file: PathBuf,
+    /// The vehicle's system id (default: the first HEARTBEAT whose autopilot is not INVALID).
+    #[arg(long, value_name = "ID")]
+    pub vehicle_sysid: Option<u8>,
+    /// Pace by record time: 0 = as fast as possible, 1 = real time, 2 = twice as fast.
+    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    pub speed: f64,
+    /// Export decoded IMU / GPS / attitude / local-position (and SIM_STATE) CSV files here.
+    #[arg(long, value_name = "DIR")]
+    pub csv_dir: Option<PathBuf>,
+    /// Print the summary as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every engine output as one JSON line to this file.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub outputs: Option<PathBuf>,
+}
+
+impl ReplayArgs {
+    /// The replay options these flags ask for (component id: ours, from the configuration).
+    pub fn options(&self, our_component_id: u8) -> ReplayOptions {
+        ReplayOptions {
+            vehicle_system_id: self.vehicle_sysid,
+            our_component_id,
+            speed: self.speed,
+            csv_dir: self.csv_dir.clone(),
+            ..ReplayOptions::default()
+        }
+    }
+}
+
+/// Run `replay`: outputs to `--outputs` (if given), the summary to `out` (text or JSON).
+pub fn run(
+    args: &ReplayArgs,
+    engine_cfg: EngineConfig,
+    our_component_id: u8,
+    out: &mut dyn Write,
+) -> Result<ReplaySummary, ReplayError> {
+    let opts = args.options(our_component_id);
+    let mut engine = Engine::new(engine_cfg);
+    let mut jsonl = match &args.outputs {
+        Some(p) => {
+            let f = std::fs::File::create(p).map_err(|source| ReplayError::Write {
+                path: p.clone(),
+                source,
+            })?;
+            Some((p.clone(), std::io::BufWriter::new(f)))
+        }
+        None => None,
+    };
+    let mut write_err: Option<ReplayError> = None;
+    let summary = replay_file(&args.file, &opts, &mut engine, &mut |t_us, o| {
+        if let Some((p, w)) = jsonl.as_mut() {
+            if write_err.is_none() {
+                if let Err(source) = writeln!(w, "{}", output_jsonl(t_us, o)) {
+                    write_err = Some(ReplayError::Write {
+                        path: p.clone(),
+                        source,
+                    });
+                }
+            }
+        }
+    })?;
+    if let Some(e) = write_err {
+        return Err(e);
+    }
+    if let Some((p, mut w)) = jsonl {
+        w.flush()
+            .map_err(|source| ReplayError::Write { path: p, source })?;
+    }
+    let text = if args.json {
+        summary.to_json() + "\n"
+    } else {
+        summary.to_text()
+    };
+    out.write_all(text.as_bytes())
+        .map_err(|source| ReplayError::Write {
+            path: PathBuf::from("<stdout>"),
+            source,
+        })?;
+    Ok(summary)
+}
