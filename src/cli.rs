@@ -27,6 +27,8 @@ pub struct Cli {
 pub enum Command {
     /// Print the merged configuration (file + flags) as TOML and exit.
     CheckConfig(LinkOverrides),
+    /// Replay a tlog through the engine and print a summary (frames, rates, gaps, GNSS fix).
+    Replay(crate::app::replay_cli::ReplayArgs),
 }
 
 /// Flags that override `[link]`, `[mavlink]`, `[rates]` and `[record]`.

@@ -1,5 +1,8 @@
 //! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
 
+pub mod replay;
+pub mod replay_cli;
+
 use crate::cli::{Cli, Command};
 use crate::error::Error;
 use std::process::ExitCode;
@@ -11,6 +14,16 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
         Command::CheckConfig(o) => {
             o.apply(&mut cfg)?;
             print!("{}", cfg.to_toml());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Replay(args) => {
+            let stdout = std::io::stdout();
+            replay_cli::run(
+                args,
+                crate::engine::EngineConfig::default(),
+                cfg.mavlink.component_id,
+                &mut stdout.lock(),
+            )?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -175,8 +175,10 @@ pub struct BadFrames {
     pub bad_time: u64,
     /// Record-time jumps of more than a day.
     pub time_jumps: u64,
-    /// CRC-valid frames whose payload would not decode.
+    /// CRC-valid frames whose payload would not decode (e.g. an enum value the dialect lacks).
     pub decode_errors: u64,
+    /// The same, by message name.
+    pub decode_errors_by_type: BTreeMap<String, u64>,
     /// An incomplete last record.
     pub truncated_tail: Option<TruncatedTail>,
 }
@@ -260,7 +262,9 @@ pub fn message_name(message_id: u32) -> Option<&'static str> {
     NAMES
         .get_or_init(|| {
             (0..65536u32)
-                .filter_map(|id| MavMessage::default_message_from_id(id).map(|m| (id, m.message_name())))
+                .filter_map(|id| {
+                    MavMessage::default_message_from_id(id).map(|m| (id, m.message_name()))
+                })
                 .collect()
         })
         .get(&message_id)
@@ -394,7 +398,10 @@ impl CsvExport {
         }
     }
 
-    fn file(&mut self, name: &'static str) -> Result<&mut std::io::BufWriter<std::fs::File>, ReplayError> {
+    fn file(
+        &mut self,
+        name: &'static str,
+    ) -> Result<&mut std::io::BufWriter<std::fs::File>, ReplayError> {
         if !self.files.contains_key(name) {
             let path = self.dir.join(name);
             let f = std::fs::File::create(&path).map_err(|e| self.err(name, e))?;
@@ -407,10 +414,11 @@ impl CsvExport {
             writeln!(w, "{header}").map_err(|e| self.err(name, e))?;
             self.files.insert(name, w);
         }
-        match self.files.get_mut(name) {
-            Some(w) => Ok(w),
-            None => Err(self.err(name, std::io::Error::other("csv file vanished"))),
-        }
+        let path = self.dir.join(name);
+        self.files.get_mut(name).ok_or(ReplayError::Write {
+            path,
+            source: std::io::Error::other("csv file vanished"),
+        })
     }
 
     fn row(&mut self, t_us: u64, input: &Input) -> Result<(), ReplayError> {
@@ -474,7 +482,12 @@ impl CsvExport {
                 "sim_state.csv",
                 format!(
                     "{t_us},{},{},{},{},{},{}",
-                    s.lat_deg, s.lon_deg, s.alt_m, s.vel_ned_mps[0], s.vel_ned_mps[1], s.vel_ned_mps[2]
+                    s.lat_deg,
+                    s.lon_deg,
+                    s.alt_m,
+                    s.vel_ned_mps[0],
+                    s.vel_ned_mps[1],
+                    s.vel_ned_mps[2]
                 ),
             ),
             _ => return Ok(()),
@@ -537,7 +550,11 @@ pub struct Replayer<'e> {
 impl<'e> Replayer<'e> {
     /// A replayer feeding `engine`, taking telemetry from `vehicle_system_id` (None: nothing
     /// reaches the engine, only the summary is built).
-    pub fn new(engine: &'e mut Engine, vehicle_system_id: Option<u8>, opts: &ReplayOptions) -> Result<Self, ReplayError> {
+    pub fn new(
+        engine: &'e mut Engine,
+        vehicle_system_id: Option<u8>,
+        opts: &ReplayOptions,
+    ) -> Result<Self, ReplayError> {
         if opts.tick_period_us == 0 {
             return Err(ReplayError::Option("tick period must be > 0".to_string()));
         }
@@ -602,7 +619,11 @@ impl<'e> Replayer<'e> {
     }
 
     /// Feed one tlog event (record time is engine time).
-    pub fn feed(&mut self, ev: &TlogEvent, on_output: &mut dyn FnMut(u64, &Output)) -> Result<(), ReplayError> {
+    pub fn feed(
+        &mut self,
+        ev: &TlogEvent,
+        on_output: &mut dyn FnMut(u64, &Output),
+    ) -> Result<(), ReplayError> {
         let rec = ev.record();
         let t_us = rec.t_us;
         let frame = &rec.frame;
@@ -631,6 +652,12 @@ impl<'e> Replayer<'e> {
             Ok(m) => m,
             Err(_) => {
                 self.summary.bad.decode_errors += 1;
+                *self
+                    .summary
+                    .bad
+                    .decode_errors_by_type
+                    .entry(key)
+                    .or_insert(0) += 1;
                 return Ok(());
             }
         };
@@ -639,12 +666,20 @@ impl<'e> Replayer<'e> {
         };
         if frame.system_id == a.vehicle_system_id {
             let keep_gaps = GAP_STREAMS.contains(&key.as_str());
-            self.streams.entry(key.clone()).or_default().see(t_us, keep_gaps);
+            self.streams
+                .entry(key.clone())
+                .or_default()
+                .see(t_us, keep_gaps);
         }
         match decode(&a, frame.system_id, frame.component_id, &msg) {
             Ok(input) => {
                 if let Input::Gnss(g) = &input {
-                    self.see_fix(t_us, fix_number(g.fix), format!("{:?}", g.fix), g.satellites);
+                    self.see_fix(
+                        t_us,
+                        fix_number(g.fix),
+                        format!("{:?}", g.fix),
+                        g.satellites,
+                    );
                 }
                 if let Some(csv) = self.csv.as_mut() {
                     csv.row(t_us, &input)?;
@@ -787,7 +822,8 @@ pub fn replay_file(
         if let Some(start) = pace {
             let t = ev.record().t_us;
             let t0 = *first_t_us.get_or_insert(t);
-            let due = std::time::Duration::from_secs_f64(t.saturating_sub(t0) as f64 * 1e-6 / opts.speed);
+            let due =
+                std::time::Duration::from_secs_f64(t.saturating_sub(t0) as f64 * 1e-6 / opts.speed);
             let now = start.elapsed();
             if due > now {
                 std::thread::sleep(due - now);
@@ -896,6 +932,14 @@ impl ReplaySummary {
             "  bad CRC {}, decode errors {}, skipped bytes {} in {} resyncs, bad times {}, time jumps {}",
             b.bad_crc, b.decode_errors, b.skipped_bytes, b.resyncs, b.bad_time, b.time_jumps
         );
+        if !b.decode_errors_by_type.is_empty() {
+            let types: Vec<String> = b
+                .decode_errors_by_type
+                .iter()
+                .map(|(k, n)| format!("{k}×{n}"))
+                .collect();
+            let _ = writeln!(o, "  undecodable: {}", types.join(", "));
+        }
         if !b.unknown_by_id.is_empty() {
             let ids: Vec<String> = b
                 .unknown_by_id
