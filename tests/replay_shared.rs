@@ -1,0 +1,180 @@
+//! Every tlog in the shared data set replays with a correct summary, judged by pymavlink.
+//!
+//! Needs `../shared/data/mavlink-logs` (or `$QUADPOSNET_SHARED/data/mavlink-logs`) and
+//! python3 with pymavlink (`scripts/install-test-deps.sh`). Without them the test prints what
+//! it needs and returns: fresh clones use `tests/tlog_*.rs` / `tests/replay_golden.rs` instead.
+//!
+//! Per-type message counts must equal pymavlink's exactly. Known, explained difference in
+//! *decoding* (not counting): ArduPilot acknowledges SET_MODE (message 11) with a COMMAND_ACK
+//! whose `command` is 11, which is not a MAV_CMD; the mavlink crate rejects the unknown enum
+//! value, so those frames are counted (as pymavlink does) but reported as `decode_errors`.
+
+use quadposnet::app::replay::{replay_file, ReplayOptions, ReplaySummary};
+use quadposnet::engine::{Engine, EngineConfig};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn shared_logs() -> Option<PathBuf> {
+    let root = std::env::var_os("QUADPOSNET_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared"));
+    let dir = root.join("data/mavlink-logs");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "SKIPPED: shared tlogs not found at {} — set QUADPOSNET_SHARED to the shared/ \
+             directory (with data/mavlink-logs) to run this test",
+            dir.display()
+        );
+        None
+    }
+}
+
+fn tlogs_under(dir: &Path, out: &mut Vec<PathBuf>) {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            tlogs_under(&p, out);
+        } else if p.extension().is_some_and(|e| e == "tlog") {
+            out.push(p);
+        }
+    }
+}
+
+fn pymavlink_available() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import pymavlink"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        eprintln!(
+            "SKIPPED pymavlink comparison: python3 with pymavlink is missing \
+             (run scripts/install-test-deps.sh)"
+        );
+    }
+    ok
+}
+
+fn replay(path: &Path, opts: &ReplayOptions) -> ReplaySummary {
+    let mut engine = Engine::new(EngineConfig::default());
+    replay_file(path, opts, &mut engine, &mut |_, _| {})
+        .unwrap_or_else(|e| panic!("replay {}: {e}", path.display()))
+}
+
+#[test]
+fn every_shared_tlog_matches_pymavlink() {
+    let Some(dir) = shared_logs() else { return };
+    let mut logs = Vec::new();
+    tlogs_under(&dir, &mut logs);
+    assert!(logs.len() >= 12, "expected the 12 shared tlogs, found {}", logs.len());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/pymavlink_counts.py");
+    // pymavlink is slow: start all judges first, replay while they run
+    let judges: Vec<_> = if pymavlink_available() {
+        logs.iter()
+            .map(|p| {
+                Some(
+                    Command::new("python3")
+                        .arg(&script)
+                        .arg(p)
+                        .stdout(Stdio::piped())
+                        .spawn()
+                        .expect("spawn python3"),
+                )
+            })
+            .collect()
+    } else {
+        logs.iter().map(|_| None).collect()
+    };
+    for (path, judge) in logs.iter().zip(judges) {
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        let s = replay(path, &ReplayOptions::default());
+        // the file parses cleanly, record by record
+        assert_eq!(s.bad.bad_crc, 0, "{name}");
+        assert_eq!(s.bad.skipped_bytes, 0, "{name}");
+        assert_eq!(s.bad.truncated_tail, None, "{name}");
+        assert!(s.bad.unknown_by_id.is_empty(), "{name}: {:?}", s.bad.unknown_by_id);
+        // only the SET_MODE acks (see the module doc) fail to decode
+        for (ty, n) in &s.bad.decode_errors_by_type {
+            assert_eq!(ty, "COMMAND_ACK", "{name}: {n} undecodable {ty}");
+        }
+        assert_eq!(s.vehicle_system_id, Some(1), "{name}");
+        assert!(s.rates["RAW_IMU"].rate_hz > 0.5, "{name}");
+        assert!(s.rates["GPS_RAW_INT"].count > 0, "{name}");
+        assert!(!s.gnss_fix.is_empty(), "{name}");
+        assert!(s.engine.inputs.get("Imu").copied().unwrap_or(0) > 0, "{name}");
+        if name.contains("gnss-outage") {
+            // the outage shows as a NoFix span between two good spans
+            let fixes: Vec<u8> = s.gnss_fix.iter().map(|i| i.fix_type).collect();
+            let good = fixes.iter().position(|&f| f == 6).expect("RTK span");
+            let outage = good + fixes[good..].iter().position(|&f| f == 1).expect("NoFix span");
+            assert!(fixes[outage..].contains(&6), "{name}: {fixes:?}");
+        }
+        if name.starts_with("arducopter-3.5.7") {
+            // Mission Planner and the SiK radio share these logs
+            assert!(s.by_source.contains_key("255/190") && s.by_source.contains_key("51/68"));
+            assert!(s.v1_frames > 0 && s.v2_frames == 1, "{name}");
+        }
+        let Some(judge) = judge else { continue };
+        let out = judge.wait_with_output().expect("python3");
+        assert!(out.status.success(), "pymavlink failed on {name}");
+        let py: serde_json::Value = serde_json::from_slice(&out.stdout).expect("judge JSON");
+        let py_types: BTreeMap<String, u64> = py["by_type"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
+            .collect();
+        assert_eq!(s.by_type, py_types, "{name}: per-type counts differ from pymavlink");
+        assert_eq!(py["bad_data"].as_u64(), Some(0), "{name}");
+        assert_eq!(py["records"].as_u64(), Some(s.records), "{name}");
+        assert_eq!(py["first_t_us"].as_u64(), Some(s.first_t_us), "{name}");
+        assert_eq!(py["last_t_us"].as_u64(), Some(s.last_t_us), "{name}");
+        eprintln!("{name}: {} records, counts equal to pymavlink's", s.records);
+    }
+}
+
+#[test]
+fn sitl_at_rest_decodes_to_one_g() {
+    let Some(dir) = shared_logs() else { return };
+    let path = dir.join("ardupilot-sitl/arducopter-4.5.5_sitl_gnss-outage.tlog");
+    let csv = tempfile::tempdir().unwrap();
+    let opts = ReplayOptions {
+        csv_dir: Some(csv.path().to_path_buf()),
+        ..ReplayOptions::default()
+    };
+    let s = replay(&path, &opts);
+    assert!(s.csv_files.iter().any(|f| f.ends_with("sim_state.csv")));
+    let imu = std::fs::read_to_string(csv.path().join("imu.csv")).unwrap();
+    let mut lines = imu.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("t_us,sensor_t_us,source,acc_x_mps2"), "{header}");
+    let col = |name: &str| header.split(',').position(|c| c == name).unwrap();
+    let (src, accz, gyrz) = (col("source"), col("acc_z_mps2"), col("gyro_z_rps"));
+    // the first 20 s of the file are on the ground (boot, EKF alignment)
+    let t0: u64 = s.first_t_us;
+    let mut n = 0;
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let t: u64 = f[0].parse().unwrap();
+        if t > t0 + 20_000_000 {
+            break;
+        }
+        if f[src] != "RAW_IMU" {
+            continue;
+        }
+        let z: f64 = f[accz].parse().unwrap();
+        let r: f64 = f[gyrz].parse().unwrap();
+        assert!((z + 9.81).abs() < 0.15, "acc z {z} m/s² at rest");
+        assert!(r.abs() < 0.02, "gyro z {r} rad/s at rest");
+        n += 1;
+    }
+    assert!(n > 100, "{n} samples at rest");
+}
