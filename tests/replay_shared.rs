@@ -74,7 +74,11 @@ fn every_shared_tlog_matches_pymavlink() {
     let Some(dir) = shared_logs() else { return };
     let mut logs = Vec::new();
     tlogs_under(&dir, &mut logs);
-    assert!(logs.len() >= 12, "expected the 12 shared tlogs, found {}", logs.len());
+    assert!(
+        logs.len() >= 12,
+        "expected the 12 shared tlogs, found {}",
+        logs.len()
+    );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/pymavlink_counts.py");
     // pymavlink is slow: start all judges first, replay while they run
     let judges: Vec<_> = if pymavlink_available() {
@@ -100,7 +104,11 @@ fn every_shared_tlog_matches_pymavlink() {
         assert_eq!(s.bad.bad_crc, 0, "{name}");
         assert_eq!(s.bad.skipped_bytes, 0, "{name}");
         assert_eq!(s.bad.truncated_tail, None, "{name}");
-        assert!(s.bad.unknown_by_id.is_empty(), "{name}: {:?}", s.bad.unknown_by_id);
+        assert!(
+            s.bad.unknown_by_id.is_empty(),
+            "{name}: {:?}",
+            s.bad.unknown_by_id
+        );
         // only the SET_MODE acks (see the module doc) fail to decode
         for (ty, n) in &s.bad.decode_errors_by_type {
             assert_eq!(ty, "COMMAND_ACK", "{name}: {n} undecodable {ty}");
@@ -109,12 +117,19 @@ fn every_shared_tlog_matches_pymavlink() {
         assert!(s.rates["RAW_IMU"].rate_hz > 0.5, "{name}");
         assert!(s.rates["GPS_RAW_INT"].count > 0, "{name}");
         assert!(!s.gnss_fix.is_empty(), "{name}");
-        assert!(s.engine.inputs.get("Imu").copied().unwrap_or(0) > 0, "{name}");
+        assert!(
+            s.engine.inputs.get("Imu").copied().unwrap_or(0) > 0,
+            "{name}"
+        );
         if name.contains("gnss-outage") {
             // the outage shows as a NoFix span between two good spans
             let fixes: Vec<u8> = s.gnss_fix.iter().map(|i| i.fix_type).collect();
             let good = fixes.iter().position(|&f| f == 6).expect("RTK span");
-            let outage = good + fixes[good..].iter().position(|&f| f == 1).expect("NoFix span");
+            let outage = good
+                + fixes[good..]
+                    .iter()
+                    .position(|&f| f == 1)
+                    .expect("NoFix span");
             assert!(fixes[outage..].contains(&6), "{name}: {fixes:?}");
         }
         if name.starts_with("arducopter-3.5.7") {
@@ -132,7 +147,10 @@ fn every_shared_tlog_matches_pymavlink() {
             .iter()
             .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
             .collect();
-        assert_eq!(s.by_type, py_types, "{name}: per-type counts differ from pymavlink");
+        assert_eq!(
+            s.by_type, py_types,
+            "{name}: per-type counts differ from pymavlink"
+        );
         assert_eq!(py["bad_data"].as_u64(), Some(0), "{name}");
         assert_eq!(py["records"].as_u64(), Some(s.records), "{name}");
         assert_eq!(py["first_t_us"].as_u64(), Some(s.first_t_us), "{name}");
@@ -155,7 +173,10 @@ fn sitl_at_rest_decodes_to_one_g() {
     let imu = std::fs::read_to_string(csv.path().join("imu.csv")).unwrap();
     let mut lines = imu.lines();
     let header = lines.next().unwrap();
-    assert!(header.starts_with("t_us,sensor_t_us,source,acc_x_mps2"), "{header}");
+    assert!(
+        header.starts_with("t_us,sensor_t_us,source,acc_x_mps2"),
+        "{header}"
+    );
     let col = |name: &str| header.split(',').position(|c| c == name).unwrap();
     let (src, accz, gyrz) = (col("source"), col("acc_z_mps2"), col("gyro_z_rps"));
     // the first 20 s of the file are on the ground (boot, EKF alignment)
