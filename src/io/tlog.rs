@@ -9,10 +9,11 @@
 //! accepted only when the byte at offset 8 is a start byte, the frame is complete and passes
 //! the CRC check of [`FrameDecoder`] (frames of an unknown message id cannot be checked and are
 //! reported as [`TlogEvent::Unknown`], counted by id), and its timestamp is plausible: within
-//! ±1 day of the previous record, or — for the first record or after a clock jump — inside
-//! 2000..2100 (or at offset 0 of the stream). Anything else is skipped one byte at a time and
-//! counted, so a timestamp that happens to contain `0xFD`/`0xFE` or a run of garbage never
-//! produces phantom records. A truncated last record is reported with its byte offset by
+//! ±1 day of the previous record; or, for the first record or a clock jump, inside 2000..2100
+//! *and* followed by a valid record within a day of it (two witnesses; a checked first record
+//! at offset 0 needs none). Anything else is skipped one byte at a time and counted, so a
+//! timestamp that happens to contain `0xFD`/`0xFE`, a raw frame stream without timestamps or
+//! a run of garbage never produces phantom records. A truncated last record is reported with its byte offset by
 //! [`TlogDecoder::finish`]. No byte sequence makes it panic.
 
 use crate::mav::frame::{FrameDecoder, FrameEvent, MavVersion, RawFrame, STX_V1, STX_V2};
@@ -117,6 +118,10 @@ pub struct TlogDecoder {
     last_t_us: Option<u64>,
     /// True while skipping bytes (so a run counts as one resync).
     skipping: bool,
+    /// No more bytes will come ([`TlogDecoder::finish`] was called).
+    eof: bool,
+    /// Events found by `finish`, handed out by `next_event`.
+    released: std::collections::VecDeque<TlogEvent>,
     /// Validates one candidate frame at a time.
     probe: FrameDecoder,
     stats: TlogStats,
@@ -128,15 +133,28 @@ enum Candidate {
     Accept(TlogEvent, usize),
 }
 
+enum Check {
+    NeedMore,
+    Invalid,
+    BadFrame {
+        bad_crc: bool,
+    },
+    Valid {
+        t_us: u64,
+        frame: RawFrame,
+        known: bool,
+    },
+}
+
 /// Length of the frame starting at `b[0]` (a start byte), if the header is complete and sane.
 /// `Err(())` when the header cannot start a frame we can parse.
 fn frame_len(b: &[u8]) -> Option<Result<usize, ()>> {
-    match b.first()? {
-        &STX_V1 => {
+    match *b.first()? {
+        STX_V1 => {
             let len = *b.get(1)? as usize;
             Some(Ok(1 + 5 + len + 2))
         }
-        &STX_V2 => {
+        STX_V2 => {
             let len = *b.get(1)? as usize;
             let incompat = *b.get(2)?;
             if incompat & !IFLAG_SIGNED != 0 {
@@ -203,6 +221,13 @@ impl TlogDecoder {
 
     /// The next record in the buffered bytes, or `None` when more bytes are needed.
     pub fn next_event(&mut self) -> Option<TlogEvent> {
+        match self.released.pop_front() {
+            Some(ev) => Some(ev),
+            None => self.scan(),
+        }
+    }
+
+    fn scan(&mut self) -> Option<TlogEvent> {
         loop {
             match self.candidate() {
                 Candidate::NeedMore => return None,
@@ -247,32 +272,27 @@ impl TlogDecoder {
         }
     }
 
-    /// Examine the record that would start at the current position.
-    fn candidate(&mut self) -> Candidate {
-        let b = &self.buf[self.pos..];
+    /// Structure and CRC of the record that would start at `buf[at]`.
+    fn check_at(&mut self, at: usize) -> Check {
+        let b = &self.buf[at.min(self.buf.len())..];
         if b.len() <= TIMESTAMP_LEN {
-            return Candidate::NeedMore;
+            return Check::NeedMore;
         }
         let magic = b[TIMESTAMP_LEN];
         if magic != STX_V1 && magic != STX_V2 {
-            return Candidate::Reject;
+            return Check::Invalid;
         }
         let total = match frame_len(&b[TIMESTAMP_LEN..]) {
-            None => return Candidate::NeedMore,
-            Some(Err(())) => return Candidate::Reject,
+            None => return Check::NeedMore,
+            Some(Err(())) => return Check::Invalid,
             Some(Ok(n)) => n,
         };
         if b.len() < TIMESTAMP_LEN + total {
-            return Candidate::NeedMore;
+            return Check::NeedMore;
         }
         let mut ts = [0u8; TIMESTAMP_LEN];
         ts.copy_from_slice(&b[..TIMESTAMP_LEN]);
         let t_us = u64::from_be_bytes(ts);
-        let near_prev = self
-            .last_t_us
-            .is_some_and(|p| t_us.abs_diff(p) <= MAX_NEIGHBOUR_JUMP_US);
-        let at_start = self.offset() == 0;
-
         // CRC (and structure) through the frame decoder, on exactly this frame's bytes.
         self.probe.discard_pending();
         let before = self.probe.stats();
@@ -280,49 +300,98 @@ impl TlogDecoder {
         let ev = self.probe.next_event();
         let after = self.probe.stats();
         let clean = after.skipped_bytes == before.skipped_bytes;
-        let frame_ok = |f: &RawFrame| clean && f.bytes.len() == total;
-        let offset = self.offset();
         match ev {
-            Some(FrameEvent::Frame(frame)) if frame_ok(&frame) => {
-                // A checked frame: accept a clock jump to a plausible epoch, never garbage time.
-                if near_prev || epoch_plausible(t_us) || (self.last_t_us.is_none() && at_start) {
-                    let rec = TlogRecord {
-                        t_us,
-                        frame,
-                        offset,
-                    };
-                    Candidate::Accept(TlogEvent::Record(rec), TIMESTAMP_LEN + total)
-                } else {
-                    self.stats.bad_time += 1;
-                    Candidate::Reject
+            Some(FrameEvent::Frame(frame)) if clean && frame.bytes.len() == total => Check::Valid {
+                t_us,
+                frame,
+                known: true,
+            },
+            Some(FrameEvent::Unknown(frame)) if clean && frame.bytes.len() == total => {
+                Check::Valid {
+                    t_us,
+                    frame,
+                    known: false,
                 }
             }
-            Some(FrameEvent::Unknown(frame)) if frame_ok(&frame) => {
-                // Unchecked: only where the time fits its neighbours (or opens the stream).
-                let first_ok = self.last_t_us.is_none() && (epoch_plausible(t_us) || at_start);
-                if near_prev || first_ok {
-                    let rec = TlogRecord {
-                        t_us,
-                        frame,
-                        offset,
-                    };
-                    Candidate::Accept(TlogEvent::Unknown(rec), TIMESTAMP_LEN + total)
-                } else {
-                    Candidate::Reject
-                }
-            }
-            _ => {
-                if after.bad_crc > before.bad_crc {
-                    self.stats.bad_crc += 1;
-                }
-                Candidate::Reject
-            }
+            _ => Check::BadFrame {
+                bad_crc: after.bad_crc > before.bad_crc,
+            },
         }
     }
 
-    /// End of stream: whatever is left is a truncated record (if it could still become one)
-    /// or garbage. Returns the truncated tail, also kept in the stats.
+    /// Examine the record that would start at the current position.
+    ///
+    /// A record whose time fits the previous record's is accepted on its own. One that opens
+    /// the stream (except a CRC-checked one with a plausible time at offset 0), or follows a
+    /// clock jump, must also be followed by a valid record within a day of it (or by the end
+    /// of the stream): two chained records are needed to anchor.
+    fn candidate(&mut self) -> Candidate {
+        let (t_us, frame, known) = match self.check_at(self.pos) {
+            Check::NeedMore => return Candidate::NeedMore,
+            Check::Invalid => return Candidate::Reject,
+            Check::BadFrame { bad_crc } => {
+                if bad_crc {
+                    self.stats.bad_crc += 1;
+                }
+                return Candidate::Reject;
+            }
+            Check::Valid { t_us, frame, known } => (t_us, frame, known),
+        };
+        let len = TIMESTAMP_LEN + frame.bytes.len();
+        let offset = self.offset();
+        let near_prev = self
+            .last_t_us
+            .is_some_and(|p| t_us.abs_diff(p) <= MAX_NEIGHBOUR_JUMP_US);
+        if !near_prev {
+            let first = self.last_t_us.is_none();
+            // unchecked (unknown-id) frames never carry a clock jump
+            let plausible = epoch_plausible(t_us) || (first && offset == 0);
+            if !plausible || (!first && !known) {
+                if known {
+                    self.stats.bad_time += 1;
+                }
+                return Candidate::Reject;
+            }
+            // a checked frame with a plausible time at the very start needs no second witness
+            let strong_start = first && offset == 0 && known && epoch_plausible(t_us);
+            let next_at = self.pos + len;
+            if !strong_start && (next_at < self.buf.len() || !self.eof) {
+                match self.check_at(next_at) {
+                    Check::NeedMore if self.eof => {}
+                    Check::NeedMore => return Candidate::NeedMore,
+                    Check::Valid { t_us: t2, .. } if t2.abs_diff(t_us) <= MAX_NEIGHBOUR_JUMP_US => {
+                    }
+                    _ => {
+                        if known {
+                            self.stats.bad_time += 1;
+                        }
+                        return Candidate::Reject;
+                    }
+                }
+            }
+        }
+        let rec = TlogRecord {
+            t_us,
+            frame,
+            offset,
+        };
+        let ev = if known {
+            TlogEvent::Record(rec)
+        } else {
+            TlogEvent::Unknown(rec)
+        };
+        Candidate::Accept(ev, len)
+    }
+
+    /// End of stream. Records that were waiting for a successor are released (take them with
+    /// [`TlogDecoder::next_event`] afterwards); whatever is then left is a truncated record (if
+    /// it could still have become one) or garbage. Returns the truncated tail, also kept in
+    /// the stats.
     pub fn finish(&mut self) -> Option<TruncatedTail> {
+        self.eof = true;
+        while let Some(ev) = self.scan() {
+            self.released.push_back(ev);
+        }
         // Anything that can never complete is skipped first.
         while self.pending() > 0 {
             let b = &self.buf[self.pos..];
@@ -337,6 +406,9 @@ impl TlogDecoder {
                 break;
             }
             self.skip_one();
+            while let Some(ev) = self.scan() {
+                self.released.push_back(ev);
+            }
         }
         let len = self.pending() as u64;
         self.skipping = false;
@@ -394,6 +466,7 @@ pub struct TlogReader<R> {
     dec: TlogDecoder,
     read_bytes: u64,
     eof: bool,
+    finished: bool,
     failed: bool,
     chunk: Vec<u8>,
 }
@@ -420,6 +493,7 @@ impl<R: Read> TlogReader<R> {
             dec: TlogDecoder::new(),
             read_bytes: 0,
             eof: false,
+            finished: false,
             failed: false,
             chunk: vec![0; 64 * 1024],
         }
@@ -463,13 +537,17 @@ impl<R: Read> Iterator for TlogReader<R> {
                 self.failed = true;
                 return self.not_a_tlog().map(Err);
             }
-            if self.eof {
-                self.dec.finish();
+            if self.finished {
                 self.failed = true;
                 if self.read_bytes > 0 {
                     return self.not_a_tlog().map(Err);
                 }
                 return None;
+            }
+            if self.eof {
+                self.dec.finish();
+                self.finished = true;
+                continue;
             }
             match self.inner.read(&mut self.chunk) {
                 Ok(0) => self.eof = true,
@@ -497,6 +575,7 @@ pub struct AsyncTlogReader<R> {
     path: PathBuf,
     dec: TlogDecoder,
     read_bytes: u64,
+    finished: bool,
     done: bool,
     chunk: Vec<u8>,
 }
@@ -509,6 +588,7 @@ impl<R: AsyncRead + Unpin> AsyncTlogReader<R> {
             path: path.into(),
             dec: TlogDecoder::new(),
             read_bytes: 0,
+            finished: false,
             done: false,
             chunk: vec![0; 64 * 1024],
         }
@@ -538,6 +618,13 @@ impl<R: AsyncRead + Unpin> AsyncTlogReader<R> {
             if let Some(ev) = self.dec.next_event() {
                 return Ok(Some(ev));
             }
+            if self.finished {
+                self.done = true;
+                if self.read_bytes > 0 && self.dec.records_seen() == 0 {
+                    return Err(self.not_a_tlog());
+                }
+                return Ok(None);
+            }
             if self.dec.records_seen() == 0 && self.dec.offset() >= SNIFF_LEN {
                 self.done = true;
                 return Err(self.not_a_tlog());
@@ -545,11 +632,7 @@ impl<R: AsyncRead + Unpin> AsyncTlogReader<R> {
             match self.inner.read(&mut self.chunk).await {
                 Ok(0) => {
                     self.dec.finish();
-                    self.done = true;
-                    if self.read_bytes > 0 && self.dec.records_seen() == 0 {
-                        return Err(self.not_a_tlog());
-                    }
-                    return Ok(None);
+                    self.finished = true;
                 }
                 Ok(n) => {
                     self.read_bytes += n as u64;
@@ -717,8 +800,9 @@ pub fn civil_utc(unix_s: u64) -> (u64, u32, u32, u32, u32, u32) {
 pub fn decode_all(bytes: &[u8]) -> (Vec<TlogEvent>, TlogStats) {
     let mut dec = TlogDecoder::new();
     dec.push(bytes);
-    let events: Vec<TlogEvent> = std::iter::from_fn(|| dec.next_event()).collect();
+    let mut events: Vec<TlogEvent> = std::iter::from_fn(|| dec.next_event()).collect();
     dec.finish();
+    events.extend(std::iter::from_fn(|| dec.next_event()));
     (events, dec.stats().clone())
 }
 
@@ -771,6 +855,7 @@ mod tests {
                 got.extend(std::iter::from_fn(|| dec.next_event()));
             }
             assert_eq!(dec.finish(), None, "chunk {chunk}");
+            got.extend(std::iter::from_fn(|| dec.next_event()));
             assert_eq!(got, reference, "chunk size {chunk}");
         }
     }
