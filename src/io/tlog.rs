@@ -658,6 +658,12 @@ pub fn encode_record(t_us: u64, frame: &[u8], out: &mut Vec<u8>) {
     out.extend_from_slice(frame);
 }
 
+/// True when `frame` is exactly one complete MAVLink v1/v2 frame by its header (length,
+/// flags); the CRC is not checked.
+pub fn is_complete_frame(frame: &[u8]) -> bool {
+    check_frame(frame).is_ok()
+}
+
 fn check_frame(frame: &[u8]) -> Result<(), TlogErrorKind> {
     match frame_len(frame) {
         Some(Ok(n)) if n == frame.len() => Ok(()),
