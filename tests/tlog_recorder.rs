@@ -15,7 +15,7 @@ use std::sync::{Arc, Mutex};
 const T0: u64 = 1_797_059_811_822_912; // 2026-12-12T07:16:51Z
 
 fn frame(i: u32) -> Vec<u8> {
-    let msg = if i % 5 == 0 {
+    let msg = if i.is_multiple_of(5) {
         MavMessage::HEARTBEAT(HEARTBEAT_DATA::default())
     } else {
         MavMessage::RAW_IMU(RAW_IMU_DATA {
