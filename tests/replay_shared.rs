@@ -1,7 +1,7 @@
 //! Every tlog in the shared data set replays with a correct summary, judged by pymavlink.
 //!
 //! Needs `../shared/data/mavlink-logs` (or `$QUADPOSNET_SHARED/data/mavlink-logs`) and
-//! python3 with pymavlink (`scripts/install-test-deps.sh`). Without them the test prints what
+//! python3 with pymavlink (`scripts/setup-test-deps.sh`). Without them the test prints what
 //! it needs and returns: fresh clones use `tests/tlog_*.rs` / `tests/replay_golden.rs` instead.
 //!
 //! Per-type message counts must equal pymavlink's exactly. Known, explained difference in
@@ -57,7 +57,7 @@ fn pymavlink_available() -> bool {
     if !ok {
         eprintln!(
             "SKIPPED pymavlink comparison: python3 with pymavlink is missing \
-             (run scripts/install-test-deps.sh)"
+             (run scripts/setup-test-deps.sh)"
         );
     }
     ok

@@ -242,7 +242,27 @@ fn mutated_fixtures_never_panic_nor_invent_records() {
             }
         }
         let chunk = 1 + x.below(5000);
-        let (got, _) = decode_in_chunks(&m, chunk);
+        let mut dec = TlogDecoder::new();
+        let mut got = Vec::new();
+        for c in m.chunks(chunk) {
+            dec.push(c);
+            got.extend(std::iter::from_fn(|| dec.next_event()));
+        }
+        let tail = dec.finish();
+        got.extend(std::iter::from_fn(|| dec.next_event()));
+        // every byte is in a record, skipped, or in the truncated tail; records are what the
+        // input holds at their offsets
+        let in_records: u64 = got
+            .iter()
+            .map(|e| 8 + e.record().frame.bytes.len() as u64)
+            .sum();
+        let tail_len = tail.map(|t| t.len).unwrap_or(0);
+        assert_eq!(in_records + dec.stats().skipped_bytes + tail_len, m.len() as u64);
+        for ev in &got {
+            let r = ev.record();
+            let at = r.offset as usize;
+            assert_eq!(&m[at + 8..at + 8 + r.frame.bytes.len()], &r.frame.bytes[..]);
+        }
         let mut frames = FrameDecoder::new();
         frames.push(&m);
         while frames.next_event().is_some() {}
