@@ -2,7 +2,8 @@
 //! (JSONL), compared with the checked-in expected files. `UPDATE_GOLDEN=1` rewrites them.
 
 use quadposnet::app::replay::{output_jsonl, replay_file, ReplayOptions};
-use quadposnet::engine::{Engine, EngineConfig};
+use quadposnet::config::Config;
+use quadposnet::engine::Engine;
 use std::path::{Path, PathBuf};
 
 const FIXTURES: &[&str] = &["sitl_gnss_outage_onset", "plane_vtol_v1"];
@@ -45,7 +46,7 @@ fn check(expected_path: &Path, actual: &str) {
 #[test]
 fn fixtures_replay_to_golden_summary_and_outputs() {
     for name in FIXTURES {
-        let mut engine = Engine::new(EngineConfig::default());
+        let mut engine = Engine::new(Config::default().engine_config(), None);
         let mut lines = String::new();
         let mut summary = replay_file(
             &data(&format!("{name}.tlog")),
@@ -68,7 +69,7 @@ fn fixtures_replay_to_golden_summary_and_outputs() {
 
 #[test]
 fn outage_onset_fixture_shows_the_outage() {
-    let mut engine = Engine::new(EngineConfig::default());
+    let mut engine = Engine::new(Config::default().engine_config(), None);
     let s = replay_file(
         &data("sitl_gnss_outage_onset.tlog"),
         &ReplayOptions::default(),
@@ -90,7 +91,7 @@ fn outage_onset_fixture_shows_the_outage() {
 
 #[test]
 fn v1_fixture_is_all_v1() {
-    let mut engine = Engine::new(EngineConfig::default());
+    let mut engine = Engine::new(Config::default().engine_config(), None);
     let s = replay_file(
         &data("plane_vtol_v1.tlog"),
         &ReplayOptions::default(),

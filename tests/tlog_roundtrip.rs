@@ -257,7 +257,10 @@ fn mutated_fixtures_never_panic_nor_invent_records() {
             .map(|e| 8 + e.record().frame.bytes.len() as u64)
             .sum();
         let tail_len = tail.map(|t| t.len).unwrap_or(0);
-        assert_eq!(in_records + dec.stats().skipped_bytes + tail_len, m.len() as u64);
+        assert_eq!(
+            in_records + dec.stats().skipped_bytes + tail_len,
+            m.len() as u64
+        );
         for ev in &got {
             let r = ev.record();
             let at = r.offset as usize;

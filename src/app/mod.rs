@@ -18,9 +18,10 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
         }
         Command::Replay(args) => {
             let stdout = std::io::stdout();
+            let mut engine = crate::engine::Engine::new(cfg.engine_config(), None);
             replay_cli::run(
                 args,
-                crate::engine::EngineConfig::default(),
+                &mut engine,
                 cfg.mavlink.component_id,
                 &mut stdout.lock(),
             )?;

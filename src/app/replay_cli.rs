@@ -1,7 +1,7 @@
 //! The `replay` subcommand: clap arguments and the driver that prints the summary.
 
 use crate::app::replay::{output_jsonl, replay_file, ReplayError, ReplayOptions, ReplaySummary};
-use crate::engine::{Engine, EngineConfig};
+use crate::engine::Engine;
 use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
@@ -42,15 +42,15 @@ impl ReplayArgs {
     }
 }
 
-/// Run `replay`: outputs to `--outputs` (if given), the summary to `out` (text or JSON).
+/// Run `replay` into `engine` (built by the caller from the configuration, exactly as live
+/// mode builds it): outputs to `--outputs` (if given), the summary to `out` (text or JSON).
 pub fn run(
     args: &ReplayArgs,
-    engine_cfg: EngineConfig,
+    engine: &mut Engine,
     our_component_id: u8,
     out: &mut dyn Write,
 ) -> Result<ReplaySummary, ReplayError> {
     let opts = args.options(our_component_id);
-    let mut engine = Engine::new(engine_cfg);
     let mut jsonl = match &args.outputs {
         Some(p) => {
             let f = std::fs::File::create(p).map_err(|source| ReplayError::Write {
@@ -62,7 +62,7 @@ pub fn run(
         None => None,
     };
     let mut write_err: Option<ReplayError> = None;
-    let summary = replay_file(&args.file, &opts, &mut engine, &mut |t_us, o| {
+    let summary = replay_file(&args.file, &opts, engine, &mut |t_us, o| {
         if let Some((p, w)) = jsonl.as_mut() {
             if write_err.is_none() {
                 if let Err(source) = writeln!(w, "{}", output_jsonl(t_us, o)) {
