@@ -163,7 +163,9 @@ mod tests {
             "--imu-rate-hz",
             "100",
         ]);
-        let Command::CheckConfig(o) = &cli.command;
+        let Command::CheckConfig(o) = &cli.command else {
+            panic!("parsed as another subcommand")
+        };
         let mut cfg = Config::default();
         o.apply(&mut cfg).unwrap();
         assert_eq!(cfg.link.address, "serial:/dev/ttyAMA0:921600");
