@@ -67,12 +67,12 @@ pub enum ReplayError {
     #[error(transparent)]
     Tlog(#[from] TlogError),
     /// An output file (CSV, JSONL, stdout) could not be written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Write {
-        /// The CSV file.
+        /// The file.
         path: PathBuf,
-        /// What failed.
-        source: std::io::Error,
+        /// What failed (shown in the message).
+        error: std::io::Error,
     },
     /// A bad option value.
     #[error("invalid option: {0}")]
@@ -378,7 +378,7 @@ impl CsvExport {
     fn create(dir: &Path) -> Result<Self, ReplayError> {
         std::fs::create_dir_all(dir).map_err(|source| ReplayError::Write {
             path: dir.to_path_buf(),
-            source,
+            error: source,
         })?;
         let mut me = Self {
             dir: dir.to_path_buf(),
@@ -394,7 +394,7 @@ impl CsvExport {
     fn err(&self, name: &str, source: std::io::Error) -> ReplayError {
         ReplayError::Write {
             path: self.dir.join(name),
-            source,
+            error: source,
         }
     }
 
@@ -417,7 +417,7 @@ impl CsvExport {
         let path = self.dir.join(name);
         self.files.get_mut(name).ok_or(ReplayError::Write {
             path,
-            source: std::io::Error::other("csv file vanished"),
+            error: std::io::Error::other("csv file vanished"),
         })
     }
 

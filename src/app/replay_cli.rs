@@ -55,7 +55,7 @@ pub fn run(
         Some(p) => {
             let f = std::fs::File::create(p).map_err(|source| ReplayError::Write {
                 path: p.clone(),
-                source,
+                error: source,
             })?;
             Some((p.clone(), std::io::BufWriter::new(f)))
         }
@@ -68,7 +68,7 @@ pub fn run(
                 if let Err(source) = writeln!(w, "{}", output_jsonl(t_us, o)) {
                     write_err = Some(ReplayError::Write {
                         path: p.clone(),
-                        source,
+                        error: source,
                     });
                 }
             }
@@ -79,7 +79,7 @@ pub fn run(
     }
     if let Some((p, mut w)) = jsonl {
         w.flush()
-            .map_err(|source| ReplayError::Write { path: p, source })?;
+            .map_err(|error| ReplayError::Write { path: p, error })?;
     }
     let text = if args.json {
         summary.to_json() + "\n"
@@ -89,7 +89,7 @@ pub fn run(
     out.write_all(text.as_bytes())
         .map_err(|source| ReplayError::Write {
             path: PathBuf::from("<stdout>"),
-            source,
+            error: source,
         })?;
     Ok(summary)
 }

@@ -450,8 +450,7 @@ pub struct TlogError {
     pub path: PathBuf,
     /// Byte offset at which it happened.
     pub offset: u64,
-    /// What happened.
-    #[source]
+    /// What happened (shown in the message; not repeated as a `source`).
     pub kind: TlogErrorKind,
 }
 
