@@ -608,7 +608,9 @@ impl<'e> Replayer<'e> {
             return;
         };
         let fill_end = last.saturating_add(MAX_TICK_FILL_US);
-        while t_us >= last.saturating_add(self.tick_period_us) {
+        // a tick is due once a full period passed with nothing stepped; a record arriving
+        // exactly at the deadline wins over the tick
+        while t_us > last.saturating_add(self.tick_period_us) {
             last += self.tick_period_us;
             if last > fill_end {
                 // a silence longer than the fill: resume ticking from the next record
