@@ -28,5 +28,8 @@ fuzz_target!(|data: &[u8]| {
     }
     // every byte is a frame's, skipped, or still pending
     let s = dec.stats();
-    assert_eq!(frame_bytes + s.skipped_bytes + dec.pending() as u64, rest.len() as u64);
+    assert_eq!(
+        frame_bytes + s.skipped_bytes + dec.pending() as u64,
+        rest.len() as u64
+    );
 });

@@ -33,7 +33,10 @@ fuzz_target!(|data: &[u8]| {
         let at = r.offset as usize;
         assert!(r.offset >= last_end);
         assert_eq!(&rest[at..at + 8], &r.t_us.to_be_bytes());
-        assert_eq!(&rest[at + 8..at + 8 + r.frame.bytes.len()], &r.frame.bytes[..]);
+        assert_eq!(
+            &rest[at + 8..at + 8 + r.frame.bytes.len()],
+            &r.frame.bytes[..]
+        );
         last_end = r.offset + 8 + r.frame.bytes.len() as u64;
         record_bytes += 8 + r.frame.bytes.len() as u64;
         if let TlogEvent::Record(rec) = ev {
