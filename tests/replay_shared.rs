@@ -147,9 +147,26 @@ fn every_shared_tlog_matches_pymavlink() {
             .iter()
             .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
             .collect();
+        let ours: BTreeMap<String, u64> = s
+            .by_type
+            .iter()
+            .filter(|(k, _)| !k.starts_with("UNKNOWN_"))
+            .map(|(k, v)| (k.clone(), *v))
+            .collect();
         assert_eq!(
-            s.by_type, py_types,
+            ours, py_types,
             "{name}: per-type counts differ from pymavlink"
+        );
+        // ids neither dialect knows: pymavlink says UNKNOWN_<id>, we count them by id
+        let py_unknown: BTreeMap<u32, u64> = py["unknown"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, v)| (k.parse().unwrap(), v.as_u64().unwrap()))
+            .collect();
+        assert_eq!(
+            s.bad.unknown_by_id, py_unknown,
+            "{name}: unknown ids differ"
         );
         assert_eq!(py["bad_data"].as_u64(), Some(0), "{name}");
         assert_eq!(py["records"].as_u64(), Some(s.records), "{name}");
