@@ -135,6 +135,21 @@ pub struct GapSummary {
     pub largest: Vec<Gap>,
 }
 
+/// Sample spacing by the autopilot's own clock (`time_usec` / `time_boot_ms`) of one stream.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct SensorTiming {
+    /// Samples.
+    pub count: u64,
+    /// (count − 1) / sensor-time span, Hz (the rate the autopilot produced).
+    pub rate_hz: f64,
+    /// Median sensor-time step, ms.
+    pub median_ms: f64,
+    /// Largest sensor-time step, ms.
+    pub max_ms: f64,
+    /// Steps where sensor time went backwards (reboot, or out-of-order frames).
+    pub backwards: u64,
+}
+
 /// A span of constant GNSS fix type.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FixInterval {
@@ -233,6 +248,8 @@ pub struct ReplaySummary {
     pub rates: BTreeMap<String, RateSummary>,
     /// Inter-arrival gaps of the important vehicle streams.
     pub gaps: BTreeMap<String, GapSummary>,
+    /// IMU and GNSS sample spacing by the autopilot's clock (record times arrive in bursts).
+    pub sensor_timing: BTreeMap<String, SensorTiming>,
     /// GNSS fix type over time (vehicle GPS_RAW_INT).
     pub gnss_fix: Vec<FixInterval>,
     /// Unusable frames.
@@ -535,6 +552,56 @@ impl StreamTrack {
     }
 }
 
+#[derive(Default)]
+struct SensorTrack {
+    first_us: Option<u64>,
+    last_us: u64,
+    max_us: u64,
+    count: u64,
+    steps_us: Vec<u64>,
+    backwards: u64,
+}
+
+impl SensorTrack {
+    fn see(&mut self, sensor_us: u64) {
+        if self.first_us.is_none() {
+            self.first_us = Some(sensor_us);
+            self.max_us = sensor_us;
+        } else if sensor_us < self.last_us {
+            self.backwards += 1;
+        } else {
+            self.steps_us.push(sensor_us - self.last_us);
+        }
+        self.max_us = self.max_us.max(sensor_us);
+        self.count += 1;
+        self.last_us = sensor_us;
+    }
+
+    fn summary(&mut self) -> SensorTiming {
+        self.steps_us.sort_unstable();
+        let span_us = self.max_us.saturating_sub(self.first_us.unwrap_or(0));
+        SensorTiming {
+            count: self.count,
+            rate_hz: if self.count > 1 && span_us > 0 && self.backwards == 0 {
+                (self.count - 1) as f64 / (span_us as f64 * 1e-6)
+            } else {
+                0.0
+            },
+            median_ms: self
+                .steps_us
+                .get(self.steps_us.len() / 2)
+                .map(|&g| g as f64 * 1e-3)
+                .unwrap_or(0.0),
+            max_ms: self
+                .steps_us
+                .last()
+                .map(|&g| g as f64 * 1e-3)
+                .unwrap_or(0.0),
+            backwards: self.backwards,
+        }
+    }
+}
+
 /// Drives one replay; exposed so callers can feed records themselves (e.g. from a socket).
 pub struct Replayer<'e> {
     engine: &'e mut Engine,
@@ -544,6 +611,7 @@ pub struct Replayer<'e> {
     out: Vec<Output>,
     summary: ReplaySummary,
     streams: BTreeMap<String, StreamTrack>,
+    sensor: BTreeMap<String, SensorTrack>,
     csv: Option<CsvExport>,
 }
 
@@ -578,6 +646,7 @@ impl<'e> Replayer<'e> {
                 ..Default::default()
             },
             streams: BTreeMap::new(),
+            sensor: BTreeMap::new(),
             csv,
         })
     }
@@ -675,6 +744,19 @@ impl<'e> Replayer<'e> {
         }
         match decode(&a, frame.system_id, frame.component_id, &msg) {
             Ok(input) => {
+                match &input {
+                    Input::Imu(i) => self
+                        .sensor
+                        .entry(imu_source_name(i.source))
+                        .or_default()
+                        .see(i.sensor_t_us),
+                    Input::Gnss(g) => self
+                        .sensor
+                        .entry("GPS_RAW_INT".to_string())
+                        .or_default()
+                        .see(g.sensor_t_us),
+                    _ => {}
+                }
                 if let Input::Gnss(g) = &input {
                     self.see_fix(
                         t_us,
@@ -786,6 +868,9 @@ impl<'e> Replayer<'e> {
                     },
                 );
             }
+        }
+        for (name, st) in &mut self.sensor {
+            s.sensor_timing.insert(name.clone(), st.summary());
         }
         if let Some(csv) = self.csv.take() {
             self.summary.csv_files = csv.finish()?;
@@ -909,6 +994,19 @@ impl ReplaySummary {
                     "  {k:<22} {:>8.1} ms  {}",
                     g.median_ms,
                     largest.join(", ")
+                );
+            }
+        }
+        if !self.sensor_timing.is_empty() {
+            let _ = writeln!(
+                o,
+                "\nsensor time (autopilot clock)   rate     median      max  backwards"
+            );
+            for (k, t) in &self.sensor_timing {
+                let _ = writeln!(
+                    o,
+                    "  {k:<22} {:>8.2} Hz {:>7.2} ms {:>7.1} ms  {}",
+                    t.rate_hz, t.median_ms, t.max_ms, t.backwards
                 );
             }
         }
