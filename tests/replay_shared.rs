@@ -132,6 +132,13 @@ fn every_shared_tlog_matches_pymavlink() {
                     .expect("NoFix span");
             assert!(fixes[outage..].contains(&6), "{name}: {fixes:?}");
         }
+        if name.starts_with("arducopter-4.5.5") {
+            // 100 Hz by the autopilot's clock (record times come in bursts), never backwards
+            let t = &s.sensor_timing["RAW_IMU"];
+            assert!((t.median_ms - 10.0).abs() < 0.01, "{name}: {t:?}");
+            assert!((t.rate_hz - 100.0).abs() < 1.0, "{name}: {t:?}");
+            assert_eq!(t.backwards, 0, "{name}");
+        }
         if name.starts_with("arducopter-3.5.7") {
             // Mission Planner and the SiK radio share these logs
             assert!(s.by_source.contains_key("255/190") && s.by_source.contains_key("51/68"));
