@@ -286,3 +286,39 @@ fn mutated_fixtures_never_panic_nor_invent_records() {
         );
     }
 }
+
+#[tokio::test]
+async fn async_reader_on_a_file_matches_the_sync_reader() {
+    use quadposnet::io::tlog::{AsyncTlogReader, AsyncTlogWriter};
+    let path = data("plane_vtol_v1.tlog");
+    let sync: Vec<TlogEvent> = TlogReader::open(&path)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .collect();
+    let f = tokio::fs::File::open(&path).await.unwrap();
+    let mut r = AsyncTlogReader::new(f, &path);
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("copy.tlog");
+    let mut w = AsyncTlogWriter::new(tokio::fs::File::create(&copy).await.unwrap(), &copy);
+    let mut got = Vec::new();
+    while let Some(ev) = r.next_event().await.unwrap() {
+        w.write_record(ev.record().t_us, &ev.record().frame.bytes)
+            .await
+            .unwrap();
+        got.push(ev);
+    }
+    w.flush().await.unwrap();
+    assert_eq!(got, sync);
+    assert_eq!(std::fs::read(&copy).unwrap(), fixture("plane_vtol_v1.tlog"));
+    // and the async reader refuses non-tlogs the same way
+    let text = b"not a tlog\n".repeat(10_000);
+    let mut r = AsyncTlogReader::new(&text[..], "notes.txt");
+    let err = loop {
+        match r.next_event().await {
+            Ok(Some(_)) => continue,
+            Ok(None) => panic!("read text as a tlog"),
+            Err(e) => break e,
+        }
+    };
+    assert!(err.to_string().contains("is this a tlog?"));
+}
