@@ -27,6 +27,8 @@ pub struct Cli {
 pub enum Command {
     /// Print the merged configuration (file + flags) as TOML and exit.
     CheckConfig(Overrides),
+    /// Replay a tlog through the engine and print a summary (frames, rates, gaps, GNSS fix).
+    Replay(crate::app::replay_cli::ReplayArgs),
     /// Plan the periodic trajectory; with --dry-run write it as CSV + SVG and send nothing.
     Fly(FlyArgs),
 }
@@ -185,7 +187,7 @@ mod tests {
             "100",
         ]);
         let Command::CheckConfig(o) = &cli.command else {
-            panic!("parsed the wrong subcommand")
+            panic!("parsed as another subcommand")
         };
         let mut cfg = Config::default();
         o.apply(&mut cfg).unwrap();

@@ -1,6 +1,8 @@
 //! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
 
 pub mod fly;
+pub mod replay;
+pub mod replay_cli;
 pub mod score;
 
 use crate::cli::{Cli, Command};
@@ -29,6 +31,17 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
                 r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
             );
             println!("wrote {} and {}", r.csv.display(), r.svg.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Replay(args) => {
+            let stdout = std::io::stdout();
+            let mut engine = crate::engine::Engine::new(cfg.engine_config(), None);
+            replay_cli::run(
+                args,
+                &mut engine,
+                cfg.mavlink.component_id,
+                &mut stdout.lock(),
+            )?;
             Ok(ExitCode::SUCCESS)
         }
     }
