@@ -9,6 +9,19 @@ use crate::cli::{Cli, Command};
 use crate::error::Error;
 use std::process::ExitCode;
 
+/// The configured model, or None when `[model] path` is empty.
+pub fn load_model(
+    cfg: &crate::config::Config,
+) -> Result<Option<Box<dyn crate::engine::regressor::Regressor>>, Error> {
+    if cfg.model.path.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    Err(Error::Io(format!(
+        "{}: model loading arrives with the models branch",
+        cfg.model.path.display()
+    )))
+}
+
 /// Run the subcommand the command line asks for.
 pub fn main(cli: Cli) -> Result<ExitCode, Error> {
     let mut cfg = cli.load_config()?;
@@ -34,14 +47,12 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Replay(args) => {
+            if let Some(m) = &args.model {
+                cfg.model.path = m.clone();
+            }
+            let regressor = load_model(&cfg)?;
             let stdout = std::io::stdout();
-            let mut engine = crate::engine::Engine::new(cfg.engine_config(), None);
-            replay_cli::run(
-                args,
-                &mut engine,
-                cfg.mavlink.component_id,
-                &mut stdout.lock(),
-            )?;
+            score::replay_scored(args, &cfg, regressor, &mut stdout.lock())?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -27,6 +27,21 @@ pub struct ReplayArgs {
     /// Write every engine output as one JSON line to this file.
     #[arg(long, value_name = "FILE.jsonl")]
     pub outputs: Option<PathBuf>,
+    /// Hide GNSS from the engine from this many seconds after the log's start (scored then).
+    #[arg(long, value_name = "SECONDS", value_parser = crate::cli::parse_duration_s)]
+    pub deny_gnss_from: Option<f64>,
+    /// ... until this many seconds after the start (default: the end of the log).
+    #[arg(long, value_name = "SECONDS", value_parser = crate::cli::parse_duration_s)]
+    pub until: Option<f64>,
+    /// Where the score (CSV + SVG plots) goes.
+    #[arg(long, value_name = "DIR", default_value = "out/replay")]
+    pub score_dir: PathBuf,
+    /// Do not score (no truth pass, no files).
+    #[arg(long)]
+    pub no_score: bool,
+    /// ONNX model to run (overrides `[model] path`).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
 }
 
 impl ReplayArgs {
@@ -49,6 +64,7 @@ pub fn run(
     engine: &mut Engine,
     our_component_id: u8,
     out: &mut dyn Write,
+    observer: &mut dyn FnMut(u64, &crate::engine::types::Output),
 ) -> Result<ReplaySummary, ReplayError> {
     let opts = args.options(our_component_id);
     let mut jsonl = match &args.outputs {
@@ -63,6 +79,7 @@ pub fn run(
     };
     let mut write_err: Option<ReplayError> = None;
     let summary = replay_file(&args.file, &opts, engine, &mut |t_us, o| {
+        observer(t_us, o);
         if let Some((p, w)) = jsonl.as_mut() {
             if write_err.is_none() {
                 if let Err(source) = writeln!(w, "{}", output_jsonl(t_us, o)) {

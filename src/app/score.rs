@@ -20,8 +20,9 @@ pub struct Score {
     pub from_us: u64,
     /// Interval end (engine µs).
     pub until_us: u64,
-    /// (seconds since start, our horizontal error m, EKF horizontal error m).
-    pub samples: Vec<(f64, f64, Option<f64>)>,
+    /// (seconds since start, our horizontal error m, EKF horizontal error m); None where
+    /// that estimate was missing.
+    pub samples: Vec<(f64, Option<f64>, Option<f64>)>,
     /// Our error at the end, m.
     pub final_m: f64,
     /// Our RMS error over the interval, m.
@@ -36,6 +37,8 @@ pub struct Score {
     pub ekf_max_m: Option<f64>,
     /// Distance the truth travelled in the interval, m.
     pub truth_path_m: f64,
+    /// Share of truth samples for which we had an estimate.
+    pub coverage: f64,
     /// Truth and estimate tracks relative to the start (north, east), for plots.
     pub tracks: Tracks,
 }
@@ -64,9 +67,15 @@ fn interp_pos(s: &[PosSample], t: u64) -> Option<[f64; 3]> {
         return (t - last.0 < 200_000).then_some(last.1);
     }
     let (a, b) = (s[i - 1], s[i]);
+    if b.0 - a.0 > MAX_INTERP_GAP_US {
+        return None; // no estimate across a gap: the sample counts as missing
+    }
     let w = (t - a.0) as f64 / (b.0 - a.0).max(1) as f64;
     Some([0, 1, 2].map(|k| a.1[k] + (b.1[k] - a.1[k]) * w))
 }
+
+/// Estimates further apart than this are not interpolated between, µs.
+const MAX_INTERP_GAP_US: u64 = 1_000_000;
 
 fn truth_ne(origin: &TruthSample, s: &TruthSample) -> [f64; 2] {
     [
@@ -92,7 +101,7 @@ pub fn score(
     let t0 = tr.first()?;
     let o0 = interp_pos(ours, t0.0)?;
     let e0 = interp_pos(ekf, t0.0);
-    let mut samples = Vec::new();
+    let mut samples: Vec<(f64, Option<f64>, Option<f64>)> = Vec::new();
     let mut tracks = Tracks::default();
     let mut path = 0.0;
     let mut prev: Option<[f64; 2]> = None;
@@ -102,11 +111,12 @@ pub fn score(
             path += (d_truth[0] - p[0]).hypot(d_truth[1] - p[1]);
         }
         prev = Some(d_truth);
-        let Some(o) = interp_pos(ours, s.0) else {
-            continue;
-        };
-        let d_ours = [o[0] - o0[0], o[1] - o0[1]];
-        let err = (d_ours[0] - d_truth[0]).hypot(d_ours[1] - d_truth[1]);
+        tracks.truth.push((d_truth[1], d_truth[0]));
+        let ours_err = interp_pos(ours, s.0).map(|o| {
+            let d = [o[0] - o0[0], o[1] - o0[1]];
+            tracks.ours.push((d[1], d[0]));
+            (d[0] - d_truth[0]).hypot(d[1] - d_truth[1])
+        });
         let ekf_err = match (e0, interp_pos(ekf, s.0)) {
             (Some(e0), Some(e)) => {
                 let d = [e[0] - e0[0], e[1] - e0[1]];
@@ -115,25 +125,25 @@ pub fn score(
             }
             _ => None,
         };
-        tracks.truth.push((d_truth[1], d_truth[0]));
-        tracks.ours.push((d_ours[1], d_ours[0]));
-        samples.push(((s.0 - t0.0) as f64 * 1e-6, err, ekf_err));
+        samples.push(((s.0 - t0.0) as f64 * 1e-6, ours_err, ekf_err));
     }
-    let last = samples.last()?;
-    let rms = |v: Vec<f64>| {
+    let ours_v: Vec<f64> = samples.iter().filter_map(|s| s.1).collect();
+    let ekf_v: Vec<f64> = samples.iter().filter_map(|s| s.2).collect();
+    let rms = |v: &[f64]| {
         (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
     };
     Some(Score {
         from_us: t0.0,
         until_us: tr.last().map(|s| s.0).unwrap_or(t0.0),
-        final_m: last.1,
-        rmse_m: rms(samples.iter().map(|s| s.1).collect()).unwrap_or(0.0),
-        max_m: samples.iter().map(|s| s.1).fold(0.0, f64::max),
-        ekf_final_m: last.2,
-        ekf_rmse_m: rms(samples.iter().filter_map(|s| s.2).collect()),
-        ekf_max_m: samples.iter().filter_map(|s| s.2).reduce(f64::max),
+        final_m: *ours_v.last()?,
+        rmse_m: rms(&ours_v).unwrap_or(0.0),
+        max_m: ours_v.iter().copied().fold(0.0, f64::max),
+        ekf_final_m: ekf_v.last().copied(),
+        ekf_rmse_m: rms(&ekf_v),
+        ekf_max_m: ekf_v.iter().copied().reduce(f64::max),
         truth_path_m: path,
-        samples: samples.clone(),
+        coverage: ours_v.len() as f64 / samples.len().max(1) as f64,
+        samples,
         tracks,
     })
 }
@@ -151,9 +161,14 @@ impl Score {
         );
         let _ = writeln!(s, "| estimate | final [m] | RMSE [m] | max [m] |");
         let _ = writeln!(s, "|---|---|---|---|");
+        let cov = if self.coverage < 0.999 {
+            format!(" (estimate for {:.0} % of the time)", self.coverage * 100.0)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             s,
-            "| {label} | {:.1} | {:.1} | {:.1} |",
+            "| {label}{cov} | {:.1} | {:.1} | {:.1} |",
             self.final_m, self.rmse_m, self.max_m
         );
         let _ = writeln!(
@@ -169,12 +184,9 @@ impl Score {
     /// CSV of the error over time.
     pub fn csv(&self) -> String {
         let mut s = String::from("t_s,ours_err_m,ekf_err_m\n");
+        let f = |v: &Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
         for (t, e, k) in &self.samples {
-            let _ = writeln!(
-                s,
-                "{t:.3},{e:.3},{}",
-                k.map(|v| format!("{v:.3}")).unwrap_or_default()
-            );
+            let _ = writeln!(s, "{t:.3},{},{}", f(e), f(k));
         }
         s
     }
@@ -189,7 +201,10 @@ impl Score {
                 Series::new(
                     label,
                     "#d62728",
-                    self.samples.iter().map(|s| (s.0, s.1)).collect(),
+                    self.samples
+                        .iter()
+                        .map(|s| (s.0, s.1.unwrap_or(f64::NAN)))
+                        .collect(),
                 ),
                 Series::new(
                     "autopilot EKF",
@@ -252,5 +267,282 @@ mod tests {
     #[test]
     fn no_truth_no_score() {
         assert!(score(&[], &[(0, [0.0; 3])], &[], 0, 10).is_none());
+    }
+}
+
+/// Which truth a log offers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TruthSource {
+    /// SITL SIM_STATE.
+    SimState,
+    /// GPS fixes (real flights): only meaningful where GNSS really worked.
+    Gps,
+}
+
+/// What a log says happened, independent of our estimate.
+#[derive(Debug, Clone, Default)]
+pub struct Reference {
+    /// Truth (SIM_STATE), or 3D GPS fixes when there is no SIM_STATE.
+    pub truth: Vec<TruthSample>,
+    /// Where the truth came from.
+    pub truth_source: Option<TruthSource>,
+    /// The autopilot's position: GLOBAL_POSITION_INT as local NED metres (ArduPilot stops
+    /// sending LOCAL_POSITION_NED while its EKF has no valid position; GLOBAL_POSITION_INT
+    /// keeps coming), else LOCAL_POSITION_NED.
+    pub ekf: Vec<PosSample>,
+    /// GPS reports: (time, fix is 3D or better).
+    pub gnss: Vec<(u64, bool)>,
+}
+
+/// Read truth, EKF positions and GNSS states from a tlog (record time is engine time).
+pub fn collect_reference(
+    path: &std::path::Path,
+    vehicle_system_id: u8,
+) -> Result<Reference, crate::io::tlog::TlogError> {
+    use crate::engine::types::Input;
+    use crate::io::tlog::{TlogEvent, TlogReader};
+    use crate::mav::decode::{decode, Addressing};
+    let a = Addressing {
+        vehicle_system_id,
+        our_system_id: vehicle_system_id,
+        our_component_id: 197,
+    };
+    let mut r = Reference::default();
+    let mut gps_truth = Vec::new();
+    let mut global: Vec<PosSample> = Vec::new();
+    let mut global_origin: Option<(f64, f64)> = None;
+    let mut last_t = 0u64;
+    for ev in TlogReader::open(path)? {
+        let TlogEvent::Record(rec) = ev? else {
+            continue;
+        };
+        let t = rec.t_us.max(last_t); // the engine clamps time the same way
+        last_t = t;
+        let Ok(msg) = rec.frame.decode() else {
+            continue;
+        };
+        if let mavlink::dialects::ardupilotmega::MavMessage::GLOBAL_POSITION_INT(g) = &msg {
+            if rec.frame.system_id == vehicle_system_id && (g.lat != 0 || g.lon != 0) {
+                let (lat, lon) = (g.lat as f64 * 1e-7, g.lon as f64 * 1e-7);
+                let (lat0, lon0) = *global_origin.get_or_insert((lat, lon));
+                global.push((
+                    t,
+                    [
+                        (lat - lat0).to_radians() * EARTH_RADIUS_M,
+                        (lon - lon0).to_radians() * EARTH_RADIUS_M * lat0.to_radians().cos(),
+                        -(g.relative_alt as f64) * 1e-3,
+                    ],
+                ));
+            }
+            continue;
+        }
+        match decode(&a, rec.frame.system_id, rec.frame.component_id, &msg) {
+            Ok(Input::SimTruth(s)) => r.truth.push((t, s.lat_deg, s.lon_deg, s.alt_m)),
+            Ok(Input::LocalPosition(p)) => r.ekf.push((t, p.pos_ned_m)),
+            Ok(Input::Gnss(g)) => {
+                r.gnss.push((t, g.fix.is_3d()));
+                if g.fix.is_3d() {
+                    gps_truth.push((t, g.lat_deg, g.lon_deg, g.alt_msl_m));
+                }
+            }
+            _ => {}
+        }
+    }
+    if !global.is_empty() {
+        r.ekf = global;
+    }
+    if !r.truth.is_empty() {
+        r.truth_source = Some(TruthSource::SimState);
+    } else if !gps_truth.is_empty() {
+        r.truth = gps_truth;
+        r.truth_source = Some(TruthSource::Gps);
+    }
+    Ok(r)
+}
+
+/// The first real GNSS outage in a log: from the first non-3D report after a 3D fix to the
+/// last non-3D report before the fix returns (or the log's end) — the autopilot's EKF jumps
+/// back to GNSS at the return, so the outage's end is scored just before it. Outages
+/// shorter than `min_us` are skipped.
+pub fn detect_outage(gnss: &[(u64, bool)], min_us: u64) -> Option<(u64, u64)> {
+    let mut had_fix = false;
+    let mut span: Option<(u64, u64)> = None;
+    for &(t, ok) in gnss {
+        match (ok, span) {
+            (true, Some((s, e))) => {
+                if e - s >= min_us {
+                    return Some((s, e));
+                }
+                span = None;
+            }
+            (true, None) => had_fix = true,
+            (false, Some((s, _))) => span = Some((s, t)),
+            (false, None) if had_fix => span = Some((t, t)),
+            _ => {}
+        }
+    }
+    span.filter(|(s, e)| e - s >= min_us)
+}
+
+/// The replay subcommand with scoring: run the engine over the log (with GNSS denied when
+/// asked), then score its VPE and the autopilot's EKF against the log's truth.
+pub fn replay_scored(
+    args: &crate::app::replay_cli::ReplayArgs,
+    cfg: &crate::config::Config,
+    regressor: Option<Box<dyn crate::engine::regressor::Regressor>>,
+    out: &mut dyn std::io::Write,
+) -> Result<Option<Score>, crate::error::Error> {
+    use crate::engine::types::Output;
+    let mut cfg = cfg.clone();
+    if let Some(from) = args.deny_gnss_from {
+        cfg.gnss.deny_after_s = from.max(1e-6);
+        cfg.gnss.deny_until_s = args.until.unwrap_or(0.0);
+        cfg.validate("command line")?;
+    }
+    let label = if regressor.is_some() {
+        "QuadPosNet (ours)"
+    } else {
+        "ours (no model)"
+    };
+    let mut engine = crate::engine::Engine::new(cfg.engine_config(), regressor);
+    let mut vpe: Vec<PosSample> = Vec::new();
+    let summary = crate::app::replay_cli::run(
+        args,
+        &mut engine,
+        cfg.mavlink.component_id,
+        out,
+        &mut |t, o| {
+            if let Output::Vision(v) = o {
+                vpe.push((t, v.pos_ned_m.map(|x| x as f64)));
+            }
+        },
+    )
+    .map_err(|e| crate::error::Error::Io(e.to_string()))?;
+    if args.no_score {
+        return Ok(None);
+    }
+    let Some(vehicle) = summary.vehicle_system_id else {
+        return Ok(None);
+    };
+    let reference = collect_reference(&args.file, vehicle)
+        .map_err(|e| crate::error::Error::Io(e.to_string()))?;
+    let first = summary.first_t_us;
+    let interval = match args.deny_gnss_from {
+        Some(from) => Some((
+            first + (from * 1e6) as u64,
+            args.until
+                .map(|u| first + (u * 1e6) as u64)
+                .unwrap_or(summary.last_t_us),
+        )),
+        None => detect_outage(&reference.gnss, 5_000_000),
+    };
+    let w = |e: std::io::Error| crate::error::Error::Io(format!("<stdout>: {e}"));
+    let Some((from_us, until_us)) = interval else {
+        writeln!(
+            out,
+            "score: no GNSS outage in the log; use --deny-gnss-from T to make one"
+        )
+        .map_err(w)?;
+        return Ok(None);
+    };
+    if reference.truth_source == Some(TruthSource::Gps) && args.deny_gnss_from.is_none() {
+        writeln!(
+            out,
+            "score: no SIM_STATE truth, and GPS is what was lost: cannot score"
+        )
+        .map_err(w)?;
+        return Ok(None);
+    }
+    if vpe.is_empty() {
+        writeln!(
+            out,
+            "score: the engine sent no VPE (no LOCAL_POSITION_NED or ATTITUDE?)"
+        )
+        .map_err(w)?;
+        return Ok(None);
+    }
+    let Some(s) = score(&reference.truth, &vpe, &reference.ekf, from_us, until_us) else {
+        writeln!(out, "score: no truth inside the interval").map_err(w)?;
+        return Ok(None);
+    };
+    writeln!(
+        out,
+        "\nscore over {:.1}..{:.1} s of the log (truth: {:?}){}",
+        (from_us - first) as f64 * 1e-6,
+        (until_us - first) as f64 * 1e-6,
+        reference.truth_source.unwrap_or(TruthSource::Gps),
+        if args.deny_gnss_from.is_some() {
+            ", GNSS denied"
+        } else {
+            ", the log's own outage"
+        }
+    )
+    .map_err(w)?;
+    let table = s.table(label);
+    if label.contains("no model") {
+        // without a model the VPE only echoes the EKF: show the baseline alone
+        for line in table
+            .lines()
+            .filter(|l| !l.starts_with(&format!("| {label}")))
+        {
+            writeln!(out, "{line}").map_err(w)?;
+        }
+        writeln!(
+            out,
+            "(no model loaded, so no estimate of ours to score; pass --model models/<name>.onnx)"
+        )
+        .map_err(w)?;
+    } else {
+        write!(out, "{table}").map_err(w)?;
+    }
+    let dir = &args.score_dir;
+    let io = |p: &std::path::Path, e: std::io::Error| {
+        crate::error::Error::Io(format!("{}: {e}", p.display()))
+    };
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let (err_svg, map_svg) = s.plots(label);
+    for (name, body) in [
+        ("score.csv", s.csv()),
+        ("error.svg", err_svg),
+        ("tracks.svg", map_svg),
+    ] {
+        let p = dir.join(name);
+        std::fs::write(&p, body).map_err(|e| io(&p, e))?;
+    }
+    writeln!(
+        out,
+        "wrote {}/{{score.csv,error.svg,tracks.svg}}",
+        dir.display()
+    )
+    .map_err(w)?;
+    Ok(Some(s))
+}
+
+#[cfg(test)]
+mod outage_tests {
+    use super::*;
+
+    #[test]
+    fn outage_is_found_after_a_fix_and_short_blips_are_skipped() {
+        let mut g = vec![(0, false), (1, true)];
+        g.push((2_000_000, false));
+        g.push((3_000_000, true)); // 1 s blip
+        g.push((10_000_000, false));
+        g.push((49_900_000, false));
+        g.push((50_000_000, true));
+        assert_eq!(detect_outage(&g, 5_000_000), Some((10_000_000, 49_900_000)));
+        assert_eq!(
+            detect_outage(&[(0, false), (9_000_000, false)], 1),
+            None,
+            "never had a fix"
+        );
+        assert_eq!(
+            detect_outage(
+                &[(0, true), (1_000_000, false), (9_000_000, false)],
+                5_000_000
+            ),
+            Some((1_000_000, 9_000_000)),
+            "runs to the end of the log"
+        );
     }
 }

@@ -129,6 +129,9 @@ impl std::fmt::Debug for Navigator {
     }
 }
 
+/// An EKF position older than this is not echoed while tracking, µs.
+const STALE_EKF_US: u64 = 1_000_000;
+
 /// Longest IMU gap bridged by extrapolation, µs; longer gaps hold the last position.
 const BRIDGE_MAX_US: u64 = 5_000_000;
 
@@ -532,6 +535,11 @@ impl Navigator {
         let (lpn_rx_us, lpn) = self.last_lpn?;
         let pos = match self.mode {
             NavMode::Tracking => {
+                // ArduPilot stops LOCAL_POSITION_NED while its EKF has no position: never
+                // echo a stale one
+                if t_us.saturating_sub(lpn_rx_us) > STALE_EKF_US {
+                    return None;
+                }
                 let dt = t_us.saturating_sub(lpn_rx_us).min(200_000) as f64 * 1e-6;
                 [0, 1, 2].map(|k| lpn.pos_ned_m[k] + lpn.vel_ned_mps[k] * dt)
             }
