@@ -15,7 +15,8 @@
 #
 # Smoke test (each step is skipped, with a message, if the subcommand or its input does not exist):
 #   --version; check-config with config/default.toml and packaging/config.pi.toml;
-#   replay of every tests/data/*.tlog; model check of every models/*.onnx.
+#   replay of every tests/data/*.tlog (outputs compared with the x86-64 golden .expected.jsonl);
+#   model check of every models/*.onnx.
 # Exit status: non-zero if the build or any smoke step that ran failed.
 set -euo pipefail
 
@@ -169,8 +170,30 @@ if has replay; then
     if [ "${#tlogs[@]}" -eq 0 ]; then
         skip "replay: no tests/data/*.tlog fixture"
     fi
+    replay_help=$("${QEMU[@]}" "$BIN" replay --help 2>&1 || true)
+    extra=()
+    if printf '%s\n' "$replay_help" | grep -q -- '--score-dir'; then
+        extra+=(--score-dir "$SMOKE_TMP/score") # keep the checkout clean
+    fi
     for t in "${tlogs[@]}"; do
-        run "replay $t" --config config/default.toml replay "$t"
+        golden=${t%.tlog}.expected.jsonl
+        if [ -f "$golden" ] && printf '%s\n' "$replay_help" | grep -q -- '--outputs'; then
+            # The engine is deterministic: the aarch64 outputs must equal the x86-64 golden file.
+            run "replay $t" --config config/default.toml replay "$t" "${extra[@]}" \
+                --outputs "$SMOKE_TMP/outputs.jsonl"
+            if [ -f "$SMOKE_TMP/outputs.jsonl" ] && cmp -s "$golden" "$SMOKE_TMP/outputs.jsonl"; then
+                printf '   PASS  replay outputs identical to %s (%d lines)\n' "$golden" "$(wc -l <"$golden")"
+                passed=$((passed + 1))
+            else
+                printf '   FAIL  replay outputs differ from %s\n' "$golden"
+                diff "$golden" "$SMOKE_TMP/outputs.jsonl" 2>&1 | sed -n '1,6p' | sed 's/^/         | /'
+                failed=$((failed + 1))
+                FAILED+=("replay outputs of $t")
+            fi
+            rm -f "$SMOKE_TMP/outputs.jsonl"
+        else
+            run "replay $t" --config config/default.toml replay "$t" "${extra[@]}"
+        fi
     done
 else
     skip "replay: no such subcommand in this build (lands with the tlog work)"

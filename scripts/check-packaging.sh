@@ -153,15 +153,19 @@ if need strace strace && command -v systemd-analyze >/dev/null 2>&1; then
     runs=("--config config/default.toml check-config"
         "--config packaging/config.pi.toml check-config")
     if "$BIN" --help | grep -q '^  replay'; then
+        score=""
+        "$BIN" replay --help | grep -q -- '--score-dir' && score="--score-dir $WORK/score"
         for t in tests/data/*.tlog; do
-            [ -f "$t" ] && runs+=("--config config/default.toml replay $t")
+            [ -f "$t" ] && runs+=("--config config/default.toml replay $t $score")
         done
     fi
     : >"$WORK/called"
+    : >"$WORK/procs"
     for r in "${runs[@]}"; do
         # shellcheck disable=SC2086 # $r is a word list on purpose
         strace -f -qq -o "$WORK/trace" -e trace=all "$BIN" $r >/dev/null 2>&1 || true
         sed -nE 's/^([0-9]+ +)?([a-z_0-9]+)\(.*/\2/p' "$WORK/trace" >>"$WORK/called"
+        grep -ohE '"/proc/[^"]*"' "$WORK/trace" >>"$WORK/procs" || true
     done
     # The live daemon (once `run` exists): a few seconds on a UDP link and on a pseudo-terminal
     # serial link (open, termios ioctls), then SIGTERM, all under strace.
@@ -186,6 +190,7 @@ time.sleep(30)' >"$WORK/pty" &
             [ -z "$child" ] || kill -TERM "$child" 2>/dev/null || true
             wait "$st" 2>/dev/null || true
             sed -nE 's/^([0-9]+ +)?([a-z_0-9]+)\(.*/\2/p' "$WORK/trace" >>"$WORK/called"
+            grep -ohE '"/proc/[^"]*"' "$WORK/trace" >>"$WORK/procs" || true
             runs+=("run --link $l")
         done
         [ -z "$pty_pid" ] || kill "$pty_pid" 2>/dev/null || true
@@ -193,6 +198,9 @@ time.sleep(30)' >"$WORK/pty" &
         echo "   (no 'run' subcommand with --link in this build: live mode not traced yet)"
     fi
     sort -u "$WORK/called" -o "$WORK/called"
+    # ProcSubset=pid / ProtectProc=invisible hide /proc beyond the process's own entries.
+    procs=$(grep -vE '"/proc/(self|thread-self)(/|")' "$WORK/procs" | sort -u | tr '\n' ' ' || true)
+    [ -z "$procs" ] || echo "   NOTE: opens under /proc hidden by ProcSubset=pid: $procs"
     # execve is the exec of the binary itself (systemd applies the filter before it).
     missing=$(comm -23 "$WORK/called" "$WORK/allowed" | grep -vx 'execve' || true)
     echo "   $(wc -l <"$WORK/called") distinct syscalls in ${#runs[@]} runs; allowed set $(wc -l <"$WORK/allowed")"
