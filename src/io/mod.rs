@@ -1,1 +1,4 @@
 //! The async I/O shell: links, tlog files, recording; it moves bytes and decides nothing.
+
+pub mod link;
+pub mod reconnect;
