@@ -277,7 +277,11 @@ enum ServeEnd {
 }
 
 /// Run the link at `addr` until cancelled: open, serve, reconnect.
-pub async fn run_link(addr: LinkAddress, settings: LinkSettings, mut w: LinkWiring) -> LinkOutcome {
+pub async fn run_link(
+    mut addr: LinkAddress,
+    settings: LinkSettings,
+    mut w: LinkWiring,
+) -> LinkOutcome {
     let mut backoff = Backoff::new(settings.reconnect_min_ms, settings.reconnect_max_ms);
     let address = addr.to_string();
     let mut failing_since_warned = false;
@@ -311,6 +315,14 @@ pub async fn run_link(addr: LinkAddress, settings: LinkSettings, mut w: LinkWiri
         bump(&w.counters.opens);
         let local = conn.local_addr();
         debug!(address = %address, local = ?local, "link open");
+        // `udpin:HOST:0` binds a free port once; reopening keeps that port so peers can
+        // keep sending to it.
+        if let (LinkAddress::UdpIn { host, port: 0 }, Some(l)) = (&addr, local) {
+            addr = LinkAddress::UdpIn {
+                host: host.clone(),
+                port: l.port(),
+            };
+        }
         if w.to_app.send(LinkRx::Opened { local }).await.is_err() {
             return LinkOutcome::AppGone;
         }
