@@ -1,5 +1,7 @@
 //! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
 
+pub mod live;
+
 use crate::cli::{Cli, Command};
 use crate::error::Error;
 use std::process::ExitCode;

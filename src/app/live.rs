@@ -1,0 +1,571 @@
+//! Live mode: the link, the engine on its own thread, and the tasks that connect them.
+//!
+//! ```text
+//!  link (io::reconnect) ─LinkRx─► rx_task ─(t_us, Input)─► engine thread ─Output─► tx_task ─frames─► link
+//!        │ raw frames + rx stamp        decode (mav)   mpsc(1024), awaits  Engine::step  mpsc(64), try_send   encode (mav), seq
+//!        └──► recorder (FrameSink)                             ▲
+//!  tick_task (10 Hz, wall clock) ──────(t_us, Tick)─────────────┘
+//! ```
+//!
+//! Each received frame is stamped once by the link with wall-clock UNIX µs; that stamp goes to
+//! the recorder and, as `t_us`, to [`Engine::step`], so a replay of the recorded tlog feeds the
+//! engine the same times. The engine runs on a dedicated std thread so inference never stalls
+//! I/O. Ingress is bounded and the sender waits when it is full (counted, with a high-water
+//! mark); egress uses `try_send` so a stuck link can never block the engine (drops counted).
+//! Shutdown: the [`CancellationToken`] stops the link, rx and tick tasks; the engine thread and
+//! tx task then drain and end as their channels close. This module decides nothing: all
+//! decisions are the engine's, all unit conversions `mav`'s.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use tokio::sync::mpsc;
+use tokio::time::{Instant, MissedTickBehavior};
+use tokio_util::sync::CancellationToken;
+use tracing::{debug, info, warn, Instrument};
+
+use crate::config::Config;
+use crate::engine::rates::RatePlan;
+use crate::engine::types::{Input, LinkEvent, Output};
+use crate::engine::{Engine, EngineConfig};
+use crate::io::link::{unix_time_us, AddressError, LinkAddress};
+use crate::io::reconnect::{
+    run_link, FrameSink, LinkCounters, LinkCountersSnapshot, LinkRx, LinkSettings, LinkWiring,
+};
+use crate::mav::decode::{decode, Addressing, Ignored};
+use crate::mav::encode::encode;
+use crate::mav::frame::{encode_v2, FrameEvent};
+
+/// Capacity of the engine's input queue (the sender waits when it is full).
+pub const ENGINE_QUEUE_LEN: usize = 1024;
+/// Capacity of the engine's output queue (the engine drops when it is full).
+pub const OUTPUT_QUEUE_LEN: usize = 64;
+/// Capacity of the link's frame channels.
+const LINK_QUEUE_LEN: usize = 256;
+
+/// Observers for tests and diagnostics: copies of what the engine got and produced.
+#[derive(Debug, Clone, Default)]
+pub struct LiveTaps {
+    /// Every `(t_us, input)` handed to the engine.
+    pub inputs: Option<mpsc::UnboundedSender<(u64, Input)>>,
+    /// Every output the engine produced.
+    pub outputs: Option<mpsc::UnboundedSender<Output>>,
+}
+
+/// Everything live mode needs, resolved from [`Config`] (or built directly by tests).
+#[derive(Clone)]
+pub struct LiveOptions {
+    /// Where the flight controller is.
+    pub address: LinkAddress,
+    /// Reconnect and watchdog timing.
+    pub link: LinkSettings,
+    /// Our identity and the vehicle's system id.
+    pub ids: Addressing,
+    /// Engine settings.
+    pub engine: EngineConfig,
+    /// `Tick` period, ms (100 = 10 Hz).
+    pub tick_period_ms: u64,
+    /// Period of the INFO stats line, ms (0 = never).
+    pub stats_interval_ms: u64,
+    /// Where every received and sent frame is recorded, if anywhere.
+    pub recorder: Option<Arc<dyn FrameSink>>,
+    /// Observers.
+    pub taps: LiveTaps,
+}
+
+impl std::fmt::Debug for LiveOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveOptions")
+            .field("address", &self.address)
+            .field("link", &self.link)
+            .field("ids", &self.ids)
+            .field("engine", &self.engine)
+            .field("tick_period_ms", &self.tick_period_ms)
+            .field("stats_interval_ms", &self.stats_interval_ms)
+            .field("recorder", &self.recorder.is_some())
+            .finish()
+    }
+}
+
+/// Why live mode could not run. Link failures are not errors: they are retried.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    /// The configured link address is invalid.
+    #[error("link.address: {0}")]
+    Address(#[from] AddressError),
+    /// The engine thread could not be started.
+    #[error("cannot start the engine thread: {0}")]
+    EngineThread(std::io::Error),
+    /// The engine thread panicked (a bug; the message says where).
+    #[error("the engine thread panicked: {0}")]
+    EnginePanicked(String),
+}
+
+/// The engine settings `[mavlink]` / `[rates]` imply.
+pub fn engine_config(cfg: &Config) -> EngineConfig {
+    let r = &cfg.rates;
+    let defaults = EngineConfig::default();
+    EngineConfig {
+        rates: RatePlan {
+            imu_hz: r.imu_hz,
+            attitude_hz: r.attitude_hz,
+            local_position_hz: r.local_position_hz,
+            gps_hz: r.gps_hz,
+            estimator_status_hz: r.estimator_status_hz,
+            sys_status_hz: r.sys_status_hz,
+            ack_timeout_us: r.ack_timeout_ms.saturating_mul(1000),
+            retries: r.retries,
+            ..defaults.rates.clone()
+        },
+        ..defaults
+    }
+}
+
+impl LiveOptions {
+    /// Resolve a validated configuration. The recorder is attached separately.
+    pub fn from_config(cfg: &Config) -> Result<Self, LiveError> {
+        let address = LinkAddress::parse(&cfg.link.address)?;
+        let link = LinkSettings {
+            reconnect_min_ms: cfg.link.reconnect_min_ms,
+            reconnect_max_ms: cfg.link.reconnect_max_ms,
+            silence_timeout_ms: cfg.link.silence_timeout_ms,
+            ..LinkSettings::default()
+        };
+        let ids = Addressing {
+            vehicle_system_id: cfg.mavlink.vehicle_system_id,
+            our_system_id: cfg.mavlink.system_id,
+            our_component_id: cfg.mavlink.component_id,
+        };
+        Ok(Self {
+            address,
+            link,
+            ids,
+            engine: engine_config(cfg),
+            tick_period_ms: 100,
+            stats_interval_ms: 10_000,
+            recorder: None,
+            taps: LiveTaps::default(),
+        })
+    }
+}
+
+/// Counters of the live shell (the link keeps its own in [`LinkCounters`]).
+#[derive(Debug, Default)]
+pub struct ShellCounters {
+    /// Inputs handed to the engine (frames, link events, ticks).
+    pub engine_inputs: AtomicU64,
+    /// Times the engine queue was full and the rx task had to wait.
+    pub engine_queue_full: AtomicU64,
+    /// Highest engine queue depth seen.
+    pub engine_queue_high_water: AtomicU64,
+    /// Ticks skipped because the engine queue was full.
+    pub ticks_skipped: AtomicU64,
+    /// Frames from systems other than the vehicle (counted and ignored).
+    pub other_system: AtomicU64,
+    /// Commands/acks addressed to someone else.
+    pub not_for_us: AtomicU64,
+    /// Message types the engine does not use.
+    pub unused: AtomicU64,
+    /// Messages with invalid content (e.g. HIGHRES_IMU without its accel/gyro bits).
+    pub invalid: AtomicU64,
+    /// Frames whose payload would not parse.
+    pub decode_errors: AtomicU64,
+    /// Outputs the engine produced.
+    pub outputs: AtomicU64,
+    /// Outputs dropped because the tx queue was full.
+    pub outputs_dropped: AtomicU64,
+    /// Outputs with no MAVLink encoding.
+    pub outputs_unencodable: AtomicU64,
+    /// Frames encoded and handed to the link.
+    pub frames_encoded: AtomicU64,
+}
+
+/// A plain copy of [`ShellCounters`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ShellCountersSnapshot {
+    /// Inputs handed to the engine.
+    pub engine_inputs: u64,
+    /// Engine queue full events.
+    pub engine_queue_full: u64,
+    /// Engine queue high-water mark.
+    pub engine_queue_high_water: u64,
+    /// Ticks skipped.
+    pub ticks_skipped: u64,
+    /// Other-system frames ignored.
+    pub other_system: u64,
+    /// Not addressed to us.
+    pub not_for_us: u64,
+    /// Unused message types.
+    pub unused: u64,
+    /// Invalid content.
+    pub invalid: u64,
+    /// Unparseable payloads.
+    pub decode_errors: u64,
+    /// Engine outputs.
+    pub outputs: u64,
+    /// Outputs dropped (tx queue full).
+    pub outputs_dropped: u64,
+    /// Outputs that are not messages.
+    pub outputs_unencodable: u64,
+    /// Frames encoded.
+    pub frames_encoded: u64,
+}
+
+impl ShellCounters {
+    /// Read all counters.
+    pub fn snapshot(&self) -> ShellCountersSnapshot {
+        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        ShellCountersSnapshot {
+            engine_inputs: g(&self.engine_inputs),
+            engine_queue_full: g(&self.engine_queue_full),
+            engine_queue_high_water: g(&self.engine_queue_high_water),
+            ticks_skipped: g(&self.ticks_skipped),
+            other_system: g(&self.other_system),
+            not_for_us: g(&self.not_for_us),
+            unused: g(&self.unused),
+            invalid: g(&self.invalid),
+            decode_errors: g(&self.decode_errors),
+            outputs: g(&self.outputs),
+            outputs_dropped: g(&self.outputs_dropped),
+            outputs_unencodable: g(&self.outputs_unencodable),
+            frames_encoded: g(&self.frames_encoded),
+        }
+    }
+}
+
+fn bump(a: &AtomicU64) {
+    a.fetch_add(1, Ordering::Relaxed);
+}
+
+/// What a live session did, returned after shutdown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LiveSummary {
+    /// Link counters.
+    pub link: LinkCountersSnapshot,
+    /// Shell counters.
+    pub shell: ShellCountersSnapshot,
+}
+
+/// Run live mode from a validated configuration until `token` is cancelled.
+///
+/// Link problems are retried inside; the error cases are configuration and internal bugs.
+pub async fn run_with_cancel(
+    cfg: &Config,
+    token: CancellationToken,
+) -> Result<LiveSummary, LiveError> {
+    let opts = LiveOptions::from_config(cfg)?;
+    run_live(opts, token).await
+}
+
+/// Run live mode with resolved options until `token` is cancelled.
+pub async fn run_live(
+    opts: LiveOptions,
+    token: CancellationToken,
+) -> Result<LiveSummary, LiveError> {
+    let address = opts.address.to_string();
+    info!(address = %address, sysid = opts.ids.our_system_id, compid = opts.ids.our_component_id,
+          vehicle_sysid = opts.ids.vehicle_system_id, "live mode starting");
+    let link_counters = Arc::new(LinkCounters::default());
+    let shell = Arc::new(ShellCounters::default());
+
+    let (link_up_tx, link_up_rx) = mpsc::channel::<LinkRx>(LINK_QUEUE_LEN);
+    let (frames_tx, frames_rx) = mpsc::channel::<Vec<u8>>(LINK_QUEUE_LEN);
+    let (engine_tx, engine_rx) = mpsc::channel::<(u64, Input)>(ENGINE_QUEUE_LEN);
+    let (out_tx, out_rx) = mpsc::channel::<Output>(OUTPUT_QUEUE_LEN);
+
+    let link_task = tokio::spawn(
+        run_link(
+            opts.address.clone(),
+            opts.link,
+            LinkWiring {
+                to_app: link_up_tx,
+                from_app: frames_rx,
+                cancel: token.clone(),
+                counters: link_counters.clone(),
+                recorder: opts.recorder.clone(),
+            },
+        )
+        .instrument(tracing::info_span!("link", address = %address)),
+    );
+
+    let engine_thread = {
+        let shell = shell.clone();
+        let cfg = opts.engine.clone();
+        let tap = opts.taps.outputs.clone();
+        std::thread::Builder::new()
+            .name("engine".into())
+            .spawn(move || engine_loop(cfg, engine_rx, out_tx, shell, tap))
+            .map_err(LiveError::EngineThread)?
+    };
+
+    let rx_task = tokio::spawn(
+        rx_task(
+            link_up_rx,
+            engine_tx.clone(),
+            opts.ids,
+            shell.clone(),
+            opts.taps.inputs.clone(),
+            token.clone(),
+        )
+        .instrument(tracing::info_span!("rx")),
+    );
+    let tick_task = tokio::spawn(tick_task(
+        engine_tx,
+        opts.tick_period_ms,
+        shell.clone(),
+        opts.taps.inputs.clone(),
+        token.clone(),
+    ));
+    let tx_task = tokio::spawn(
+        tx_task(out_rx, frames_tx, opts.ids, shell.clone()).instrument(tracing::info_span!("tx")),
+    );
+    let stats_task = tokio::spawn(stats_task(
+        opts.stats_interval_ms,
+        link_counters.clone(),
+        shell.clone(),
+        token.clone(),
+    ));
+
+    // Everything below ends once the token fires; order follows the data flow.
+    let _ = link_task.await;
+    let _ = rx_task.await;
+    let _ = tick_task.await;
+    let joined = tokio::task::spawn_blocking(move || engine_thread.join())
+        .await
+        .map_err(|e| LiveError::EnginePanicked(e.to_string()))?;
+    if let Err(panic) = joined {
+        let msg = panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        return Err(LiveError::EnginePanicked(msg));
+    }
+    let _ = tx_task.await;
+    let _ = stats_task.await;
+    let summary = LiveSummary {
+        link: link_counters.snapshot(),
+        shell: shell.snapshot(),
+    };
+    info!(address = %address, ?summary, "live mode stopped");
+    Ok(summary)
+}
+
+/// Hand one input to the engine: wait if the queue is full, and keep the high-water mark.
+async fn to_engine(
+    tx: &mpsc::Sender<(u64, Input)>,
+    shell: &ShellCounters,
+    tap: &Option<mpsc::UnboundedSender<(u64, Input)>>,
+    t_us: u64,
+    input: Input,
+) -> bool {
+    if let Some(tap) = tap {
+        let _ = tap.send((t_us, input.clone()));
+    }
+    let item = match tx.try_send((t_us, input)) {
+        Ok(()) => None,
+        Err(mpsc::error::TrySendError::Full(item)) => Some(item),
+        Err(mpsc::error::TrySendError::Closed(_)) => return false,
+    };
+    if let Some(item) = item {
+        bump(&shell.engine_queue_full);
+        if tx.send(item).await.is_err() {
+            return false;
+        }
+    }
+    bump(&shell.engine_inputs);
+    let depth = (tx.max_capacity() - tx.capacity()) as u64;
+    shell
+        .engine_queue_high_water
+        .fetch_max(depth, Ordering::Relaxed);
+    true
+}
+
+async fn rx_task(
+    mut link_rx: mpsc::Receiver<LinkRx>,
+    engine_tx: mpsc::Sender<(u64, Input)>,
+    ids: Addressing,
+    shell: Arc<ShellCounters>,
+    tap: Option<mpsc::UnboundedSender<(u64, Input)>>,
+    cancel: CancellationToken,
+) {
+    loop {
+        let ev = tokio::select! {
+            biased;
+            _ = cancel.cancelled() => break,
+            ev = link_rx.recv() => match ev { Some(ev) => ev, None => break },
+        };
+        let (t_us, input) = match ev {
+            LinkRx::Opened { local } => {
+                debug!(?local, "link opened");
+                continue;
+            }
+            LinkRx::Up => (unix_time_us(), Input::Link(LinkEvent::Up)),
+            LinkRx::Down(_) => (unix_time_us(), Input::Link(LinkEvent::Down)),
+            LinkRx::Frame {
+                event: FrameEvent::Unknown(_),
+                ..
+            } => continue, // counted by the link
+            LinkRx::Frame {
+                rx_t_us,
+                event: FrameEvent::Frame(frame),
+            } => {
+                let msg = match frame.decode() {
+                    Ok(m) => m,
+                    Err(_) => {
+                        bump(&shell.decode_errors);
+                        continue;
+                    }
+                };
+                match decode(&ids, frame.system_id, frame.component_id, &msg) {
+                    Ok(input) => (rx_t_us, input),
+                    Err(why) => {
+                        bump(match why {
+                            Ignored::OtherSystem => &shell.other_system,
+                            Ignored::NotForUs => &shell.not_for_us,
+                            Ignored::Unused => &shell.unused,
+                            Ignored::Invalid => &shell.invalid,
+                        });
+                        continue;
+                    }
+                }
+            }
+        };
+        if !to_engine(&engine_tx, &shell, &tap, t_us, input).await {
+            break;
+        }
+    }
+}
+
+async fn tick_task(
+    engine_tx: mpsc::Sender<(u64, Input)>,
+    period_ms: u64,
+    shell: Arc<ShellCounters>,
+    tap: Option<mpsc::UnboundedSender<(u64, Input)>>,
+    cancel: CancellationToken,
+) {
+    let mut every = tokio::time::interval(Duration::from_millis(period_ms.max(1)));
+    every.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            biased;
+            _ = cancel.cancelled() => break,
+            _ = every.tick() => {}
+        }
+        let t_us = unix_time_us();
+        // a tick is only "time passed": never wait for room, a later one will do
+        match engine_tx.try_send((t_us, Input::Tick)) {
+            Ok(()) => {
+                bump(&shell.engine_inputs);
+                if let Some(tap) = &tap {
+                    let _ = tap.send((t_us, Input::Tick));
+                }
+            }
+            Err(mpsc::error::TrySendError::Full(_)) => bump(&shell.ticks_skipped),
+            Err(mpsc::error::TrySendError::Closed(_)) => break,
+        }
+    }
+}
+
+/// The engine thread: the only owner of [`Engine`].
+fn engine_loop(
+    cfg: EngineConfig,
+    mut rx: mpsc::Receiver<(u64, Input)>,
+    out_tx: mpsc::Sender<Output>,
+    shell: Arc<ShellCounters>,
+    tap: Option<mpsc::UnboundedSender<Output>>,
+) {
+    let mut engine = Engine::new(cfg);
+    let mut out = Vec::with_capacity(16);
+    let mut warned_full = false;
+    while let Some((t_us, input)) = rx.blocking_recv() {
+        engine.step(t_us, &input, &mut out);
+        for o in out.drain(..) {
+            bump(&shell.outputs);
+            if let Some(tap) = &tap {
+                let _ = tap.send(o.clone());
+            }
+            if let Output::Event(text) = &o {
+                // the engine never logs; its events are logged here
+                info!(target: "quadposnet::engine", "{text}");
+                continue;
+            }
+            match out_tx.try_send(o) {
+                Ok(()) => warned_full = false,
+                Err(mpsc::error::TrySendError::Full(_)) => {
+                    bump(&shell.outputs_dropped);
+                    if !warned_full {
+                        warn!("tx queue full: dropping engine outputs");
+                        warned_full = true;
+                    }
+                }
+                Err(mpsc::error::TrySendError::Closed(_)) => {}
+            }
+        }
+    }
+}
+
+async fn tx_task(
+    mut out_rx: mpsc::Receiver<Output>,
+    frames_tx: mpsc::Sender<Vec<u8>>,
+    ids: Addressing,
+    shell: Arc<ShellCounters>,
+) {
+    let started = Instant::now();
+    let mut sequence: u8 = 0;
+    while let Some(out) = out_rx.recv().await {
+        let boot_t_ms = started.elapsed().as_millis() as u32;
+        let Some(msg) = encode(&out, &ids, boot_t_ms) else {
+            bump(&shell.outputs_unencodable);
+            continue;
+        };
+        let frame = encode_v2(ids.our_system_id, ids.our_component_id, sequence, &msg);
+        sequence = sequence.wrapping_add(1);
+        bump(&shell.frames_encoded);
+        if frames_tx.send(frame).await.is_err() {
+            break;
+        }
+    }
+}
+
+async fn stats_task(
+    interval_ms: u64,
+    link: Arc<LinkCounters>,
+    shell: Arc<ShellCounters>,
+    cancel: CancellationToken,
+) {
+    if interval_ms == 0 {
+        return;
+    }
+    let mut every = tokio::time::interval(Duration::from_millis(interval_ms));
+    every.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    every.tick().await;
+    loop {
+        tokio::select! {
+            biased;
+            _ = cancel.cancelled() => break,
+            _ = every.tick() => {}
+        }
+        let l = link.snapshot();
+        let s = shell.snapshot();
+        info!(
+            rx_frames = l.rx_frames,
+            rx_bytes = l.rx_bytes,
+            garbage_bytes = l.rx_garbage_bytes,
+            bad_crc = l.rx_bad_crc,
+            unknown_id = l.rx_unknown,
+            other_system = s.other_system,
+            not_for_us = s.not_for_us,
+            tx_frames = l.tx_frames,
+            tx_dropped_no_peer = l.tx_dropped_no_peer,
+            tx_dropped_down = l.tx_dropped_down,
+            outputs_dropped = s.outputs_dropped,
+            engine_queue_high_water = s.engine_queue_high_water,
+            engine_queue_full = s.engine_queue_full,
+            link_ups = l.ups,
+            link_downs = l.downs,
+            "stats"
+        );
+    }
+}
