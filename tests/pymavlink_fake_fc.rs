@@ -234,13 +234,13 @@ async fn ardupilot_v1_raw_imu_in_milli_g_other_system_and_garbage_ignored() {
         .find(|(_, i)| i.source == ImuSource::RawImu)
         .unwrap();
     let want_acc = [12.0 * MG_TO_MPS2, -34.0 * MG_TO_MPS2, -1000.0 * MG_TO_MPS2];
-    for k in 0..3 {
-        assert!(close(imu.acc_frd_mps2[k], want_acc[k]), "{imu:?}");
+    for (got, want) in imu.acc_frd_mps2.iter().zip(want_acc) {
+        assert!(close(*got, want), "{imu:?}");
     }
     assert!(close(imu.acc_frd_mps2[2], -9.80665), "{imu:?}");
     let want_gyro = [0.005, -0.007, 0.011];
-    for k in 0..3 {
-        assert!(close(imu.gyro_frd_rps[k], want_gyro[k]), "{imu:?}");
+    for (got, want) in imu.gyro_frd_rps.iter().zip(want_gyro) {
+        assert!(close(*got, want), "{imu:?}");
     }
     // the other system's RAW_IMU (zacc = +5000 mG) never reaches the engine
     assert!(

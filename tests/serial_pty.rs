@@ -51,7 +51,7 @@ fn plug(link_path: &Path) -> PluggedFc {
                 _ = tick.tick() => {
                     seq = seq.wrapping_add(1);
                     let mut out = fc_raw_imu(seq, seq as u64 * 10_000);
-                    if seq % 10 == 0 {
+                    if seq.is_multiple_of(10) {
                         out.extend(fc_heartbeat(seq));
                     }
                     if master.write_all(&out).await.is_err() {
