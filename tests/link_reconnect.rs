@@ -189,7 +189,7 @@ async fn udpout_sends_first_and_recovers_after_silence() {
     })
     .await;
     assert_eq!(down, LinkRx::Down(DownReason::Silence));
-    // after reopening, a new source port; the FC answers whoever talks to it
+    // after reopening, the same source port (the FC may only answer the last sender)
     wait_for(&mut link.events, RESUME_BOUND, "reopened", |e| {
         matches!(e, LinkRx::Opened { .. })
     })
@@ -199,6 +199,7 @@ async fn udpout_sends_first_and_recovers_after_silence() {
         .await
         .expect("no send after reopen")
         .unwrap();
+    assert_eq!(from2, from, "udpout kept its local port across the reopen");
     fc.send_to(&fc_heartbeat(1), from2).await.unwrap();
     wait_for(&mut link.events, RESUME_BOUND, "up again", |e| {
         matches!(e, LinkRx::Up)

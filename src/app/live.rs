@@ -51,6 +51,8 @@ pub struct LiveTaps {
     pub inputs: Option<mpsc::UnboundedSender<(u64, Input)>>,
     /// Every output the engine produced.
     pub outputs: Option<mpsc::UnboundedSender<Output>>,
+    /// The local socket address of every link connection opened (UDP/TCP; `None` for serial).
+    pub opened: Option<mpsc::UnboundedSender<Option<std::net::SocketAddr>>>,
 }
 
 /// Everything live mode needs, resolved from [`Config`] (or built directly by tests).
@@ -305,7 +307,7 @@ pub async fn run_live(
             engine_tx.clone(),
             opts.ids,
             shell.clone(),
-            opts.taps.inputs.clone(),
+            opts.taps.clone(),
             token.clone(),
         )
         .instrument(tracing::info_span!("rx")),
@@ -387,9 +389,10 @@ async fn rx_task(
     engine_tx: mpsc::Sender<(u64, Input)>,
     ids: Addressing,
     shell: Arc<ShellCounters>,
-    tap: Option<mpsc::UnboundedSender<(u64, Input)>>,
+    taps: LiveTaps,
     cancel: CancellationToken,
 ) {
+    let tap = taps.inputs;
     loop {
         let ev = tokio::select! {
             biased;
@@ -399,6 +402,9 @@ async fn rx_task(
         let (t_us, input) = match ev {
             LinkRx::Opened { local } => {
                 debug!(?local, "link opened");
+                if let Some(t) = &taps.opened {
+                    let _ = t.send(local);
+                }
                 continue;
             }
             LinkRx::Up => (unix_time_us(), Input::Link(LinkEvent::Up)),

@@ -327,6 +327,16 @@ async fn resolve(host: &str, port: u16) -> Result<SocketAddr, LinkError> {
 impl Connection {
     /// Open the link at `addr`; a TCP connect gives up after `connect_timeout_ms`.
     pub async fn open(addr: &LinkAddress, connect_timeout_ms: u64) -> Result<Self, LinkError> {
+        Self::open_with_local(addr, connect_timeout_ms, None).await
+    }
+
+    /// As [`Connection::open`]; a `udpout` socket binds `local_port` when given (and free),
+    /// so a peer that replies to the last sender keeps reaching us across a reopen.
+    pub async fn open_with_local(
+        addr: &LinkAddress,
+        connect_timeout_ms: u64,
+        local_port: Option<u16>,
+    ) -> Result<Self, LinkError> {
         let open_err = |source: io::Error| LinkError::Open {
             address: addr.to_string(),
             source,
@@ -364,12 +374,21 @@ impl Connection {
             }
             LinkAddress::UdpOut { host, port } => {
                 let remote = resolve(host, *port).await?;
-                let any: SocketAddr = if remote.is_ipv6() {
+                let mut any: SocketAddr = if remote.is_ipv6() {
                     "[::]:0".parse().expect("literal")
                 } else {
                     "0.0.0.0:0".parse().expect("literal")
                 };
-                let socket = UdpSocket::bind(any).await.map_err(open_err)?;
+                let mut socket = None;
+                if let Some(port) = local_port {
+                    any.set_port(port);
+                    socket = UdpSocket::bind(any).await.ok();
+                    any.set_port(0);
+                }
+                let socket = match socket {
+                    Some(s) => s,
+                    None => UdpSocket::bind(any).await.map_err(open_err)?,
+                };
                 Ok(Connection::Udp {
                     socket,
                     peer: Some(remote),

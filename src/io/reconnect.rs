@@ -285,6 +285,8 @@ pub async fn run_link(
     let mut backoff = Backoff::new(settings.reconnect_min_ms, settings.reconnect_max_ms);
     let address = addr.to_string();
     let mut failing_since_warned = false;
+    // udpout keeps its local port across reopens (peers reply to the last sender)
+    let mut udp_local_port: Option<u16> = None;
     loop {
         if w.cancel.is_cancelled() {
             return LinkOutcome::Cancelled;
@@ -292,7 +294,7 @@ pub async fn run_link(
         let opened = tokio::select! {
             biased;
             _ = w.cancel.cancelled() => return LinkOutcome::Cancelled,
-            r = Connection::open(&addr, settings.connect_timeout_ms) => r,
+            r = Connection::open_with_local(&addr, settings.connect_timeout_ms, udp_local_port) => r,
         };
         let mut conn = match opened {
             Ok(c) => c,
@@ -322,6 +324,9 @@ pub async fn run_link(
                 host: host.clone(),
                 port: l.port(),
             };
+        }
+        if let (LinkAddress::UdpOut { .. }, Some(l)) = (&addr, local) {
+            udp_local_port = Some(l.port());
         }
         if w.to_app.send(LinkRx::Opened { local }).await.is_err() {
             return LinkOutcome::AppGone;
