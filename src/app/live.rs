@@ -26,7 +26,7 @@ use tokio_util::sync::CancellationToken;
 use tracing::{debug, info, warn, Instrument};
 
 use crate::config::Config;
-use crate::engine::rates::RatePlan;
+use crate::engine::regressor::Regressor;
 use crate::engine::types::{Input, LinkEvent, Output};
 use crate::engine::{Engine, EngineConfig};
 use crate::io::link::{unix_time_us, AddressError, LinkAddress};
@@ -56,7 +56,6 @@ pub struct LiveTaps {
 }
 
 /// Everything live mode needs, resolved from [`Config`] (or built directly by tests).
-#[derive(Clone)]
 pub struct LiveOptions {
     /// Where the flight controller is.
     pub address: LinkAddress,
@@ -66,6 +65,8 @@ pub struct LiveOptions {
     pub ids: Addressing,
     /// Engine settings.
     pub engine: EngineConfig,
+    /// The dead-reckoning network; without one the engine tracks and reports only.
+    pub regressor: Option<Box<dyn Regressor>>,
     /// `Tick` period, ms (100 = 10 Hz).
     pub tick_period_ms: u64,
     /// Period of the INFO stats line, ms (0 = never).
@@ -83,6 +84,7 @@ impl std::fmt::Debug for LiveOptions {
             .field("link", &self.link)
             .field("ids", &self.ids)
             .field("engine", &self.engine)
+            .field("regressor", &self.regressor.is_some())
             .field("tick_period_ms", &self.tick_period_ms)
             .field("stats_interval_ms", &self.stats_interval_ms)
             .field("recorder", &self.recorder.is_some())
@@ -104,28 +106,9 @@ pub enum LiveError {
     EnginePanicked(String),
 }
 
-/// The engine settings `[mavlink]` / `[rates]` imply.
-pub fn engine_config(cfg: &Config) -> EngineConfig {
-    let r = &cfg.rates;
-    let defaults = EngineConfig::default();
-    EngineConfig {
-        rates: RatePlan {
-            imu_hz: r.imu_hz,
-            attitude_hz: r.attitude_hz,
-            local_position_hz: r.local_position_hz,
-            gps_hz: r.gps_hz,
-            estimator_status_hz: r.estimator_status_hz,
-            sys_status_hz: r.sys_status_hz,
-            ack_timeout_us: r.ack_timeout_ms.saturating_mul(1000),
-            retries: r.retries,
-            ..defaults.rates.clone()
-        },
-        ..defaults
-    }
-}
-
 impl LiveOptions {
-    /// Resolve a validated configuration. The recorder is attached separately.
+    /// Resolve a validated configuration. The regressor and the recorder are attached
+    /// separately (they own files: the model and the tlog directory).
     pub fn from_config(cfg: &Config) -> Result<Self, LiveError> {
         let address = LinkAddress::parse(&cfg.link.address)?;
         let link = LinkSettings {
@@ -143,7 +126,8 @@ impl LiveOptions {
             address,
             link,
             ids,
-            engine: engine_config(cfg),
+            engine: cfg.engine_config(),
+            regressor: None,
             tick_period_ms: 100,
             stats_interval_ms: 10_000,
             recorder: None,
@@ -249,7 +233,8 @@ pub struct LiveSummary {
     pub shell: ShellCountersSnapshot,
 }
 
-/// Run live mode from a validated configuration until `token` is cancelled.
+/// Run live mode from a validated configuration until `token` is cancelled, without a
+/// regressor or recorder (use [`LiveOptions::from_config`] + [`run_live`] to attach them).
 ///
 /// Link problems are retried inside; the error cases are configuration and internal bugs.
 pub async fn run_with_cancel(
@@ -294,10 +279,11 @@ pub async fn run_live(
     let engine_thread = {
         let shell = shell.clone();
         let cfg = opts.engine.clone();
+        let regressor = opts.regressor;
         let tap = opts.taps.outputs.clone();
         std::thread::Builder::new()
             .name("engine".into())
-            .spawn(move || engine_loop(cfg, engine_rx, out_tx, shell, tap))
+            .spawn(move || engine_loop(cfg, regressor, engine_rx, out_tx, shell, tap))
             .map_err(LiveError::EngineThread)?
     };
 
@@ -477,12 +463,13 @@ async fn tick_task(
 /// The engine thread: the only owner of [`Engine`].
 fn engine_loop(
     cfg: EngineConfig,
+    regressor: Option<Box<dyn Regressor>>,
     mut rx: mpsc::Receiver<(u64, Input)>,
     out_tx: mpsc::Sender<Output>,
     shell: Arc<ShellCounters>,
     tap: Option<mpsc::UnboundedSender<Output>>,
 ) {
-    let mut engine = Engine::new(cfg);
+    let mut engine = Engine::new(cfg, regressor);
     let mut out = Vec::with_capacity(16);
     let mut warned_full = false;
     while let Some((t_us, input)) = rx.blocking_recv() {

@@ -64,6 +64,7 @@ pub fn start_daemon_with(address: &str, silence_timeout_ms: u64) -> Session {
             our_component_id: 197,
         },
         engine: EngineConfig::default(),
+        regressor: None,
         tick_period_ms: 100,
         stats_interval_ms: 1000,
         recorder: Some(sink.clone()),
