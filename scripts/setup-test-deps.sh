@@ -1,15 +1,13 @@
 #!/usr/bin/env bash
-# Install what the integration tests need beyond cargo: pymavlink (the independent judge).
-# The pty serial test needs no external tool (it uses openpty through tokio-serial).
-# Usage: scripts/setup-test-deps.sh      (CI: then export QUADPOSNET_REQUIRE_PYMAVLINK=1 so a
-# missing pymavlink fails the pymavlink tests instead of skipping them)
+# Installs what the test suite needs beyond cargo: the independent MAVLink judge (pymavlink).
+# Idempotent; run by .ci/run and by a developer once after cloning.
+# The pty serial test needs no external tool (openpty through tokio-serial), so no apt line.
+# Tests that need pymavlink print "SKIP ..." when it is missing; with
+# QUADPOSNET_REQUIRE_PYMAVLINK=1 (set it in CI) they fail instead.
 set -euo pipefail
-PYTHON="${PYTHON:-python3}"
-PYMAVLINK_VERSION="2.4.50"
-if "$PYTHON" -c "import pymavlink, sys; sys.exit(0 if pymavlink.__version__ == '$PYMAVLINK_VERSION' else 1)" 2>/dev/null; then
-    echo "pymavlink $PYMAVLINK_VERSION already installed"
-    exit 0
+PY=${PYTHON:-python3}
+if ! "$PY" -c 'import pymavlink, sys; sys.exit(0 if pymavlink.__version__ == "2.4.50" else 1)' 2>/dev/null; then
+    "$PY" -m pip install --disable-pip-version-check -q "pymavlink==2.4.50" \
+        || "$PY" -m pip install --disable-pip-version-check -q --break-system-packages "pymavlink==2.4.50"
 fi
-"$PYTHON" -m pip install --quiet "pymavlink==$PYMAVLINK_VERSION" \
-    || "$PYTHON" -m pip install --quiet --break-system-packages "pymavlink==$PYMAVLINK_VERSION"
-"$PYTHON" -c "import pymavlink; print('pymavlink', pymavlink.__version__)"
+"$PY" -c 'import pymavlink; print("pymavlink", pymavlink.__version__)'
