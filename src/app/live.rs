@@ -245,6 +245,43 @@ pub async fn run_with_cancel(
     run_live(opts, token).await
 }
 
+/// A token cancelled on the first ctrl-c (SIGINT) or SIGTERM; a second signal exits at once.
+///
+/// Must be called inside a tokio runtime.
+pub fn shutdown_on_signals() -> CancellationToken {
+    let token = CancellationToken::new();
+    let t = token.clone();
+    tokio::spawn(async move {
+        let mut term =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+        let term_recv = async {
+            match term.as_mut() {
+                Some(s) => {
+                    s.recv().await;
+                }
+                None => std::future::pending::<()>().await,
+            }
+        };
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => info!("ctrl-c: shutting down"),
+            _ = term_recv => info!("SIGTERM: shutting down"),
+        }
+        t.cancel();
+        // a second ctrl-c means "now"
+        if tokio::signal::ctrl_c().await.is_ok() {
+            warn!("second ctrl-c: exiting immediately");
+            std::process::exit(130);
+        }
+    });
+    token
+}
+
+/// Run live mode until ctrl-c or SIGTERM (what `quadposnet run` does).
+pub async fn run(cfg: &Config) -> Result<LiveSummary, LiveError> {
+    let token = shutdown_on_signals();
+    run_with_cancel(cfg, token).await
+}
+
 /// Run live mode with resolved options until `token` is cancelled.
 pub async fn run_live(
     opts: LiveOptions,

@@ -174,7 +174,7 @@ pub struct LinkCounters {
     pub open_failures: AtomicU64,
     /// Up transitions.
     pub ups: AtomicU64,
-    /// Down transitions.
+    /// Down transitions (link losses; a shutdown is not counted).
     pub downs: AtomicU64,
 }
 
@@ -340,7 +340,9 @@ pub async fn run_link(
             ServeEnd::AppGone => DownReason::Cancelled,
         };
         if was_up {
-            bump(&w.counters.downs);
+            if !matches!(end, ServeEnd::Cancelled | ServeEnd::AppGone) {
+                bump(&w.counters.downs);
+            }
             info!(address = %address, reason = %reason, "link down");
             let _ = w.to_app.send(LinkRx::Down(reason)).await;
             backoff.reset();
