@@ -15,7 +15,8 @@ It behaves like an autopilot's MAVLink channel, as far as the daemon can tell:
     ignore, and datagrams of garbage (--garbage-hz) the daemon must count and skip;
   * records everything it receives to --record FILE (JSON, rewritten atomically every 0.2 s
     and at exit): every message type by source, all heartbeats' fields (first 20), all
-    COMMAND_LONGs, the active stream intervals, and the MAVLink versions seen.
+    COMMAND_LONGs, the active stream intervals, the MAVLink versions seen, and gaps in each
+    sender's sequence numbers.
 
 Address: --listen HOST:PORT (bind; replies go to the last sender; port 0 picks one) or
 --connect HOST:PORT (send there). The first stdout line is JSON: {"port": N} (the bound port).
@@ -94,7 +95,9 @@ class Fc:
             "intervals_us": {},
             "sent": {},
             "bad_data": 0,
+            "seq_gaps": {},
         }
+        self.last_seq = {}
         self.force_v1 = args.mavlink1
         self.last_save = 0.0
 
@@ -197,6 +200,11 @@ class Fc:
         key = "%s@%s" % (name, src)
         self.rec["counts"][key] = self.rec["counts"].get(key, 0) + 1
         self.rec["versions"][str(version)] = self.rec["versions"].get(str(version), 0) + 1
+        # a sender's sequence numbers must count up by one per frame (mod 256)
+        last = self.last_seq.get(src)
+        if last is not None and (last + 1) % 256 != m.get_seq():
+            self.rec["seq_gaps"][src] = self.rec["seq_gaps"].get(src, 0) + 1
+        self.last_seq[src] = m.get_seq()
         if name == "HEARTBEAT":
             self.rec["heartbeat_count"] += 1
             if len(self.rec["heartbeats"]) < 20:

@@ -180,6 +180,13 @@ pub fn check_identity(rec: &Value) {
         assert_eq!(h["base_mode"], 0, "{h}");
         assert_eq!(h["mavlink_version"], 3, "{h}");
     }
+    // one sequence counter per link, counting up without gaps (nothing was dropped here)
+    assert_eq!(
+        rec["seq_gaps"].get("1:197"),
+        None,
+        "gaps in our sequence numbers: {}",
+        rec["seq_gaps"]
+    );
     // every command we sent targets the autopilot and comes from us
     for c in rec["commands"].as_array().unwrap() {
         assert_eq!(
