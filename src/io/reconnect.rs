@@ -8,7 +8,9 @@
 //! or when no valid frame has arrived for `silence_timeout_ms` (the watchdog: a yanked
 //! USB-serial can leave a read pending forever, and UDP has no other way to notice a dead
 //! peer). Then it closes, waits (exponential backoff from `reconnect_min_ms` to
-//! `reconnect_max_ms`) and reopens. Open failures are logged once at WARN and then quietly
+//! `reconnect_max_ms`; none for a silent UDP socket, which is simply rebound) and reopens.
+//! `reconnect_max_ms` bounds how long after a replug the port is noticed, so keep it at or
+//! below ~500 ms to stream again within 1 s. Open failures are logged once at WARN and then quietly
 //! retried; they never reach the caller. This module knows bytes, not message contents.
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -354,7 +356,13 @@ pub async fn run_link(
             ServeEnd::AppGone => return LinkOutcome::AppGone,
             ServeEnd::Lost(_) => {}
         }
-        let delay_ms = if was_up {
+        // A silent UDP socket is rebound at once: a pause would only leave the port closed
+        // (datagrams lost, ICMP errors at the sender) when the peer comes back.
+        let udp_silence =
+            addr.kind().is_datagram() && matches!(end, ServeEnd::Lost(DownReason::Silence));
+        let delay_ms = if udp_silence {
+            0
+        } else if was_up {
             settings.reconnect_min_ms
         } else {
             backoff.next_delay_ms()
@@ -367,6 +375,9 @@ pub async fn run_link(
 
 /// Wait `delay_ms`, dropping (and counting) frames offered meanwhile; false if cancelled.
 async fn pause(delay_ms: u64, w: &mut LinkWiring) -> bool {
+    if delay_ms == 0 {
+        return !w.cancel.is_cancelled();
+    }
     let until = Instant::now() + Duration::from_millis(delay_ms);
     let mut tx_open = true;
     loop {
