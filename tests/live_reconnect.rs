@@ -92,9 +92,12 @@ async fn fc_restart_over_udp_reconnects_and_rerequests_rates() {
 
     // a new FC process on the same port, streaming nothing until asked
     let listen = format!("127.0.0.1:{port}");
-    let t_back = Instant::now();
+    let t_spawn = Instant::now();
     let mut fc2 = PyProcess::spawn(&py, "fake_fc.py", &["--listen", &listen, "--record", &rec2]);
     assert_eq!(fc2.read_port(), port);
+    // measured from the moment the new FC's socket is bound
+    let t_back = Instant::now();
+    eprintln!("python start-up took {:?}", t_back - t_spawn);
     wait_input(&mut s.inputs, "link up", |i| {
         matches!(i, Input::Link(LinkEvent::Up))
     })
@@ -109,7 +112,7 @@ async fn fc_restart_over_udp_reconnects_and_rerequests_rates() {
     let imu_after = t_back.elapsed();
     eprintln!(
         "new FC process: link up after {up_after:?}, IMU streaming after {imu_after:?} \
-         (includes python start-up and our 1 Hz heartbeat reaching it)"
+         (it can only answer once our next 1 Hz heartbeat reaches it)"
     );
     // functional bound with a wide margin for a loaded CI machine
     assert!(imu_after < Duration::from_secs(10), "{imu_after:?}");
