@@ -2,9 +2,8 @@
 //!
 //! ```text
 //!  link (io::reconnect) ─LinkRx─► rx_task ─(t_us, Input)─► engine thread ─Output─► tx_task ─frames─► link
-//!        │ raw frames + rx stamp        decode (mav)   mpsc(1024), awaits  Engine::step  mpsc(64), try_send   encode (mav), seq
-//!        └──► recorder (FrameSink)                             ▲
-//!  tick_task (10 Hz, wall clock) ──────(t_us, Tick)─────────────┘
+//!        │ raw frames + rx stamp   decode (mav), Ticks   mpsc(1024), awaits   Engine::step   mpsc(64), try_send   encode (mav), seq
+//!        └──► recorder (FrameSink)
 //! ```
 //!
 //! Each received frame is stamped once by the link with wall-clock UNIX µs; that stamp goes to
@@ -12,8 +11,16 @@
 //! engine the same times. The engine runs on a dedicated std thread so inference never stalls
 //! I/O. Ingress is bounded and the sender waits when it is full (counted, with a high-water
 //! mark); egress uses `try_send` so a stuck link can never block the engine (drops counted).
-//! Shutdown: the [`CancellationToken`] stops the link, rx and tick tasks; the engine thread and
-//! tx task then drain and end as their channels close. This module decides nothing: all
+//!
+//! `Input::Tick` follows the replay rule, so a replay of the recorded tlog sees the same ticks:
+//! when a full tick period (100 ms) has passed since the last input with nothing else arriving,
+//! a Tick stamped `last + period` is sent. It is issued only [`TICK_GRACE_US`] after its
+//! deadline and after draining frames already received, so a frame stamped before the
+//! deadline is never overtaken by the tick. (Link up/down events are inputs live mode has and
+//! a tlog does not; across a reconnect live and replay can differ.)
+//!
+//! Shutdown: the [`CancellationToken`] stops the link and rx tasks; the engine thread and tx
+//! task then drain and end as their channels close. This module decides nothing: all
 //! decisions are the engine's, all unit conversions `mav`'s.
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -43,6 +50,8 @@ pub const ENGINE_QUEUE_LEN: usize = 1024;
 pub const OUTPUT_QUEUE_LEN: usize = 64;
 /// Capacity of the link's frame channels.
 const LINK_QUEUE_LEN: usize = 256;
+/// A Tick is issued this long after its deadline (so late frames stamped before it go first).
+pub const TICK_GRACE_US: u64 = 20_000;
 
 /// Observers for tests and diagnostics: copies of what the engine got and produced.
 #[derive(Debug, Clone, Default)]
@@ -67,7 +76,7 @@ pub struct LiveOptions {
     pub engine: EngineConfig,
     /// The dead-reckoning network; without one the engine tracks and reports only.
     pub regressor: Option<Box<dyn Regressor>>,
-    /// `Tick` period, ms (100 = 10 Hz).
+    /// `Tick` period, ms: a Tick after this long without any input (100, as replay).
     pub tick_period_ms: u64,
     /// Period of the INFO stats line, ms (0 = never).
     pub stats_interval_ms: u64,
@@ -145,8 +154,8 @@ pub struct ShellCounters {
     pub engine_queue_full: AtomicU64,
     /// Highest engine queue depth seen.
     pub engine_queue_high_water: AtomicU64,
-    /// Ticks skipped because the engine queue was full.
-    pub ticks_skipped: AtomicU64,
+    /// Ticks sent (periods with no other input).
+    pub ticks: AtomicU64,
     /// Frames from systems other than the vehicle (counted and ignored).
     pub other_system: AtomicU64,
     /// Commands/acks addressed to someone else.
@@ -176,8 +185,8 @@ pub struct ShellCountersSnapshot {
     pub engine_queue_full: u64,
     /// Engine queue high-water mark.
     pub engine_queue_high_water: u64,
-    /// Ticks skipped.
-    pub ticks_skipped: u64,
+    /// Ticks sent.
+    pub ticks: u64,
     /// Other-system frames ignored.
     pub other_system: u64,
     /// Not addressed to us.
@@ -206,7 +215,7 @@ impl ShellCounters {
             engine_inputs: g(&self.engine_inputs),
             engine_queue_full: g(&self.engine_queue_full),
             engine_queue_high_water: g(&self.engine_queue_high_water),
-            ticks_skipped: g(&self.ticks_skipped),
+            ticks: g(&self.ticks),
             other_system: g(&self.other_system),
             not_for_us: g(&self.not_for_us),
             unused: g(&self.unused),
@@ -327,21 +336,17 @@ pub async fn run_live(
     let rx_task = tokio::spawn(
         rx_task(
             link_up_rx,
-            engine_tx.clone(),
-            opts.ids,
+            engine_tx,
+            RxSpec {
+                ids: opts.ids,
+                tick_period_us: opts.tick_period_ms.max(1) * 1000,
+            },
             shell.clone(),
             opts.taps.clone(),
             token.clone(),
         )
         .instrument(tracing::info_span!("rx")),
     );
-    let tick_task = tokio::spawn(tick_task(
-        engine_tx,
-        opts.tick_period_ms,
-        shell.clone(),
-        opts.taps.inputs.clone(),
-        token.clone(),
-    ));
     let tx_task = tokio::spawn(
         tx_task(out_rx, frames_tx, opts.ids, shell.clone()).instrument(tracing::info_span!("tx")),
     );
@@ -355,7 +360,6 @@ pub async fn run_live(
     // Everything below ends once the token fires; order follows the data flow.
     let _ = link_task.await;
     let _ = rx_task.await;
-    let _ = tick_task.await;
     let joined = tokio::task::spawn_blocking(move || engine_thread.join())
         .await
         .map_err(|e| LiveError::EnginePanicked(e.to_string()))?;
@@ -407,92 +411,97 @@ async fn to_engine(
     true
 }
 
-async fn rx_task(
-    mut link_rx: mpsc::Receiver<LinkRx>,
-    engine_tx: mpsc::Sender<(u64, Input)>,
+/// What the rx task needs besides its channels.
+#[derive(Debug, Clone, Copy)]
+struct RxSpec {
     ids: Addressing,
-    shell: Arc<ShellCounters>,
-    taps: LiveTaps,
-    cancel: CancellationToken,
-) {
-    let tap = taps.inputs;
-    loop {
-        let ev = tokio::select! {
-            biased;
-            _ = cancel.cancelled() => break,
-            ev = link_rx.recv() => match ev { Some(ev) => ev, None => break },
-        };
-        let (t_us, input) = match ev {
-            LinkRx::Opened { local } => {
-                debug!(?local, "link opened");
-                if let Some(t) = &taps.opened {
-                    let _ = t.send(local);
-                }
-                continue;
+    tick_period_us: u64,
+}
+
+/// One link event turned into an engine input, or `None` when it is not one (counted).
+fn to_input(
+    ev: LinkRx,
+    ids: &Addressing,
+    shell: &ShellCounters,
+    taps: &LiveTaps,
+) -> Option<(u64, Input)> {
+    match ev {
+        LinkRx::Opened { local } => {
+            debug!(?local, "link opened");
+            if let Some(t) = &taps.opened {
+                let _ = t.send(local);
             }
-            LinkRx::Up => (unix_time_us(), Input::Link(LinkEvent::Up)),
-            LinkRx::Down(_) => (unix_time_us(), Input::Link(LinkEvent::Down)),
-            LinkRx::Frame {
-                event: FrameEvent::Unknown(_),
-                ..
-            } => continue, // counted by the link
-            LinkRx::Frame {
-                rx_t_us,
-                event: FrameEvent::Frame(frame),
-            } => {
-                let msg = match frame.decode() {
-                    Ok(m) => m,
-                    Err(_) => {
-                        bump(&shell.decode_errors);
-                        continue;
-                    }
-                };
-                match decode(&ids, frame.system_id, frame.component_id, &msg) {
-                    Ok(input) => (rx_t_us, input),
-                    Err(why) => {
-                        bump(match why {
-                            Ignored::OtherSystem => &shell.other_system,
-                            Ignored::NotForUs => &shell.not_for_us,
-                            Ignored::Unused => &shell.unused,
-                            Ignored::Invalid => &shell.invalid,
-                        });
-                        continue;
-                    }
+            None
+        }
+        LinkRx::Up => Some((unix_time_us(), Input::Link(LinkEvent::Up))),
+        LinkRx::Down(_) => Some((unix_time_us(), Input::Link(LinkEvent::Down))),
+        // unknown message ids are counted by the link
+        LinkRx::Frame {
+            event: FrameEvent::Unknown(_),
+            ..
+        } => None,
+        LinkRx::Frame {
+            rx_t_us,
+            event: FrameEvent::Frame(frame),
+        } => {
+            let Ok(msg) = frame.decode() else {
+                bump(&shell.decode_errors);
+                return None;
+            };
+            match decode(ids, frame.system_id, frame.component_id, &msg) {
+                Ok(input) => Some((rx_t_us, input)),
+                Err(why) => {
+                    bump(match why {
+                        Ignored::OtherSystem => &shell.other_system,
+                        Ignored::NotForUs => &shell.not_for_us,
+                        Ignored::Unused => &shell.unused,
+                        Ignored::Invalid => &shell.invalid,
+                    });
+                    None
                 }
             }
-        };
-        if !to_engine(&engine_tx, &shell, &tap, t_us, input).await {
-            break;
         }
     }
 }
 
-async fn tick_task(
+async fn rx_task(
+    mut link_rx: mpsc::Receiver<LinkRx>,
     engine_tx: mpsc::Sender<(u64, Input)>,
-    period_ms: u64,
+    spec: RxSpec,
     shell: Arc<ShellCounters>,
-    tap: Option<mpsc::UnboundedSender<(u64, Input)>>,
+    taps: LiveTaps,
     cancel: CancellationToken,
 ) {
-    let mut every = tokio::time::interval(Duration::from_millis(period_ms.max(1)));
-    every.set_missed_tick_behavior(MissedTickBehavior::Skip);
+    // time of the last input handed to the engine (ticks included), UNIX µs
+    let mut last_t_us = unix_time_us();
     loop {
-        tokio::select! {
+        let tick_due_us = last_t_us.saturating_add(spec.tick_period_us);
+        let wait_us = (tick_due_us + TICK_GRACE_US).saturating_sub(unix_time_us());
+        let ev = tokio::select! {
             biased;
             _ = cancel.cancelled() => break,
-            _ = every.tick() => {}
-        }
-        let t_us = unix_time_us();
-        // a tick is only "time passed": never wait for room, a later one will do
-        match engine_tx.try_send((t_us, Input::Tick)) {
-            Ok(()) => {
-                bump(&shell.engine_inputs);
-                if let Some(tap) = &tap {
-                    let _ = tap.send((t_us, Input::Tick));
+            ev = link_rx.recv() => match ev { Some(ev) => Some(ev), None => break },
+            _ = tokio::time::sleep(Duration::from_micros(wait_us)) => None,
+        };
+        let mut batch = Vec::new();
+        match ev {
+            Some(ev) => batch.extend(to_input(ev, &spec.ids, &shell, &taps)),
+            None => {
+                // the tick is due: first take whatever the link already delivered
+                while let Ok(ev) = link_rx.try_recv() {
+                    batch.extend(to_input(ev, &spec.ids, &shell, &taps));
+                }
+                if batch.is_empty() {
+                    bump(&shell.ticks);
+                    batch.push((tick_due_us, Input::Tick));
                 }
             }
-            Err(mpsc::error::TrySendError::Full(_)) => bump(&shell.ticks_skipped),
-            Err(mpsc::error::TrySendError::Closed(_)) => break,
+        }
+        for (t_us, input) in batch {
+            last_t_us = last_t_us.max(t_us);
+            if !to_engine(&engine_tx, &shell, &taps.inputs, t_us, input).await {
+                return;
+            }
         }
     }
 }
