@@ -2,6 +2,9 @@
 
 pub mod fly;
 pub mod live;
+pub mod replay;
+pub mod replay_cli;
+pub mod score;
 
 use crate::cli::{Cli, Command};
 use crate::error::Error;
@@ -29,6 +32,17 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
                 r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
             );
             println!("wrote {} and {}", r.csv.display(), r.svg.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Replay(args) => {
+            let stdout = std::io::stdout();
+            let mut engine = crate::engine::Engine::new(cfg.engine_config(), None);
+            replay_cli::run(
+                args,
+                &mut engine,
+                cfg.mavlink.component_id,
+                &mut stdout.lock(),
+            )?;
             Ok(ExitCode::SUCCESS)
         }
     }

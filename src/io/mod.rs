@@ -2,3 +2,5 @@
 
 pub mod link;
 pub mod reconnect;
+pub mod recorder;
+pub mod tlog;
