@@ -20,6 +20,7 @@ fn options(address: &str) -> (LiveOptions, mpsc::UnboundedReceiver<(u64, Input)>
     cfg.link.address = address.into();
     cfg.link.reconnect_min_ms = 50;
     cfg.link.reconnect_max_ms = 200;
+    cfg.record.enabled = false;
     let mut opts = LiveOptions::from_config(&cfg).unwrap();
     let (tx, rx) = mpsc::unbounded_channel();
     opts.taps = LiveTaps {

@@ -3,7 +3,7 @@
 //! ```text
 //!  link (io::reconnect) ─LinkRx─► rx_task ─(t_us, Input)─► engine thread ─Output─► tx_task ─frames─► link
 //!        │ raw frames + rx stamp   decode (mav), Ticks   mpsc(1024), awaits   Engine::step   mpsc(64), try_send   encode (mav), seq
-//!        └──► recorder (FrameSink)
+//!        └──► recorder (io::recorder, try_send; a failing disk never blocks)
 //! ```
 //!
 //! Each received frame is stamped once by the link with wall-clock UNIX µs; that stamp goes to
@@ -40,6 +40,7 @@ use crate::io::link::{unix_time_us, AddressError, LinkAddress};
 use crate::io::reconnect::{
     run_link, FrameSink, LinkCounters, LinkCountersSnapshot, LinkRx, LinkSettings, LinkWiring,
 };
+use crate::io::recorder::{spawn_dir_recorder, RecorderHandle, RecorderSettings, RecorderStats};
 use crate::mav::decode::{decode, Addressing, Ignored};
 use crate::mav::encode::encode;
 use crate::mav::frame::{encode_v2, FrameEvent};
@@ -80,7 +81,10 @@ pub struct LiveOptions {
     pub tick_period_ms: u64,
     /// Period of the INFO stats line, ms (0 = never).
     pub stats_interval_ms: u64,
-    /// Where every received and sent frame is recorded, if anywhere.
+    /// Record the session to rotating tlogs with these settings (`[record]`); ignored when
+    /// `recorder` is set.
+    pub record: Option<RecorderSettings>,
+    /// Where every received and sent frame goes instead (tests), if anywhere.
     pub recorder: Option<Arc<dyn FrameSink>>,
     /// Observers.
     pub taps: LiveTaps,
@@ -96,6 +100,7 @@ impl std::fmt::Debug for LiveOptions {
             .field("regressor", &self.regressor.is_some())
             .field("tick_period_ms", &self.tick_period_ms)
             .field("stats_interval_ms", &self.stats_interval_ms)
+            .field("record", &self.record)
             .field("recorder", &self.recorder.is_some())
             .finish()
     }
@@ -116,8 +121,8 @@ pub enum LiveError {
 }
 
 impl LiveOptions {
-    /// Resolve a validated configuration. The regressor and the recorder are attached
-    /// separately (they own files: the model and the tlog directory).
+    /// Resolve a validated configuration. The regressor is attached separately (it owns the
+    /// model file); recording follows `[record]`.
     pub fn from_config(cfg: &Config) -> Result<Self, LiveError> {
         let address = LinkAddress::parse(&cfg.link.address)?;
         let link = LinkSettings {
@@ -139,6 +144,10 @@ impl LiveOptions {
             regressor: None,
             tick_period_ms: 100,
             stats_interval_ms: 10_000,
+            record: cfg
+                .record
+                .enabled
+                .then(|| RecorderSettings::from(&cfg.record)),
             recorder: None,
             taps: LiveTaps::default(),
         })
@@ -234,12 +243,14 @@ fn bump(a: &AtomicU64) {
 }
 
 /// What a live session did, returned after shutdown.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LiveSummary {
     /// Link counters.
     pub link: LinkCountersSnapshot,
     /// Shell counters.
     pub shell: ShellCountersSnapshot,
+    /// The session recorder's final counters, when recording.
+    pub recorder: Option<RecorderStats>,
 }
 
 /// Run live mode from a validated configuration until `token` is cancelled, without a
@@ -302,6 +313,22 @@ pub async fn run_live(
     let link_counters = Arc::new(LinkCounters::default());
     let shell = Arc::new(ShellCounters::default());
 
+    // the session recorder: a blocking writer task fed by non-blocking try_send
+    let mut recorder_task = None;
+    let mut recorder_handle: Option<RecorderHandle> = None;
+    let recorder: Option<Arc<dyn FrameSink>> = match (opts.recorder.clone(), opts.record.clone()) {
+        (Some(sink), _) => Some(sink),
+        (None, Some(settings)) => {
+            info!(dir = %settings.dir.display(), max_file_bytes = settings.max_file_bytes,
+                  "recording the session");
+            let (handle, task) = spawn_dir_recorder(settings);
+            recorder_task = Some(task);
+            recorder_handle = Some(handle.clone());
+            Some(Arc::new(handle))
+        }
+        (None, None) => None,
+    };
+
     let (link_up_tx, link_up_rx) = mpsc::channel::<LinkRx>(LINK_QUEUE_LEN);
     let (frames_tx, frames_rx) = mpsc::channel::<Vec<u8>>(LINK_QUEUE_LEN);
     let (engine_tx, engine_rx) = mpsc::channel::<(u64, Input)>(ENGINE_QUEUE_LEN);
@@ -316,7 +343,7 @@ pub async fn run_live(
                 from_app: frames_rx,
                 cancel: token.clone(),
                 counters: link_counters.clone(),
-                recorder: opts.recorder.clone(),
+                recorder,
             },
         )
         .instrument(tracing::info_span!("link", address = %address)),
@@ -354,6 +381,7 @@ pub async fn run_live(
         opts.stats_interval_ms,
         link_counters.clone(),
         shell.clone(),
+        recorder_handle.clone(),
         token.clone(),
     ));
 
@@ -373,9 +401,26 @@ pub async fn run_live(
     }
     let _ = tx_task.await;
     let _ = stats_task.await;
+    // every handle is gone now (the link's with its task): the writer flushes and ends
+    drop(recorder_handle);
+    let recorder = match recorder_task {
+        Some(task) => task.await.ok(),
+        None => None,
+    };
+    if let Some(r) = &recorder {
+        info!(
+            frames_written = r.frames_written,
+            bytes_written = r.bytes_written,
+            dropped = r.dropped_queue_full + r.dropped_write_error,
+            write_errors = r.write_errors,
+            file = ?r.current_file,
+            "recording closed"
+        );
+    }
     let summary = LiveSummary {
         link: link_counters.snapshot(),
         shell: shell.snapshot(),
+        recorder,
     };
     info!(address = %address, ?summary, "live mode stopped");
     Ok(summary)
@@ -572,6 +617,7 @@ async fn stats_task(
     interval_ms: u64,
     link: Arc<LinkCounters>,
     shell: Arc<ShellCounters>,
+    recorder: Option<RecorderHandle>,
     cancel: CancellationToken,
 ) {
     if interval_ms == 0 {
@@ -606,5 +652,15 @@ async fn stats_task(
             link_downs = l.downs,
             "stats"
         );
+        if let Some(r) = recorder.as_ref().map(RecorderHandle::stats) {
+            info!(
+                frames_written = r.frames_written,
+                dropped_queue_full = r.dropped_queue_full,
+                dropped_write_error = r.dropped_write_error,
+                write_errors = r.write_errors,
+                file = ?r.current_file,
+                "recorder stats"
+            );
+        }
     }
 }

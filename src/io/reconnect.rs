@@ -84,20 +84,20 @@ impl Backoff {
     }
 }
 
-/// Direction of a recorded frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Direction {
-    /// Received from the link.
-    Rx,
-    /// Sent on the link.
-    Tx,
-}
+pub use crate::io::recorder::Direction;
 
 /// Where raw frames go for recording (the tlog recorder). Must not block: implementations
 /// use a `try_send` into their own queue and count what they drop.
 pub trait FrameSink: Send + Sync {
     /// One frame, exactly as on the wire, with its time (wall-clock UNIX µs).
     fn record(&self, t_us: u64, direction: Direction, frame: &[u8]);
+}
+
+impl FrameSink for crate::io::recorder::RecorderHandle {
+    fn record(&self, t_us: u64, direction: Direction, frame: &[u8]) {
+        // a full queue or a failing disk drops the frame and is counted by the recorder
+        let _ = crate::io::recorder::RecorderHandle::record(self, direction, t_us, frame);
+    }
 }
 
 /// Why a link went down.

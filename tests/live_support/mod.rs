@@ -12,6 +12,7 @@ use quadposnet::engine::types::{ImuSource, Input};
 use quadposnet::engine::EngineConfig;
 use quadposnet::io::link::LinkAddress;
 use quadposnet::io::reconnect::{Direction, FrameSink, LinkSettings};
+use quadposnet::io::recorder::RecorderSettings;
 use quadposnet::mav::decode::Addressing;
 use serde_json::Value;
 use tokio::sync::mpsc;
@@ -47,6 +48,16 @@ pub fn start_daemon(address: &str) -> Session {
 
 /// Start live mode on `address` with the given watchdog timeout.
 pub fn start_daemon_with(address: &str, silence_timeout_ms: u64) -> Session {
+    start_daemon_full(address, silence_timeout_ms, None)
+}
+
+/// Start live mode; with `record_dir` the real session recorder writes tlogs there (and the
+/// in-memory sink stays empty).
+pub fn start_daemon_full(
+    address: &str,
+    silence_timeout_ms: u64,
+    record_dir: Option<std::path::PathBuf>,
+) -> Session {
     let (tap_tx, inputs) = mpsc::unbounded_channel();
     let (opened_tx, opened) = mpsc::unbounded_channel();
     let sink = Arc::new(MemorySink::default());
@@ -67,7 +78,14 @@ pub fn start_daemon_with(address: &str, silence_timeout_ms: u64) -> Session {
         regressor: None,
         tick_period_ms: 100,
         stats_interval_ms: 1000,
-        recorder: Some(sink.clone()),
+        record: record_dir.clone().map(|dir| RecorderSettings {
+            dir,
+            ..RecorderSettings::default()
+        }),
+        recorder: match record_dir {
+            Some(_) => None,
+            None => Some(sink.clone()),
+        },
         taps: LiveTaps {
             inputs: Some(tap_tx),
             outputs: None,
