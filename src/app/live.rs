@@ -307,6 +307,8 @@ pub async fn run_live(
     opts: LiveOptions,
     token: CancellationToken,
 ) -> Result<LiveSummary, LiveError> {
+    // internal token: the caller's, or our own when a task ends early (engine gone)
+    let token = token.child_token();
     let address = opts.address.to_string();
     info!(address = %address, sysid = opts.ids.our_system_id, compid = opts.ids.our_component_id,
           vehicle_sysid = opts.ids.vehicle_system_id, "live mode starting");
@@ -545,6 +547,9 @@ async fn rx_task(
         for (t_us, input) in batch {
             last_t_us = last_t_us.max(t_us);
             if !to_engine(&engine_tx, &shell, &taps.inputs, t_us, input).await {
+                // the engine is gone (it panicked): stop the rest of the session
+                warn!("engine input closed; stopping live mode");
+                cancel.cancel();
                 return;
             }
         }
