@@ -169,3 +169,41 @@ async fn hostile_wire_is_counted_and_survived() {
     let sh = summary.shell;
     assert!(sh.engine_inputs > 0 && sh.unused > 0, "{sh:?}");
 }
+
+/// A regressor that panics as soon as the engine asks it anything (an engine bug stand-in).
+struct PanicRegressor;
+
+impl quadposnet::engine::regressor::Regressor for PanicRegressor {
+    fn spec(&self) -> quadposnet::engine::regressor::WindowSpec {
+        panic!("test: engine bug")
+    }
+    fn output_frame(&self) -> quadposnet::engine::regressor::OutputFrame {
+        panic!("test: engine bug")
+    }
+    fn predict(
+        &mut self,
+        _window: &quadposnet::engine::regressor::ImuWindow,
+    ) -> Result<
+        quadposnet::engine::regressor::Prediction,
+        quadposnet::engine::regressor::RegressorError,
+    > {
+        panic!("test: engine bug")
+    }
+}
+
+#[tokio::test]
+async fn an_engine_panic_ends_the_session_with_an_error_even_while_the_link_is_down() {
+    let cfg = config("serial:/nonexistent/ttyQPN2:57600");
+    let mut opts = quadposnet::app::live::LiveOptions::from_config(&cfg).unwrap();
+    opts.regressor = Some(Box::new(PanicRegressor));
+    let token = CancellationToken::new();
+    let err = tokio::time::timeout(
+        Duration::from_secs(5),
+        quadposnet::app::live::run_live(opts, token),
+    )
+    .await
+    .expect("live mode hung after the engine died")
+    .expect_err("an engine panic is an error");
+    assert!(matches!(err, LiveError::EnginePanicked(_)), "{err}");
+    assert!(err.to_string().contains("test: engine bug"), "{err}");
+}
