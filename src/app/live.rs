@@ -393,14 +393,15 @@ pub async fn run_live(
     let joined = tokio::task::spawn_blocking(move || engine_thread.join())
         .await
         .map_err(|e| LiveError::EnginePanicked(e.to_string()))?;
-    if let Err(panic) = joined {
-        let msg = panic
+    let engine_panic = joined.err().map(|panic| {
+        panic
             .downcast_ref::<&str>()
             .map(|s| s.to_string())
             .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown panic".into());
-        return Err(LiveError::EnginePanicked(msg));
-    }
+            .unwrap_or_else(|| "unknown panic".into())
+    });
+    // even after an engine panic: let tx, stats and the recorder finish (the tlog is evidence)
+    token.cancel();
     let _ = tx_task.await;
     let _ = stats_task.await;
     // every handle is gone now (the link's with its task): the writer flushes and ends
@@ -418,6 +419,9 @@ pub async fn run_live(
             file = ?r.current_file,
             "recording closed"
         );
+    }
+    if let Some(msg) = engine_panic {
+        return Err(LiveError::EnginePanicked(msg));
     }
     let summary = LiveSummary {
         link: link_counters.snapshot(),
