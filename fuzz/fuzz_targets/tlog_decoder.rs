@@ -5,6 +5,7 @@
 use libfuzzer_sys::fuzz_target;
 use quadposnet::io::tlog::{TlogDecoder, TlogEvent};
 use quadposnet::mav::decode::{decode, Addressing};
+use quadposnet::mav::frame::MAX_FRAME_LEN;
 
 const A: Addressing = Addressing {
     vehicle_system_id: 1,
@@ -22,6 +23,8 @@ fuzz_target!(|data: &[u8]| {
     for c in rest.chunks(chunk) {
         dec.push(c);
         events.extend(std::iter::from_fn(|| dec.next_event()));
+        // at most a record and the one that must witness it wait for more bytes
+        assert!(dec.pending() <= 2 * (8 + MAX_FRAME_LEN));
     }
     let tail = dec.finish();
     events.extend(std::iter::from_fn(|| dec.next_event()));
