@@ -5,7 +5,7 @@
 use quadposnet::io::tlog::{
     decode_all, TlogDecoder, TlogErrorKind, TlogEvent, TlogReader, TlogWriter, TruncatedTail,
 };
-use quadposnet::mav::frame::{encode_v1, encode_v2, FrameDecoder};
+use quadposnet::mav::frame::{encode_v1, encode_v2, FrameDecoder, MAX_FRAME_LEN};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
@@ -247,6 +247,7 @@ fn mutated_fixtures_never_panic_nor_invent_records() {
         for c in m.chunks(chunk) {
             dec.push(c);
             got.extend(std::iter::from_fn(|| dec.next_event()));
+            assert!(dec.pending() <= 2 * (8 + MAX_FRAME_LEN), "round {round}");
         }
         let tail = dec.finish();
         got.extend(std::iter::from_fn(|| dec.next_event()));
