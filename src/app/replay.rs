@@ -344,6 +344,7 @@ fn input_kind(input: &Input) -> &'static str {
         Input::Timesync(_) => "Timesync",
         Input::SimTruth(_) => "SimTruth",
         Input::Link(_) => "Link",
+        Input::RcOverride => "RcOverride",
         Input::Tick => "Tick",
     }
 }
