@@ -10,6 +10,8 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// `quadposnet` with an empty environment config; `replay` calls add `--no-score` so nothing
+/// is written into the source tree.
 fn quadposnet() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_quadposnet"));
     // no config file from the environment or /etc
@@ -23,7 +25,7 @@ fn replay_prints_a_summary_and_exports_csv_and_outputs() {
     let csv = dir.path().join("csv");
     let jsonl = dir.path().join("out.jsonl");
     let out = quadposnet()
-        .arg("replay")
+        .args(["replay", "--no-score"])
         .arg(fixture("sitl_gnss_outage_onset.tlog"))
         .arg("--csv-dir")
         .arg(&csv)
@@ -78,7 +80,7 @@ fn replay_prints_a_summary_and_exports_csv_and_outputs() {
 #[test]
 fn replay_json_is_the_summary_struct() {
     let out = quadposnet()
-        .args(["replay", "--json", "--vehicle-sysid", "1"])
+        .args(["replay", "--no-score", "--json", "--vehicle-sysid", "1"])
         .arg(fixture("plane_vtol_v1.tlog"))
         .output()
         .unwrap();
@@ -102,7 +104,11 @@ fn replay_of_a_non_tlog_fails_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("flight.BIN");
     std::fs::write(&p, [0xA3, 0x95, 0x80, 0x80, 89, 0x42].repeat(20000)).unwrap();
-    let out = quadposnet().arg("replay").arg(&p).output().unwrap();
+    let out = quadposnet()
+        .args(["replay", "--no-score"])
+        .arg(&p)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -122,7 +128,7 @@ fn paced_replay_gives_the_same_summary() {
     // --speed only paces; results are identical. 8 s of record time at 50x ≈ 0.16 s.
     let run = |extra: &[&str]| {
         let out = quadposnet()
-            .args(["replay", "--json"])
+            .args(["replay", "--no-score", "--json"])
             .args(extra)
             .arg(fixture("sitl_gnss_outage_onset.tlog"))
             .output()

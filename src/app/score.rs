@@ -436,6 +436,9 @@ pub fn replay_scored(
         )),
         None => detect_outage(&reference.gnss, 5_000_000),
     };
+    // with --json, stdout holds exactly one JSON document: the score text goes to stderr
+    let mut stderr = std::io::stderr();
+    let out: &mut dyn std::io::Write = if args.json { &mut stderr } else { out };
     let w = |e: std::io::Error| crate::error::Error::Io(format!("<stdout>: {e}"));
     let Some((from_us, until_us)) = interval else {
         writeln!(
