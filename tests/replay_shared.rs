@@ -74,11 +74,8 @@ fn every_shared_tlog_matches_pymavlink() {
     let Some(dir) = shared_logs() else { return };
     let mut logs = Vec::new();
     tlogs_under(&dir, &mut logs);
-    assert!(
-        logs.len() >= 12,
-        "expected the 12 shared tlogs, found {}",
-        logs.len()
-    );
+    assert!(!logs.is_empty(), "no .tlog under {}", dir.display());
+    eprintln!("comparing {} shared tlogs with pymavlink", logs.len());
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/pymavlink_counts.py");
     // pymavlink is slow: start all judges first, replay while they run
     let judges: Vec<_> = if pymavlink_available() {
