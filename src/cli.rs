@@ -25,6 +25,8 @@ pub struct Cli {
 /// Subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Connect to the flight controller and run the daemon (until ctrl-c / SIGTERM).
+    Run(Overrides),
     /// Print the merged configuration (file + flags) as TOML and exit.
     CheckConfig(Overrides),
     /// Replay a tlog through the engine and print a summary (frames, rates, gaps, GNSS fix).

@@ -316,9 +316,10 @@ pub struct LinkConfig {
     pub address: String,
     /// First reconnect delay, ms.
     pub reconnect_min_ms: u64,
-    /// Longest reconnect delay (exponential backoff cap), ms.
+    /// Longest reconnect delay (exponential backoff cap), ms: also how long a replugged port
+    /// can go unnoticed.
     pub reconnect_max_ms: u64,
-    /// No bytes for this long on an open link ⇒ drop and reopen it, ms.
+    /// No valid MAVLink frame for this long on an open link ⇒ drop and reopen it, ms.
     pub silence_timeout_ms: u64,
 }
 
@@ -327,7 +328,7 @@ impl Default for LinkConfig {
         Self {
             address: "udpin:0.0.0.0:14550".into(),
             reconnect_min_ms: 100,
-            reconnect_max_ms: 2000,
+            reconnect_max_ms: 500,
             silence_timeout_ms: 3000,
         }
     }

@@ -12,4 +12,7 @@ pub enum Error {
     /// An I/O failure outside the link loop (files named in the message).
     #[error("{0}")]
     Io(String),
+    /// Live mode could not run.
+    #[error(transparent)]
+    Live(#[from] crate::app::live::LiveError),
 }

@@ -504,7 +504,7 @@ fn to_input(
                 Err(why) => {
                     bump(match why {
                         Ignored::OtherSystem => &shell.other_system,
-                        Ignored::NotForUs => &shell.not_for_us,
+                        Ignored::NotForUs | Ignored::Own => &shell.not_for_us,
                         Ignored::Unused => &shell.unused,
                         Ignored::Invalid => &shell.invalid,
                     });

@@ -23,10 +23,34 @@ pub fn load_model(
     )))
 }
 
+/// `quadposnet run`: live mode with the configured model until ctrl-c or SIGTERM.
+fn run_live_mode(cfg: &crate::config::Config, fly: bool) -> Result<ExitCode, Error> {
+    crate::logging::init(&cfg.log);
+    let regressor = load_model(cfg)?;
+    let mut opts = live::LiveOptions::from_config(cfg)?;
+    opts.regressor = regressor;
+    opts.engine.fly_when_ready = fly;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| Error::Io(format!("cannot start the async runtime: {e}")))?;
+    let summary = rt.block_on(async {
+        let token = live::shutdown_on_signals();
+        live::run_live(opts, token).await
+    })?;
+    tracing::info!(?summary, "live mode stopped");
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Run the subcommand the command line asks for.
 pub fn main(cli: Cli) -> Result<ExitCode, Error> {
     let mut cfg = cli.load_config()?;
     match &cli.command {
+        Command::Run(o) => {
+            o.apply(&mut cfg)?;
+            run_live_mode(&cfg, o.fly)
+        }
         Command::CheckConfig(o) => {
             o.apply(&mut cfg)?;
             print!("{}", cfg.to_toml());
@@ -35,9 +59,8 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
         Command::Fly(args) => {
             args.overrides.apply(&mut cfg)?;
             if !args.dry_run {
-                return Err(Error::Io(
-                    "fly without --dry-run is `quadposnet run --fly`".into(),
-                ));
+                // the same as `run --fly`: the daemon, flying once armed and in GUIDED/OFFBOARD
+                return run_live_mode(&cfg, true);
             }
             let r = fly::dry_run(&cfg, args.preset.as_deref(), &args.out)?;
             println!(

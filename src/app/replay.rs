@@ -772,7 +772,7 @@ impl<'e> Replayer<'e> {
                 self.step(t_us, &input, on_output);
             }
             Err(Ignored::OtherSystem) => self.summary.engine.other_system += 1,
-            Err(Ignored::NotForUs) => self.summary.engine.not_for_us += 1,
+            Err(Ignored::NotForUs | Ignored::Own) => self.summary.engine.not_for_us += 1,
             Err(Ignored::Invalid) => self.summary.engine.invalid += 1,
             Err(Ignored::Unused) => {
                 *self.summary.engine.unused.entry(key).or_insert(0) += 1;

@@ -115,7 +115,9 @@ impl Default for EngineConfig {
     }
 }
 
-/// A fixed-cadence deadline on engine time.
+/// A fixed-cadence deadline on engine time, aligned to multiples of the period so that the
+/// schedule does not depend on when the engine started (live mode may see Ticks before the
+/// first frame; replay starts at the first record) — only on the steps themselves.
 #[derive(Debug, Clone, Copy, Default)]
 struct Cadence {
     next_us: Option<u64>,
@@ -123,18 +125,12 @@ struct Cadence {
 
 impl Cadence {
     fn due(&mut self, t_us: u64, period_us: u64) -> bool {
+        let period = period_us.max(1);
         match self.next_us {
             Some(n) if t_us < n => false,
-            Some(n) => {
-                let mut next = n + period_us;
-                if next <= t_us {
-                    next = t_us + period_us; // fell behind: do not burst
-                }
-                self.next_us = Some(next);
-                true
-            }
-            None => {
-                self.next_us = Some(t_us + period_us);
+            _ => {
+                // the next multiple of the period after now: never a burst after a stall
+                self.next_us = Some((t_us / period + 1) * period);
                 true
             }
         }
@@ -232,7 +228,12 @@ impl Engine {
         let t_us = self.clock.advance(t_us);
         let dt_s = t_us.saturating_sub(self.last_t_us) as f64 * 1e-6;
         self.last_t_us = t_us;
-        let first = *self.first_t_us.get_or_insert(t_us);
+        // schedules relative to "start" count from the first real input, not from Ticks or
+        // link events (which only live mode has)
+        if !matches!(input, Input::Tick | Input::Link(_)) && self.first_t_us.is_none() {
+            self.first_t_us = Some(t_us);
+        }
+        let first = self.first_t_us.unwrap_or(t_us);
 
         self.step_vehicle(t_us, input, out);
         let mut transitions = self.step_denial(t_us, first);
@@ -332,6 +333,9 @@ impl Engine {
 
     fn step_denial(&mut self, t_us: u64, first_us: u64) -> Vec<GnssTransition> {
         let mut tr = Vec::new();
+        if self.first_t_us.is_none() {
+            return tr;
+        }
         if let Some(d) = self.cfg.deny {
             let rel = t_us - first_us;
             if !self.deny_started && rel >= d.from_us {

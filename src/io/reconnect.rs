@@ -422,7 +422,11 @@ async fn serve(
                 let rx_t_us = unix_time_us();
                 w.counters.rx_bytes.fetch_add(n as u64, Ordering::Relaxed);
                 let before = dec.stats();
-                dec.push(&buf[..n]);
+                if datagram {
+                    dec.push_bounded(&buf[..n]);
+                } else {
+                    dec.push(&buf[..n]);
+                }
                 while let Some(event) = dec.next_event() {
                     if let FrameEvent::Frame(_) = &event {
                         deadline = Instant::now() + silence;

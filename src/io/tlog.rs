@@ -296,7 +296,8 @@ impl TlogDecoder {
         // CRC (and structure) through the frame decoder, on exactly this frame's bytes.
         self.probe.discard_pending();
         let before = self.probe.stats();
-        self.probe.push(&b[TIMESTAMP_LEN..TIMESTAMP_LEN + total]);
+        self.probe
+            .push_bounded(&b[TIMESTAMP_LEN..TIMESTAMP_LEN + total]);
         let ev = self.probe.next_event();
         let after = self.probe.stats();
         let clean = after.skipped_bytes == before.skipped_bytes;

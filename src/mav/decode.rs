@@ -44,6 +44,8 @@ pub enum Ignored {
     Unused,
     /// Invalid content (e.g. HIGHRES_IMU without its accel/gyro bits).
     Invalid,
+    /// Our own frame (echoed by a router, or our transmit side in a session recording).
+    Own,
 }
 
 fn mg(v: i16) -> f64 {
@@ -75,6 +77,11 @@ pub fn decode(
     component_id: u8,
     msg: &MavMessage,
 ) -> Result<Input, Ignored> {
+    // Our own frames never feed the engine: we share the vehicle's system id, so without
+    // this a recording of our transmit side would read as vehicle telemetry.
+    if system_id == a.our_system_id && component_id == a.our_component_id {
+        return Err(Ignored::Own);
+    }
     // Commands and acks are judged by their target; everything else by its sender.
     match msg {
         MavMessage::COMMAND_ACK(d) => {
@@ -346,6 +353,17 @@ mod tests {
         let s = imu(decode(&A, 1, 1, &MavMessage::HIGHRES_IMU(d)).unwrap());
         assert!((s.acc_frd_mps2[2] + 9.81).abs() < 1e-6);
         assert!((s.gyro_frd_rps[0] - 0.5).abs() < 1e-7);
+    }
+
+    #[test]
+    fn our_own_frames_are_ignored() {
+        let m = MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
+            tc1: 5,
+            ts1: 6,
+            ..Default::default()
+        });
+        assert_eq!(decode(&A, 1, 197, &m), Err(Ignored::Own));
+        assert!(decode(&A, 1, 1, &m).is_ok());
     }
 
     #[test]

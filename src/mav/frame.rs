@@ -106,6 +106,8 @@ pub struct FrameDecoder {
     buf: Vec<u8>,
     /// Read position in `buf`; bytes before it are consumed.
     pos: usize,
+    /// Index in `buf` where a unit (datagram, record) ends, if the caller said so.
+    boundary: Option<usize>,
     stats: FrameStats,
 }
 
@@ -143,9 +145,17 @@ impl FrameDecoder {
     pub fn push(&mut self, bytes: &[u8]) {
         if self.pos > 0 && self.pos >= self.buf.len() / 2 {
             self.buf.drain(..self.pos);
+            self.boundary = self.boundary.and_then(|b| b.checked_sub(self.pos));
             self.pos = 0;
         }
         self.buf.extend_from_slice(bytes);
+    }
+
+    /// Append bytes that form a complete unit (a UDP datagram, a tlog record's frame): a frame
+    /// of unknown id that ends exactly here is accepted as [`FrameEvent::Unknown`].
+    pub fn push_bounded(&mut self, bytes: &[u8]) {
+        self.push(bytes);
+        self.boundary = Some(self.buf.len());
     }
 
     /// Counters so far.
@@ -165,6 +175,7 @@ impl FrameDecoder {
         self.stats.skipped_bytes += n as u64;
         self.buf.clear();
         self.pos = 0;
+        self.boundary = None;
         n
     }
 
@@ -242,7 +253,14 @@ impl FrameDecoder {
             bytes: b[..total].to_vec(),
         };
         if !is_known_message(msgid) {
-            return Probe::Got(FrameEvent::Unknown(frame), total);
+            let end = self.pos + total;
+            let next = self.buf.get(end).copied();
+            return match next {
+                Some(STX_V1 | STX_V2) => Probe::Got(FrameEvent::Unknown(frame), total),
+                None if self.boundary == Some(end) => Probe::Got(FrameEvent::Unknown(frame), total),
+                None => Probe::NeedMore,
+                Some(_) => Probe::Skip,
+            };
         }
         let crc_end = 1 + hdr + payload_len;
         let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
@@ -376,10 +394,35 @@ mod tests {
         let mut f = vec![STX_V2, 1, 0, 0, 7, 1, 1, 0xFE, 0xFF, 0x00, 0x42];
         f.extend_from_slice(&[0xAA, 0xBB]);
         let mut dec = FrameDecoder::new();
-        dec.push(&f);
+        dec.push_bounded(&f);
         match dec.next_event() {
             Some(FrameEvent::Unknown(raw)) => assert_eq!(raw.message_id, 0xFFFE),
             other => panic!("{other:?}"),
+        }
+        // in a stream, it waits to see what follows
+        let mut dec = FrameDecoder::new();
+        dec.push(&f);
+        assert_eq!(dec.next_event(), None);
+    }
+
+    #[test]
+    fn a_false_start_with_an_unknown_id_does_not_swallow_real_frames() {
+        let hb = encode_v2(1, 1, 0, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
+        let mut s = vec![0xFD, 0x10, 0, 0, 0, 0, 0xEE, 0xEE, 0xEE];
+        for _ in 0..3 {
+            s.extend_from_slice(&hb);
+        }
+        for chunk in [1, 7, s.len()] {
+            let mut dec = FrameDecoder::new();
+            let mut n = 0;
+            for c in s.chunks(chunk) {
+                dec.push(c);
+                while let Some(ev) = dec.next_event() {
+                    assert!(matches!(ev, FrameEvent::Frame(_)), "{ev:?}");
+                    n += 1;
+                }
+            }
+            assert_eq!(n, 3, "chunk {chunk}");
         }
     }
 

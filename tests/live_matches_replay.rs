@@ -1,0 +1,148 @@
+//! Live mode and replay give identical VPE: a bundled SITL tlog is played over UDP loopback
+//! into the running daemon (recording the session), with GNSS denied part-way so the model
+//! dead-reckons; replaying the session recording through the engine must reproduce the live
+//! VISION_POSITION_ESTIMATE stream exactly.
+
+mod common;
+
+use common::ConstantVelocity;
+use quadposnet::app::live::{run_live, LiveOptions, LiveTaps};
+use quadposnet::app::replay::{replay_file, ReplayOptions};
+use quadposnet::engine::types::{Output, VisionEstimate};
+use quadposnet::engine::{DenySchedule, Engine, EngineConfig};
+use quadposnet::io::link::LinkAddress;
+use quadposnet::io::reconnect::LinkSettings;
+use quadposnet::io::recorder::RecorderSettings;
+use quadposnet::io::tlog::{TlogEvent, TlogReader};
+use quadposnet::mav::decode::Addressing;
+use std::path::Path;
+use std::time::Duration;
+use tokio::net::UdpSocket;
+use tokio_util::sync::CancellationToken;
+
+fn engine_config() -> EngineConfig {
+    EngineConfig {
+        deny: Some(DenySchedule {
+            from_us: 1_500_000,
+            until_us: None,
+        }),
+        ..EngineConfig::default()
+    }
+}
+
+fn model() -> Box<ConstantVelocity> {
+    Box::new(ConstantVelocity::new([0.5, -0.25, 0.0]))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sitl_gnss_outage_onset.tlog");
+    let frames: Vec<(u64, Vec<u8>)> = TlogReader::open(&fixture)
+        .unwrap()
+        .filter_map(|e| match e.unwrap() {
+            TlogEvent::Record(r) => Some((r.t_us, r.frame.bytes)),
+            TlogEvent::Unknown(_) => None,
+        })
+        .collect();
+    // the daemon listens; the "flight controller" sends from its own socket
+    let probe = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let port = probe.local_addr().unwrap().port();
+    drop(probe);
+    let dir = tempfile::tempdir().unwrap();
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::unbounded_channel();
+    let opts = LiveOptions {
+        address: LinkAddress::parse(&format!("udpin:127.0.0.1:{port}")).unwrap(),
+        link: LinkSettings {
+            silence_timeout_ms: 5000,
+            ..LinkSettings::default()
+        },
+        ids: Addressing {
+            vehicle_system_id: 1,
+            our_system_id: 1,
+            our_component_id: 197,
+        },
+        engine: engine_config(),
+        regressor: Some(model()),
+        tick_period_ms: 100,
+        stats_interval_ms: 10_000,
+        record: Some(RecorderSettings {
+            dir: dir.path().to_path_buf(),
+            ..RecorderSettings::default()
+        }),
+        recorder: None,
+        taps: LiveTaps {
+            inputs: None,
+            outputs: Some(out_tx),
+            opened: None,
+        },
+    };
+    let token = CancellationToken::new();
+    let run = tokio::spawn(run_live(opts, token.clone()));
+    let fc = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    fc.connect(("127.0.0.1", port)).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    // play at 2x the recorded pace
+    let start = tokio::time::Instant::now();
+    let t0 = frames[0].0;
+    for (t, bytes) in &frames {
+        let due = start + Duration::from_micros((t - t0) / 2);
+        tokio::time::sleep_until(due).await;
+        fc.send(bytes).await.unwrap();
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    token.cancel();
+    run.await.unwrap().unwrap();
+    let mut live: Vec<VisionEstimate> = Vec::new();
+    while let Ok(o) = out_rx.try_recv() {
+        if let Output::Vision(v) = o {
+            live.push(v);
+        }
+    }
+    // replay what was recorded
+    let recorded: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "tlog"))
+        .collect();
+    assert_eq!(recorded.len(), 1, "{recorded:?}");
+    let mut engine = Engine::new(engine_config(), Some(model()));
+    let mut replayed = Vec::new();
+    replay_file(
+        &recorded[0],
+        &ReplayOptions {
+            vehicle_system_id: Some(1),
+            ..ReplayOptions::default()
+        },
+        &mut engine,
+        &mut |_, o| {
+            if let Output::Vision(v) = o {
+                replayed.push(*v);
+            }
+        },
+    )
+    .unwrap();
+    assert!(live.len() > 100, "live sent only {} VPE", live.len());
+    // dead reckoning did happen: the anchor bumped reset_counter
+    assert!(live
+        .iter()
+        .any(|v| v.reset_counter != live[0].reset_counter));
+    // Every VPE the live daemon sent is reproduced, value for value, in order. The recording
+    // may hold a few frames the engine had not processed yet when the session was cancelled,
+    // so replay may add VPE at the very end, never anywhere else.
+    assert!(
+        replayed.len() >= live.len(),
+        "replay lost VPE: {} < {}",
+        replayed.len(),
+        live.len()
+    );
+    assert!(
+        replayed.len() - live.len() <= 3,
+        "{} vs {}",
+        replayed.len(),
+        live.len()
+    );
+    for (i, (a, b)) in live.iter().zip(&replayed).enumerate() {
+        assert_eq!(a, b, "VPE #{i} differs");
+    }
+}
