@@ -185,7 +185,33 @@ time.sleep(30)' >"$WORK/pty" &
             strace -f -qq -o "$WORK/trace" "$BIN" --config config/default.toml run --link "$l" \
                 --no-record >/dev/null 2>&1 &
             st=$!
+            feeder=""
+            if [ "${l#udpin:}" != "$l" ] && python3 -c 'import pymavlink' 2>/dev/null; then
+                # A fake ArduCopter: HEARTBEAT and RAW_IMU, so the daemon receives, detects the
+                # vehicle and sends its stream requests (recv/send paths traced too).
+                python3 - "${l##*:}" <<'PY' &
+import socket, sys, time
+from pymavlink.dialects.v20 import ardupilotmega as m
+mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.settimeout(0.001)
+t0, n = time.time(), 0
+while time.time() - t0 < 2.5:
+    us = int((time.time() - t0) * 1e6)
+    s.sendto(mav.raw_imu_encode(us, 0, 0, -1000, 0, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", int(sys.argv[1])))
+    if n % 20 == 0:
+        s.sendto(mav.heartbeat_encode(2, 3, 81, 0, 3).pack(mav), ("127.0.0.1", int(sys.argv[1])))
+    n += 1
+    try:
+        s.recv(512)
+    except OSError:
+        pass
+    time.sleep(0.01)
+PY
+                feeder=$!
+            fi
             sleep 3
+            [ -z "$feeder" ] || wait "$feeder" 2>/dev/null || true
             child=$(pgrep -P "$st" | head -1 || true)
             [ -z "$child" ] || kill -TERM "$child" 2>/dev/null || true
             wait "$st" 2>/dev/null || true
