@@ -16,6 +16,7 @@
 # Smoke test (each step is skipped, with a message, if the subcommand or its input does not exist):
 #   --version; check-config with config/default.toml and packaging/config.pi.toml;
 #   replay of every tests/data/*.tlog (outputs compared with the x86-64 golden .expected.jsonl);
+#   `run` for ~3 s on UDP against a fake ArduCopter (pymavlink, if installed), stopped by SIGTERM;
 #   model check of every models/*.onnx.
 # Exit status: non-zero if the build or any smoke step that ran failed.
 set -euo pipefail
@@ -197,6 +198,50 @@ if has replay; then
     done
 else
     skip "replay: no such subcommand in this build (lands with the tlog work)"
+fi
+
+if has run; then
+    # The live daemon under qemu for ~3 s on UDP; with pymavlink a fake ArduCopter sends HEARTBEAT
+    # and RAW_IMU, and the daemon must detect it. SIGTERM must stop it cleanly.
+    port=14597
+    NO_COLOR=1 "${QEMU[@]}" "$BIN" --config config/default.toml run --link "udpin:127.0.0.1:$port" --no-record \
+        >"$SMOKE_TMP/run.log" 2>&1 &
+    qpid=$!
+    want="live mode starting"
+    if command -v python3 >/dev/null 2>&1 && python3 -c 'import pymavlink' 2>/dev/null; then
+        want="vehicle connected: ArduPilot"
+        sleep 1
+        python3 - "$port" <<'PY' || true
+import socket, sys, time
+from pymavlink.dialects.v20 import ardupilotmega as m
+mav = m.MAVLink(None, srcSystem=1, srcComponent=1)
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+t0, n = time.time(), 0
+while time.time() - t0 < 2.0:
+    us = int((time.time() - t0) * 1e6)
+    s.sendto(mav.raw_imu_encode(us, 0, 0, -1000, 0, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", int(sys.argv[1])))
+    if n % 20 == 0:
+        s.sendto(mav.heartbeat_encode(2, 3, 81, 0, 3).pack(mav), ("127.0.0.1", int(sys.argv[1])))
+    n += 1
+    time.sleep(0.01)
+PY
+    else
+        sleep 3
+    fi
+    kill -TERM "$qpid" 2>/dev/null || true
+    rc=0
+    wait "$qpid" || rc=$?
+    if grep -q "$want" "$SMOKE_TMP/run.log" && [ "$rc" -eq 0 ]; then
+        printf '   PASS  run on udpin under qemu (%s; clean exit on SIGTERM)\n' "$want"
+        passed=$((passed + 1))
+    else
+        printf '   FAIL  run on udpin under qemu (exit %d, wanted "%s")\n' "$rc" "$want"
+        sed -n '1,12p' "$SMOKE_TMP/run.log" | sed 's/^/         | /'
+        failed=$((failed + 1))
+        FAILED+=("run under qemu")
+    fi
+else
+    skip "run: no such subcommand in this build"
 fi
 
 if has model; then
