@@ -20,6 +20,7 @@
 #      syscall names; the aarch64 set is the same minus legacy calls (open, poll, ...).
 #   7. as root: the real install (user, dialout, owners, modes, uninstall, purge) inside a private
 #      mount namespace with throw-away overlays on /etc, /usr, /var (nothing reaches the host)
+#   8. if scripts/build-deb.sh built a .deb: dpkg -i / --purge of it in the same kind of namespace
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -277,6 +278,46 @@ REAL
     ! id quadposnet >/dev/null 2>&1 || [ -n "$before" ] || fail "the namespace test leaked a user"
 else
     say "SKIP real install test (needs root, unshare and overlayfs)"
+fi
+
+# ---------------------------------------------------------------------------- 8. the .deb
+# If scripts/build-deb.sh has built one: install it with dpkg in the same kind of throw-away
+# namespace (arm64 on this host: --force-architecture; nothing is executed from it), check the
+# user, owners, modes, the enabled unit and the conffile, then purge.
+deb=""
+for f in target/debian/quadposnet_*_arm64.deb; do
+    [ -f "$f" ] && { [ -z "$deb" ] || [ "$f" -nt "$deb" ]; } && deb=$f
+done
+if [ -n "$deb" ] && [ "$(id -u)" -eq 0 ] && command -v dpkg >/dev/null 2>&1 &&
+    unshare -m --propagation private true 2>/dev/null; then
+    say "dpkg install of $deb in a throw-away mount namespace"
+    cat >"$WORK/deb.sh" <<'DEB'
+set -euo pipefail
+deb=$1
+t=$(mktemp -d)
+mount -t tmpfs tmpfs "$t"
+for d in etc usr var; do
+    mkdir -p "$t/$d.up" "$t/$d.work"
+    mount -t overlay overlay -o "lowerdir=/$d,upperdir=$t/$d.up,workdir=$t/$d.work" "/$d"
+done
+check() { [ "$(stat -c '%U:%G %a' "$1")" = "$2" ] || { echo "   $1: $(stat -c '%U:%G %a' "$1"), want $2"; exit 1; }; }
+dpkg --force-architecture --force-depends -i "$deb" >"$t/dpkg.log" 2>&1 || { cat "$t/dpkg.log"; exit 1; }
+id -nG quadposnet | tr ' ' '\n' | grep -qx dialout || { echo "   quadposnet not in dialout"; exit 1; }
+check /usr/bin/quadposnet "root:root 755"
+check /etc/quadposnet/config.toml "root:quadposnet 640"
+check /var/lib/quadposnet "quadposnet:quadposnet 750"
+check /var/lib/quadposnet/tlogs "quadposnet:quadposnet 750"
+[ -L /etc/systemd/system/multi-user.target.wants/quadposnet.service ] || { echo "   unit not enabled"; exit 1; }
+unit=$(ls /usr/lib/systemd/system/quadposnet.service /lib/systemd/system/quadposnet.service 2>/dev/null | head -1)
+cmp -s "$unit" packaging/quadposnet.service || { echo "   packaged unit differs"; exit 1; }
+dpkg-query -W -f='${Conffiles}\n' quadposnet | grep -q /etc/quadposnet/config.toml || { echo "   config is not a conffile"; exit 1; }
+dpkg --force-depends --purge quadposnet >/dev/null 2>&1
+[ ! -e /usr/bin/quadposnet ] && [ ! -e /etc/quadposnet ] && [ ! -e /var/lib/quadposnet ] || { echo "   purge left files"; exit 1; }
+echo "   ok: user in dialout, owners and modes, unit enabled (not started), config is a conffile, purge clean"
+DEB
+    unshare -m --propagation private bash "$WORK/deb.sh" "$deb" || fail "dpkg install of the .deb"
+else
+    say "SKIP .deb install test (no target/debian/*.deb: run scripts/build-deb.sh first)"
 fi
 
 say "packaging checks passed"
