@@ -7,7 +7,7 @@
 #   scripts/check-packaging.sh --no-prereqs  skip checks whose tool is missing instead
 #
 # Checks:
-#   1. shellcheck on scripts/*.sh (and .ci/run)
+#   1. shellcheck on scripts/*.sh, .ci/run and the .deb maintainer scripts
 #   2. systemd-analyze verify of packaging/quadposnet.service (ExecStart pointed at the built
 #      binary, since /usr/bin/quadposnet does not exist here)
 #   3. systemd-analyze security --offline: exposure score must stay <= 2.5
@@ -63,6 +63,7 @@ trap 'rm -rf "$WORK"' EXIT
 if need shellcheck shellcheck; then
     say "shellcheck ($(shellcheck --version | sed -n 's/^version: //p'))"
     shellcheck scripts/*.sh .ci/run
+    shellcheck -s sh packaging/debian/postinst packaging/debian/postrm
 else
     say "SKIP shellcheck (not installed)"
 fi
