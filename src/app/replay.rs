@@ -148,6 +148,8 @@ pub struct SensorTiming {
     pub max_ms: f64,
     /// Steps where sensor time went backwards (reboot, or out-of-order frames).
     pub backwards: u64,
+    /// Steps of zero: the same sample time again (GPS_RAW_INT repeats its last fix time).
+    pub repeats: u64,
 }
 
 /// A span of constant GNSS fix type.
@@ -599,6 +601,7 @@ impl SensorTrack {
                 .map(|&g| g as f64 * 1e-3)
                 .unwrap_or(0.0),
             backwards: self.backwards,
+            repeats: self.steps_us.iter().take_while(|&&g| g == 0).count() as u64,
         }
     }
 }
@@ -1001,13 +1004,13 @@ impl ReplaySummary {
         if !self.sensor_timing.is_empty() {
             let _ = writeln!(
                 o,
-                "\nsensor time (autopilot clock)   rate     median      max  backwards"
+                "\nsensor time (autopilot clock)   rate     median      max  backwards  repeats"
             );
             for (k, t) in &self.sensor_timing {
                 let _ = writeln!(
                     o,
-                    "  {k:<22} {:>8.2} Hz {:>7.2} ms {:>7.1} ms  {}",
-                    t.rate_hz, t.median_ms, t.max_ms, t.backwards
+                    "  {k:<22} {:>8.2} Hz {:>7.2} ms {:>7.1} ms  {:>9}  {:>7}",
+                    t.rate_hz, t.median_ms, t.max_ms, t.backwards, t.repeats
                 );
             }
         }
