@@ -49,7 +49,7 @@ fn vpes(r: &Run) -> Vec<(u64, VisionEstimate)> {
         .collect()
 }
 
-fn source_set_commands(r: &Run) -> Vec<(u64, f32)> {
+fn all_source_set_commands(r: &Run) -> Vec<(u64, f32)> {
     r.outputs
         .iter()
         .filter_map(|(t, o)| match o {
@@ -57,6 +57,13 @@ fn source_set_commands(r: &Run) -> Vec<(u64, f32)> {
             _ => None,
         })
         .collect()
+}
+
+/// The source-set commands after the start-up "make sure it is on GPS" request(s).
+fn source_set_commands(r: &Run) -> Vec<(u64, f32)> {
+    let all = all_source_set_commands(r);
+    let skip = all.iter().take_while(|c| c.1 == 1.0).count();
+    all[skip..].to_vec()
 }
 
 const T0: u64 = 1_700_000_000_000_000;
@@ -497,4 +504,18 @@ fn trajectory_refused_when_disabled_with_reason() {
         .outputs
         .iter()
         .any(|(_, o)| matches!(o, Output::StatusText { text, .. } if text.contains("disabled"))));
+}
+
+#[test]
+fn at_start_with_good_gnss_the_ekf_is_put_on_gps() {
+    let inputs = straight_flight(5.0, 1.0, |_| true, true);
+    let r = run(EngineConfig::default(), None, &inputs);
+    let sets = all_source_set_commands(&r);
+    assert_eq!(
+        sets.len(),
+        1,
+        "once, then confirmed from telemetry: {sets:?}"
+    );
+    assert_eq!(sets[0].1, 1.0);
+    assert!(sets[0].0 < T0 + 100_000, "at the first good fix");
 }

@@ -468,6 +468,13 @@ impl Engine {
                 if self.state == DaemonState::Critical && self.nav.mode() == NavMode::Tracking {
                     self.state = DaemonState::Standby;
                 }
+                if tr.from == GnssState::Waiting
+                    && self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot)
+                {
+                    // After a daemon restart (e.g. mid-trial) the EKF may still be on set 2,
+                    // fed by nothing sound: with GNSS good, make sure it is on GPS.
+                    self.request_source(t_us, SourceSet::Gps, out);
+                }
                 if tr.from != GnssState::Waiting && tr.from != GnssState::Degraded {
                     self.say(Severity::Info, "QPN: GNSS healthy".into());
                 }
