@@ -1,0 +1,155 @@
+//! Cutting trajectories into fixed-length IMU windows labelled with their change of position.
+//!
+//! A window of `len` samples starting at sample `s` covers the time from `t(s)` to
+//! `t(s) + len / rate`; its label is `p(s + len) − p(s)` (GT already interpolated to the
+//! sample grid by the loaders), so consecutive windows of a stride-`len` cut chain exactly.
+
+use super::Trajectory;
+
+/// Input channels of every model, in this order: specific force x, y, z (m/s², body FRD)
+/// then angular rate x, y, z (rad/s, body FRD).
+pub const CHANNELS: [&str; 6] = [
+    "acc_x_mps2",
+    "acc_y_mps2",
+    "acc_z_mps2",
+    "gyro_x_rps",
+    "gyro_y_rps",
+    "gyro_z_rps",
+];
+
+/// Windows cut from one or more trajectories, channel-major per window.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Windows {
+    /// Samples per window.
+    pub len: usize,
+    /// `count × 6 × len` values: for each window, channel `c` sample `k` at `(w·6 + c)·len + k`.
+    pub x: Vec<f32>,
+    /// Change of GT position over each window, m, NED.
+    pub dp_ned_m: Vec<[f32; 3]>,
+    /// The vehicle's own heading at each window start (see [`Trajectory::yaw_imu_rad`]).
+    pub yaw0_rad: Vec<f64>,
+    /// Index of the trajectory (in the order given to [`make_windows`]) of each window.
+    pub traj: Vec<usize>,
+    /// First sample of each window within its trajectory.
+    pub start: Vec<usize>,
+}
+
+impl Windows {
+    /// Number of windows.
+    pub fn count(&self) -> usize {
+        self.dp_ned_m.len()
+    }
+    /// The `6 × len` input of window `w`.
+    pub fn input(&self, w: usize) -> &[f32] {
+        let m = 6 * self.len;
+        &self.x[w * m..(w + 1) * m]
+    }
+    /// Appends all windows of `other` (same length), renumbering trajectories after ours.
+    pub fn extend(&mut self, other: Windows) {
+        if self.count() == 0 {
+            self.len = other.len;
+        }
+        let base = self.traj.iter().max().map_or(0, |m| m + 1);
+        self.x.extend(other.x);
+        self.dp_ned_m.extend(other.dp_ned_m);
+        self.yaw0_rad.extend(other.yaw0_rad);
+        self.traj.extend(other.traj.into_iter().map(|t| t + base));
+        self.start.extend(other.start);
+    }
+}
+
+/// Cuts every trajectory into windows of `len` samples every `stride` samples.
+pub fn make_windows(trajs: &[&Trajectory], len: usize, stride: usize) -> Windows {
+    let mut out = Windows {
+        len,
+        ..Default::default()
+    };
+    if len == 0 || stride == 0 {
+        return out;
+    }
+    for (ti, t) in trajs.iter().enumerate() {
+        let n = t.len();
+        let mut s = 0;
+        while s + len < n {
+            for c in 0..6 {
+                for k in 0..len {
+                    let v = if c < 3 {
+                        t.acc_frd_mps2[s + k][c]
+                    } else {
+                        t.gyro_frd_rps[s + k][c - 3]
+                    };
+                    out.x.push(v);
+                }
+            }
+            let (a, b) = (t.pos_ned_m[s], t.pos_ned_m[s + len]);
+            out.dp_ned_m
+                .push([(b[0] - a[0]) as f32, (b[1] - a[1]) as f32, (b[2] - a[2]) as f32]);
+            out.yaw0_rad.push(t.yaw_imu_rad[s]);
+            out.traj.push(ti);
+            out.start.push(s);
+            s += stride;
+        }
+    }
+    out
+}
+
+/// Rotates a NED change of position into the heading frame (level, x along `yaw_rad`,
+/// y to the right, z down).
+pub fn ned_to_heading(dp_ned: [f64; 3], yaw_rad: f64) -> [f64; 3] {
+    let (s, c) = yaw_rad.sin_cos();
+    [
+        c * dp_ned[0] + s * dp_ned[1],
+        -s * dp_ned[0] + c * dp_ned[1],
+        dp_ned[2],
+    ]
+}
+
+/// Inverse of [`ned_to_heading`].
+pub fn heading_to_ned(dp_h: [f64; 3], yaw_rad: f64) -> [f64; 3] {
+    let (s, c) = yaw_rad.sin_cos();
+    [c * dp_h[0] - s * dp_h[1], s * dp_h[0] + c * dp_h[1], dp_h[2]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line_traj(n: usize) -> Trajectory {
+        Trajectory {
+            name: "t".into(),
+            rate_hz: 10.0,
+            acc_frd_mps2: (0..n).map(|i| [i as f32, 0.0, -9.81]).collect(),
+            gyro_frd_rps: vec![[0.0, 0.0, 0.1]; n],
+            pos_ned_m: (0..n).map(|i| [i as f64, 2.0 * i as f64, 0.0]).collect(),
+            yaw_imu_rad: vec![0.3; n],
+            att0_rpy_rad: [0.0; 3],
+        }
+    }
+
+    #[test]
+    fn windows_chain_and_label_end_minus_start() {
+        let t = line_traj(25);
+        let w = make_windows(&[&t], 10, 5);
+        // Starts 0, 5, 10 (10 + 10 < 25), 15 needs p(25): not available.
+        assert_eq!(w.start, vec![0, 5, 10]);
+        assert_eq!(w.dp_ned_m[0], [10.0, 20.0, 0.0]);
+        // Channel 0 of window 1 is acc x of samples 5..15.
+        assert_eq!(w.input(1)[0], 5.0);
+        assert_eq!(w.input(1)[9], 14.0);
+        assert_eq!(w.input(1)[5 * 10], 0.1);
+    }
+
+    #[test]
+    fn heading_rotation_round_trips() {
+        let p = [3.0, -4.0, 1.0];
+        let y = 2.3;
+        let h = ned_to_heading(p, y);
+        let back = heading_to_ned(h, y);
+        for k in 0..3 {
+            assert!((back[k] - p[k]).abs() < 1e-12);
+        }
+        // Flying along the heading is pure +x in the heading frame.
+        let h = ned_to_heading([y.cos(), y.sin(), 0.0], y);
+        assert!((h[0] - 1.0).abs() < 1e-12 && h[1].abs() < 1e-12);
+    }
+}

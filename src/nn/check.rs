@@ -1,0 +1,133 @@
+//! `model check FILE.onnx`: validates any ONNX model against the contract in `models/README.md`.
+//!
+//! The contract: a sidecar `FILE.toml` that passes [`ModelMeta::validate`]; an ONNX file whose
+//! sha256 matches the sidecar (when recorded); real inputs and the single output named and
+//! shaped as the sidecar says; tract can load and optimise it at batch 1; and it gives finite
+//! outputs of the declared size on a hover window and on a moving window.
+
+use std::path::Path;
+
+use tract_onnx::prelude::Framework;
+
+use super::meta::ModelMeta;
+use super::tract::{proto_io, TractRegressor};
+use super::{sha256_hex, ModelError};
+use crate::engine::regressor::{ImuWindow, Regressor};
+
+/// What `model check` found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckReport {
+    /// Human-readable lines, one per fact checked.
+    pub lines: Vec<String>,
+    /// Number of float parameters stored in the graph's initializers.
+    pub params: usize,
+    /// Output on the hover window.
+    pub hover_output: Vec<f32>,
+}
+
+/// Validates `onnx` and its sidecar; any contract violation is an error.
+pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
+    let meta = ModelMeta::load_for(onnx)?;
+    let mut lines = vec![format!(
+        "sidecar {}: ok (format {}, arch {}, dataset {}, window {} @ {} Hz, output {:?})",
+        super::meta::sidecar_path(onnx).display(),
+        meta.format,
+        meta.arch,
+        meta.dataset,
+        meta.window,
+        meta.rate_hz,
+        meta.output
+    )];
+    let bytes = std::fs::read(onnx).map_err(|source| ModelError::Io {
+        path: onnx.to_path_buf(),
+        source,
+    })?;
+    let sha = sha256_hex(&bytes);
+    let sha_file = onnx.with_extension("onnx.sha256");
+    if let Ok(text) = std::fs::read_to_string(&sha_file) {
+        let recorded = text.split_whitespace().next().unwrap_or("").to_string();
+        if recorded != sha {
+            return Err(ModelError::Checksum {
+                path: onnx.to_path_buf(),
+                actual: sha,
+                recorded,
+            });
+        }
+        lines.push(format!("sha256 {sha}: matches {}", sha_file.display()));
+    } else if meta.onnx_sha256.is_empty() {
+        lines.push(format!("sha256 {sha}: none recorded (not checked)"));
+    }
+    let proto = tract_onnx::onnx()
+        .proto_model_for_read(&mut bytes.as_slice())
+        .map_err(|e| ModelError::Tract {
+            path: onnx.to_path_buf(),
+            msg: format!("{e:#}"),
+        })?;
+    let params: usize = proto
+        .graph
+        .as_ref()
+        .map(|g| {
+            g.initializer
+                .iter()
+                .map(|t| t.dims.iter().product::<i64>().max(0) as usize)
+                .sum()
+        })
+        .unwrap_or(0);
+    let opsets: Vec<String> = proto
+        .opset_import
+        .iter()
+        .map(|o| format!("{}:{}", if o.domain.is_empty() { "ai.onnx" } else { &o.domain }, o.version))
+        .collect();
+    let (ins, outs) = proto_io(&proto);
+    lines.push(format!(
+        "onnx: producer {:?}, opsets {opsets:?}, {params} parameters, inputs {ins:?}, outputs {outs:?}",
+        proto.producer_name
+    ));
+    let mut reg = TractRegressor::load_with_meta(onnx, meta.clone())?;
+    lines.push("tract: loaded and optimised at batch 1; IO matches the sidecar".to_string());
+    let n = meta.window;
+    let hover = ImuWindow {
+        acc_frd_mps2: vec![[0.0, 0.0, -9.81]; n],
+        gyro_frd_rps: vec![[0.0; 3]; n],
+    };
+    let moving = ImuWindow {
+        acc_frd_mps2: (0..n)
+            .map(|k| {
+                let t = k as f32 / meta.rate_hz as f32;
+                [-2.0 + (6.0 * t).sin(), 0.5 * (3.0 * t).cos(), -9.81 + (9.0 * t).sin()]
+            })
+            .collect(),
+        gyro_frd_rps: (0..n)
+            .map(|k| {
+                let t = k as f32 / meta.rate_hz as f32;
+                [0.2 * (5.0 * t).sin(), 0.3 * (4.0 * t).cos(), 0.05]
+            })
+            .collect(),
+    };
+    let mut outs_v = Vec::new();
+    for (label, w) in [("hover", &hover), ("moving", &moving)] {
+        let x = super::tract::window_to_channels(w);
+        let raw = reg.run_raw(&x).map_err(|e| ModelError::Tract {
+            path: onnx.to_path_buf(),
+            msg: format!("{label} window: {e}"),
+        })?;
+        let p = reg.predict(w).map_err(|e| ModelError::Tract {
+            path: onnx.to_path_buf(),
+            msg: format!("{label} window: {e}"),
+        })?;
+        lines.push(format!(
+            "{label} window: output {raw:?} → dp {:?} m in {:?} frame",
+            p.dp_m,
+            reg.output_frame()
+        ));
+        outs_v.push(raw);
+    }
+    if outs_v[0] == outs_v[1] {
+        lines.push("warning: identical output for hover and moving windows".to_string());
+    }
+    Ok(CheckReport {
+        lines,
+        params,
+        hover_output: outs_v.swap_remove(0),
+    })
+}

@@ -1,0 +1,78 @@
+//! clap argument structs for the model subcommands (`model check`, `eval`), to be plugged into
+//! the daemon's CLI; each converts to the clap-free argument struct of its library function.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+/// `quadposnet model check FILE.onnx`
+#[derive(Debug, Clone, Args)]
+pub struct ModelCheckCli {
+    /// ONNX file; its sidecar `FILE.toml` must sit beside it.
+    pub file: PathBuf,
+}
+
+impl ModelCheckCli {
+    /// Runs the check and prints the report; returns an error on any contract violation.
+    pub fn run(&self) -> Result<(), super::ModelError> {
+        let r = super::model_check(&self.file)?;
+        for l in &r.lines {
+            println!("{l}");
+        }
+        println!("OK: {} satisfies the model contract", self.file.display());
+        Ok(())
+    }
+}
+
+/// `quadposnet eval --dataset d3 --arch sh,mh,quadnet --seeds 3`
+#[derive(Debug, Clone, Args)]
+pub struct EvalCli {
+    /// Datasets, comma separated: d2, d3, cf.
+    #[arg(long, value_delimiter = ',', default_value = "d2,d3,cf")]
+    pub dataset: Vec<String>,
+    /// Architectures, comma separated: sh, mh, quadnet (the strapdown INS row is always added).
+    #[arg(long, value_delimiter = ',', default_value = "sh,mh,quadnet")]
+    pub arch: Vec<String>,
+    /// Number of seeds (models `<dataset>-<arch>-s<k>.onnx`, k = 0..seeds).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Folder with the models and `split.toml`.
+    #[arg(long, default_value = "models")]
+    pub models: PathBuf,
+    /// The shared data folder (default: $QUADPOSNET_SHARED/data or ../shared/data).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Where to write plots and the Markdown table.
+    #[arg(long, default_value = "target/eval")]
+    pub out: PathBuf,
+    /// Only these test trajectories (default: all of the split's test set).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+}
+
+impl EvalCli {
+    /// The clap-free argument struct.
+    pub fn to_args(&self) -> Result<crate::eval::EvalArgs, String> {
+        let datasets = self
+            .dataset
+            .iter()
+            .map(|d| {
+                crate::dataset::DatasetId::parse(d).ok_or_else(|| format!("unknown dataset {d:?}"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let archs = self
+            .arch
+            .iter()
+            .map(|a| crate::eval::Arch::parse(a).ok_or_else(|| format!("unknown arch {a:?}")))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(crate::eval::EvalArgs {
+            datasets,
+            archs,
+            seeds: self.seeds,
+            models_dir: self.models.clone(),
+            data_root: self.data.clone().unwrap_or_else(crate::eval::default_data_root),
+            out_dir: self.out.clone(),
+            only: self.only.clone(),
+        })
+    }
+}

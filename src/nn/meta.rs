@@ -1,0 +1,271 @@
+//! The metadata sidecar that travels with every model (`<model>.toml` beside `<model>.onnx`).
+//!
+//! It is the contract between a trained network and the daemon: what goes in (window length,
+//! sample rate, channel order and units, normalisation, which channels feed which ONNX input),
+//! what comes out (components and frame), and where the model came from (dataset, split, commit,
+//! metrics). `models/README.md` documents every field.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::ModelError;
+use crate::dataset::window::CHANNELS;
+use crate::engine::regressor::{OutputFrame, WindowSpec};
+
+/// Metadata format tag; bumped on incompatible changes.
+pub const FORMAT: &str = "quadposnet-model/1";
+
+/// What the single ONNX output means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputKind {
+    /// `[1,3]`: change of position over the window, m, NED (the paper's target).
+    DpNed,
+    /// `[1,3]`: change of position, m, in the heading frame of the window start (level,
+    /// x forward along yaw, y right, z down).
+    DpHeading,
+    /// `[1,2]`: QuadNet: distance along the heading at the window start (signed, m) and
+    /// change of the down coordinate (m). Horizontal position follows eq. 5–6 of the paper.
+    DistDown,
+}
+
+impl OutputKind {
+    /// Number of output components.
+    pub fn dim(self) -> usize {
+        match self {
+            OutputKind::DpNed | OutputKind::DpHeading => 3,
+            OutputKind::DistDown => 2,
+        }
+    }
+    /// The engine frame the regressor reports in.
+    pub fn frame(self) -> OutputFrame {
+        match self {
+            OutputKind::DpNed => OutputFrame::Ned,
+            OutputKind::DpHeading | OutputKind::DistDown => OutputFrame::Heading,
+        }
+    }
+    /// Component names, for the sidecar.
+    pub fn components(self) -> Vec<String> {
+        let v: &[&str] = match self {
+            OutputKind::DpNed => &["dn_m", "de_m", "dd_m"],
+            OutputKind::DpHeading => &["dx_fwd_m", "dy_right_m", "dz_down_m"],
+            OutputKind::DistDown => &["d_fwd_m", "dd_m"],
+        };
+        v.iter().map(|s| s.to_string()).collect()
+    }
+    /// Parses `ned`, `heading`, `dist_down`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "ned" | "dp_ned" => Some(OutputKind::DpNed),
+            "heading" | "dp_heading" => Some(OutputKind::DpHeading),
+            "dist_down" | "quadnet" => Some(OutputKind::DistDown),
+            _ => None,
+        }
+    }
+}
+
+/// One ONNX input or output: its name, shape (batch 1) and, for inputs, the channels it takes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TensorSpec {
+    /// Name in the ONNX graph.
+    pub name: String,
+    /// Shape at batch 1, e.g. `[1, 6, 120]` or `[1, 3]`.
+    pub shape: Vec<usize>,
+    /// Input: channel names from the canonical list, in tensor order. Output: component names.
+    pub channels: Vec<String>,
+}
+
+/// How the model was trained (informative).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TrainingInfo {
+    pub epochs_run: usize,
+    pub best_epoch: usize,
+    pub max_epochs: usize,
+    pub patience: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub train_windows: usize,
+    pub val_windows: usize,
+    pub best_val_mse: f64,
+    pub minutes: f64,
+    pub params: usize,
+    pub threads: usize,
+    pub backend: String,
+}
+
+/// Test-set metrics measured after export, with tract on the ONNX file (informative).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Metrics {
+    /// Mean over test trajectories of the 3D position RMSE at window ends, m.
+    pub test_rmse_m: f64,
+    /// Per test trajectory, same order as `test_trajectories`.
+    pub test_rmse_per_traj_m: Vec<f64>,
+    pub test_trajectories: Vec<String>,
+    /// burn forward vs tract on the same windows, max |difference|.
+    pub parity_max_abs_diff: f64,
+}
+
+/// The sidecar.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelMeta {
+    /// Must be [`FORMAT`].
+    pub format: String,
+    /// `sh`, `mh`, `quadnet`, or any name for a foreign model.
+    pub arch: String,
+    /// Dataset the model was trained on (`d2`, `d3`, `cf`, `tlog`, …).
+    pub dataset: String,
+    /// Which IMU of the dataset (e.g. `IMU_1`).
+    pub imu: String,
+    /// Samples per window.
+    pub window: usize,
+    /// Training stride, samples.
+    pub stride: usize,
+    /// Sample rate, Hz.
+    pub rate_hz: f64,
+    /// Frame of the input channels; must be `body_frd`.
+    pub input_frame: String,
+    /// Canonical channel names and units, in the order `norm_mean`/`norm_std` use.
+    pub channels: Vec<String>,
+    /// Normalisation: tensor value = (SI value − mean) / std, per canonical channel.
+    pub norm_mean: Vec<f32>,
+    pub norm_std: Vec<f32>,
+    /// What the output means.
+    pub output: OutputKind,
+    /// ONNX inputs, in graph order.
+    pub inputs: Vec<TensorSpec>,
+    /// ONNX outputs (exactly one).
+    pub outputs: Vec<TensorSpec>,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub split_file: String,
+    #[serde(default)]
+    pub split_sha256: String,
+    #[serde(default)]
+    pub git_commit: String,
+    /// sha256 of the ONNX file; checked at load when not empty.
+    #[serde(default)]
+    pub onnx_sha256: String,
+    #[serde(default)]
+    pub training: Option<TrainingInfo>,
+    #[serde(default)]
+    pub metrics: Option<Metrics>,
+}
+
+/// The sidecar path of a model: `x.onnx` → `x.toml`.
+pub fn sidecar_path(onnx: &Path) -> PathBuf {
+    onnx.with_extension("toml")
+}
+
+impl ModelMeta {
+    /// Reads and validates the sidecar of `onnx`.
+    pub fn load_for(onnx: &Path) -> Result<Self, ModelError> {
+        let path = sidecar_path(onnx);
+        let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let m: ModelMeta = toml::from_str(&text).map_err(|e| ModelError::Meta {
+            path: path.clone(),
+            msg: e.to_string(),
+        })?;
+        m.validate().map_err(|msg| ModelError::Meta { path, msg })?;
+        Ok(m)
+    }
+
+    /// Writes the sidecar of `onnx`.
+    pub fn save_for(&self, onnx: &Path) -> Result<(), ModelError> {
+        let path = sidecar_path(onnx);
+        let text = toml::to_string(self).map_err(|e| ModelError::Meta {
+            path: path.clone(),
+            msg: e.to_string(),
+        })?;
+        std::fs::write(&path, text).map_err(|source| ModelError::Io { path, source })
+    }
+
+    /// The window the engine must deliver.
+    pub fn window_spec(&self) -> WindowSpec {
+        WindowSpec {
+            len: self.window,
+            stride: self.stride,
+            rate_hz: self.rate_hz,
+        }
+    }
+
+    /// For each ONNX input, the indices into the canonical channel list, in tensor order.
+    pub fn input_channel_indices(&self) -> Result<Vec<Vec<usize>>, String> {
+        self.inputs
+            .iter()
+            .map(|i| {
+                i.channels
+                    .iter()
+                    .map(|c| {
+                        CHANNELS
+                            .iter()
+                            .position(|k| k == c)
+                            .ok_or_else(|| format!("input {}: unknown channel {c:?}", i.name))
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Checks the sidecar on its own (not against an ONNX file).
+    pub fn validate(&self) -> Result<(), String> {
+        if self.format != FORMAT {
+            return Err(format!("format {:?}, expected {FORMAT:?}", self.format));
+        }
+        if self.window == 0 || self.stride == 0 || !(self.rate_hz > 0.0) {
+            return Err("window, stride and rate_hz must be positive".into());
+        }
+        if self.input_frame != "body_frd" {
+            return Err(format!("input_frame {:?}, expected \"body_frd\"", self.input_frame));
+        }
+        let canon: Vec<String> = CHANNELS.iter().map(|s| s.to_string()).collect();
+        if self.channels != canon {
+            return Err(format!("channels {:?}, expected {:?}", self.channels, canon));
+        }
+        if self.norm_mean.len() != 6 || self.norm_std.len() != 6 {
+            return Err("norm_mean and norm_std need 6 values".into());
+        }
+        if self
+            .norm_std
+            .iter()
+            .chain(&self.norm_mean)
+            .any(|v| !v.is_finite())
+            || self.norm_std.iter().any(|s| *s <= 0.0)
+        {
+            return Err("norm_std must be finite and positive, norm_mean finite".into());
+        }
+        if self.inputs.is_empty() {
+            return Err("no inputs".into());
+        }
+        let idx = self.input_channel_indices()?;
+        for (i, ch) in self.inputs.iter().zip(&idx) {
+            if i.shape != [1, ch.len(), self.window] {
+                return Err(format!(
+                    "input {}: shape {:?}, expected [1, {}, {}] from its channels and window",
+                    i.name,
+                    i.shape,
+                    ch.len(),
+                    self.window
+                ));
+            }
+        }
+        if self.outputs.len() != 1 {
+            return Err(format!("{} outputs, expected 1", self.outputs.len()));
+        }
+        let o = &self.outputs[0];
+        if o.shape != [1, self.output.dim()] {
+            return Err(format!(
+                "output {}: shape {:?}, expected [1, {}] for {:?}",
+                o.name,
+                o.shape,
+                self.output.dim(),
+                self.output
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,314 @@
+//! [`TractRegressor`]: a QuadPosNet / QuadNet ONNX model run by tract behind the engine's seam.
+//!
+//! The model is loaded once into a runnable plan with every input fixed at batch 1 (the shape
+//! the sidecar declares) and one spawned state that is reused for every call. At load the ONNX
+//! inputs and outputs are checked against the sidecar; any mismatch is a [`ModelError`].
+
+use std::path::{Path, PathBuf};
+
+use tract_onnx::pb;
+use tract_onnx::prelude::*;
+
+use super::meta::{ModelMeta, OutputKind};
+use super::{sha256_hex, ModelError};
+use crate::engine::regressor::{
+    ImuWindow, OutputFrame, Prediction, Regressor, RegressorError, WindowSpec,
+};
+
+/// A tract-backed regressor.
+pub struct TractRegressor {
+    path: PathBuf,
+    meta: ModelMeta,
+    chan_idx: Vec<Vec<usize>>,
+    state: TypedSimpleState,
+    scratch: Vec<f32>,
+}
+
+impl std::fmt::Debug for TractRegressor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TractRegressor")
+            .field("path", &self.path)
+            .field("arch", &self.meta.arch)
+            .field("dataset", &self.meta.dataset)
+            .finish()
+    }
+}
+
+fn tract_err(path: &Path, e: impl std::fmt::Display) -> ModelError {
+    ModelError::Tract {
+        path: path.to_path_buf(),
+        msg: format!("{e:#}"),
+    }
+}
+
+/// Names and declared shapes (`None` for symbolic or missing dims) of a graph's real inputs
+/// (initializers listed as inputs by old exporters are skipped) and outputs.
+#[allow(clippy::type_complexity)]
+pub fn proto_io(
+    proto: &pb::ModelProto,
+) -> (Vec<(String, Vec<Option<i64>>)>, Vec<(String, Vec<Option<i64>>)>) {
+    let Some(g) = proto.graph.as_ref() else {
+        return (vec![], vec![]);
+    };
+    let inits: std::collections::HashSet<&str> =
+        g.initializer.iter().map(|t| t.name.as_str()).collect();
+    let dims = |v: &pb::ValueInfoProto| -> Vec<Option<i64>> {
+        match v.r#type.as_ref().and_then(|t| t.value.as_ref()) {
+            Some(pb::type_proto::Value::TensorType(t)) => t
+                .shape
+                .as_ref()
+                .map(|s| {
+                    s.dim
+                        .iter()
+                        .map(|d| match d.value {
+                            Some(pb::tensor_shape_proto::dimension::Value::DimValue(x)) => Some(x),
+                            _ => None,
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+            None => vec![],
+        }
+    };
+    let ins = g
+        .input
+        .iter()
+        .filter(|i| !inits.contains(i.name.as_str()))
+        .map(|i| (i.name.clone(), dims(i)))
+        .collect();
+    let outs = g.output.iter().map(|o| (o.name.clone(), dims(o))).collect();
+    (ins, outs)
+}
+
+/// Checks the ONNX graph's declared IO against the sidecar; returns a description of the first
+/// mismatch.
+pub fn check_io_against_meta(proto: &pb::ModelProto, meta: &ModelMeta) -> Result<(), String> {
+    let (ins, outs) = proto_io(proto);
+    if ins.len() != meta.inputs.len() {
+        return Err(format!(
+            "ONNX has {} inputs {:?}, metadata declares {} {:?}",
+            ins.len(),
+            ins.iter().map(|i| &i.0).collect::<Vec<_>>(),
+            meta.inputs.len(),
+            meta.inputs.iter().map(|i| &i.name).collect::<Vec<_>>()
+        ));
+    }
+    for (k, ((name, dims), spec)) in ins.iter().zip(&meta.inputs).enumerate() {
+        if *name != spec.name {
+            return Err(format!(
+                "input {k} is named {name:?} in ONNX, {:?} in metadata",
+                spec.name
+            ));
+        }
+        check_dims(&format!("input {name:?}"), dims, &spec.shape)?;
+    }
+    if outs.len() != 1 {
+        return Err(format!("ONNX has {} outputs, expected 1", outs.len()));
+    }
+    let (name, dims) = &outs[0];
+    if *name != meta.outputs[0].name {
+        return Err(format!(
+            "output is named {name:?} in ONNX, {:?} in metadata",
+            meta.outputs[0].name
+        ));
+    }
+    check_dims(&format!("output {name:?}"), dims, &meta.outputs[0].shape)
+}
+
+fn check_dims(what: &str, dims: &[Option<i64>], want: &[usize]) -> Result<(), String> {
+    // An exporter may leave shapes out; tract then infers them and the output check catches it.
+    if dims.is_empty() {
+        return Ok(());
+    }
+    if dims.len() != want.len() {
+        return Err(format!("{what}: rank {} in ONNX, metadata shape {want:?}", dims.len()));
+    }
+    for (k, (d, w)) in dims.iter().zip(want).enumerate() {
+        if let Some(d) = d {
+            if *d != *w as i64 {
+                return Err(format!(
+                    "{what}: dim {k} is {d} in ONNX, metadata shape {want:?}"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+impl TractRegressor {
+    /// Loads `onnx` with its sidecar `onnx.with_extension("toml")`.
+    pub fn load(onnx: &Path) -> Result<Self, ModelError> {
+        let meta = ModelMeta::load_for(onnx)?;
+        Self::load_with_meta(onnx, meta)
+    }
+
+    /// Loads `onnx` against an already parsed sidecar.
+    pub fn load_with_meta(onnx: &Path, meta: ModelMeta) -> Result<Self, ModelError> {
+        let path = onnx.to_path_buf();
+        let bytes = std::fs::read(onnx).map_err(|source| ModelError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        if !meta.onnx_sha256.is_empty() {
+            let actual = sha256_hex(&bytes);
+            if actual != meta.onnx_sha256 {
+                return Err(ModelError::Checksum {
+                    path,
+                    actual,
+                    recorded: meta.onnx_sha256.clone(),
+                });
+            }
+        }
+        let chan_idx = meta
+            .input_channel_indices()
+            .map_err(|msg| ModelError::Meta {
+                path: path.clone(),
+                msg,
+            })?;
+        let onnx_fw = tract_onnx::onnx();
+        let proto = onnx_fw
+            .proto_model_for_read(&mut bytes.as_slice())
+            .map_err(|e| tract_err(&path, e))?;
+        check_io_against_meta(&proto, &meta).map_err(|msg| ModelError::Mismatch {
+            path: path.clone(),
+            msg,
+        })?;
+        let mut model = onnx_fw
+            .model_for_proto_model(&proto)
+            .map_err(|e| tract_err(&path, e))?;
+        for (k, spec) in meta.inputs.iter().enumerate() {
+            model = model
+                .with_input_fact(k, f32::fact(spec.shape.clone()).into())
+                .map_err(|e| tract_err(&path, e))?;
+        }
+        let typed = model
+            .into_optimized()
+            .map_err(|e| tract_err(&path, e))?;
+        let out_fact = typed.output_fact(0).map_err(|e| tract_err(&path, e))?;
+        let want = &meta.outputs[0].shape;
+        match out_fact.shape.as_concrete() {
+            Some(s) if s == want.as_slice() => {}
+            other => {
+                return Err(ModelError::Mismatch {
+                    path,
+                    msg: format!(
+                        "output shape at batch 1 is {:?}, metadata says {want:?}",
+                        other.map(|s| s.to_vec())
+                    ),
+                })
+            }
+        }
+        if out_fact.datum_type != f32::datum_type() {
+            return Err(ModelError::Mismatch {
+                path,
+                msg: format!("output type {:?}, expected f32", out_fact.datum_type),
+            });
+        }
+        let plan = typed.into_runnable().map_err(|e| tract_err(&path, e))?;
+        let state = plan.spawn().map_err(|e| tract_err(&path, e))?;
+        Ok(TractRegressor {
+            path,
+            meta,
+            chan_idx,
+            state,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The sidecar.
+    pub fn meta(&self) -> &ModelMeta {
+        &self.meta
+    }
+
+    /// Runs the network on one window in the canonical layout (6 × len, channel-major, SI,
+    /// body FRD, not normalised) and returns the raw output components.
+    pub fn run_raw(&mut self, x_6xlen: &[f32]) -> Result<Vec<f32>, RegressorError> {
+        let len = self.meta.window;
+        if x_6xlen.len() != 6 * len {
+            return Err(RegressorError::WrongLength {
+                expected: len,
+                got: x_6xlen.len() / 6,
+            });
+        }
+        if x_6xlen.iter().any(|v| !v.is_finite()) {
+            return Err(RegressorError::NonFinite);
+        }
+        let mut inputs: TVec<TValue> = tvec![];
+        for (spec, idx) in self.meta.inputs.iter().zip(&self.chan_idx) {
+            self.scratch.clear();
+            for &c in idx {
+                let (m, s) = (self.meta.norm_mean[c], self.meta.norm_std[c]);
+                self.scratch
+                    .extend(x_6xlen[c * len..(c + 1) * len].iter().map(|v| (v - m) / s));
+            }
+            let t = Tensor::from_shape(&spec.shape, &self.scratch)
+                .map_err(|e| RegressorError::Backend(format!("{e:#}")))?;
+            inputs.push(t.into());
+        }
+        let out = self
+            .state
+            .run(inputs)
+            .map_err(|e| RegressorError::Backend(format!("{}: {e:#}", self.path.display())))?;
+        let view = out[0]
+            .to_plain_array_view::<f32>()
+            .map_err(|e| RegressorError::Backend(format!("{e:#}")))?;
+        let v: Vec<f32> = view.iter().copied().collect();
+        if v.len() != self.meta.output.dim() {
+            return Err(RegressorError::Backend(format!(
+                "output has {} values, expected {}",
+                v.len(),
+                self.meta.output.dim()
+            )));
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(RegressorError::NonFinite);
+        }
+        Ok(v)
+    }
+
+    /// Maps raw output components to a prediction in [`Regressor::output_frame`].
+    pub fn to_prediction(kind: OutputKind, raw: &[f32]) -> Prediction {
+        let dp_m = match kind {
+            OutputKind::DpNed | OutputKind::DpHeading => {
+                [raw[0] as f64, raw[1] as f64, raw[2] as f64]
+            }
+            OutputKind::DistDown => [raw[0] as f64, 0.0, raw[1] as f64],
+        };
+        Prediction { dp_m, sigma_m: None }
+    }
+}
+
+/// Converts an engine window to the canonical 6 × len channel-major layout.
+pub fn window_to_channels(w: &ImuWindow) -> Vec<f32> {
+    let n = w.len();
+    let mut x = vec![0.0f32; 6 * n];
+    for k in 0..n {
+        for c in 0..3 {
+            x[c * n + k] = w.acc_frd_mps2[k][c];
+            x[(c + 3) * n + k] = w.gyro_frd_rps[k][c];
+        }
+    }
+    x
+}
+
+impl Regressor for TractRegressor {
+    fn spec(&self) -> WindowSpec {
+        self.meta.window_spec()
+    }
+
+    fn output_frame(&self) -> OutputFrame {
+        self.meta.output.frame()
+    }
+
+    fn predict(&mut self, window: &ImuWindow) -> Result<Prediction, RegressorError> {
+        if window.len() != self.meta.window || window.gyro_frd_rps.len() != window.len() {
+            return Err(RegressorError::WrongLength {
+                expected: self.meta.window,
+                got: window.len(),
+            });
+        }
+        let x = window_to_channels(window);
+        let raw = self.run_raw(&x)?;
+        Ok(Self::to_prediction(self.meta.output, &raw))
+    }
+}

@@ -1,0 +1,100 @@
+//! clap arguments for `quadposnet train` (feature `train`).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use super::{Hyper, TrainArgs};
+use crate::dataset::ansfl::ImuIndex;
+use crate::dataset::DatasetId;
+use crate::eval::Arch;
+use crate::nn::meta::OutputKind;
+
+/// `quadposnet train --dataset d3 --arch mh --seed 0 --out models/d3-mh-s0.onnx`
+#[derive(Debug, Clone, Args)]
+pub struct TrainCli {
+    /// d2, d3 or cf.
+    #[arg(long)]
+    pub dataset: String,
+    /// sh, mh or quadnet.
+    #[arg(long)]
+    pub arch: String,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output ONNX file (sidecar `.toml` and `.onnx.sha256` are written beside it).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The shared data folder (default: $QUADPOSNET_SHARED/data or ../shared/data).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    #[arg(long, default_value = "models/split.toml")]
+    pub split: PathBuf,
+    /// IMU_1..IMU_4 (ANSFL only).
+    #[arg(long, default_value = "IMU_1")]
+    pub imu: String,
+    /// ned (paper) or heading (deployable at any heading); QuadNet ignores it.
+    #[arg(long, default_value = "ned")]
+    pub frame: String,
+    #[arg(long, default_value_t = 60)]
+    pub max_epochs: usize,
+    #[arg(long, default_value_t = 10)]
+    pub patience: usize,
+    #[arg(long, default_value_t = 64)]
+    pub batch: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl TrainCli {
+    /// The clap-free argument struct.
+    pub fn to_args(&self) -> Result<TrainArgs, String> {
+        Ok(TrainArgs {
+            dataset: DatasetId::parse(&self.dataset)
+                .ok_or_else(|| format!("unknown dataset {:?}", self.dataset))?,
+            arch: Arch::parse(&self.arch).ok_or_else(|| format!("unknown arch {:?}", self.arch))?,
+            seed: self.seed,
+            out: self.out.clone(),
+            data_root: self.data.clone().unwrap_or_else(crate::eval::default_data_root),
+            split_file: self.split.clone(),
+            imu: ImuIndex::parse(&self.imu).ok_or_else(|| format!("unknown IMU {:?}", self.imu))?,
+            output: OutputKind::parse(&self.frame)
+                .ok_or_else(|| format!("unknown frame {:?}", self.frame))?,
+            hyper: Hyper {
+                max_epochs: self.max_epochs,
+                patience: self.patience,
+                batch: self.batch,
+                lr: self.lr,
+                progress: !self.quiet,
+            },
+        })
+    }
+
+    /// Prints parameter counts, trains, and prints a summary.
+    pub fn run(&self) -> Result<super::TrainReport, String> {
+        let args = self.to_args()?;
+        let window = match args.dataset {
+            DatasetId::Cf => 100,
+            _ => 120,
+        };
+        for (a, n) in super::param_counts(window) {
+            eprintln!("{:14} {n:>8} parameters (window {window})", a.label());
+        }
+        let r = super::train(&args).map_err(|e| e.to_string())?;
+        let t = r.meta.training.clone().unwrap_or_default();
+        let m = r.meta.metrics.clone().unwrap_or_default();
+        println!(
+            "{}: {} epochs (best {}), val MSE {:.4}, {:.2} min, test RMSE {:.2} m, burn↔tract max diff {:.2e}",
+            r.onnx.display(),
+            t.epochs_run,
+            t.best_epoch,
+            t.best_val_mse,
+            t.minutes,
+            m.test_rmse_m,
+            m.parity_max_abs_diff
+        );
+        Ok(r)
+    }
+}

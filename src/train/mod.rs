@@ -1,0 +1,520 @@
+//! Training the networks with burn (CPU backend), exporting them to ONNX with burn-onnx, and
+//! writing the metadata sidecar and sha256 beside each model. Behind the cargo feature `train`.
+//!
+//! The loop follows §III-B and §IV of the paper: Adam, lr 1e-3, MSE, batch 64. A validation
+//! set carved from the training trajectories (named in the split file) drives early stopping;
+//! the best-validation weights are exported. Seeds fix weight initialisation and batch order.
+
+pub mod cli;
+pub mod nets;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use burn_onnx::export::OnnxExporter;
+
+use crate::dataset::ansfl::ImuIndex;
+use crate::dataset::split::{load_trajectories, SplitFile};
+use crate::dataset::window::{ned_to_heading, CHANNELS};
+use crate::dataset::{make_windows, DatasetError, DatasetId, Trajectory, Windows};
+use crate::eval::{evaluate_regressor, Arch};
+use crate::nn::meta::{Metrics, ModelMeta, OutputKind, TensorSpec, TrainingInfo, FORMAT};
+use crate::nn::tract::proto_io;
+use crate::nn::{sha256_hex, ModelError, TractRegressor};
+use nets::{MhNet, PosNet, QuadNet, ShNet};
+
+/// Why training failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    #[error("onnx export: {0}")]
+    Export(String),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// Arguments of [`train`] (clap-free; see [`cli::TrainCli`]).
+#[derive(Debug, Clone)]
+pub struct TrainArgs {
+    pub dataset: DatasetId,
+    pub arch: Arch,
+    pub seed: u64,
+    /// Output ONNX path; the sidecar and `.onnx.sha256` go beside it.
+    pub out: PathBuf,
+    /// The `shared/data` folder.
+    pub data_root: PathBuf,
+    /// The split file (normally `models/split.toml`).
+    pub split_file: PathBuf,
+    pub imu: ImuIndex,
+    /// Output of SH/MH (`DpNed` as in the paper, or `DpHeading`); QuadNet is always `DistDown`.
+    pub output: OutputKind,
+    pub hyper: Hyper,
+}
+
+/// Optimisation settings.
+#[derive(Debug, Clone)]
+pub struct Hyper {
+    pub max_epochs: usize,
+    pub patience: usize,
+    pub batch: usize,
+    pub lr: f64,
+    /// Show an indicatif progress bar.
+    pub progress: bool,
+}
+
+impl Default for Hyper {
+    fn default() -> Self {
+        Hyper {
+            max_epochs: 60,
+            patience: 10,
+            batch: 64,
+            lr: 1e-3,
+            progress: true,
+        }
+    }
+}
+
+/// What [`train`] produced.
+#[derive(Debug, Clone)]
+pub struct TrainReport {
+    pub onnx: PathBuf,
+    pub meta: ModelMeta,
+}
+
+/// Trains one model on a dataset of the split file and writes ONNX + sidecar + sha256.
+pub fn train(args: &TrainArgs) -> Result<TrainReport, TrainError> {
+    let sf = SplitFile::load(&args.split_file)?;
+    let split = sf.get(args.dataset).clone();
+    let load = |names: &[String]| {
+        load_trajectories(&args.data_root, args.dataset, &split, names, args.imu)
+    };
+    let fit = load(&split.fit())?;
+    let val = load(&split.val)?;
+    let test = load(&split.test)?;
+    let split_bytes = std::fs::read(&args.split_file).map_err(|source| DatasetError::Io {
+        path: args.split_file.clone(),
+        source,
+    })?;
+    let base = BaseMeta {
+        dataset: args.dataset.as_str().to_string(),
+        imu: args.imu.file_stem(),
+        window: split.window,
+        stride: split.stride,
+        rate_hz: split.rate_hz,
+        seed: args.seed,
+        split_file: args.split_file.display().to_string(),
+        split_sha256: sha256_hex(&split_bytes),
+    };
+    train_on(args.arch, args.output, &base, &args.hyper, &fit, &val, &test, &args.out)
+}
+
+/// Provenance fields of the sidecar that come from the data, not from training.
+#[derive(Debug, Clone)]
+pub struct BaseMeta {
+    pub dataset: String,
+    pub imu: String,
+    pub window: usize,
+    pub stride: usize,
+    pub rate_hz: f64,
+    pub seed: u64,
+    pub split_file: String,
+    pub split_sha256: String,
+}
+
+/// Training targets for the chosen output kind, row-major `count × dim`.
+pub fn targets(w: &Windows, kind: OutputKind) -> Vec<f32> {
+    let mut y = Vec::with_capacity(w.count() * kind.dim());
+    for (dp, &yaw) in w.dp_ned_m.iter().zip(&w.yaw0_rad) {
+        let p = [dp[0] as f64, dp[1] as f64, dp[2] as f64];
+        match kind {
+            OutputKind::DpNed => y.extend(dp),
+            OutputKind::DpHeading => y.extend(ned_to_heading(p, yaw).map(|v| v as f32)),
+            OutputKind::DistDown => {
+                let h = ned_to_heading(p, yaw);
+                y.extend([h[0] as f32, h[2] as f32]);
+            }
+        }
+    }
+    y
+}
+
+/// Per-channel mean and standard deviation over all samples of all windows.
+pub fn channel_stats(w: &Windows) -> ([f32; 6], [f32; 6]) {
+    let mut mean = [0f32; 6];
+    let mut std = [1f32; 6];
+    let n = w.len;
+    for c in 0..6 {
+        let (mut s, mut s2, mut k) = (0f64, 0f64, 0f64);
+        for i in 0..w.count() {
+            for v in &w.x[(i * 6 + c) * n..(i * 6 + c + 1) * n] {
+                s += *v as f64;
+                s2 += (*v as f64) * (*v as f64);
+                k += 1.0;
+            }
+        }
+        if k > 0.0 {
+            let m = s / k;
+            mean[c] = m as f32;
+            std[c] = ((s2 / k - m * m).max(0.0).sqrt()).max(1e-3) as f32;
+        }
+    }
+    (mean, std)
+}
+
+fn normalise(w: &Windows, mean: &[f32; 6], std: &[f32; 6]) -> Vec<f32> {
+    let n = w.len;
+    w.x.iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let c = (i / n) % 6;
+            (v - mean[c]) / std[c]
+        })
+        .collect()
+}
+
+/// SplitMix64: a tiny deterministic generator for batch order.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    pub fn shuffle<T>(&mut self, v: &mut [T]) {
+        for i in (1..v.len()).rev() {
+            let j = (self.next_u64() % (i as u64 + 1)) as usize;
+            v.swap(i, j);
+        }
+    }
+}
+
+struct Data {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    count: usize,
+    len: usize,
+    dim: usize,
+}
+
+impl Data {
+    fn batch(&self, idx: &[usize], device: &Device) -> (Tensor<3>, Tensor<2>) {
+        let m = 6 * self.len;
+        let mut xb = Vec::with_capacity(idx.len() * m);
+        let mut yb = Vec::with_capacity(idx.len() * self.dim);
+        for &i in idx {
+            xb.extend_from_slice(&self.x[i * m..(i + 1) * m]);
+            yb.extend_from_slice(&self.y[i * self.dim..(i + 1) * self.dim]);
+        }
+        (
+            Tensor::from_data(TensorData::new(xb, [idx.len(), 6, self.len]), device),
+            Tensor::from_data(TensorData::new(yb, [idx.len(), self.dim]), device),
+        )
+    }
+}
+
+fn mse<M: PosNet>(model: &M, d: &Data, device: &Device) -> f64 {
+    let idx: Vec<usize> = (0..d.count).collect();
+    let mut sum = 0.0;
+    for chunk in idx.chunks(256) {
+        let (x, y) = d.batch(chunk, device);
+        let e = (model.forward6(x) - y).powi_scalar(2).sum();
+        sum += e.into_scalar::<f32>() as f64;
+    }
+    sum / (d.count * d.dim).max(1) as f64
+}
+
+struct Fitted<M> {
+    model: M,
+    info: TrainingInfo,
+}
+
+fn fit<M: PosNet>(
+    mut model: M,
+    fit_d: &Data,
+    val_d: &Data,
+    hyper: &Hyper,
+    seed: u64,
+    label: &str,
+) -> Result<Fitted<M>, TrainError> {
+    let t0 = Instant::now();
+    let ad = Device::flex().autodiff();
+    let plain = Device::flex();
+    let params = model.num_params();
+    let mut optim = AdamConfig::new().init();
+    let mut rng = SplitMix64(seed ^ 0x5155_4144_504f_534e);
+    let mut order: Vec<usize> = (0..fit_d.count).collect();
+    let batches = fit_d.count.div_ceil(hyper.batch);
+    let pb = if hyper.progress {
+        let pb = indicatif::ProgressBar::new((hyper.max_epochs * batches) as u64);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        pb.set_prefix(label.to_string());
+        pb
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut best = (f64::INFINITY, 0usize, model.valid());
+    let mut epochs_run = 0;
+    for epoch in 1..=hyper.max_epochs {
+        epochs_run = epoch;
+        rng.shuffle(&mut order);
+        let mut run_loss = 0.0;
+        for (b, chunk) in order.chunks(hyper.batch).enumerate() {
+            let (x, y) = fit_d.batch(chunk, &ad);
+            let loss = (model.forward6(x) - y).powi_scalar(2).mean();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(hyper.lr, model, grads);
+            if b % 8 == 0 || b + 1 == batches {
+                run_loss = loss.into_scalar::<f32>() as f64;
+            }
+            pb.inc(1);
+            pb.set_message(format!("epoch {epoch} loss {run_loss:.4} best val {:.4}", best.0));
+        }
+        let v = mse(&model.valid(), val_d, &plain);
+        if !v.is_finite() {
+            return Err(TrainError::Invalid(format!("validation loss is {v} at epoch {epoch}")));
+        }
+        if v < best.0 {
+            best = (v, epoch, model.valid());
+        }
+        pb.set_message(format!("epoch {epoch} loss {run_loss:.4} val {v:.4} best {:.4}", best.0));
+        if epoch - best.1 >= hyper.patience {
+            break;
+        }
+    }
+    pb.finish_and_clear();
+    let info = TrainingInfo {
+        epochs_run,
+        best_epoch: best.1,
+        max_epochs: hyper.max_epochs,
+        patience: hyper.patience,
+        batch: hyper.batch,
+        lr: hyper.lr,
+        train_windows: fit_d.count,
+        val_windows: val_d.count,
+        best_val_mse: best.0,
+        minutes: t0.elapsed().as_secs_f64() / 60.0,
+        params,
+        threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        backend: "burn 0.22.1 flex (CPU)".into(),
+    };
+    Ok(Fitted {
+        model: best.2,
+        info,
+    })
+}
+
+fn git_commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Trains on given trajectories and writes the model to `out` (used by [`train`] and by the
+/// fixture tests).
+#[allow(clippy::too_many_arguments)]
+pub fn train_on(
+    arch: Arch,
+    output: OutputKind,
+    base: &BaseMeta,
+    hyper: &Hyper,
+    fit_t: &[Trajectory],
+    val_t: &[Trajectory],
+    test_t: &[Trajectory],
+    out: &Path,
+) -> Result<TrainReport, TrainError> {
+    let output = if arch == Arch::QuadNet {
+        OutputKind::DistDown
+    } else if output == OutputKind::DistDown {
+        return Err(TrainError::Invalid("dist_down output is for QuadNet only".into()));
+    } else {
+        output
+    };
+    fn refs(t: &[Trajectory]) -> Vec<&Trajectory> {
+        t.iter().collect()
+    }
+    let wf = make_windows(&refs(fit_t), base.window, base.stride);
+    let wv = make_windows(&refs(val_t), base.window, base.stride);
+    if wf.count() == 0 || wv.count() == 0 {
+        return Err(TrainError::Invalid(format!(
+            "{} training and {} validation windows: need at least one of each",
+            wf.count(),
+            wv.count()
+        )));
+    }
+    let (mean, std) = channel_stats(&wf);
+    let mk = |w: &Windows| Data {
+        x: normalise(w, &mean, &std),
+        y: targets(w, output),
+        count: w.count(),
+        len: w.len,
+        dim: output.dim(),
+    };
+    let (fd, vd) = (mk(&wf), mk(&wv));
+    let ad = Device::flex().autodiff();
+    ad.seed(base.seed);
+    let label = format!("{}-{}-s{}", base.dataset, arch.as_str(), base.seed);
+    let n = base.window;
+    let one = |c: usize| Tensor::<3>::zeros([1, c, n], &Device::flex());
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    // Train, export, and keep a burn forward for the parity check.
+    let (onnx, info, burn_fwd): (Vec<u8>, TrainingInfo, Box<dyn Fn(&[f32]) -> Vec<f32>>) =
+        match arch {
+            Arch::Sh => {
+                let f = fit(ShNet::new(n, output.dim(), &ad), &fd, &vd, hyper, base.seed, &label)?;
+                let onnx = OnnxExporter::new()
+                    .export(&f.model, one(6), |m: &ShNet, x| m.forward(x))
+                    .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+                let m = f.model;
+                (onnx.into_bytes(), f.info, Box::new(move |x| burn_run(&m, x, n)))
+            }
+            Arch::Mh => {
+                let f = fit(MhNet::new(n, output.dim(), &ad), &fd, &vd, hyper, base.seed, &label)?;
+                let onnx = OnnxExporter::new()
+                    .export(&f.model, (one(3), one(3)), |m: &MhNet, x| m.forward_pair(x))
+                    .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+                let m = f.model;
+                (onnx.into_bytes(), f.info, Box::new(move |x| burn_run(&m, x, n)))
+            }
+            Arch::QuadNet => {
+                let f = fit(QuadNet::new(n, &ad), &fd, &vd, hyper, base.seed, &label)?;
+                let onnx = OnnxExporter::new()
+                    .export(&f.model, one(6), |m: &QuadNet, x| m.forward(x))
+                    .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+                let m = f.model;
+                (onnx.into_bytes(), f.info, Box::new(move |x| burn_run(&m, x, n)))
+            }
+        };
+    std::fs::write(out, &onnx).map_err(|source| ModelError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let sha = sha256_hex(&onnx);
+    let file_name = out.file_name().map(|f| f.to_string_lossy().to_string()).unwrap_or_default();
+    let sha_path = out.with_extension("onnx.sha256");
+    std::fs::write(&sha_path, format!("{sha}  {file_name}\n")).map_err(|source| {
+        ModelError::Io {
+            path: sha_path.clone(),
+            source,
+        }
+    })?;
+    // Names come out generated (e.g. `tensor_16`): read them back from the file.
+    let proto = tract_onnx::prelude::Framework::proto_model_for_read(
+        &tract_onnx::onnx(),
+        &mut onnx.as_slice(),
+    )
+    .map_err(|e| TrainError::Export(format!("reading back the export: {e:#}")))?;
+    let (ins, outs) = proto_io(&proto);
+    let chan = |r: std::ops::Range<usize>| CHANNELS[r].iter().map(|s| s.to_string()).collect();
+    let in_channels: Vec<Vec<String>> = match arch {
+        Arch::Mh => vec![chan(0..3), chan(3..6)],
+        _ => vec![chan(0..6)],
+    };
+    if ins.len() != in_channels.len() || outs.len() != 1 {
+        return Err(TrainError::Export(format!("unexpected exported IO {ins:?} → {outs:?}")));
+    }
+    let mut meta = ModelMeta {
+        format: FORMAT.into(),
+        arch: arch.as_str().into(),
+        dataset: base.dataset.clone(),
+        imu: base.imu.clone(),
+        window: n,
+        stride: base.stride,
+        rate_hz: base.rate_hz,
+        input_frame: "body_frd".into(),
+        channels: CHANNELS.iter().map(|s| s.to_string()).collect(),
+        norm_mean: mean.to_vec(),
+        norm_std: std.to_vec(),
+        output,
+        inputs: ins
+            .iter()
+            .zip(in_channels)
+            .map(|((name, _), ch)| TensorSpec {
+                name: name.clone(),
+                shape: vec![1, ch.len(), n],
+                channels: ch,
+            })
+            .collect(),
+        outputs: vec![TensorSpec {
+            name: outs[0].0.clone(),
+            shape: vec![1, output.dim()],
+            channels: output.components(),
+        }],
+        seed: base.seed,
+        split_file: base.split_file.clone(),
+        split_sha256: base.split_sha256.clone(),
+        git_commit: git_commit(),
+        onnx_sha256: sha,
+        training: Some(info),
+        metrics: None,
+    };
+    meta.save_for(out)?;
+    // Parity: burn's forward vs tract on validation windows (normalised identically).
+    let mut reg = TractRegressor::load(out)?;
+    let mut parity = 0f64;
+    for i in (0..wv.count()).step_by((wv.count() / 16).max(1)) {
+        let t = reg
+            .run_raw(wv.input(i))
+            .map_err(|e| TrainError::Invalid(format!("tract: {e}")))?;
+        let b = burn_fwd(&vd.x[i * 6 * n..(i + 1) * 6 * n]);
+        for (p, q) in t.iter().zip(&b) {
+            parity = parity.max((p - q).abs() as f64);
+        }
+    }
+    let res = evaluate_regressor(&mut reg, test_t)
+        .map_err(|e| TrainError::Invalid(format!("evaluation: {e}")))?;
+    let rmse: Vec<f64> = res.iter().map(|r| r.rmse_m).collect();
+    meta.metrics = Some(Metrics {
+        test_rmse_m: rmse.iter().sum::<f64>() / rmse.len().max(1) as f64,
+        test_rmse_per_traj_m: rmse,
+        test_trajectories: test_t.iter().map(|t| t.name.clone()).collect(),
+        parity_max_abs_diff: parity,
+    });
+    meta.save_for(out)?;
+    Ok(TrainReport {
+        onnx: out.to_path_buf(),
+        meta,
+    })
+}
+
+/// burn forward of one normalised `6 × n` window on the plain CPU device.
+fn burn_run<M: PosNet>(m: &M, x_norm: &[f32], n: usize) -> Vec<f32> {
+    let x = Tensor::<3>::from_data(TensorData::new(x_norm.to_vec(), [1, 6, n]), &Device::flex());
+    m.forward6(x)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_default()
+}
+
+/// Parameter counts of the three architectures for a window length (printed by `train`).
+pub fn param_counts(window: usize) -> [(Arch, usize); 3] {
+    let d = Device::flex();
+    [
+        (Arch::Sh, ShNet::new(window, 3, &d).num_params()),
+        (Arch::Mh, MhNet::new(window, 3, &d).num_params()),
+        (Arch::QuadNet, QuadNet::new(window, &d).num_params()),
+    ]
+}
