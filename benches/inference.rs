@@ -1,1 +1,75 @@
-fn main() {}
+//! Single-window inference latency of every committed seed-0 model under tract (batch 1,
+//! plan built once, state reused), as the daemon runs it. `scripts/bench.sh` runs this and
+//! then the same ONNX files under onnxruntime, and prints the ratio.
+//!
+//! Besides criterion's own report, writes `target/bench-inference/tract.json` with, per model,
+//! the output on a fixed input (so the onnxruntime side can check it computes the same thing).
+
+use std::hint::black_box;
+use std::path::Path;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use quadposnet::nn::TractRegressor;
+
+/// The fixed input both sides use: channel c, sample k → sin(0.37·k + c) in normalised units,
+/// i.e. SI value = mean + std · sin(…).
+pub fn fixed_input(reg: &TractRegressor) -> Vec<f32> {
+    let m = reg.meta();
+    let n = m.window;
+    let mut x = vec![0f32; 6 * n];
+    for c in 0..6 {
+        for k in 0..n {
+            x[c * n + k] = m.norm_mean[c] + m.norm_std[c] * (0.37 * k as f32 + c as f32).sin();
+        }
+    }
+    x
+}
+
+fn bench(c: &mut Criterion) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    p.extension().is_some_and(|x| x == "onnx")
+                        && p.file_stem()
+                            .is_some_and(|s| s.to_string_lossy().ends_with("-s0"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    let mut outputs = Vec::new();
+    for f in files {
+        let name = f.file_stem().unwrap().to_string_lossy().to_string();
+        let mut reg = match TractRegressor::load(&f) {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("skipping {name}: {e}");
+                continue;
+            }
+        };
+        let x = fixed_input(&reg);
+        let y = reg.run_raw(&x).expect("tract run");
+        outputs.push(format!("  \"{name}\": {y:?}"));
+        c.bench_function(&format!("tract/{name}"), |b| {
+            b.iter(|| black_box(reg.run_raw(black_box(&x)).expect("tract run")))
+        });
+    }
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench-inference");
+    let _ = std::fs::create_dir_all(&out);
+    let _ = std::fs::write(
+        out.join("tract.json"),
+        format!("{{\n{}\n}}\n", outputs.join(",\n")),
+    );
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .sample_size(50)
+        .warm_up_time(std::time::Duration::from_secs(1))
+        .measurement_time(std::time::Duration::from_secs(3));
+    targets = bench
+}
+criterion_main!(benches);

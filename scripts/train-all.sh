@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Trains every committed model: {d2,d3,cf} × {sh,mh,quadnet} × seeds 0..2, into models/.
-# Usage: scripts/train-all.sh [SEEDS="0 1 2"] [DATASETS="d2 d3 cf"] [ARCHS="sh mh quadnet"]
+# Usage: [SEEDS="0 1 2"] [DATASETS="d2 d3 cf"] [ARCHS="sh mh quadnet"] [JOBS=2] scripts/train-all.sh
 # Needs the shared data folder ($QUADPOSNET_SHARED/data, default ../shared/data).
-# Runs niced (the machine is shared); logs one line per model to models/train-log.txt.
+# A model whose sidecar already has [metrics] is skipped (FORCE=1 retrains). JOBS workers share
+# one queue (a lock directory per model). Runs niced; one summary line per model is appended
+# to models/train-log.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SEEDS=${SEEDS:-"0 1 2"}
@@ -10,15 +12,37 @@ DATASETS=${DATASETS:-"d2 d3 cf"}
 ARCHS=${ARCHS:-"sh mh quadnet"}
 MAX_EPOCHS=${MAX_EPOCHS:-60}
 PATIENCE=${PATIENCE:-10}
+JOBS=${JOBS:-2}
+FORCE=${FORCE:-0}
+# FRAME=heading trains SH/MH on heading-frame Δp into models/<ds>-<arch>-heading-s<seed>.onnx.
+FRAME=${FRAME:-ned}
 cargo build --release --features train --example models_cli
-BIN=target/release/examples/models_cli
-for seed in $SEEDS; do
-  for ds in $DATASETS; do
-    for arch in $ARCHS; do
-      out="models/${ds}-${arch}-s${seed}.onnx"
-      echo "== $(date -u +%H:%M:%S) training $out"
-      nice -n 10 "$BIN" train --dataset "$ds" --arch "$arch" --seed "$seed" --out "$out" \
-        --max-epochs "$MAX_EPOCHS" --patience "$PATIENCE" --quiet | tee -a models/train-log.txt
+# Run a private copy so rebuilding during a long run cannot swap the binary under us.
+mkdir -p target/train-bin
+cp target/release/examples/models_cli "target/train-bin/models_cli-$$"
+BIN="target/train-bin/models_cli-$$"
+LOCKS=target/train-locks
+mkdir -p "$LOCKS"
+worker() {
+  for seed in $SEEDS; do
+    for ds in $DATASETS; do
+      for arch in $ARCHS; do
+        suffix=""
+        if [ "$FRAME" = heading ]; then
+          [ "$arch" = quadnet ] && continue
+          suffix="-heading"
+        fi
+        name="${ds}-${arch}${suffix}-s${seed}"
+        out="models/${name}.onnx"
+        if [ "$FORCE" != 1 ] && grep -qs '^\[metrics\]' "models/${name}.toml"; then continue; fi
+        mkdir "$LOCKS/$name" 2>/dev/null || continue
+        echo "== $(date -u +%H:%M:%S) worker $1 training $out"
+        nice -n 10 "$BIN" train --dataset "$ds" --arch "$arch" --seed "$seed" --out "$out" \
+          --frame "$FRAME" --max-epochs "$MAX_EPOCHS" --patience "$PATIENCE" --quiet | tee -a models/train-log.txt
+      done
     done
   done
-done
+}
+for j in $(seq 1 "$JOBS"); do worker "$j" & done
+wait
+rm -rf "$LOCKS"

@@ -33,7 +33,10 @@ impl Default for ImuIndex {
 impl ImuIndex {
     /// Parses `IMU_1`..`IMU_4` or `1`..`4`.
     pub fn parse(s: &str) -> Option<Self> {
-        let d = s.trim().trim_start_matches("IMU_").trim_start_matches("imu_");
+        let d = s
+            .trim()
+            .trim_start_matches("IMU_")
+            .trim_start_matches("imu_");
         match d.parse::<u8>() {
             Ok(k @ 1..=4) => Some(ImuIndex(k)),
             _ => None,

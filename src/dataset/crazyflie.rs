@@ -163,7 +163,12 @@ mod tests {
 
     #[test]
     fn hover_reads_minus_g_and_z_up_becomes_down() {
-        let (a, w, p, q) = zup_to_ned([0.0, 0.0, 1.0], [0.1, 0.2, 0.3], [1.0, 2.0, 1.5], [0.0, 0.0, 0.0, 1.0]);
+        let (a, w, p, q) = zup_to_ned(
+            [0.0, 0.0, 1.0],
+            [0.1, 0.2, 0.3],
+            [1.0, 2.0, 1.5],
+            [0.0, 0.0, 0.0, 1.0],
+        );
         assert!((a[2] + 9.80665).abs() < 1e-5);
         assert_eq!(w, [0.1, -0.2, -0.3]);
         assert_eq!(p, [1.0, -2.0, -1.5]);

@@ -82,8 +82,11 @@ pub fn make_windows(trajs: &[&Trajectory], len: usize, stride: usize) -> Windows
                 }
             }
             let (a, b) = (t.pos_ned_m[s], t.pos_ned_m[s + len]);
-            out.dp_ned_m
-                .push([(b[0] - a[0]) as f32, (b[1] - a[1]) as f32, (b[2] - a[2]) as f32]);
+            out.dp_ned_m.push([
+                (b[0] - a[0]) as f32,
+                (b[1] - a[1]) as f32,
+                (b[2] - a[2]) as f32,
+            ]);
             out.yaw0_rad.push(t.yaw_imu_rad[s]);
             out.traj.push(ti);
             out.start.push(s);
@@ -107,7 +110,11 @@ pub fn ned_to_heading(dp_ned: [f64; 3], yaw_rad: f64) -> [f64; 3] {
 /// Inverse of [`ned_to_heading`].
 pub fn heading_to_ned(dp_h: [f64; 3], yaw_rad: f64) -> [f64; 3] {
     let (s, c) = yaw_rad.sin_cos();
-    [c * dp_h[0] - s * dp_h[1], s * dp_h[0] + c * dp_h[1], dp_h[2]]
+    [
+        c * dp_h[0] - s * dp_h[1],
+        s * dp_h[0] + c * dp_h[1],
+        dp_h[2],
+    ]
 }
 
 #[cfg(test)]

@@ -34,7 +34,9 @@ pub fn strapdown(t: &Trajectory) -> Vec<[f64; 3]> {
         let a_n = q * f_b + g;
         pos += v * dt + a_n * (0.5 * dt * dt);
         v += a_n * dt;
-        q *= UnitQuaternion::from_scaled_axis(Vector3::new(w[0] as f64, w[1] as f64, w[2] as f64) * dt);
+        q *= UnitQuaternion::from_scaled_axis(
+            Vector3::new(w[0] as f64, w[1] as f64, w[2] as f64) * dt,
+        );
     }
     out
 }

@@ -54,6 +54,54 @@ impl Arch {
     }
 }
 
+/// A row of the table: an architecture and, for SH/MH, the output frame it was trained in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Method {
+    pub arch: Arch,
+    /// Trained on heading-frame Δp (`-heading` models) instead of NED Δp (the paper's).
+    pub heading: bool,
+}
+
+impl Method {
+    /// A NED (paper) model of `arch`.
+    pub const fn ned(arch: Arch) -> Self {
+        Method {
+            arch,
+            heading: false,
+        }
+    }
+    /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`.
+    pub fn parse(s: &str) -> Option<Self> {
+        let s = s.trim().to_ascii_lowercase();
+        match s.strip_suffix("-heading") {
+            Some(a) => match Arch::parse(a)? {
+                Arch::QuadNet => None,
+                arch => Some(Method {
+                    arch,
+                    heading: true,
+                }),
+            },
+            None => Arch::parse(&s).map(Method::ned),
+        }
+    }
+    /// File-name form, e.g. `mh` or `mh-heading`.
+    pub fn stem(self) -> String {
+        if self.heading {
+            format!("{}-heading", self.arch.as_str())
+        } else {
+            self.arch.as_str().to_string()
+        }
+    }
+    /// Table label.
+    pub fn label(self) -> String {
+        if self.heading {
+            format!("{} (heading frame)", self.arch.label())
+        } else {
+            self.arch.label().to_string()
+        }
+    }
+}
+
 /// Why evaluation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -174,7 +222,7 @@ pub fn evaluate_ins(trajs: &[Trajectory], len: usize) -> Vec<TrajResult> {
 #[derive(Debug, Clone)]
 pub struct EvalArgs {
     pub datasets: Vec<DatasetId>,
-    pub archs: Vec<Arch>,
+    pub archs: Vec<Method>,
     pub seeds: u64,
     /// Folder holding `<dataset>-<arch>-s<seed>.onnx` and `split.toml`.
     pub models_dir: PathBuf,
@@ -190,7 +238,7 @@ pub struct EvalArgs {
 pub struct Row {
     pub dataset: DatasetId,
     /// `None` for the strapdown INS row.
-    pub arch: Option<Arch>,
+    pub arch: Option<Method>,
     /// Mean over test trajectories, one value per seed.
     pub rmse_per_seed_m: Vec<f64>,
     pub mean_m: f64,
@@ -208,8 +256,8 @@ pub struct EvalReport {
 }
 
 /// Model path convention.
-pub fn model_path(dir: &Path, ds: DatasetId, arch: Arch, seed: u64) -> PathBuf {
-    dir.join(format!("{}-{}-s{seed}.onnx", ds.as_str(), arch.as_str()))
+pub fn model_path(dir: &Path, ds: DatasetId, method: Method, seed: u64) -> PathBuf {
+    dir.join(format!("{}-{}-s{seed}.onnx", ds.as_str(), method.stem()))
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -256,7 +304,7 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
                 }
                 per_seed.push(res.iter().map(|r| r.rmse_m).sum::<f64>() / res.len().max(1) as f64);
                 if seed == 0 {
-                    tracks.push((arch.label().to_string(), res));
+                    tracks.push((arch.label(), res));
                 }
             }
             let (mean_m, std_m) = mean_std(&per_seed);
@@ -289,16 +337,20 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
                 .iter()
                 .map(|(l, res)| (format!("{l} (seed 0)"), res[k].pred_ned_m.clone()))
                 .collect();
-            let file = args.out_dir.join(format!(
-                "{}-{}.svg",
-                ds.as_str(),
-                name.replace('/', "_")
-            ));
-            plot::plot_tracks(&file, &format!("{} — {name}", ds.label()), ds.is_vertical(), &gt, &series)
-                .map_err(|msg| EvalError::Output {
-                    path: file.clone(),
-                    msg,
-                })?;
+            let file = args
+                .out_dir
+                .join(format!("{}-{}.svg", ds.as_str(), name.replace('/', "_")));
+            plot::plot_tracks(
+                &file,
+                &format!("{} — {name}", ds.label()),
+                ds.is_vertical(),
+                &gt,
+                &series,
+            )
+            .map_err(|msg| EvalError::Output {
+                path: file.clone(),
+                msg,
+            })?;
             files.push(file);
         }
     }
@@ -324,16 +376,16 @@ pub fn markdown_table(rows: &[Row], seeds: u64) -> String {
     for r in rows {
         let base = rows
             .iter()
-            .find(|b| b.dataset == r.dataset && b.arch == Some(Arch::QuadNet))
+            .find(|b| b.dataset == r.dataset && b.arch == Some(Method::ned(Arch::QuadNet)))
             .map(|b| b.mean_m);
         let imp = match (r.arch, base) {
-            (Some(Arch::QuadNet), _) => "–".to_string(),
+            (Some(m), _) if m.arch == Arch::QuadNet => "–".to_string(),
             (_, Some(b)) if b > 0.0 => format!("{:.1}", 100.0 * (b - r.mean_m) / b),
             _ => "–".to_string(),
         };
         let (label, rmse, seeds_s) = match r.arch {
             Some(a) => (
-                a.label().to_string(),
+                a.label(),
                 format!("{:.2} ± {:.2}", r.mean_m, r.std_m),
                 r.rmse_per_seed_m
                     .iter()
@@ -370,7 +422,7 @@ pub fn markdown_table(rows: &[Row], seeds: u64) -> String {
         for r in dr {
             out += &format!(
                 "| {} | {} |\n",
-                r.arch.map_or("Strapdown INS", |a| a.label()),
+                r.arch.map_or("Strapdown INS".to_string(), |a| a.label()),
                 r.per_traj_m
                     .iter()
                     .map(|(_, v)| format!("{v:.2}"))

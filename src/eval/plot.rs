@@ -11,7 +11,10 @@ use plotters::prelude::*;
 /// horizontal direction, y = height (−Down). Horizontal: x = East, y = North.
 pub fn project(vertical: bool, gt: &[[f64; 3]], p: &[[f64; 3]]) -> Vec<(f64, f64)> {
     if vertical {
-        let (s, e) = (gt.first().copied().unwrap_or([0.0; 3]), gt.last().copied().unwrap_or([1.0, 0.0, 0.0]));
+        let (s, e) = (
+            gt.first().copied().unwrap_or([0.0; 3]),
+            gt.last().copied().unwrap_or([1.0, 0.0, 0.0]),
+        );
         let (dn, de) = (e[0] - s[0], e[1] - s[1]);
         let l = (dn * dn + de * de).sqrt().max(1e-9);
         let (un, ue) = (dn / l, de / l);
@@ -32,7 +35,10 @@ pub fn plot_tracks(
     series: &[(String, Vec<[f64; 3]>)],
 ) -> Result<(), String> {
     let gt_xy = project(vertical, gt, gt);
-    let all: Vec<Vec<(f64, f64)>> = series.iter().map(|(_, s)| project(vertical, gt, s)).collect();
+    let all: Vec<Vec<(f64, f64)>> = series
+        .iter()
+        .map(|(_, s)| project(vertical, gt, s))
+        .collect();
     let pts = gt_xy.iter().chain(all.iter().flatten());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for &(x, y) in pts {

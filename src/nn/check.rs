@@ -76,7 +76,17 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
     let opsets: Vec<String> = proto
         .opset_import
         .iter()
-        .map(|o| format!("{}:{}", if o.domain.is_empty() { "ai.onnx" } else { &o.domain }, o.version))
+        .map(|o| {
+            format!(
+                "{}:{}",
+                if o.domain.is_empty() {
+                    "ai.onnx"
+                } else {
+                    &o.domain
+                },
+                o.version
+            )
+        })
         .collect();
     let (ins, outs) = proto_io(&proto);
     lines.push(format!(
@@ -94,7 +104,11 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
         acc_frd_mps2: (0..n)
             .map(|k| {
                 let t = k as f32 / meta.rate_hz as f32;
-                [-2.0 + (6.0 * t).sin(), 0.5 * (3.0 * t).cos(), -9.81 + (9.0 * t).sin()]
+                [
+                    -2.0 + (6.0 * t).sin(),
+                    0.5 * (3.0 * t).cos(),
+                    -9.81 + (9.0 * t).sin(),
+                ]
             })
             .collect(),
         gyro_frd_rps: (0..n)

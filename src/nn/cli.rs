@@ -30,7 +30,8 @@ pub struct EvalCli {
     /// Datasets, comma separated: d2, d3, cf.
     #[arg(long, value_delimiter = ',', default_value = "d2,d3,cf")]
     pub dataset: Vec<String>,
-    /// Architectures, comma separated: sh, mh, quadnet (the strapdown INS row is always added).
+    /// Methods, comma separated: sh, mh, quadnet, sh-heading, mh-heading (the strapdown INS row
+    /// is always added).
     #[arg(long, value_delimiter = ',', default_value = "sh,mh,quadnet")]
     pub arch: Vec<String>,
     /// Number of seeds (models `<dataset>-<arch>-s<k>.onnx`, k = 0..seeds).
@@ -63,14 +64,17 @@ impl EvalCli {
         let archs = self
             .arch
             .iter()
-            .map(|a| crate::eval::Arch::parse(a).ok_or_else(|| format!("unknown arch {a:?}")))
+            .map(|a| crate::eval::Method::parse(a).ok_or_else(|| format!("unknown arch {a:?}")))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(crate::eval::EvalArgs {
             datasets,
             archs,
             seeds: self.seeds,
             models_dir: self.models.clone(),
-            data_root: self.data.clone().unwrap_or_else(crate::eval::default_data_root),
+            data_root: self
+                .data
+                .clone()
+                .unwrap_or_else(crate::eval::default_data_root),
             out_dir: self.out.clone(),
             only: self.only.clone(),
         })

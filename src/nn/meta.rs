@@ -220,11 +220,17 @@ impl ModelMeta {
             return Err("window, stride and rate_hz must be positive".into());
         }
         if self.input_frame != "body_frd" {
-            return Err(format!("input_frame {:?}, expected \"body_frd\"", self.input_frame));
+            return Err(format!(
+                "input_frame {:?}, expected \"body_frd\"",
+                self.input_frame
+            ));
         }
         let canon: Vec<String> = CHANNELS.iter().map(|s| s.to_string()).collect();
         if self.channels != canon {
-            return Err(format!("channels {:?}, expected {:?}", self.channels, canon));
+            return Err(format!(
+                "channels {:?}, expected {:?}",
+                self.channels, canon
+            ));
         }
         if self.norm_mean.len() != 6 || self.norm_std.len() != 6 {
             return Err("norm_mean and norm_std need 6 values".into());

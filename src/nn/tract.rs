@@ -46,7 +46,10 @@ fn tract_err(path: &Path, e: impl std::fmt::Display) -> ModelError {
 #[allow(clippy::type_complexity)]
 pub fn proto_io(
     proto: &pb::ModelProto,
-) -> (Vec<(String, Vec<Option<i64>>)>, Vec<(String, Vec<Option<i64>>)>) {
+) -> (
+    Vec<(String, Vec<Option<i64>>)>,
+    Vec<(String, Vec<Option<i64>>)>,
+) {
     let Some(g) = proto.graph.as_ref() else {
         return (vec![], vec![]);
     };
@@ -121,7 +124,10 @@ fn check_dims(what: &str, dims: &[Option<i64>], want: &[usize]) -> Result<(), St
         return Ok(());
     }
     if dims.len() != want.len() {
-        return Err(format!("{what}: rank {} in ONNX, metadata shape {want:?}", dims.len()));
+        return Err(format!(
+            "{what}: rank {} in ONNX, metadata shape {want:?}",
+            dims.len()
+        ));
     }
     for (k, (d, w)) in dims.iter().zip(want).enumerate() {
         if let Some(d) = d {
@@ -181,9 +187,7 @@ impl TractRegressor {
                 .with_input_fact(k, f32::fact(spec.shape.clone()).into())
                 .map_err(|e| tract_err(&path, e))?;
         }
-        let typed = model
-            .into_optimized()
-            .map_err(|e| tract_err(&path, e))?;
+        let typed = model.into_optimized().map_err(|e| tract_err(&path, e))?;
         let out_fact = typed.output_fact(0).map_err(|e| tract_err(&path, e))?;
         let want = &meta.outputs[0].shape;
         match out_fact.shape.as_concrete() {
@@ -274,7 +278,10 @@ impl TractRegressor {
             }
             OutputKind::DistDown => [raw[0] as f64, 0.0, raw[1] as f64],
         };
-        Prediction { dp_m, sigma_m: None }
+        Prediction {
+            dp_m,
+            sigma_m: None,
+        }
     }
 }
 

@@ -57,7 +57,10 @@ impl TrainCli {
             arch: Arch::parse(&self.arch).ok_or_else(|| format!("unknown arch {:?}", self.arch))?,
             seed: self.seed,
             out: self.out.clone(),
-            data_root: self.data.clone().unwrap_or_else(crate::eval::default_data_root),
+            data_root: self
+                .data
+                .clone()
+                .unwrap_or_else(crate::eval::default_data_root),
             split_file: self.split.clone(),
             imu: ImuIndex::parse(&self.imu).ok_or_else(|| format!("unknown IMU {:?}", self.imu))?,
             output: OutputKind::parse(&self.frame)

@@ -111,7 +111,16 @@ pub fn train(args: &TrainArgs) -> Result<TrainReport, TrainError> {
         split_file: args.split_file.display().to_string(),
         split_sha256: sha256_hex(&split_bytes),
     };
-    train_on(args.arch, args.output, &base, &args.hyper, &fit, &val, &test, &args.out)
+    train_on(
+        args.arch,
+        args.output,
+        &base,
+        &args.hyper,
+        &fit,
+        &val,
+        &test,
+        &args.out,
+    )
 }
 
 /// Provenance fields of the sidecar that come from the data, not from training.
@@ -282,16 +291,24 @@ fn fit<M: PosNet>(
                 run_loss = loss.into_scalar::<f32>() as f64;
             }
             pb.inc(1);
-            pb.set_message(format!("epoch {epoch} loss {run_loss:.4} best val {:.4}", best.0));
+            pb.set_message(format!(
+                "epoch {epoch} loss {run_loss:.4} best val {:.4}",
+                best.0
+            ));
         }
         let v = mse(&model.valid(), val_d, &plain);
         if !v.is_finite() {
-            return Err(TrainError::Invalid(format!("validation loss is {v} at epoch {epoch}")));
+            return Err(TrainError::Invalid(format!(
+                "validation loss is {v} at epoch {epoch}"
+            )));
         }
         if v < best.0 {
             best = (v, epoch, model.valid());
         }
-        pb.set_message(format!("epoch {epoch} loss {run_loss:.4} val {v:.4} best {:.4}", best.0));
+        pb.set_message(format!(
+            "epoch {epoch} loss {run_loss:.4} val {v:.4} best {:.4}",
+            best.0
+        ));
         if epoch - best.1 >= hyper.patience {
             break;
         }
@@ -344,7 +361,9 @@ pub fn train_on(
     let output = if arch == Arch::QuadNet {
         OutputKind::DistDown
     } else if output == OutputKind::DistDown {
-        return Err(TrainError::Invalid("dist_down output is for QuadNet only".into()));
+        return Err(TrainError::Invalid(
+            "dist_down output is for QuadNet only".into(),
+        ));
     } else {
         output
     };
@@ -384,20 +403,42 @@ pub fn train_on(
     let (onnx, info, burn_fwd): (Vec<u8>, TrainingInfo, Box<dyn Fn(&[f32]) -> Vec<f32>>) =
         match arch {
             Arch::Sh => {
-                let f = fit(ShNet::new(n, output.dim(), &ad), &fd, &vd, hyper, base.seed, &label)?;
+                let f = fit(
+                    ShNet::new(n, output.dim(), &ad),
+                    &fd,
+                    &vd,
+                    hyper,
+                    base.seed,
+                    &label,
+                )?;
                 let onnx = OnnxExporter::new()
                     .export(&f.model, one(6), |m: &ShNet, x| m.forward(x))
                     .map_err(|e| TrainError::Export(format!("{e:?}")))?;
                 let m = f.model;
-                (onnx.into_bytes(), f.info, Box::new(move |x| burn_run(&m, x, n)))
+                (
+                    onnx.into_bytes(),
+                    f.info,
+                    Box::new(move |x| burn_run(&m, x, n)),
+                )
             }
             Arch::Mh => {
-                let f = fit(MhNet::new(n, output.dim(), &ad), &fd, &vd, hyper, base.seed, &label)?;
+                let f = fit(
+                    MhNet::new(n, output.dim(), &ad),
+                    &fd,
+                    &vd,
+                    hyper,
+                    base.seed,
+                    &label,
+                )?;
                 let onnx = OnnxExporter::new()
                     .export(&f.model, (one(3), one(3)), |m: &MhNet, x| m.forward_pair(x))
                     .map_err(|e| TrainError::Export(format!("{e:?}")))?;
                 let m = f.model;
-                (onnx.into_bytes(), f.info, Box::new(move |x| burn_run(&m, x, n)))
+                (
+                    onnx.into_bytes(),
+                    f.info,
+                    Box::new(move |x| burn_run(&m, x, n)),
+                )
             }
             Arch::QuadNet => {
                 let f = fit(QuadNet::new(n, &ad), &fd, &vd, hyper, base.seed, &label)?;
@@ -405,7 +446,11 @@ pub fn train_on(
                     .export(&f.model, one(6), |m: &QuadNet, x| m.forward(x))
                     .map_err(|e| TrainError::Export(format!("{e:?}")))?;
                 let m = f.model;
-                (onnx.into_bytes(), f.info, Box::new(move |x| burn_run(&m, x, n)))
+                (
+                    onnx.into_bytes(),
+                    f.info,
+                    Box::new(move |x| burn_run(&m, x, n)),
+                )
             }
         };
     std::fs::write(out, &onnx).map_err(|source| ModelError::Io {
@@ -413,7 +458,10 @@ pub fn train_on(
         source,
     })?;
     let sha = sha256_hex(&onnx);
-    let file_name = out.file_name().map(|f| f.to_string_lossy().to_string()).unwrap_or_default();
+    let file_name = out
+        .file_name()
+        .map(|f| f.to_string_lossy().to_string())
+        .unwrap_or_default();
     let sha_path = out.with_extension("onnx.sha256");
     std::fs::write(&sha_path, format!("{sha}  {file_name}\n")).map_err(|source| {
         ModelError::Io {
@@ -434,7 +482,9 @@ pub fn train_on(
         _ => vec![chan(0..6)],
     };
     if ins.len() != in_channels.len() || outs.len() != 1 {
-        return Err(TrainError::Export(format!("unexpected exported IO {ins:?} → {outs:?}")));
+        return Err(TrainError::Export(format!(
+            "unexpected exported IO {ins:?} → {outs:?}"
+        )));
     }
     let mut meta = ModelMeta {
         format: FORMAT.into(),

@@ -1,0 +1,160 @@
+//! The whole model pipeline on the bundled fixture, without `../shared`: load → window →
+//! train a few steps with burn → export ONNX → load in tract → parity → `model check` →
+//! evaluate. Needs `--features train`.
+#![cfg(feature = "train")]
+
+use std::path::{Path, PathBuf};
+
+use quadposnet::dataset::ansfl::{self, ImuIndex};
+use quadposnet::dataset::{crazyflie, Trajectory};
+use quadposnet::engine::regressor::{ImuWindow, OutputFrame, Regressor};
+use quadposnet::eval::{evaluate_regressor, Arch};
+use quadposnet::nn::meta::OutputKind;
+use quadposnet::nn::{model_check, TractRegressor};
+use quadposnet::train::{train_on, BaseMeta, Hyper};
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/models")
+}
+
+fn ansfl_fixture() -> (Trajectory, Trajectory) {
+    let root = fixtures().join("mimu_qdr_outdoor");
+    (
+        ansfl::load(&root, "Horizontal/path_4", ImuIndex::default()).unwrap(),
+        ansfl::load(&root, "Vertical/path_21", ImuIndex::default()).unwrap(),
+    )
+}
+
+fn base(window: usize, stride: usize, rate_hz: f64) -> BaseMeta {
+    BaseMeta {
+        dataset: "fixture".into(),
+        imu: "IMU_1".into(),
+        window,
+        stride,
+        rate_hz,
+        seed: 7,
+        split_file: "tests/data/models (fixture)".into(),
+        split_sha256: String::new(),
+    }
+}
+
+fn hyper() -> Hyper {
+    Hyper {
+        max_epochs: 3,
+        patience: 3,
+        batch: 8,
+        lr: 1e-3,
+        progress: false,
+    }
+}
+
+fn run(arch: Arch, output: OutputKind) {
+    let (fit, val) = ansfl_fixture();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join(format!("fx-{}.onnx", arch.as_str()));
+    let r = train_on(
+        arch,
+        output,
+        &base(120, 60, 120.0),
+        &hyper(),
+        std::slice::from_ref(&fit),
+        std::slice::from_ref(&val),
+        std::slice::from_ref(&fit),
+        &out,
+    )
+    .unwrap();
+    let m = r.meta.metrics.clone().unwrap();
+    assert!(
+        m.parity_max_abs_diff < 1e-4,
+        "burn vs tract differ by {}",
+        m.parity_max_abs_diff
+    );
+    assert!(m.test_rmse_m.is_finite());
+    let t = r.meta.training.clone().unwrap();
+    assert!(t.epochs_run >= 1 && t.params > 10_000);
+    // The written files satisfy the contract.
+    let rep = model_check(&out).unwrap();
+    assert!(rep.params > 10_000, "{:?}", rep.lines);
+    assert!(out.with_extension("onnx.sha256").exists());
+    // The engine seam gives the same answer as the raw run.
+    let mut reg = TractRegressor::load(&out).unwrap();
+    assert_eq!(reg.spec().len, 120);
+    let w = ImuWindow {
+        acc_frd_mps2: fit.acc_frd_mps2[..120].to_vec(),
+        gyro_frd_rps: fit.gyro_frd_rps[..120].to_vec(),
+    };
+    let p = reg.predict(&w).unwrap();
+    let raw = reg
+        .run_raw(&quadposnet::nn::tract::window_to_channels(&w))
+        .unwrap();
+    assert_eq!(p.dp_m[0], raw[0] as f64);
+    let expected_frame = if output == OutputKind::DpNed && arch != Arch::QuadNet {
+        OutputFrame::Ned
+    } else {
+        OutputFrame::Heading
+    };
+    assert_eq!(reg.output_frame(), expected_frame);
+    // Re-evaluating reproduces the recorded metric exactly (deterministic inference).
+    let res = evaluate_regressor(&mut reg, std::slice::from_ref(&fit)).unwrap();
+    assert!((res[0].rmse_m - m.test_rmse_m).abs() < 1e-9);
+}
+
+#[test]
+fn sh_pipeline_on_fixture() {
+    run(Arch::Sh, OutputKind::DpNed);
+}
+
+#[test]
+fn mh_pipeline_on_fixture_two_inputs_in_order() {
+    // Parity with acc and gyro fed to separate inputs also proves their order.
+    run(Arch::Mh, OutputKind::DpNed);
+}
+
+#[test]
+fn quadnet_pipeline_on_fixture() {
+    run(Arch::QuadNet, OutputKind::DpNed);
+}
+
+#[test]
+fn heading_frame_sh_on_crazyflie_fixture() {
+    let t = crazyflie::load(
+        &fixtures().join("nanobench_crazyflie"),
+        "B2_circle_fast_rep1",
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fx-cf.onnx");
+    let r = train_on(
+        Arch::Sh,
+        OutputKind::DpHeading,
+        &base(100, 50, 100.0),
+        &hyper(),
+        std::slice::from_ref(&t),
+        std::slice::from_ref(&t),
+        std::slice::from_ref(&t),
+        &out,
+    )
+    .unwrap();
+    assert_eq!(r.meta.output, OutputKind::DpHeading);
+    assert!(r.meta.metrics.unwrap().parity_max_abs_diff < 1e-4);
+    let reg = TractRegressor::load(&out).unwrap();
+    assert_eq!(reg.output_frame(), OutputFrame::Heading);
+}
+
+#[test]
+fn dist_down_output_is_refused_for_quadposnet() {
+    let (fit, val) = ansfl_fixture();
+    let dir = tempfile::tempdir().unwrap();
+    let e = train_on(
+        Arch::Sh,
+        OutputKind::DistDown,
+        &base(120, 60, 120.0),
+        &hyper(),
+        std::slice::from_ref(&fit),
+        std::slice::from_ref(&val),
+        std::slice::from_ref(&fit),
+        &dir.path().join("x.onnx"),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("QuadNet"), "{e}");
+}

@@ -1,0 +1,107 @@
+//! Checks that the committed models still give the recorded RMSE on the real data.
+//!
+//! Needs the shared data folder: `$QUADPOSNET_SHARED/data`, default
+//! `<repo>/../shared/data`. Without it the tests print SKIPPED and pass.
+//! The fast test (default `cargo test`) evaluates the seed-0 models on the first test
+//! trajectory of each dataset; the full check is `#[ignore]`d (run it with
+//! `scripts/eval.sh`, or `cargo test --release --test models_shared -- --ignored`).
+//! Tolerance: inference is deterministic, so recorded and recomputed RMSE must agree to
+//! 1e-3 m (they normally agree to ~1e-9).
+
+use std::path::{Path, PathBuf};
+
+use quadposnet::dataset::ansfl::ImuIndex;
+use quadposnet::dataset::split::{load_trajectories, SplitFile};
+use quadposnet::dataset::DatasetId;
+use quadposnet::eval::{eval, evaluate_regressor, model_path, Arch, EvalArgs, Method};
+use quadposnet::nn::TractRegressor;
+
+const TOL_M: f64 = 1e-3;
+
+fn shared_data() -> Option<PathBuf> {
+    let d = quadposnet::eval::default_data_root();
+    if d.join("mimu_qdr_outdoor").is_dir() && d.join("nanobench_crazyflie").is_dir() {
+        Some(d)
+    } else {
+        eprintln!(
+            "SKIPPED: needs the shared datasets at {} (set QUADPOSNET_SHARED to the folder holding data/)",
+            d.display()
+        );
+        None
+    }
+}
+
+fn models() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("models")
+}
+
+fn check(data: &Path, seeds: u64, all_trajs: bool) {
+    let sf = SplitFile::load(&models().join("split.toml")).unwrap();
+    for ds in DatasetId::ALL {
+        let split = sf.get(ds);
+        let names: Vec<String> = if all_trajs {
+            split.test.clone()
+        } else {
+            split.test[..1].to_vec()
+        };
+        let trajs = load_trajectories(data, ds, split, &names, ImuIndex::default()).unwrap();
+        for arch in [Arch::Sh, Arch::Mh, Arch::QuadNet] {
+            for seed in 0..seeds {
+                let f = model_path(&models(), ds, Method::ned(arch), seed);
+                let mut reg = TractRegressor::load(&f).unwrap_or_else(|e| panic!("{e}"));
+                let m = reg.meta().metrics.clone().expect("sidecar has metrics");
+                let res = evaluate_regressor(&mut reg, &trajs).unwrap();
+                for r in res {
+                    let k = m
+                        .test_trajectories
+                        .iter()
+                        .position(|t| *t == r.name)
+                        .unwrap_or_else(|| panic!("{}: {} not recorded", f.display(), r.name));
+                    let rec = m.test_rmse_per_traj_m[k];
+                    assert!(
+                        (r.rmse_m - rec).abs() < TOL_M,
+                        "{} on {}: RMSE {:.4} m, recorded {:.4} m",
+                        f.display(),
+                        r.name,
+                        r.rmse_m,
+                        rec
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn seed0_models_reproduce_recorded_rmse_on_first_test_trajectory() {
+    if let Some(d) = shared_data() {
+        check(&d, 1, false);
+    }
+}
+
+#[test]
+#[ignore = "full reproduction (27 models × all test trajectories + table); run scripts/eval.sh"]
+fn all_committed_models_reproduce_recorded_rmse_and_table() {
+    let Some(d) = shared_data() else { return };
+    check(&d, 3, true);
+    let out = tempfile::tempdir().unwrap();
+    let r = eval(&EvalArgs {
+        datasets: DatasetId::ALL.to_vec(),
+        archs: vec![
+            Method::ned(Arch::QuadNet),
+            Method::ned(Arch::Sh),
+            Method::ned(Arch::Mh),
+        ],
+        seeds: 3,
+        models_dir: models(),
+        data_root: d,
+        out_dir: out.path().to_path_buf(),
+        only: vec![],
+    })
+    .unwrap();
+    let committed = std::fs::read_to_string(models().join("results.md")).unwrap();
+    assert_eq!(
+        r.markdown, committed,
+        "models/results.md differs from a fresh evaluation"
+    );
+}
