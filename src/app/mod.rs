@@ -1,0 +1,59 @@
+//! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
+
+pub mod fly;
+pub mod replay;
+pub mod replay_cli;
+pub mod score;
+
+use crate::cli::{Cli, Command};
+use crate::error::Error;
+use std::process::ExitCode;
+
+/// The configured model, or None when `[model] path` is empty.
+pub fn load_model(
+    cfg: &crate::config::Config,
+) -> Result<Option<Box<dyn crate::engine::regressor::Regressor>>, Error> {
+    if cfg.model.path.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    Err(Error::Io(format!(
+        "{}: model loading arrives with the models branch",
+        cfg.model.path.display()
+    )))
+}
+
+/// Run the subcommand the command line asks for.
+pub fn main(cli: Cli) -> Result<ExitCode, Error> {
+    let mut cfg = cli.load_config()?;
+    match &cli.command {
+        Command::CheckConfig(o) => {
+            o.apply(&mut cfg)?;
+            print!("{}", cfg.to_toml());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Fly(args) => {
+            args.overrides.apply(&mut cfg)?;
+            if !args.dry_run {
+                return Err(Error::Io(
+                    "fly without --dry-run is `quadposnet run --fly`".into(),
+                ));
+            }
+            let r = fly::dry_run(&cfg, args.preset.as_deref(), &args.out)?;
+            println!(
+                "planned {:.1} s, {} setpoints, peak {:.2} m/s, {:.2} m/s^2; nothing sent",
+                r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
+            );
+            println!("wrote {} and {}", r.csv.display(), r.svg.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Replay(args) => {
+            if let Some(m) = &args.model {
+                cfg.model.path = m.clone();
+            }
+            let regressor = load_model(&cfg)?;
+            let stdout = std::io::stdout();
+            score::replay_scored(args, &cfg, regressor, &mut stdout.lock())?;
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

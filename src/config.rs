@@ -1,0 +1,851 @@
+//! The one validated configuration: TOML file(s) and CLI flags merged into [`Config`].
+//!
+//! Search order: `--config FILE`, then `$QUADPOSNET_CONFIG`, then `/etc/quadposnet/config.toml`,
+//! then built-in defaults. Every key is documented with its default in `config/default.toml`.
+//! Unknown keys and bad values are errors that name the file, the key and the reason.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A configuration error: which file, which key, why.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The TOML did not parse or did not fit the schema (unknown key, wrong type).
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// toml's message, with line, column and key.
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("{origin}: key `{key}`: {reason}")]
+    Invalid {
+        /// The file, or "command line" / "defaults".
+        origin: String,
+        /// Dotted key, e.g. `rates.imu_hz`.
+        key: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// The flight-controller link.
+    pub link: LinkConfig,
+    /// MAVLink identities.
+    pub mavlink: MavlinkConfig,
+    /// Stream rates requested from the autopilot.
+    pub rates: RatesConfig,
+    /// Session recording.
+    pub record: RecordConfig,
+    /// Logging.
+    pub log: LogConfig,
+    /// GNSS-loss detection.
+    pub gnss: GnssSection,
+    /// The network.
+    pub model: ModelConfig,
+    /// VISION_POSITION_ESTIMATE output and dead reckoning.
+    pub vision: VisionConfig,
+    /// Autopilot source switching and recovery.
+    pub switching: SwitchingConfig,
+    /// The periodic-trajectory generator and its safety envelope.
+    pub trajectory: TrajectoryConfig,
+}
+
+/// `[trajectory]`: the periodic trajectory the daemon can fly, and its envelope.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrajectoryConfig {
+    /// Allow flying at all (it still needs a command, armed, and GUIDED/OFFBOARD).
+    pub enabled: bool,
+    /// "vertical" or "horizontal".
+    pub shape: String,
+    /// Amplitude A, m.
+    pub amplitude_m: f64,
+    /// Distance between two peaks P, m.
+    pub peak_to_peak_m: f64,
+    /// Cruise speed, m/s.
+    pub speed_mps: f64,
+    /// Heading from north, degrees; ignored when `heading_from_vehicle`.
+    pub heading_deg: f64,
+    /// Keep the vehicle's heading at start.
+    pub heading_from_vehicle: bool,
+    /// Length of one leg, m.
+    pub leg_m: f64,
+    /// Number of legs (back and forth).
+    pub legs: u32,
+    /// Setpoint rate, Hz (10–50).
+    pub setpoint_rate_hz: f64,
+    /// Half-size of the box around the start, m.
+    pub box_half_size_m: f64,
+    /// Lowest altitude relative to the start, m (negative = below).
+    pub min_rel_alt_m: f64,
+    /// Highest altitude relative to the start, m.
+    pub max_rel_alt_m: f64,
+    /// Speed limit, m/s.
+    pub max_speed_mps: f64,
+    /// Acceleration limit, m/s².
+    pub max_accel_mps2: f64,
+    /// Jerk limit, m/s³.
+    pub max_jerk_mps3: f64,
+    /// Abort when the estimate's horizontal σ exceeds this, m.
+    pub max_sigma_m: f64,
+    /// Abort this close to the envelope's edge, m.
+    pub margin_m: f64,
+    /// On abort: "hold" (one hold setpoint, then silence) or "stop" (silence only).
+    pub abort: String,
+}
+
+impl Default for TrajectoryConfig {
+    fn default() -> Self {
+        let p = crate::engine::trajectory::TrajectoryParams::preset_outdoor_horizontal();
+        let e = crate::engine::trajectory::Envelope::default();
+        Self {
+            enabled: false,
+            shape: "horizontal".into(),
+            amplitude_m: p.amplitude_m,
+            peak_to_peak_m: p.peak_to_peak_m,
+            speed_mps: p.speed_mps,
+            heading_deg: 0.0,
+            heading_from_vehicle: true,
+            leg_m: p.leg_m,
+            legs: p.legs,
+            setpoint_rate_hz: 20.0,
+            box_half_size_m: e.half_box_m,
+            min_rel_alt_m: e.min_rel_alt_m,
+            max_rel_alt_m: e.max_rel_alt_m,
+            max_speed_mps: e.max_speed_mps,
+            max_accel_mps2: e.max_accel_mps2,
+            max_jerk_mps3: e.max_jerk_mps3,
+            max_sigma_m: 10.0,
+            margin_m: 1.0,
+            abort: "hold".into(),
+        }
+    }
+}
+
+impl TrajectoryConfig {
+    /// The generator's parameters.
+    pub fn params(&self) -> crate::engine::trajectory::TrajectoryParams {
+        use crate::engine::trajectory::{Shape, TrajectoryParams};
+        TrajectoryParams {
+            shape: if self.shape == "vertical" {
+                Shape::Vertical
+            } else {
+                Shape::Horizontal
+            },
+            amplitude_m: self.amplitude_m,
+            peak_to_peak_m: self.peak_to_peak_m,
+            speed_mps: self.speed_mps,
+            heading_rad: self.heading_deg.to_radians(),
+            leg_m: self.leg_m,
+            legs: self.legs,
+        }
+    }
+    /// The envelope.
+    pub fn envelope(&self) -> crate::engine::trajectory::Envelope {
+        crate::engine::trajectory::Envelope {
+            half_box_m: self.box_half_size_m,
+            min_rel_alt_m: self.min_rel_alt_m,
+            max_rel_alt_m: self.max_rel_alt_m,
+            max_speed_mps: self.max_speed_mps,
+            max_accel_mps2: self.max_accel_mps2,
+            max_jerk_mps3: self.max_jerk_mps3,
+        }
+    }
+}
+
+/// `[gnss]`: when GNSS counts as lost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GnssSection {
+    /// Fewer satellites than this is bad.
+    pub min_satellites: u8,
+    /// GPS_RAW_INT `h_acc` above this is bad, m.
+    pub max_h_acc_m: f64,
+    /// HDOP above this is bad (only when `h_acc` is not sent; eph is HDOP, not metres).
+    pub max_hdop: f64,
+    /// No GPS_RAW_INT for this long ⇒ lost, ms.
+    pub timeout_ms: u64,
+    /// Bad reports for this long ⇒ lost, ms.
+    pub confirm_ms: u64,
+    /// Good for this long before GNSS is trusted again, ms.
+    pub recover_hold_ms: u64,
+    /// Also use EKF_STATUS_REPORT / ESTIMATOR_STATUS (GPS glitch, lost absolute position).
+    pub use_estimator_flags: bool,
+    /// Field trials: deny GNSS to the daemon this many seconds after start (0 = never).
+    pub deny_after_s: f64,
+    /// ... and lift the denial this many seconds after start (0 = never).
+    pub deny_until_s: f64,
+}
+
+impl Default for GnssSection {
+    fn default() -> Self {
+        Self {
+            min_satellites: 6,
+            max_h_acc_m: 5.0,
+            max_hdop: 3.0,
+            timeout_ms: 1000,
+            confirm_ms: 300,
+            recover_hold_ms: 3000,
+            use_estimator_flags: true,
+            deny_after_s: 0.0,
+            deny_until_s: 0.0,
+        }
+    }
+}
+
+/// `[model]`: which network to run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// ONNX file; its metadata sidecar (`.toml` beside it) is read too. Empty = no model
+    /// (the daemon then tracks and reports but cannot dead-reckon).
+    pub path: PathBuf,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            path: PathBuf::new(),
+        }
+    }
+}
+
+/// Where the VPE z comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ZSourceName {
+    /// The EKF's own LOCAL_POSITION_NED z (baro).
+    Ekf,
+    /// The network's Δz.
+    Model,
+}
+
+/// `[vision]`: the VPE stream and the dead-reckoning error model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VisionConfig {
+    /// VISION_POSITION_ESTIMATE rate, Hz (ArduPilot: at least 4, no use above 50).
+    pub rate_hz: f64,
+    /// z source: "ekf" (safe with EK3_SRCn_POSZ = baro) or "model".
+    pub z_source: ZSourceName,
+    /// Anchor error (1σ), m.
+    pub anchor_sigma_m: f64,
+    /// Error of one window's Δp (1σ per axis), m, until the live residual is known.
+    pub window_sigma_m: f64,
+    /// Velocity error assumed while extrapolating or bridging gaps, m/s.
+    pub extrapolation_sigma_mps: f64,
+    /// IMU gap that restarts the window buffer, ms.
+    pub max_imu_gap_ms: u64,
+}
+
+impl Default for VisionConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 30.0,
+            z_source: ZSourceName::Ekf,
+            anchor_sigma_m: 0.2,
+            window_sigma_m: 0.5,
+            extrapolation_sigma_mps: 1.0,
+            max_imu_gap_ms: 100,
+        }
+    }
+}
+
+/// What to do when GNSS returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RecoveryName {
+    /// Slide to the GNSS position at `blend_mps`, then switch back.
+    Blend,
+    /// Switch back at once.
+    Immediate,
+    /// Wait for the operator (MAVLink command 31012).
+    Hold,
+}
+
+/// `[switching]`: ArduPilot EKF source sets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SwitchingConfig {
+    /// Send MAV_CMD_SET_EKF_SOURCE_SET (42007): set 2 on loss, set 1 after recovery.
+    pub enabled: bool,
+    /// Wait this long for COMMAND_ACK, ms.
+    pub ack_timeout_ms: u64,
+    /// Confirm the switch from telemetry within this long after the ACK, ms.
+    pub confirm_timeout_ms: u64,
+    /// Re-sends before giving up.
+    pub retries: u8,
+    /// When GNSS returns: "blend", "immediate" or "hold".
+    pub recovery: RecoveryName,
+    /// Blend speed, m/s.
+    pub blend_mps: f64,
+}
+
+impl Default for SwitchingConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            ack_timeout_ms: 1000,
+            confirm_timeout_ms: 3000,
+            retries: 3,
+            recovery: RecoveryName::Blend,
+            blend_mps: 0.5,
+        }
+    }
+}
+
+/// `[link]`: where the flight controller is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LinkConfig {
+    /// `serial:PATH:BAUD` | `udpin:HOST:PORT` | `udpout:HOST:PORT` | `tcpout:HOST:PORT`.
+    pub address: String,
+    /// First reconnect delay, ms.
+    pub reconnect_min_ms: u64,
+    /// Longest reconnect delay (exponential backoff cap), ms.
+    pub reconnect_max_ms: u64,
+    /// No bytes for this long on an open link ⇒ drop and reopen it, ms.
+    pub silence_timeout_ms: u64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self {
+            address: "udpin:0.0.0.0:14550".into(),
+            reconnect_min_ms: 100,
+            reconnect_max_ms: 2000,
+            silence_timeout_ms: 3000,
+        }
+    }
+}
+
+/// `[mavlink]`: who we are and whom we listen to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MavlinkConfig {
+    /// The vehicle's system id; telemetry from other systems is counted and ignored.
+    pub vehicle_system_id: u8,
+    /// Our system id (normally the vehicle's).
+    pub system_id: u8,
+    /// Our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY; 191 = ONBOARD_COMPUTER).
+    pub component_id: u8,
+}
+
+impl Default for MavlinkConfig {
+    fn default() -> Self {
+        Self {
+            vehicle_system_id: 1,
+            system_id: 1,
+            component_id: 197,
+        }
+    }
+}
+
+/// `[rates]`: message rates requested with MAV_CMD_SET_MESSAGE_INTERVAL.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RatesConfig {
+    /// IMU stream (HIGHRES_IMU on PX4, RAW_IMU on ArduPilot), Hz.
+    pub imu_hz: f64,
+    /// ATTITUDE, Hz.
+    pub attitude_hz: f64,
+    /// LOCAL_POSITION_NED, Hz.
+    pub local_position_hz: f64,
+    /// GPS_RAW_INT, Hz.
+    pub gps_hz: f64,
+    /// EKF_STATUS_REPORT (ArduPilot) / ESTIMATOR_STATUS (PX4), Hz.
+    pub estimator_status_hz: f64,
+    /// SYS_STATUS, Hz.
+    pub sys_status_hz: f64,
+    /// How long to wait for COMMAND_ACK before retrying, ms.
+    pub ack_timeout_ms: u64,
+    /// Retries per request before giving up on it (or falling back).
+    pub retries: u8,
+}
+
+impl Default for RatesConfig {
+    fn default() -> Self {
+        Self {
+            imu_hz: 200.0,
+            attitude_hz: 50.0,
+            local_position_hz: 30.0,
+            gps_hz: 5.0,
+            estimator_status_hz: 5.0,
+            sys_status_hz: 2.0,
+            ack_timeout_ms: 1000,
+            retries: 3,
+        }
+    }
+}
+
+/// `[record]`: tlog recording of every session, both directions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordConfig {
+    /// Record sessions at all.
+    pub enabled: bool,
+    /// Directory for `quadposnet-YYYYmmdd-HHMMSS.tlog` files (created if missing).
+    pub dir: PathBuf,
+    /// Start a new file after this many bytes.
+    pub max_file_bytes: u64,
+    /// Keep at most this many files in `dir` (oldest deleted first); 0 = keep all.
+    pub keep_files: u32,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            dir: PathBuf::from("tlogs"),
+            max_file_bytes: 64 * 1024 * 1024,
+            keep_files: 50,
+        }
+    }
+}
+
+/// Log output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+/// `[log]`: tracing to stderr.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LogConfig {
+    /// trace | debug | info | warn | error (RUST_LOG, when set, wins).
+    pub level: String,
+    /// text | json.
+    pub format: LogFormat,
+}
+
+impl Default for LogConfig {
+    fn default() -> Self {
+        Self {
+            level: "info".into(),
+            format: LogFormat::Text,
+        }
+    }
+}
+
+/// Shape check of a link address (the link layer parses it fully when it connects).
+fn check_link_address(a: &str) -> Result<(), String> {
+    let mut parts = a.splitn(2, ':');
+    let scheme = parts.next().unwrap_or("");
+    let rest = parts.next().unwrap_or("");
+    match scheme {
+        "serial" => {
+            let (path, baud) = rest.rsplit_once(':').ok_or_else(|| {
+                format!("`{a}`: expected serial:PATH:BAUD, e.g. serial:/dev/ttyAMA0:921600")
+            })?;
+            if path.is_empty() || baud.parse::<u32>().map_or(true, |b| b == 0) {
+                return Err(format!(
+                    "`{a}`: expected serial:PATH:BAUD with a numeric baud"
+                ));
+            }
+            Ok(())
+        }
+        "udpin" | "udpout" | "tcpout" | "udp" | "tcp" => {
+            let (host, port) = rest
+                .rsplit_once(':')
+                .ok_or_else(|| format!("`{a}`: expected {scheme}:HOST:PORT"))?;
+            if host.is_empty() || port.parse::<u16>().is_err() {
+                return Err(format!(
+                    "`{a}`: expected {scheme}:HOST:PORT with a port 0..65535"
+                ));
+            }
+            Ok(())
+        }
+        _ => Err(format!(
+            "`{a}`: unknown scheme `{scheme}` (serial, udpin, udpout, tcpout)"
+        )),
+    }
+}
+
+/// Where the system-wide configuration lives.
+pub const SYSTEM_CONFIG: &str = "/etc/quadposnet/config.toml";
+/// Environment variable naming a configuration file.
+pub const CONFIG_ENV: &str = "QUADPOSNET_CONFIG";
+
+impl Config {
+    /// Parse TOML text; `path` is only used in error messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Config, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().replace('\n', " | "),
+        })?;
+        cfg.validate(&path.display().to_string())?;
+        Ok(cfg)
+    }
+
+    /// Read and parse one file.
+    pub fn from_file(path: &Path) -> Result<Config, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Load by the search order: explicit file, `$QUADPOSNET_CONFIG`, the system file, defaults.
+    /// Returns the configuration and the file it came from, if any.
+    pub fn load(explicit: Option<&Path>) -> Result<(Config, Option<PathBuf>), ConfigError> {
+        let candidate = explicit
+            .map(Path::to_path_buf)
+            .or_else(|| std::env::var_os(CONFIG_ENV).map(PathBuf::from));
+        if let Some(p) = candidate {
+            return Ok((Self::from_file(&p)?, Some(p)));
+        }
+        let sys = Path::new(SYSTEM_CONFIG);
+        if sys.exists() {
+            return Ok((Self::from_file(sys)?, Some(sys.to_path_buf())));
+        }
+        Ok((Config::default(), None))
+    }
+
+    /// Check ranges and cross-section consistency; `origin` names the source in errors.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |key: &str, reason: String| {
+            Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                key: key.to_string(),
+                reason,
+            })
+        };
+        if let Err(e) = check_link_address(&self.link.address) {
+            return bad("link.address", e);
+        }
+        if self.link.reconnect_min_ms == 0
+            || self.link.reconnect_min_ms > self.link.reconnect_max_ms
+        {
+            return bad(
+                "link.reconnect_min_ms",
+                format!(
+                    "must be > 0 and <= link.reconnect_max_ms ({})",
+                    self.link.reconnect_max_ms
+                ),
+            );
+        }
+        if self.link.silence_timeout_ms < 100 {
+            return bad("link.silence_timeout_ms", "must be at least 100".into());
+        }
+        if self.mavlink.vehicle_system_id == 0 {
+            return bad("mavlink.vehicle_system_id", "0 is the broadcast id".into());
+        }
+        if self.mavlink.system_id == 0 || self.mavlink.component_id == 0 {
+            return bad("mavlink.component_id", "0 is the broadcast id".into());
+        }
+        let rates = [
+            ("rates.imu_hz", self.rates.imu_hz, 10.0, 1000.0),
+            ("rates.attitude_hz", self.rates.attitude_hz, 1.0, 400.0),
+            (
+                "rates.local_position_hz",
+                self.rates.local_position_hz,
+                1.0,
+                400.0,
+            ),
+            ("rates.gps_hz", self.rates.gps_hz, 0.5, 50.0),
+            (
+                "rates.estimator_status_hz",
+                self.rates.estimator_status_hz,
+                0.5,
+                50.0,
+            ),
+            ("rates.sys_status_hz", self.rates.sys_status_hz, 0.1, 50.0),
+        ];
+        for (key, v, lo, hi) in rates {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return bad(key, format!("{v} is outside {lo}..={hi} Hz"));
+            }
+        }
+        if self.rates.ack_timeout_ms < 50 {
+            return bad("rates.ack_timeout_ms", "must be at least 50".into());
+        }
+        if self.record.max_file_bytes < 4096 {
+            return bad("record.max_file_bytes", "must be at least 4096".into());
+        }
+        if !(self.vision.rate_hz.is_finite() && (4.0..=50.0).contains(&self.vision.rate_hz)) {
+            return bad(
+                "vision.rate_hz",
+                format!(
+                    "{} is outside 4..=50 Hz (ArduPilot needs >= 4 Hz and drops samples < 20 ms apart)",
+                    self.vision.rate_hz
+                ),
+            );
+        }
+        for (key, v) in [
+            ("vision.anchor_sigma_m", self.vision.anchor_sigma_m),
+            ("vision.window_sigma_m", self.vision.window_sigma_m),
+            (
+                "vision.extrapolation_sigma_mps",
+                self.vision.extrapolation_sigma_mps,
+            ),
+            ("gnss.max_h_acc_m", self.gnss.max_h_acc_m),
+            ("gnss.max_hdop", self.gnss.max_hdop),
+            ("switching.blend_mps", self.switching.blend_mps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("{v} must be a positive number"));
+            }
+        }
+        let tr = &self.trajectory;
+        if !["vertical", "horizontal"].contains(&tr.shape.as_str()) {
+            return bad(
+                "trajectory.shape",
+                format!("`{}` is not vertical|horizontal", tr.shape),
+            );
+        }
+        if !["hold", "stop"].contains(&tr.abort.as_str()) {
+            return bad(
+                "trajectory.abort",
+                format!("`{}` is not hold|stop", tr.abort),
+            );
+        }
+        if !(tr.setpoint_rate_hz.is_finite() && (10.0..=50.0).contains(&tr.setpoint_rate_hz)) {
+            return bad(
+                "trajectory.setpoint_rate_hz",
+                format!("{} is outside 10..=50 Hz", tr.setpoint_rate_hz),
+            );
+        }
+        if tr.min_rel_alt_m >= tr.max_rel_alt_m {
+            return bad(
+                "trajectory.min_rel_alt_m",
+                "must be below trajectory.max_rel_alt_m".into(),
+            );
+        }
+        for (key, v) in [
+            ("trajectory.box_half_size_m", tr.box_half_size_m),
+            ("trajectory.max_speed_mps", tr.max_speed_mps),
+            ("trajectory.max_accel_mps2", tr.max_accel_mps2),
+            ("trajectory.max_jerk_mps3", tr.max_jerk_mps3),
+            ("trajectory.max_sigma_m", tr.max_sigma_m),
+            ("trajectory.speed_mps", tr.speed_mps),
+            ("trajectory.leg_m", tr.leg_m),
+            ("trajectory.peak_to_peak_m", tr.peak_to_peak_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("{v} must be a positive number"));
+            }
+        }
+        if let Err(e) =
+            crate::engine::trajectory::Trajectory::plan(tr.params(), tr.envelope(), [0.0; 3])
+        {
+            if tr.enabled {
+                return bad(
+                    "trajectory",
+                    format!("the configured trajectory does not fit its envelope: {e}"),
+                );
+            }
+        }
+        if self.gnss.timeout_ms < 200 {
+            return bad("gnss.timeout_ms", "must be at least 200".into());
+        }
+        if self.gnss.deny_after_s < 0.0 || !self.gnss.deny_after_s.is_finite() {
+            return bad("gnss.deny_after_s", "must be >= 0".into());
+        }
+        if self.gnss.deny_until_s != 0.0 && self.gnss.deny_until_s <= self.gnss.deny_after_s {
+            return bad(
+                "gnss.deny_until_s",
+                "must be 0 (never) or after gnss.deny_after_s".into(),
+            );
+        }
+        if !["trace", "debug", "info", "warn", "error"].contains(&self.log.level.as_str()) {
+            return bad(
+                "log.level",
+                format!(
+                    "`{}` is not one of trace|debug|info|warn|error",
+                    self.log.level
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// The engine's plain settings from this configuration.
+    pub fn engine_config(&self) -> crate::engine::EngineConfig {
+        use crate::engine::{dr::ErrorModel, gnss::GnssConfig, nav, rates::RatePlan};
+        use crate::engine::{switching::SwitchConfig, DenySchedule, EngineConfig, RecoveryPolicy};
+        let ms = |v: u64| v * 1000;
+        let g = &self.gnss;
+        EngineConfig {
+            rates: RatePlan {
+                imu_hz: self.rates.imu_hz,
+                attitude_hz: self.rates.attitude_hz,
+                local_position_hz: self.rates.local_position_hz,
+                gps_hz: self.rates.gps_hz,
+                estimator_status_hz: self.rates.estimator_status_hz,
+                sys_status_hz: self.rates.sys_status_hz,
+                ack_timeout_us: ms(self.rates.ack_timeout_ms),
+                retries: self.rates.retries,
+                ..RatePlan::default()
+            },
+            gnss: GnssConfig {
+                min_satellites: g.min_satellites,
+                max_h_acc_m: g.max_h_acc_m,
+                max_hdop: g.max_hdop,
+                timeout_us: ms(g.timeout_ms),
+                confirm_us: ms(g.confirm_ms),
+                recover_hold_us: ms(g.recover_hold_ms),
+                use_estimator_flags: g.use_estimator_flags,
+            },
+            nav: nav::NavConfig {
+                z_source: match self.vision.z_source {
+                    ZSourceName::Ekf => nav::ZSource::Ekf,
+                    ZSourceName::Model => nav::ZSource::Model,
+                },
+                error: ErrorModel {
+                    anchor_sigma_m: self.vision.anchor_sigma_m,
+                    window_sigma_m: self.vision.window_sigma_m,
+                    extrapolation_mps: self.vision.extrapolation_sigma_mps,
+                    ..ErrorModel::default()
+                },
+                max_imu_gap_us: ms(self.vision.max_imu_gap_ms),
+                blend_mps: self.switching.blend_mps,
+                ..nav::NavConfig::default()
+            },
+            switching: SwitchConfig {
+                enabled: self.switching.enabled,
+                ack_timeout_us: ms(self.switching.ack_timeout_ms),
+                confirm_timeout_us: ms(self.switching.confirm_timeout_ms),
+                retries: self.switching.retries,
+                ..SwitchConfig::default()
+            },
+            vision_period_us: (1e6 / self.vision.rate_hz).round() as u64,
+            recovery: match self.switching.recovery {
+                RecoveryName::Blend => RecoveryPolicy::Blend,
+                RecoveryName::Immediate => RecoveryPolicy::Immediate,
+                RecoveryName::Hold => RecoveryPolicy::Hold,
+            },
+            deny: (g.deny_after_s > 0.0).then(|| DenySchedule {
+                from_us: (g.deny_after_s * 1e6) as u64,
+                until_us: (g.deny_until_s > 0.0).then_some((g.deny_until_s * 1e6) as u64),
+            }),
+            flight: crate::engine::flight::FlightConfig {
+                enabled: self.trajectory.enabled,
+                params: self.trajectory.params(),
+                heading_from_vehicle: self.trajectory.heading_from_vehicle,
+                envelope: self.trajectory.envelope(),
+                setpoint_period_us: (1e6 / self.trajectory.setpoint_rate_hz).round() as u64,
+                abort: if self.trajectory.abort == "stop" {
+                    crate::engine::flight::AbortAction::Stop
+                } else {
+                    crate::engine::flight::AbortAction::Hold
+                },
+                max_sigma_m: self.trajectory.max_sigma_m,
+                margin_m: self.trajectory.margin_m,
+                ..crate::engine::flight::FlightConfig::default()
+            },
+            ..EngineConfig::default()
+        }
+    }
+
+    /// The merged configuration as TOML (what `check-config` prints).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot render: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_default_toml_equals_built_in_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/default.toml");
+        let cfg = Config::from_file(&path).unwrap();
+        assert_eq!(cfg, Config::default());
+    }
+
+    #[test]
+    fn unknown_key_names_file_and_key() {
+        let e = Config::from_toml(
+            "[link]\nadress = \"udpin:0.0.0.0:1\"\n",
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.starts_with("x.toml:"), "{e}");
+        assert!(e.contains("adress"), "{e}");
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let cases = [
+            ("[rates]\nimu_hz = 0\n", "rates.imu_hz"),
+            ("[link]\naddress = \"serial:/dev/ttyS0\"\n", "link.address"),
+            ("[log]\nlevel = \"loud\"\n", "log.level"),
+            (
+                "[mavlink]\nvehicle_system_id = 0\n",
+                "mavlink.vehicle_system_id",
+            ),
+            ("[link]\nreconnect_min_ms = 5000\n", "link.reconnect_min_ms"),
+        ];
+        for (text, key) in cases {
+            let e = Config::from_toml(text, Path::new("f.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key) && e.starts_with("f.toml"), "{text:?} → {e}");
+        }
+        let e = Config::from_toml("[mavlink]\ncomponent_id = 300\n", Path::new("f.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("component_id"), "{e}");
+    }
+
+    #[test]
+    fn partial_file_keeps_other_defaults() {
+        let cfg = Config::from_toml("[rates]\nimu_hz = 100\n", Path::new("f.toml")).unwrap();
+        assert_eq!(cfg.rates.imu_hz, 100.0);
+        assert_eq!(cfg.link, LinkConfig::default());
+    }
+
+    #[test]
+    fn engine_config_carries_units_over() {
+        let cfg = Config::from_toml(
+            "[vision]\nrate_hz = 25\n[gnss]\ntimeout_ms = 1500\ndeny_after_s = 60\n",
+            Path::new("f.toml"),
+        )
+        .unwrap();
+        let e = cfg.engine_config();
+        assert_eq!(e.vision_period_us, 40_000);
+        assert_eq!(e.gnss.timeout_us, 1_500_000);
+        assert_eq!(e.deny.unwrap().from_us, 60_000_000);
+        assert_eq!(e.deny.unwrap().until_us, None);
+        let e = Config::default().engine_config();
+        assert_eq!(e.deny, None);
+        assert_eq!(e.vision_period_us, 33_333);
+    }
+
+    #[test]
+    fn vision_rate_limits_follow_ardupilot() {
+        for (rate, ok) in [(3.0, false), (4.0, true), (50.0, true), (60.0, false)] {
+            let r = Config::from_toml(&format!("[vision]\nrate_hz = {rate}\n"), Path::new("f"));
+            assert_eq!(r.is_ok(), ok, "{rate}");
+        }
+    }
+
+    #[test]
+    fn printed_config_parses_back() {
+        let cfg = Config::default();
+        let again = Config::from_toml(&cfg.to_toml(), Path::new("printed")).unwrap();
+        assert_eq!(again, cfg);
+    }
+}
