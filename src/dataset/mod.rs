@@ -9,6 +9,7 @@ pub mod ansfl;
 pub mod crazyflie;
 pub mod csv;
 pub mod split;
+pub mod tlog;
 pub mod window;
 
 pub use split::{DatasetId, Split};

@@ -216,7 +216,7 @@ impl ModelMeta {
         if self.format != FORMAT {
             return Err(format!("format {:?}, expected {FORMAT:?}", self.format));
         }
-        if self.window == 0 || self.stride == 0 || !(self.rate_hz > 0.0) {
+        if self.window == 0 || self.stride == 0 || self.rate_hz.is_nan() || self.rate_hz <= 0.0 {
             return Err("window, stride and rate_hz must be positive".into());
         }
         if self.input_frame != "body_frd" {

@@ -13,9 +13,21 @@ use crate::nn::meta::OutputKind;
 /// `quadposnet train --dataset d3 --arch mh --seed 0 --out models/d3-mh-s0.onnx`
 #[derive(Debug, Clone, Args)]
 pub struct TrainCli {
-    /// d2, d3 or cf.
+    /// d2, d3, cf, or tlog (your own flights: give --tlog-train/--tlog-val/--tlog-test).
     #[arg(long)]
     pub dataset: String,
+    /// tlog dataset: training flights (comma separated .tlog files).
+    #[arg(long, value_delimiter = ',')]
+    pub tlog_train: Vec<PathBuf>,
+    /// tlog dataset: validation flights for early stopping.
+    #[arg(long, value_delimiter = ',')]
+    pub tlog_val: Vec<PathBuf>,
+    /// tlog dataset: test flights (RMSE recorded in the sidecar).
+    #[arg(long, value_delimiter = ',')]
+    pub tlog_test: Vec<PathBuf>,
+    /// tlog dataset: vehicle system id.
+    #[arg(long, default_value_t = 1)]
+    pub tlog_system_id: u8,
     /// sh, mh or quadnet.
     #[arg(long)]
     pub arch: String,
@@ -75,8 +87,74 @@ impl TrainCli {
         })
     }
 
+    /// tlog dataset: loads the flights (100 Hz grid, window 100 / stride 50) and trains.
+    pub fn run_tlog(&self) -> Result<super::TrainReport, String> {
+        use crate::dataset::tlog::{load, TlogOptions};
+        let opts = TlogOptions {
+            system_id: self.tlog_system_id,
+            ..Default::default()
+        };
+        let load_all = |files: &[PathBuf]| -> Result<Vec<crate::dataset::Trajectory>, String> {
+            let mut v = Vec::new();
+            for f in files {
+                v.extend(load(f, &opts).map_err(|e| e.to_string())?);
+            }
+            Ok(v)
+        };
+        let (fit, val, test) = (
+            load_all(&self.tlog_train)?,
+            load_all(&self.tlog_val)?,
+            load_all(&self.tlog_test)?,
+        );
+        let arch =
+            Arch::parse(&self.arch).ok_or_else(|| format!("unknown arch {:?}", self.arch))?;
+        let output = OutputKind::parse(&self.frame)
+            .ok_or_else(|| format!("unknown frame {:?}", self.frame))?;
+        let names = |v: &[PathBuf]| {
+            v.iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        let base = super::BaseMeta {
+            dataset: "tlog".into(),
+            imu: "RAW_IMU".into(),
+            window: 100,
+            stride: 50,
+            rate_hz: opts.rate_hz,
+            seed: self.seed,
+            split_file: format!(
+                "train={} val={} test={}",
+                names(&self.tlog_train),
+                names(&self.tlog_val),
+                names(&self.tlog_test)
+            ),
+            split_sha256: String::new(),
+        };
+        let hyper = Hyper {
+            max_epochs: self.max_epochs,
+            patience: self.patience,
+            batch: self.batch,
+            lr: self.lr,
+            progress: !self.quiet,
+        };
+        super::train_on(arch, output, &base, &hyper, &fit, &val, &test, &self.out)
+            .map_err(|e| e.to_string())
+    }
+
     /// Prints parameter counts, trains, and prints a summary.
     pub fn run(&self) -> Result<super::TrainReport, String> {
+        if self.dataset == "tlog" {
+            let r = self.run_tlog()?;
+            let m = r.meta.metrics.clone().unwrap_or_default();
+            println!(
+                "{}: test RMSE {:.2} m, burn↔tract max diff {:.2e}",
+                r.onnx.display(),
+                m.test_rmse_m,
+                m.parity_max_abs_diff
+            );
+            return Ok(r);
+        }
         let args = self.to_args()?;
         let window = match args.dataset {
             DatasetId::Cf => 100,

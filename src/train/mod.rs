@@ -400,59 +400,58 @@ pub fn train_on(
         })?;
     }
     // Train, export, and keep a burn forward for the parity check.
-    let (onnx, info, burn_fwd): (Vec<u8>, TrainingInfo, Box<dyn Fn(&[f32]) -> Vec<f32>>) =
-        match arch {
-            Arch::Sh => {
-                let f = fit(
-                    ShNet::new(n, output.dim(), &ad),
-                    &fd,
-                    &vd,
-                    hyper,
-                    base.seed,
-                    &label,
-                )?;
-                let onnx = OnnxExporter::new()
-                    .export(&f.model, one(6), |m: &ShNet, x| m.forward(x))
-                    .map_err(|e| TrainError::Export(format!("{e:?}")))?;
-                let m = f.model;
-                (
-                    onnx.into_bytes(),
-                    f.info,
-                    Box::new(move |x| burn_run(&m, x, n)),
-                )
-            }
-            Arch::Mh => {
-                let f = fit(
-                    MhNet::new(n, output.dim(), &ad),
-                    &fd,
-                    &vd,
-                    hyper,
-                    base.seed,
-                    &label,
-                )?;
-                let onnx = OnnxExporter::new()
-                    .export(&f.model, (one(3), one(3)), |m: &MhNet, x| m.forward_pair(x))
-                    .map_err(|e| TrainError::Export(format!("{e:?}")))?;
-                let m = f.model;
-                (
-                    onnx.into_bytes(),
-                    f.info,
-                    Box::new(move |x| burn_run(&m, x, n)),
-                )
-            }
-            Arch::QuadNet => {
-                let f = fit(QuadNet::new(n, &ad), &fd, &vd, hyper, base.seed, &label)?;
-                let onnx = OnnxExporter::new()
-                    .export(&f.model, one(6), |m: &QuadNet, x| m.forward(x))
-                    .map_err(|e| TrainError::Export(format!("{e:?}")))?;
-                let m = f.model;
-                (
-                    onnx.into_bytes(),
-                    f.info,
-                    Box::new(move |x| burn_run(&m, x, n)),
-                )
-            }
-        };
+    let (onnx, info, burn_fwd): (Vec<u8>, TrainingInfo, BurnForward) = match arch {
+        Arch::Sh => {
+            let f = fit(
+                ShNet::new(n, output.dim(), &ad),
+                &fd,
+                &vd,
+                hyper,
+                base.seed,
+                &label,
+            )?;
+            let onnx = OnnxExporter::new()
+                .export(&f.model, one(6), |m: &ShNet, x| m.forward(x))
+                .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+            let m = f.model;
+            (
+                onnx.into_bytes(),
+                f.info,
+                Box::new(move |x| burn_run(&m, x, n)),
+            )
+        }
+        Arch::Mh => {
+            let f = fit(
+                MhNet::new(n, output.dim(), &ad),
+                &fd,
+                &vd,
+                hyper,
+                base.seed,
+                &label,
+            )?;
+            let onnx = OnnxExporter::new()
+                .export(&f.model, (one(3), one(3)), |m: &MhNet, x| m.forward_pair(x))
+                .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+            let m = f.model;
+            (
+                onnx.into_bytes(),
+                f.info,
+                Box::new(move |x| burn_run(&m, x, n)),
+            )
+        }
+        Arch::QuadNet => {
+            let f = fit(QuadNet::new(n, &ad), &fd, &vd, hyper, base.seed, &label)?;
+            let onnx = OnnxExporter::new()
+                .export(&f.model, one(6), |m: &QuadNet, x| m.forward(x))
+                .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+            let m = f.model;
+            (
+                onnx.into_bytes(),
+                f.info,
+                Box::new(move |x| burn_run(&m, x, n)),
+            )
+        }
+    };
     std::fs::write(out, &onnx).map_err(|source| ModelError::Io {
         path: out.to_path_buf(),
         source,
@@ -549,6 +548,9 @@ pub fn train_on(
         meta,
     })
 }
+
+/// A trained network's burn forward on one normalised `6 × n` window (for the parity check).
+type BurnForward = Box<dyn Fn(&[f32]) -> Vec<f32>>;
 
 /// burn forward of one normalised `6 × n` window on the plain CPU device.
 fn burn_run<M: PosNet>(m: &M, x_norm: &[f32], n: usize) -> Vec<f32> {
