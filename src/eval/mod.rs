@@ -379,8 +379,9 @@ pub fn markdown_table(rows: &[Row], seeds: u64) -> String {
             .find(|b| b.dataset == r.dataset && b.arch == Some(Method::ned(Arch::QuadNet)))
             .map(|b| b.mean_m);
         let imp = match (r.arch, base) {
-            (Some(m), _) if m.arch == Arch::QuadNet => "–".to_string(),
-            (_, Some(b)) if b > 0.0 => format!("{:.1}", 100.0 * (b - r.mean_m) / b),
+            (Some(m), Some(b)) if m.arch != Arch::QuadNet && b > 0.0 => {
+                format!("{:.1}", 100.0 * (b - r.mean_m) / b)
+            }
             _ => "–".to_string(),
         };
         let (label, rmse, seeds_s) = match r.arch {
@@ -432,4 +433,46 @@ pub fn markdown_table(rows: &[Row], seeds: u64) -> String {
         }
     }
     s + "\nPer test trajectory (mean over seeds), RMSE [m]:\n" + &out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rmse_skips_the_shared_start_and_is_3d() {
+        let gt = [[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]];
+        let pr = [[0.0; 3], [1.0, 3.0, 4.0], [2.0, 0.0, 0.0]];
+        // errors 5 and 0 → sqrt((25 + 0) / 2)
+        assert!((rmse_3d(&gt, &pr) - (12.5f64).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn table_gives_improvement_over_quadnet_and_none_for_ins() {
+        let row = |arch: Option<Method>, m: f64| Row {
+            dataset: DatasetId::D3,
+            arch,
+            rmse_per_seed_m: vec![m],
+            mean_m: m,
+            std_m: 0.0,
+            per_traj_m: vec![("a".into(), m)],
+        };
+        let rows = vec![
+            row(Some(Method::ned(Arch::QuadNet)), 20.0),
+            row(Some(Method::ned(Arch::Mh)), 15.0),
+            row(None, 900.0),
+        ];
+        let t = markdown_table(&rows, 1);
+        assert!(t.contains("| D3 | MH-QuadPosNet | 15.00 ± 0.00 | 25.0 |"), "{t}");
+        assert!(t.contains("| D3 | Strapdown INS (context) | 900.0 | – |"), "{t}");
+    }
+
+    #[test]
+    fn methods_parse_and_name_files() {
+        let m = Method::parse("mh-heading").unwrap();
+        assert_eq!(m.stem(), "mh-heading");
+        assert!(Method::parse("quadnet-heading").is_none());
+        let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
+        assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
+    }
 }
