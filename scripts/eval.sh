@@ -7,5 +7,5 @@ cd "$(dirname "$0")/.."
 cargo build --release --example models_cli
 target/release/examples/models_cli eval --dataset d2,d3,cf --arch quadnet,sh,mh --seeds 3 \
   --out models/plots
-cp models/plots/results.md models/results.md
+mv models/plots/results.md models/results.md
 cargo test --release --test models_shared -- --include-ignored
