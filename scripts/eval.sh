@@ -8,4 +8,10 @@ cargo build --release --example models_cli
 target/release/examples/models_cli eval --dataset d2,d3,cf --arch quadnet,sh,mh --seeds 3 \
   --out models/plots
 mv models/plots/results.md models/results.md
+# PNG copies of the SVG plots, when librsvg's converter is installed (apt-get install librsvg2-bin).
+if command -v rsvg-convert >/dev/null; then
+  for f in models/plots/*.svg; do rsvg-convert -w 900 "$f" -o "${f%.svg}.png"; done
+else
+  echo "rsvg-convert not found (apt-get install librsvg2-bin): SVG plots only"
+fi
 cargo test --release --test models_shared -- --include-ignored
