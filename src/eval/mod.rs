@@ -463,8 +463,14 @@ mod tests {
             row(None, 900.0),
         ];
         let t = markdown_table(&rows, 1);
-        assert!(t.contains("| D3 | MH-QuadPosNet | 15.00 ± 0.00 | 25.0 |"), "{t}");
-        assert!(t.contains("| D3 | Strapdown INS (context) | 900.0 | – |"), "{t}");
+        assert!(
+            t.contains("| D3 | MH-QuadPosNet | 15.00 ± 0.00 | 25.0 |"),
+            "{t}"
+        );
+        assert!(
+            t.contains("| D3 | Strapdown INS (context) | 900.0 | – |"),
+            "{t}"
+        );
     }
 
     #[test]
