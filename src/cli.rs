@@ -33,6 +33,22 @@ pub enum Command {
     Replay(crate::app::replay_cli::ReplayArgs),
     /// Plan the periodic trajectory; with --dry-run write it as CSV + SVG and send nothing.
     Fly(FlyArgs),
+    /// Model tools.
+    #[command(subcommand)]
+    Model(ModelCommand),
+    /// Evaluate committed models on the test trajectories: the paper's table and plots.
+    Eval(crate::nn::cli::EvalCli),
+    /// Train one model (built with `--features train`).
+    #[cfg(feature = "train")]
+    Train(crate::train::cli::TrainCli),
+}
+
+/// `model` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Validate an ONNX model (ours or e.g. a PyTorch export) against the contract in
+    /// models/README.md.
+    Check(crate::nn::cli::ModelCheckCli),
 }
 
 /// `fly` arguments.

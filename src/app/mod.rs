@@ -17,10 +17,9 @@ pub fn load_model(
     if cfg.model.path.as_os_str().is_empty() {
         return Ok(None);
     }
-    Err(Error::Io(format!(
-        "{}: model loading arrives with the models branch",
-        cfg.model.path.display()
-    )))
+    let r = crate::nn::TractRegressor::load(&cfg.model.path)
+        .map_err(|e| Error::Io(format!("[model] path: {e}")))?;
+    Ok(Some(Box::new(r)))
 }
 
 /// `quadposnet run`: live mode with the configured model until ctrl-c or SIGTERM.
@@ -68,6 +67,25 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
                 r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
             );
             println!("wrote {} and {}", r.csv.display(), r.svg.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Model(crate::cli::ModelCommand::Check(m)) => {
+            m.run().map_err(|e| Error::Io(e.to_string()))?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval(e) => {
+            let a = e.to_args().map_err(Error::Io)?;
+            let r = crate::eval::eval(&a).map_err(|e| Error::Io(e.to_string()))?;
+            println!("{}", r.markdown);
+            for f in &r.files {
+                eprintln!("wrote {}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        #[cfg(feature = "train")]
+        Command::Train(t) => {
+            let r = t.run().map_err(Error::Io)?;
+            println!("{r:?}");
             Ok(ExitCode::SUCCESS)
         }
         Command::Replay(args) => {
