@@ -8,6 +8,8 @@
 //!   converted here, once.
 //! - [`io`]: the async shell: links, tlog files, recording. Moves bytes, decides nothing.
 //! - [`app`]: run modes (live, replay) wiring engine and I/O together.
+//! - [`sim`]: the simulated flight controller (`quadposnet sim`, `quadposnet demo`): a pure,
+//!   seeded core and a thin MAVLink server.
 //! - [`config`], [`cli`], [`logging`], [`error`]: configuration, command line, tracing, errors.
 
 pub mod app;
@@ -18,3 +20,4 @@ pub mod error;
 pub mod io;
 pub mod logging;
 pub mod mav;
+pub mod sim;
