@@ -366,6 +366,7 @@ struct Ekf {
     stopped_aiding: bool,
     lost_reported: bool,
     gps_noise_ned_m: [f64; 3],
+    gps_noise_stage_m: [f64; 3],
 }
 
 /// The autopilot model.
@@ -440,6 +441,7 @@ impl Autopilot {
                 stopped_aiding: false,
                 lost_reported: false,
                 gps_noise_ned_m: [0.0; 3],
+                gps_noise_stage_m: [0.0; 3],
             },
             vpe: VpeStats::default(),
             events: Vec::new(),
@@ -674,11 +676,15 @@ impl Autopilot {
         let gps_ok = self.gps_ok(t_us);
         let was_unaided_s = self.unaided_s(t_us);
         let was_stopped = self.ekf.stopped_aiding;
-        // white-ish GPS/EKF noise, low-passed so the track is smooth
-        let a = (dt_s / 0.5).min(1.0);
+        // GPS/EKF noise: white noise through two first-order lags (τ 1 s each), so the
+        // estimate wanders smoothly like a real EKF instead of jittering the controller
+        let a = (dt_s / 1.0).min(1.0);
+        let gain = if a > 0.0 { (4.0 / a).sqrt().min(100.0) } else { 0.0 };
         for k in 0..3 {
-            let n = self.rng.normal() * self.cfg.ekf_noise_m * (2.0 / a.max(1e-6)).sqrt().min(30.0);
-            self.ekf.gps_noise_ned_m[k] += (n - self.ekf.gps_noise_ned_m[k]) * a;
+            let n = self.rng.normal() * self.cfg.ekf_noise_m * gain;
+            self.ekf.gps_noise_stage_m[k] += (n - self.ekf.gps_noise_stage_m[k]) * a;
+            self.ekf.gps_noise_ned_m[k] +=
+                (self.ekf.gps_noise_stage_m[k] - self.ekf.gps_noise_ned_m[k]) * a;
         }
         let vpe = self.ekf.vpe_pending.take();
         let mut fused = false;
@@ -1426,5 +1432,29 @@ impl Autopilot {
         let lon = self.cfg.home_lon_deg
             + (ned_m[1] / (EARTH_RADIUS_M * self.cfg.home_lat_deg.to_radians().cos())).to_degrees();
         (lat, lon, self.cfg.home_alt_m - ned_m[2])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ekf_noise_is_centimetres_and_smooth() {
+        let mut ap = Autopilot::new(AutopilotConfig::default(), SimRng::new(9));
+        let truth = TruthState::default();
+        let mut out = Vec::new();
+        let (mut max, mut max_step) = (0.0f64, 0.0f64);
+        let mut prev = 0.0;
+        for k in 1..=40_000u64 {
+            ap.tick(k * 2500, &truth, &ImuReading::default(), &mut out);
+            out.clear();
+            let x = ap.est_offset_ned_m()[0];
+            max = max.max(x.abs());
+            max_step = max_step.max((x - prev).abs());
+            prev = x;
+        }
+        assert!(max < 0.15 && max > 0.005, "{max}");
+        assert!(max_step < 2e-4, "{max_step}");
     }
 }

@@ -14,6 +14,7 @@
 pub mod autopilot;
 pub mod dataset;
 pub mod imu;
+pub mod lockstep;
 pub mod rng;
 pub mod server;
 pub mod vehicle;

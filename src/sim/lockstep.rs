@@ -1,0 +1,130 @@
+//! The daemon's engine and the simulator in one process on one virtual clock, every message crossing as MAVLink bytes both ways: deterministic and much faster than real time.
+//!
+//! Each physics step the simulator advances, its messages are encoded, framed and decoded
+//! exactly as a link would ([`crate::mav::frame`], [`crate::mav::decode`]) and handed to
+//! [`Engine::step`] with the simulated time as receive time; the engine's outputs go back
+//! through [`crate::mav::encode`] and the framer to [`Sim::handle`]. A `Tick` reaches the
+//! engine every 100 ms, as the live shell's tick task does. Used by `quadposnet demo --fast`
+//! and the lock-step integration tests.
+
+use super::Sim;
+use crate::engine::types::{Input, Output};
+use crate::engine::Engine;
+use crate::mav::decode::{decode, Addressing};
+use crate::mav::encode::encode;
+use crate::mav::frame::{encode_v2, FrameDecoder, FrameEvent};
+
+/// Engine clock offset: engine time = sim time + this (so it never starts at zero), µs.
+pub const ENGINE_EPOCH_US: u64 = 1_000_000;
+/// Tick period, µs (the live shell's 10 Hz).
+pub const TICK_US: u64 = 100_000;
+
+/// Simulator + engine on one clock.
+pub struct Lockstep {
+    /// The simulator.
+    pub sim: Sim,
+    /// The daemon's engine.
+    pub engine: Engine,
+    ids: Addressing,
+    to_engine: FrameDecoder,
+    to_sim: FrameDecoder,
+    seq_sim: u8,
+    seq_eng: u8,
+    next_tick_us: u64,
+    /// Every engine output with its engine time (when `keep_outputs`).
+    pub outputs: Vec<(u64, Output)>,
+    /// Keep engine outputs in [`Lockstep::outputs`].
+    pub keep_outputs: bool,
+    /// Frames that failed to decode on either side.
+    pub decode_errors: u64,
+}
+
+impl Lockstep {
+    /// Wire `sim` and `engine`; `ids` are the daemon's addressing (vehicle sysid = the sim's).
+    pub fn new(sim: Sim, engine: Engine, ids: Addressing) -> Self {
+        Self {
+            sim,
+            engine,
+            ids,
+            to_engine: FrameDecoder::new(),
+            to_sim: FrameDecoder::new(),
+            seq_sim: 0,
+            seq_eng: 0,
+            next_tick_us: 0,
+            outputs: Vec::new(),
+            keep_outputs: true,
+            decode_errors: 0,
+        }
+    }
+
+    /// Run until sim time `until_us`, calling `each_s` about once per simulated second.
+    pub fn run_until(&mut self, until_us: u64, mut each_s: impl FnMut(&Sim, &Engine)) {
+        let (sys, comp) = (
+            self.sim.cfg.autopilot.system_id,
+            self.sim.cfg.autopilot.component_id,
+        );
+        let mut sim_out = Vec::new();
+        let mut eng_out = Vec::new();
+        let mut next_report = self.sim.t_us() + 1_000_000;
+        while self.sim.t_us() + self.sim.dt_us <= until_us {
+            let t = self.sim.t_us() + self.sim.dt_us;
+            self.sim.advance(t, &mut sim_out);
+            let te = t + ENGINE_EPOCH_US;
+            for m in sim_out.drain(..) {
+                let bytes = encode_v2(sys, comp, self.seq_sim, &m);
+                self.seq_sim = self.seq_sim.wrapping_add(1);
+                self.to_engine.push(&bytes);
+                while let Some(ev) = self.to_engine.next_event() {
+                    let FrameEvent::Frame(f) = ev else { continue };
+                    match f.decode() {
+                        Ok(msg) => {
+                            if let Ok(input) = decode(&self.ids, f.system_id, f.component_id, &msg)
+                            {
+                                self.engine.step(te, &input, &mut eng_out);
+                            }
+                        }
+                        Err(_) => self.decode_errors += 1,
+                    }
+                }
+            }
+            if t >= self.next_tick_us {
+                self.next_tick_us = t + TICK_US;
+                self.engine.step(te, &Input::Tick, &mut eng_out);
+            }
+            let mut replies = Vec::new();
+            for o in eng_out.drain(..) {
+                if let Some(m) = encode(&o, &self.ids, (te / 1000) as u32) {
+                    let bytes = encode_v2(
+                        self.ids.our_system_id,
+                        self.ids.our_component_id,
+                        self.seq_eng,
+                        &m,
+                    );
+                    self.seq_eng = self.seq_eng.wrapping_add(1);
+                    self.to_sim.push(&bytes);
+                    while let Some(ev) = self.to_sim.next_event() {
+                        let FrameEvent::Frame(f) = ev else { continue };
+                        match f.decode() {
+                            Ok(msg) => self.sim.handle(
+                                f.system_id,
+                                f.component_id,
+                                &msg,
+                                &mut replies,
+                            ),
+                            Err(_) => self.decode_errors += 1,
+                        }
+                    }
+                }
+                if self.keep_outputs {
+                    self.outputs.push((te, o));
+                }
+            }
+            // replies (ACKs) reach the engine on the next step, like a link's latency
+            sim_out.extend(replies);
+            if t >= next_report {
+                next_report += 1_000_000;
+                each_s(&self.sim, &self.engine);
+            }
+        }
+    }
+}
