@@ -20,4 +20,5 @@ pub mod error;
 pub mod io;
 pub mod logging;
 pub mod mav;
+pub mod report;
 pub mod sim;
