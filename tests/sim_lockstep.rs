@@ -1,0 +1,167 @@
+//! The daemon's engine against the simulated flight controller on one virtual clock, every message as MAVLink bytes: rate requests, GNSS loss → 42007 set 2 within 1 s, VPE fused, failsafe avoided, switch back.
+
+mod common;
+
+use common::ConstantVelocity;
+use quadposnet::engine::types::Output;
+use quadposnet::engine::{Engine, EngineConfig};
+use quadposnet::mav::decode::Addressing;
+use quadposnet::sim::autopilot::{mode, ApEvent, AutopilotConfig, Interval};
+use quadposnet::sim::lockstep::{Lockstep, ENGINE_EPOCH_US};
+use quadposnet::sim::vehicle::{VehicleGains, VehicleLimits};
+use quadposnet::sim::{Scenario, Sim, SimConfig};
+
+const IDS: Addressing = Addressing {
+    vehicle_system_id: 1,
+    our_system_id: 1,
+    our_component_id: 197,
+};
+
+fn hover(outage: Interval, extnav_buffers: bool) -> Lockstep {
+    let sim = Sim::new(
+        SimConfig {
+            autopilot: AutopilotConfig {
+                gps_outages: vec![outage],
+                extnav_buffers,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        Scenario::Vehicle {
+            start_pos_ned_m: [3.0, -2.0, -10.0],
+            start_yaw_rad: 0.5,
+            limits: VehicleLimits::default(),
+            gains: VehicleGains::default(),
+        },
+    );
+    let engine = Engine::new(
+        EngineConfig::default(),
+        Some(Box::new(ConstantVelocity::new([0.0; 3]))),
+    );
+    Lockstep::new(sim, engine, IDS)
+}
+
+fn source_sets(events: &[ApEvent]) -> Vec<(f64, u8)> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            ApEvent::SourceSet { t_s, set } => Some((*t_s, *set)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn gnss_loss_switches_to_extnav_within_a_second_and_back_after_recovery() {
+    let mut ls = hover(
+        Interval {
+            start_s: 10.0,
+            end_s: 25.0,
+        },
+        true,
+    );
+    ls.run_until(40_000_000, |_, _| {});
+    let events = ls.sim.take_events();
+    let sets = source_sets(&events);
+    assert!(!sets.is_empty(), "no 42007 reached the simulator");
+    let (t2, s2) = sets[0];
+    assert_eq!(s2, 2);
+    assert!(t2 > 10.0 && t2 < 11.0, "42007 set 2 at {t2} s, GNSS lost at 10 s");
+    // back on GPS after the outage (hysteresis + blend), before the end
+    let back = sets.iter().find(|(t, s)| *t > 25.0 && *s == 1);
+    assert!(back.is_some(), "{sets:?}");
+    // rate requests were accepted and the IMU streams at the requested 200 Hz
+    assert_eq!(ls.sim.autopilot().stream_interval_us(27), Some(5000));
+    let acks: Vec<_> = events
+        .iter()
+        .filter_map(|e| match e {
+            ApEvent::Command { command: 511, result, .. } => Some(*result),
+            _ => None,
+        })
+        .collect();
+    assert!(acks.len() >= 5 && acks.iter().all(|&r| r == 0), "{acks:?}");
+    // no failsafe: the copter stayed in GUIDED, the VPE kept the EKF aiding
+    assert_eq!(ls.sim.autopilot().mode(), mode::GUIDED);
+    assert!(!events
+        .iter()
+        .any(|e| matches!(e, ApEvent::Mode { mode: m, .. } if *m == mode::LAND)));
+    // the VPE stream was received from the start and is close to truth while hovering
+    let vpe = ls.sim.report().vpe;
+    assert!(vpe.count > 30 * 35, "{} VPEs", vpe.count);
+    assert!(vpe.max_err_h_m < 1.0, "max VPE error {}", vpe.max_err_h_m);
+    // the engine told the GCS it switched
+    let texts: Vec<_> = ls
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::StatusText { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.contains("set 2")), "{texts:?}");
+    assert_eq!(ls.decode_errors, 0);
+    // VPE timestamps are monotonic µs on the engine clock
+    let usecs: Vec<u64> = ls
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::Vision(v) => Some(v.usec),
+            _ => None,
+        })
+        .collect();
+    assert!(usecs.windows(2).all(|w| w[1] > w[0]));
+    assert!(usecs[0] >= ENGINE_EPOCH_US);
+}
+
+#[test]
+fn without_extnav_buffers_the_switch_is_acked_but_never_confirmed_and_the_copter_lands() {
+    let mut ls = hover(
+        Interval {
+            start_s: 8.0,
+            end_s: f64::INFINITY,
+        },
+        false,
+    );
+    ls.run_until(26_000_000, |_, _| {});
+    let events = ls.sim.take_events();
+    // ACKed every time (42007 is always accepted) and retried, never confirmed
+    let acks = events
+        .iter()
+        .filter(|e| matches!(e, ApEvent::Command { command: 42007, result: 0, .. }))
+        .count();
+    assert!(acks >= 3, "{acks} ACKed 42007");
+    assert!(source_sets(&events).iter().any(|(_, s)| *s == 2));
+    assert_eq!(ls.sim.autopilot().mode(), mode::LAND);
+    let texts: Vec<_> = ls
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::StatusText { text, .. } => Some(text.clone()),
+            Output::Event(e) if e.starts_with("switch") => Some(e.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.contains("not confirmed") || t.contains("Failed(ExtNav)")), "{texts:?}");
+}
+
+#[test]
+fn lockstep_runs_are_deterministic() {
+    let run = || {
+        let mut ls = hover(
+            Interval {
+                start_s: 5.0,
+                end_s: 9.0,
+            },
+            true,
+        );
+        ls.run_until(12_000_000, |_, _| {});
+        ls.outputs
+            .iter()
+            .filter_map(|(t, o)| match o {
+                Output::Vision(v) => Some((*t, v.pos_ned_m, v.reset_counter)),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run(), run());
+}
