@@ -29,6 +29,12 @@ pub enum Command {
     CheckConfig(Overrides),
     /// Plan the periodic trajectory; with --dry-run write it as CSV + SVG and send nothing.
     Fly(FlyArgs),
+    /// Simulated flight controller (ArduCopter-like or PX4-like) on UDP/TCP, simulating a
+    /// vehicle or replaying a dataset; see `quadposnet sim --help`.
+    Sim(crate::app::sim::SimArgs),
+    /// The whole system with no hardware: bundled real flight, simulated autopilot, the daemon
+    /// with a committed model, GNSS dropped mid-flight, scored against truth.
+    Demo(crate::app::demo::DemoArgs),
 }
 
 /// `fly` arguments.

@@ -1,11 +1,13 @@
 //! The simulated autopilot reproduces the ArduCopter 4.5.5 behaviours measured in SITL (ardupilot-externalnav.md): 42007 ACKs, loss timing, failsafe, VPE following, VisOdom health, stream rates.
 
 use mavlink::dialects::ardupilotmega::{self as apm, MavCmd, MavMessage};
+use num_traits::FromPrimitive;
 use quadposnet::mav::frame::encode_v2;
-use quadposnet::sim::autopilot::{mode, ApEvent, AutopilotConfig, Interval, EKF_FLAGS_AIDING, EKF_FLAGS_LOST};
+use quadposnet::sim::autopilot::{
+    mode, ApEvent, AutopilotConfig, Interval, EKF_FLAGS_AIDING, EKF_FLAGS_LOST,
+};
 use quadposnet::sim::vehicle::{VehicleGains, VehicleLimits};
 use quadposnet::sim::{Scenario, Sim, SimConfig};
-use num_traits::FromPrimitive;
 
 fn hover_sim(ap: AutopilotConfig) -> Sim {
     let cfg = SimConfig {
@@ -86,7 +88,11 @@ fn source_set_ack_is_always_accepted_for_1_to_3_and_denied_otherwise() {
     let mut sim = hover_sim(AutopilotConfig::default());
     run(&mut sim, 0.5, |_| {});
     for (p, want) in [(2.0, 0), (1.0, 0), (3.0, 0), (0.0, 2), (4.0, 2)] {
-        assert_eq!(ack(&command(&mut sim, 42007, p, 0.0), 42007), Some(want), "param1 {p}");
+        assert_eq!(
+            ack(&command(&mut sim, 42007, p, 0.0), 42007),
+            Some(want),
+            "param1 {p}"
+        );
     }
     // also when the ExtNav buffers were never allocated: ACK 0 proves nothing
     let mut sim = hover_sim(AutopilotConfig {
@@ -114,7 +120,10 @@ fn without_aiding_position_is_lost_at_7_2_s_and_failsafe_lands_at_8_s() {
     let flags = ekf_flags(&got);
     let lost_at = flags.iter().find(|(_, f)| *f == EKF_FLAGS_LOST).unwrap().0;
     assert!((lost_at - 12.2).abs() < 0.05, "flags dropped at {lost_at}");
-    assert!(flags.iter().filter(|(t, _)| *t < 12.15).all(|(_, f)| *f == EKF_FLAGS_AIDING));
+    assert!(flags
+        .iter()
+        .filter(|(t, _)| *t < 12.15)
+        .all(|(_, f)| *f == EKF_FLAGS_AIDING));
     let events = sim.take_events();
     let land = events
         .iter()
@@ -131,9 +140,16 @@ fn without_aiding_position_is_lost_at_7_2_s_and_failsafe_lands_at_8_s() {
             _ => None,
         })
         .collect();
-    assert!(texts.iter().any(|t| t == "EKF Failsafe: changed to LAND Mode"), "{texts:?}");
+    assert!(
+        texts
+            .iter()
+            .any(|t| t == "EKF Failsafe: changed to LAND Mode"),
+        "{texts:?}"
+    );
     // GPS fix is gone in GPS_RAW_INT from the outage on
-    assert!(got.iter().any(|(t, m)| matches!(m, MavMessage::GPS_RAW_INT(g)
+    assert!(got
+        .iter()
+        .any(|(t, m)| matches!(m, MavMessage::GPS_RAW_INT(g)
         if *t > 5.0 && (g.fix_type as u8) < 3)));
 }
 
@@ -152,7 +168,15 @@ fn on_source_set_2_the_ekf_follows_the_vpe_frame_and_stays_healthy() {
     let got = run(&mut sim, 25.0, |s| {
         let t = s.truth().pos_ned_m;
         if s.t_us() % 40_000 == 0 {
-            vpe(s, [t[0] as f32 + offset[0], t[1] as f32 + offset[1], t[2] as f32], 0);
+            vpe(
+                s,
+                [
+                    t[0] as f32 + offset[0],
+                    t[1] as f32 + offset[1],
+                    t[2] as f32,
+                ],
+                0,
+            );
         }
         if s.t_us() >= 4_000_000 && !sent_switch {
             sent_switch = true;
@@ -160,7 +184,10 @@ fn on_source_set_2_the_ekf_follows_the_vpe_frame_and_stays_healthy() {
         }
     });
     let flags = ekf_flags(&got);
-    assert!(flags.iter().all(|(_, f)| *f == EKF_FLAGS_AIDING), "flags changed");
+    assert!(
+        flags.iter().all(|(_, f)| *f == EKF_FLAGS_AIDING),
+        "flags changed"
+    );
     // LOCAL_POSITION_NED − truth ≈ the VPE offset after the switch
     let late: Vec<_> = got
         .iter()
@@ -171,7 +198,10 @@ fn on_source_set_2_the_ekf_follows_the_vpe_frame_and_stays_healthy() {
         .collect();
     let truth = sim.truth().pos_ned_m;
     let last = late.last().unwrap();
-    assert!((last[0] as f64 - truth[0] - 1.0).abs() < 0.1, "{last:?} vs {truth:?}");
+    assert!(
+        (last[0] as f64 - truth[0] - 1.0).abs() < 0.1,
+        "{last:?} vs {truth:?}"
+    );
     assert!((last[1] as f64 - truth[1] + 0.5).abs() < 0.1);
     // pos_horiz_variance keeps changing (VPE is being fused)
     let vars: Vec<f32> = got
@@ -184,7 +214,10 @@ fn on_source_set_2_the_ekf_follows_the_vpe_frame_and_stays_healthy() {
     assert!(vars.windows(2).filter(|w| w[0] != w[1]).count() > vars.len() / 2);
     assert_eq!(sim.autopilot().mode(), mode::GUIDED);
     // the copter flew by minus the step to hold its GUIDED target: truth moved ≈ −offset
-    assert!((truth[0] + 1.0).abs() < 0.15 && (truth[1] - 0.5).abs() < 0.15, "{truth:?}");
+    assert!(
+        (truth[0] + 1.0).abs() < 0.15 && (truth[1] - 0.5).abs() < 0.15,
+        "{truth:?}"
+    );
     // VPE scoring: each VPE is 1.1 m off truth
     let st = sim.autopilot().vpe_stats();
     assert!(st.count > 500);
@@ -258,7 +291,12 @@ fn rate_requests_are_honoured_and_highres_imu_is_refused_by_ardupilot() {
         .unzip();
     let mz = z.iter().map(|&v| v as f64).sum::<f64>() / z.len() as f64;
     assert!((mz + 1000.0).abs() < 15.0, "{mz}");
-    let bad: Vec<_> = gx.iter().enumerate().filter(|(_, g)| g.abs() >= 25).take(10).collect();
+    let bad: Vec<_> = gx
+        .iter()
+        .enumerate()
+        .filter(|(_, g)| g.abs() >= 25)
+        .take(10)
+        .collect();
     assert!(bad.is_empty(), "{bad:?} of {}", gx.len());
 }
 
@@ -286,7 +324,10 @@ fn guided_setpoints_move_the_vehicle_in_the_ekf_frame() {
     assert!((t.rpy_rad[2] - 1.0).abs() < 0.01);
     assert_eq!(sim.report().setpoints, 1);
     // outside GUIDED, setpoints are ignored
-    assert_eq!(ack(&command(&mut sim, 176, 1.0, mode::LOITER as f32), 176), Some(0));
+    assert_eq!(
+        ack(&command(&mut sim, 176, 1.0, mode::LOITER as f32), 176),
+        Some(0)
+    );
     sim.handle(1, 197, &sp, &mut out);
     assert_eq!(sim.report().setpoints, 1);
 }

@@ -66,7 +66,10 @@ fn gnss_loss_switches_to_extnav_within_a_second_and_back_after_recovery() {
     assert!(!sets.is_empty(), "no 42007 reached the simulator");
     let (t2, s2) = sets[0];
     assert_eq!(s2, 2);
-    assert!(t2 > 10.0 && t2 < 11.0, "42007 set 2 at {t2} s, GNSS lost at 10 s");
+    assert!(
+        t2 > 10.0 && t2 < 11.0,
+        "42007 set 2 at {t2} s, GNSS lost at 10 s"
+    );
     // back on GPS after the outage (hysteresis + blend), before the end
     let back = sets.iter().find(|(t, s)| *t > 25.0 && *s == 1);
     assert!(back.is_some(), "{sets:?}");
@@ -75,7 +78,11 @@ fn gnss_loss_switches_to_extnav_within_a_second_and_back_after_recovery() {
     let acks: Vec<_> = events
         .iter()
         .filter_map(|e| match e {
-            ApEvent::Command { command: 511, result, .. } => Some(*result),
+            ApEvent::Command {
+                command: 511,
+                result,
+                ..
+            } => Some(*result),
             _ => None,
         })
         .collect();
@@ -127,7 +134,16 @@ fn without_extnav_buffers_the_switch_is_acked_but_never_confirmed_and_the_copter
     // ACKed every time (42007 is always accepted) and retried, never confirmed
     let acks = events
         .iter()
-        .filter(|e| matches!(e, ApEvent::Command { command: 42007, result: 0, .. }))
+        .filter(|e| {
+            matches!(
+                e,
+                ApEvent::Command {
+                    command: 42007,
+                    result: 0,
+                    ..
+                }
+            )
+        })
         .count();
     assert!(acks >= 3, "{acks} ACKed 42007");
     assert!(source_sets(&events).iter().any(|(_, s)| *s == 2));
@@ -141,7 +157,12 @@ fn without_extnav_buffers_the_switch_is_acked_but_never_confirmed_and_the_copter
             _ => None,
         })
         .collect();
-    assert!(texts.iter().any(|t| t.contains("not confirmed") || t.contains("Failed(ExtNav)")), "{texts:?}");
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.contains("not confirmed") || t.contains("Failed(ExtNav)")),
+        "{texts:?}"
+    );
 }
 
 #[test]

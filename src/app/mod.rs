@@ -1,7 +1,9 @@
 //! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
 
+pub mod demo;
 pub mod fly;
 pub mod score;
+pub mod sim;
 
 use crate::cli::{Cli, Command};
 use crate::error::Error;
@@ -14,6 +16,14 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
         Command::CheckConfig(o) => {
             o.apply(&mut cfg)?;
             print!("{}", cfg.to_toml());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Sim(args) => {
+            sim::run_sim(args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Demo(args) => {
+            demo::run_demo(args)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Fly(args) => {

@@ -591,7 +591,9 @@ impl Autopilot {
         };
         match self.mode {
             mode::GUIDED => match self.guided {
-                Some(g) if !(g.expires && t_us.saturating_sub(g.received_us) > GUIDED_TIMEOUT_US) => {
+                Some(g)
+                    if !(g.expires && t_us.saturating_sub(g.received_us) > GUIDED_TIMEOUT_US) =>
+                {
                     g.target
                 }
                 Some(_) => Target {
@@ -679,7 +681,11 @@ impl Autopilot {
         // GPS/EKF noise: white noise through two first-order lags (τ 1 s each), so the
         // estimate wanders smoothly like a real EKF instead of jittering the controller
         let a = (dt_s / 1.0).min(1.0);
-        let gain = if a > 0.0 { (4.0 / a).sqrt().min(100.0) } else { 0.0 };
+        let gain = if a > 0.0 {
+            (4.0 / a).sqrt().min(100.0)
+        } else {
+            0.0
+        };
         for k in 0..3 {
             let n = self.rng.normal() * self.cfg.ekf_noise_m * gain;
             self.ekf.gps_noise_stage_m[k] += (n - self.ekf.gps_noise_stage_m[k]) * a;
@@ -745,19 +751,37 @@ impl Autopilot {
                     truth.pos_ned_m[1] + target[1],
                     truth.pos_ned_m[2] + target[2],
                 ];
-                self.text(t_us, MavSeverity::MAV_SEVERITY_INFO, "EKF3 IMU0 is using external nav data");
                 self.text(
                     t_us,
                     MavSeverity::MAV_SEVERITY_INFO,
-                    format!("EKF3 IMU0 initial pos NED = {:.1},{:.1},{:.1} (m)", p[0], p[1], p[2]),
+                    "EKF3 IMU0 is using external nav data",
+                );
+                self.text(
+                    t_us,
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    format!(
+                        "EKF3 IMU0 initial pos NED = {:.1},{:.1},{:.1} (m)",
+                        p[0], p[1], p[2]
+                    ),
                 );
             }
             self.ekf.stopped_aiding = false;
             self.ekf.lost_reported = false;
             self.ekf.const_pos = None;
-            let w = if hard { 1.0 } else { (dt_s / tau_s).min(1.0) };
-            for k in 0..3 {
-                self.ekf.offset_ned_m[k] += (target[k] - self.ekf.offset_ned_m[k]) * w;
+            // each fusion pulls towards its measurement over the time since the last one
+            let since_s = self
+                .ekf
+                .last_fused_us
+                .map(|l| t_us.saturating_sub(l) as f64 * 1e-6)
+                .unwrap_or(dt_s)
+                .max(dt_s);
+            let w = if hard {
+                1.0
+            } else {
+                (since_s / tau_s).min(1.0)
+            };
+            for (o, t) in self.ekf.offset_ned_m.iter_mut().zip(target) {
+                *o += (t - *o) * w;
             }
             self.ekf.last_fused_us = Some(t_us);
             self.ekf.unaided_base_ned_m = self.ekf.offset_ned_m;
@@ -773,17 +797,23 @@ impl Autopilot {
                 }
                 if !self.ekf.stopped_aiding {
                     self.ekf.stopped_aiding = true;
-                    self.text(t_us, MavSeverity::MAV_SEVERITY_INFO, "EKF3 IMU0 stopped aiding");
-                    self.text(t_us, MavSeverity::MAV_SEVERITY_INFO, "EKF3 IMU1 stopped aiding");
+                    self.text(
+                        t_us,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        "EKF3 IMU0 stopped aiding",
+                    );
+                    self.text(
+                        t_us,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        "EKF3 IMU1 stopped aiding",
+                    );
                 }
                 let c = self.ekf.const_pos.unwrap_or(truth.pos_ned_m);
-                for k in 0..2 {
-                    self.ekf.offset_ned_m[k] = c[k] - truth.pos_ned_m[k];
-                }
+                self.ekf.offset_ned_m[0] = c[0] - truth.pos_ned_m[0];
+                self.ekf.offset_ned_m[1] = c[1] - truth.pos_ned_m[1];
             } else {
-                for k in 0..2 {
-                    self.ekf.offset_ned_m[k] = self.ekf.unaided_base_ned_m[k] + d[k];
-                }
+                self.ekf.offset_ned_m[0] = self.ekf.unaided_base_ned_m[0] + d[0];
+                self.ekf.offset_ned_m[1] = self.ekf.unaided_base_ned_m[1] + d[1];
             }
             if u_us >= POS_LOST_AFTER_US && !self.ekf.lost_reported {
                 self.ekf.lost_reported = true;
@@ -806,7 +836,11 @@ impl Autopilot {
             if t_us >= at && self.ekf.failsafe {
                 self.ekf.failsafe = false;
                 self.ekf.failsafe_clear_at_us = None;
-                self.text(t_us, MavSeverity::MAV_SEVERITY_CRITICAL, "EKF Failsafe Cleared");
+                self.text(
+                    t_us,
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    "EKF Failsafe Cleared",
+                );
             }
         }
     }
@@ -840,16 +874,14 @@ impl Autopilot {
                 self.command(t_us, from_system, from_component, c.command as u32, p, out);
             }
             #[allow(deprecated)] // ArduCopter still honours SET_MODE
-            MavMessage::SET_MODE(m) => {
-                if m.target_system == self.cfg.system_id {
-                    let _ = self.try_mode(t_us, m.custom_mode, "SET_MODE");
-                }
+            MavMessage::SET_MODE(m) if m.target_system == self.cfg.system_id => {
+                let _ = self.try_mode(t_us, m.custom_mode, "SET_MODE");
             }
             MavMessage::VISION_POSITION_ESTIMATE(v) => self.on_vpe(t_us, v),
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) => {
-                if self.for_us(s.target_system, s.target_component) {
-                    self.on_setpoint(t_us, s);
-                }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s)
+                if self.for_us(s.target_system, s.target_component) =>
+            {
+                self.on_setpoint(t_us, s);
             }
             MavMessage::TIMESYNC(ts) if ts.tc1 == 0 => {
                 out.push(MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
@@ -1036,10 +1068,18 @@ impl Autopilot {
                     if self.armed {
                         MavResult::MAV_RESULT_ACCEPTED
                     } else if ap && self.cfg.visodom && !self.visodom_healthy(t_us) {
-                        self.text(t_us, MavSeverity::MAV_SEVERITY_CRITICAL, "PreArm: VisOdom: not healthy");
+                        self.text(
+                            t_us,
+                            MavSeverity::MAV_SEVERITY_CRITICAL,
+                            "PreArm: VisOdom: not healthy",
+                        );
                         MavResult::MAV_RESULT_FAILED
                     } else if mode::needs_position(self.mode) && !self.has_position(t_us) {
-                        self.text(t_us, MavSeverity::MAV_SEVERITY_CRITICAL, "PreArm: Need Position Estimate");
+                        self.text(
+                            t_us,
+                            MavSeverity::MAV_SEVERITY_CRITICAL,
+                            "PreArm: Need Position Estimate",
+                        );
                         MavResult::MAV_RESULT_FAILED
                     } else {
                         self.set_armed(t_us, true);
@@ -1222,7 +1262,11 @@ impl Autopilot {
                     base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
                 }
                 MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
-                    custom_mode: if ap { self.mode } else { Self::mode_to_px4(self.mode) },
+                    custom_mode: if ap {
+                        self.mode
+                    } else {
+                        Self::mode_to_px4(self.mode)
+                    },
                     mavtype: MavType::MAV_TYPE_QUADROTOR,
                     autopilot: if ap {
                         MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -1292,7 +1336,11 @@ impl Autopilot {
                     alt: if ok { (alt * 1e3).round() as i32 } else { 0 },
                     eph: if ok { 70 } else { 9999 },
                     epv: if ok { 110 } else { 9999 },
-                    vel: if ok { (spd * 100.0).round().min(65534.0) as u16 } else { 0 },
+                    vel: if ok {
+                        (spd * 100.0).round().min(65534.0) as u16
+                    } else {
+                        0
+                    },
                     cog: if ok {
                         ((v[1].atan2(v[0]).to_degrees().rem_euclid(360.0)) * 100.0) as u16
                     } else {
@@ -1401,15 +1449,17 @@ impl Autopilot {
                     ..Default::default()
                 })
             }
-            msg_id::EKF_STATUS_REPORT => MavMessage::EKF_STATUS_REPORT(apm::EKF_STATUS_REPORT_DATA {
-                velocity_variance: self.ekf.velocity_variance,
-                pos_horiz_variance: self.ekf.pos_horiz_variance,
-                pos_vert_variance: 0.02,
-                compass_variance: 0.01,
-                terrain_alt_variance: 0.0,
-                flags: EkfStatusFlags::from_bits_truncate(self.flags(t_us)),
-                airspeed_variance: 0.0,
-            }),
+            msg_id::EKF_STATUS_REPORT => {
+                MavMessage::EKF_STATUS_REPORT(apm::EKF_STATUS_REPORT_DATA {
+                    velocity_variance: self.ekf.velocity_variance,
+                    pos_horiz_variance: self.ekf.pos_horiz_variance,
+                    pos_vert_variance: 0.02,
+                    compass_variance: 0.01,
+                    terrain_alt_variance: 0.0,
+                    flags: EkfStatusFlags::from_bits_truncate(self.flags(t_us)),
+                    airspeed_variance: 0.0,
+                })
+            }
             msg_id::ESTIMATOR_STATUS => {
                 let ok = self.has_position(t_us);
                 let flags = if ok { 0x7f } else { 0x25 };

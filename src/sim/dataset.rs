@@ -84,7 +84,10 @@ pub struct GtRow {
 }
 
 /// ANSFL sensor frame (x forward, y left, z up; deg/s) → body FRD (m/s², rad/s).
-pub fn ansfl_sensor_to_frd(acc_sensor_mps2: [f64; 3], gyro_sensor_dps: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+pub fn ansfl_sensor_to_frd(
+    acc_sensor_mps2: [f64; 3],
+    gyro_sensor_dps: [f64; 3],
+) -> ([f64; 3], [f64; 3]) {
     let d = std::f64::consts::PI / 180.0;
     (
         [acc_sensor_mps2[0], -acc_sensor_mps2[1], -acc_sensor_mps2[2]],
@@ -320,7 +323,11 @@ impl Dataset {
         let (gp, gtext) = read(dir.join("GT.csv"))?;
         let imu_rows = parse_imu_csv(&ip.display().to_string(), &it)?;
         let gt = parse_gt_csv(&gp.display().to_string(), &gtext)?;
-        Ok(Self::new(format!("{} (IMU_{imu})", dir.display()), imu_rows, gt))
+        Ok(Self::new(
+            format!("{} (IMU_{imu})", dir.display()),
+            imu_rows,
+            gt,
+        ))
     }
 
     /// Length of the replay: the shorter of IMU and truth, s.
@@ -391,7 +398,10 @@ mod tests {
         let e = parse_imu_csv("IMU_1.csv", "").unwrap_err();
         assert!(matches!(e, DatasetError::TooShort { .. }));
         let short = "time,Acc_X,Acc_Y,Acc_Z,Gyr_X,Gyr_Y,Gyr_Z\n0,1,2,3,4,5\n";
-        assert!(parse_imu_csv("f", short).unwrap_err().to_string().contains("f:2"));
+        assert!(parse_imu_csv("f", short)
+            .unwrap_err()
+            .to_string()
+            .contains("f:2"));
     }
 
     #[test]

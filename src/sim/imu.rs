@@ -248,8 +248,8 @@ pub fn to_highres_imu(r: &ImuReading) -> HIGHRES_IMU_DATA {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mav::decode::{decode, Addressing};
     use crate::engine::types::Input;
+    use crate::mav::decode::{decode, Addressing};
     use mavlink::dialects::ardupilotmega::MavMessage;
 
     #[test]
@@ -327,8 +327,8 @@ mod tests {
             let ra = a.sample(k * 2500, [0.0, 0.0, -GRAVITY_MPS2], [0.0; 3]);
             let rb = b.sample(k * 2500, [0.0, 0.0, -GRAVITY_MPS2], [0.0; 3]);
             assert_eq!(ra, rb);
-            for i in 0..3 {
-                sum[i] += ra.acc_frd_mps2[i];
+            for (s, a) in sum.iter_mut().zip(ra.acc_frd_mps2) {
+                *s += a;
             }
         }
         assert!((sum[2] / n as f64 + GRAVITY_MPS2).abs() < 0.2);

@@ -105,12 +105,10 @@ impl Lockstep {
                     while let Some(ev) = self.to_sim.next_event() {
                         let FrameEvent::Frame(f) = ev else { continue };
                         match f.decode() {
-                            Ok(msg) => self.sim.handle(
-                                f.system_id,
-                                f.component_id,
-                                &msg,
-                                &mut replies,
-                            ),
+                            Ok(msg) => {
+                                self.sim
+                                    .handle(f.system_id, f.component_id, &msg, &mut replies)
+                            }
                             Err(_) => self.decode_errors += 1,
                         }
                     }

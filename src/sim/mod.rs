@@ -321,7 +321,9 @@ impl Sim {
     fn record(&mut self, t: u64, gps_ok: bool) {
         let truth = self.truth;
         let unaided = self.shadow.map(|s| {
-            let d = self.ap.drift_ned_m(t.saturating_sub(s.start_us) as f64 * 1e-6);
+            let d = self
+                .ap
+                .drift_ned_m(t.saturating_sub(s.start_us) as f64 * 1e-6);
             let mut p = [0.0; 3];
             for k in 0..3 {
                 p[k] = truth.pos_ned_m[k] + s.base_offset_ned_m[k] + d[k];

@@ -43,7 +43,9 @@ impl std::str::FromStr for Endpoint {
             "udpout" => Ok(Endpoint::UdpOut(addr)),
             "udpin" => Ok(Endpoint::UdpIn(addr)),
             "tcpin" => Ok(Endpoint::TcpIn(addr)),
-            _ => Err(format!("`{s}`: unknown endpoint kind `{kind}` (udpout, udpin, tcpin)")),
+            _ => Err(format!(
+                "`{s}`: unknown endpoint kind `{kind}` (udpout, udpin, tcpin)"
+            )),
         }
     }
 }

@@ -1,0 +1,477 @@
+//! `quadposnet demo`: the whole system on a laptop, no hardware, no `../shared`: a real flight (ANSFL `Horizontal/path_4`, bundled) replayed by the simulated flight controller, the daemon with a committed QuadPosNet model against it, GNSS dropped mid-flight, scored against truth.
+//!
+//! The daemon's engine and the simulator run in one process on one virtual clock
+//! ([`crate::sim::lockstep`]); every message crosses as MAVLink bytes in both directions
+//! through the same framer, decoder and encoder as a serial or UDP link, so the run is
+//! deterministic and takes seconds instead of the flight's 40 s. At the end it prints the
+//! dead-reckoning error at the end of the outage next to what no aiding would have given, and
+//! writes a CSV and two SVG plots.
+
+use crate::config::Config;
+use crate::engine::regressor::Regressor;
+use crate::engine::Engine;
+use crate::mav::decode::Addressing;
+use crate::report::svg::{Plot, Series};
+use crate::sim::autopilot::{mode, ApEvent, AutopilotConfig, Interval};
+use crate::sim::dataset::Dataset;
+use crate::sim::lockstep::Lockstep;
+use crate::sim::{Scenario, SeriesRow, Sim, SimConfig, SimReport};
+use clap::Args;
+use std::fmt::Write as _;
+use std::io::{IsTerminal, Write as _};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The committed model the demo runs by default (D3 = ANSFL Horizontal, path_4 held out).
+pub const DEFAULT_MODEL: &str = "models/d3-sh-s0.onnx";
+
+/// `quadposnet demo` arguments.
+#[derive(Debug, Clone, Args)]
+pub struct DemoArgs {
+    /// ONNX model (its .toml sidecar beside it). Default: models/d3-sh-s0.onnx from the
+    /// working directory or the source tree.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// GNSS outage START..END, seconds into the 40 s flight.
+    #[arg(long, default_value = "8..35", value_parser = crate::app::sim::parse_interval)]
+    pub outage: Interval,
+    /// Output directory for demo.csv, demo-track.svg and demo-error.svg.
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+    /// Random seed of the simulator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Replay another ANSFL trajectory folder instead of the bundled one.
+    #[arg(long, value_name = "DIR")]
+    pub dataset: Option<PathBuf>,
+    /// No progress line (for logs and tests).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Why the demo could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// The model could not be found or loaded.
+    #[error("model: {0}")]
+    Model(String),
+    /// The trajectory could not be loaded.
+    #[error(transparent)]
+    Dataset(#[from] crate::sim::dataset::DatasetError),
+    /// An output file could not be written.
+    #[error("{0}")]
+    Io(String),
+    /// The run did not do what the demo is for (a bug, reported instead of hidden).
+    #[error("demo: {0}")]
+    Failed(String),
+}
+
+impl From<DemoError> for crate::error::Error {
+    fn from(e: DemoError) -> Self {
+        crate::error::Error::Io(e.to_string())
+    }
+}
+
+/// Error figures of one estimate over the outage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorStats {
+    /// Horizontal error at the end of the outage, m.
+    pub final_m: f64,
+    /// RMS horizontal error over the outage, m.
+    pub rmse_m: f64,
+    /// Largest horizontal error over the outage, m.
+    pub max_m: f64,
+}
+
+/// What the demo measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoReport {
+    /// Trajectory replayed.
+    pub trajectory: String,
+    /// Model used.
+    pub model: String,
+    /// Outage, s.
+    pub outage: Interval,
+    /// Distance flown during the outage, m.
+    pub outage_distance_m: f64,
+    /// The daemon's VPE (QuadPosNet dead reckoning) against truth.
+    pub vpe: ErrorStats,
+    /// The autopilot's EKF (fusing that VPE on source set 2) against truth.
+    pub ekf_on_vpe: ErrorStats,
+    /// The simulated EKF with no aiding since the loss (SITL-calibrated drift model).
+    pub ekf_unaided: ErrorStats,
+    /// Holding the last GNSS velocity from the start of the outage.
+    pub constant_velocity: ErrorStats,
+    /// When the daemon's 42007 set 2 reached the autopilot, s after the GNSS loss.
+    pub switch_after_s: Option<f64>,
+    /// Back on source set 1 at, s.
+    pub switch_back_at_s: Option<f64>,
+    /// The copter's mode at the end.
+    pub final_mode: u32,
+    /// Failsafe to LAND happened.
+    pub failsafe: bool,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+/// Find the model: the flag, else [`DEFAULT_MODEL`] in the working directory, else in the source tree.
+pub fn resolve_model(flag: Option<&Path>) -> Result<PathBuf, DemoError> {
+    if let Some(p) = flag {
+        return Ok(p.to_path_buf());
+    }
+    let here = PathBuf::from(DEFAULT_MODEL);
+    if here.exists() {
+        return Ok(here);
+    }
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_MODEL);
+    if src.exists() {
+        return Ok(src);
+    }
+    Err(DemoError::Model(format!(
+        "{DEFAULT_MODEL} not found (run from the repository root or pass --model FILE)"
+    )))
+}
+
+fn h(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+fn stats(errs: &[f64]) -> ErrorStats {
+    let n = errs.len().max(1) as f64;
+    ErrorStats {
+        final_m: errs.last().copied().unwrap_or(f64::NAN),
+        rmse_m: (errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
+        max_m: errs.iter().copied().fold(0.0, f64::max),
+    }
+}
+
+/// Score a finished run over `outage`.
+fn score(r: &SimReport, d: &Dataset, outage: Interval) -> Result<ScoreRows, DemoError> {
+    let rows: Vec<&SeriesRow> = r
+        .series
+        .iter()
+        .filter(|s| s.t_s >= outage.start_s && s.t_s < outage.end_s)
+        .collect();
+    let first = rows
+        .first()
+        .ok_or_else(|| DemoError::Failed("no samples inside the outage".into()))?;
+    let t0 = first.t_s;
+    let p0 = first.truth_ned_m;
+    let v0 = d.truth_at(t0).vel_ned_mps;
+    let mut out = ScoreRows::default();
+    let mut prev = p0;
+    for s in rows {
+        let dt = s.t_s - t0;
+        let cv = [p0[0] + v0[0] * dt, p0[1] + v0[1] * dt, p0[2] + v0[2] * dt];
+        let vpe = s
+            .vpe_ned_m
+            .ok_or_else(|| DemoError::Failed("no VPE reached the autopilot".into()))?;
+        out.t_s.push(s.t_s);
+        out.vpe.push(h(vpe, s.truth_ned_m));
+        out.ekf.push(h(s.ekf_ned_m, s.truth_ned_m));
+        out.unaided
+            .push(s.unaided_ned_m.map(|u| h(u, s.truth_ned_m)).unwrap_or(0.0));
+        out.cv.push(h(cv, s.truth_ned_m));
+        out.cv_track.push(cv);
+        out.distance_m += h(s.truth_ned_m, prev);
+        prev = s.truth_ned_m;
+    }
+    Ok(out)
+}
+
+#[derive(Debug, Default)]
+struct ScoreRows {
+    t_s: Vec<f64>,
+    vpe: Vec<f64>,
+    ekf: Vec<f64>,
+    unaided: Vec<f64>,
+    cv: Vec<f64>,
+    cv_track: Vec<[f64; 3]>,
+    distance_m: f64,
+}
+
+/// Run the demo with an already loaded regressor (tests use doubles; the CLI loads the model).
+pub fn run_demo_with(
+    args: &DemoArgs,
+    regressor: Box<dyn Regressor>,
+    model_name: &str,
+) -> Result<DemoReport, DemoError> {
+    let wall = Instant::now();
+    let dataset = match &args.dataset {
+        Some(dir) => Dataset::load_ansfl_dir(dir, 1)?,
+        None => Dataset::demo()?,
+    };
+    let duration_s = dataset.duration_s();
+    let outage = args.outage;
+    if outage.start_s >= duration_s {
+        return Err(DemoError::Failed(format!(
+            "the outage starts at {} s but the flight is {duration_s:.1} s",
+            outage.start_s
+        )));
+    }
+    let sim = Sim::new(
+        SimConfig {
+            autopilot: AutopilotConfig {
+                gps_outages: vec![outage],
+                ..Default::default()
+            },
+            seed: args.seed,
+            ..Default::default()
+        },
+        Scenario::Dataset(Box::new(dataset.clone())),
+    );
+    let cfg = Config::default();
+    let ids = Addressing {
+        vehicle_system_id: cfg.mavlink.vehicle_system_id,
+        our_system_id: cfg.mavlink.system_id,
+        our_component_id: cfg.mavlink.component_id,
+    };
+    let engine = Engine::new(cfg.engine_config(), Some(regressor));
+    let mut ls = Lockstep::new(sim, engine, ids);
+    ls.keep_outputs = false;
+
+    let tty = std::io::stderr().is_terminal() && !args.quiet;
+    if !args.quiet {
+        eprintln!(
+            "demo: replaying {} ({duration_s:.0} s) through the simulated ArduCopter; daemon with {model_name}; GNSS lost {:.0}..{:.0} s",
+            dataset.name,
+            outage.start_s,
+            outage.end_s.min(duration_s)
+        );
+    }
+    let quiet = args.quiet;
+    ls.run_until((duration_s * 1e6) as u64, |sim, engine| {
+        if quiet {
+            return;
+        }
+        let ap = sim.autopilot();
+        let t = sim.t_us() as f64 * 1e-6;
+        let width = 30usize;
+        let done = ((t / duration_s) * width as f64).round() as usize;
+        let bar: String = (0..width).map(|i| if i < done { '#' } else { '.' }).collect();
+        let st = engine.status();
+        let line = format!(
+            "[{bar}] {t:4.0}/{duration_s:.0} s  GNSS {}  daemon {:?}  EKF set {} {}  VPE {:5.1} m from truth",
+            if ap.gps_ok(sim.t_us()) { "ok  " } else { "LOST" },
+            st.nav,
+            ap.source_set(),
+            mode::name(ap.mode()),
+            ap.vpe_stats().last.map(|v| v.err_h_m).unwrap_or(f64::NAN),
+        );
+        if tty {
+            eprint!("\r{line}\x1b[K");
+            let _ = std::io::stderr().flush();
+        } else if (t as u64).is_multiple_of(5) {
+            eprintln!("{line}");
+        }
+    });
+    if tty {
+        eprintln!();
+    }
+    let mut events = ls.sim.take_events();
+    let report = ls.sim.report();
+    events.extend(report.events.iter().cloned());
+    let sc = score(&report, &dataset, outage)?;
+
+    let sets: Vec<(f64, u8)> = events
+        .iter()
+        .filter_map(|e| match e {
+            ApEvent::SourceSet { t_s, set } => Some((*t_s, *set)),
+            _ => None,
+        })
+        .collect();
+    let switch_after_s = sets
+        .iter()
+        .find(|(t, s)| *s == 2 && *t >= outage.start_s)
+        .map(|(t, _)| t - outage.start_s);
+    let switch_back_at_s = sets
+        .iter()
+        .find(|(t, s)| *s == 1 && *t >= outage.start_s)
+        .map(|(t, _)| *t);
+    let failsafe = events
+        .iter()
+        .any(|e| matches!(e, ApEvent::Mode { mode: m, .. } if *m == mode::LAND));
+
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| DemoError::Io(format!("{}: {e}", args.out.display())))?;
+    let files = write_outputs(&args.out, &report, &sc, outage)?;
+    let rep = DemoReport {
+        trajectory: dataset.name.clone(),
+        model: model_name.into(),
+        outage: Interval {
+            start_s: outage.start_s,
+            end_s: outage.end_s.min(duration_s),
+        },
+        outage_distance_m: sc.distance_m,
+        vpe: stats(&sc.vpe),
+        ekf_on_vpe: stats(&sc.ekf),
+        ekf_unaided: stats(&sc.unaided),
+        constant_velocity: stats(&sc.cv),
+        switch_after_s,
+        switch_back_at_s,
+        final_mode: report.mode,
+        failsafe,
+        wall_s: wall.elapsed().as_secs_f64(),
+        files,
+    };
+    Ok(rep)
+}
+
+fn write_outputs(
+    dir: &Path,
+    r: &SimReport,
+    sc: &ScoreRows,
+    outage: Interval,
+) -> Result<Vec<PathBuf>, DemoError> {
+    let w = |name: &str, text: String| -> Result<PathBuf, DemoError> {
+        let p = dir.join(name);
+        std::fs::write(&p, text).map_err(|e| DemoError::Io(format!("{}: {e}", p.display())))?;
+        Ok(p)
+    };
+    let mut files = vec![w("demo.csv", crate::app::sim::series_csv(r))?];
+    let ne = |f: &dyn Fn(&SeriesRow) -> Option<[f64; 3]>| -> Vec<(f64, f64)> {
+        r.series
+            .iter()
+            .filter_map(|s| f(s).map(|p| (p[1], p[0])))
+            .collect()
+    };
+    let in_outage = |s: &SeriesRow| s.t_s >= outage.start_s && s.t_s < outage.end_s;
+    let track = Plot {
+        title: "ANSFL Horizontal/path_4: GNSS lost, dead reckoning (top view)".into(),
+        x_label: "East (m)".into(),
+        y_label: "North (m)".into(),
+        equal_aspect: true,
+        series: vec![
+            Series::new("truth (RTK)", "#222222", ne(&|s| Some(s.truth_ned_m))),
+            Series::new(
+                "QuadPosNet VPE during the outage",
+                "#d62728",
+                ne(&|s| if in_outage(s) { s.vpe_ned_m } else { None }),
+            ),
+            Series::new(
+                "EKF without aiding (model)",
+                "#1f77b4",
+                ne(&|s| if in_outage(s) { s.unaided_ned_m } else { None }),
+            )
+            .dashed(),
+            Series::new(
+                "hold last GNSS velocity",
+                "#2ca02c",
+                sc.cv_track.iter().map(|p| (p[1], p[0])).collect(),
+            )
+            .dashed(),
+        ],
+    };
+    files.push(w("demo-track.svg", track.to_svg())?);
+    let pts = |v: &[f64]| sc.t_s.iter().copied().zip(v.iter().copied()).collect();
+    let err = Plot {
+        title: "Horizontal error against truth during the GNSS outage".into(),
+        x_label: "time (s)".into(),
+        y_label: "error (m)".into(),
+        equal_aspect: false,
+        series: vec![
+            Series::new("QuadPosNet VPE", "#d62728", pts(&sc.vpe)),
+            Series::new("EKF on VPE (source set 2)", "#ff7f0e", pts(&sc.ekf)).dashed(),
+            Series::new("EKF without aiding (model)", "#1f77b4", pts(&sc.unaided)),
+            Series::new("hold last GNSS velocity", "#2ca02c", pts(&sc.cv)),
+        ],
+    };
+    files.push(w("demo-error.svg", err.to_svg())?);
+    let mut csv = String::from("t_s,err_vpe_m,err_ekf_m,err_unaided_m,err_const_vel_m\n");
+    for i in 0..sc.t_s.len() {
+        let _ = writeln!(
+            csv,
+            "{:.2},{:.3},{:.3},{:.3},{:.3}",
+            sc.t_s[i], sc.vpe[i], sc.ekf[i], sc.unaided[i], sc.cv[i]
+        );
+    }
+    files.push(w("demo-errors.csv", csv)?);
+    Ok(files)
+}
+
+/// The printed summary.
+pub fn summary(r: &DemoReport) -> String {
+    let mut s = String::new();
+    let dur = r.outage.end_s - r.outage.start_s;
+    let _ = writeln!(
+        s,
+        "\nGNSS outage {:.0}..{:.0} s ({dur:.0} s, {:.0} m flown) on {}; model {}",
+        r.outage.start_s, r.outage.end_s, r.outage_distance_m, r.trajectory, r.model
+    );
+    let _ = writeln!(
+        s,
+        "  {:<44} {:>9} {:>9} {:>9}",
+        "horizontal error vs RTK truth", "final", "RMSE", "max"
+    );
+    let row = |s: &mut String, name: &str, e: &ErrorStats| {
+        let _ = writeln!(
+            s,
+            "  {:<44} {:>7.1} m {:>7.1} m {:>7.1} m",
+            name, e.final_m, e.rmse_m, e.max_m
+        );
+    };
+    row(&mut s, "QuadPosNet dead reckoning (VPE sent)", &r.vpe);
+    row(
+        &mut s,
+        "autopilot EKF fusing it (source set 2)",
+        &r.ekf_on_vpe,
+    );
+    row(
+        &mut s,
+        "no aiding: EKF drift (SITL-calibrated model)",
+        &r.ekf_unaided,
+    );
+    row(
+        &mut s,
+        "no aiding: hold last GNSS velocity",
+        &r.constant_velocity,
+    );
+    let _ = writeln!(
+        s,
+        "  42007 set 2 reached the autopilot {} after the loss; back on GPS at {}; mode at the end {}{}",
+        r.switch_after_s
+            .map(|t| format!("{t:.2} s"))
+            .unwrap_or_else(|| "never".into()),
+        r.switch_back_at_s
+            .map(|t| format!("{t:.1} s"))
+            .unwrap_or_else(|| "-".into()),
+        mode::name(r.final_mode),
+        if r.failsafe { " (EKF failsafe fired)" } else { "" }
+    );
+    let _ = writeln!(
+        s,
+        "  (without the switch the EKF failsafe would have landed the copter {:.0} s into the outage)",
+        crate::sim::autopilot::FAILSAFE_AFTER_US as f64 * 1e-6
+    );
+    let files: Vec<String> = r.files.iter().map(|p| p.display().to_string()).collect();
+    let _ = writeln!(s, "  wrote {}", files.join(", "));
+    let _ = writeln!(s, "  finished in {:.1} s wall time", r.wall_s);
+    let _ = writeln!(
+        s,
+        "  data: ANSFL quadrotor dataset (Hurwitz & Klein 2023), CC BY 4.0; see data/demo/README.md"
+    );
+    s
+}
+
+/// Load the model for the demo.
+pub fn load_model(path: &Path) -> Result<Box<dyn Regressor>, DemoError> {
+    let _ = path;
+    Err(DemoError::Model(
+        "model loading (crate::nn) is not on this branch yet".into(),
+    ))
+}
+
+/// `quadposnet demo`: run, print the summary, return the report.
+pub fn run_demo(args: &DemoArgs) -> Result<DemoReport, DemoError> {
+    let path = resolve_model(args.model.as_deref())?;
+    let reg = load_model(&path)?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string());
+    let r = run_demo_with(args, reg, &name)?;
+    print!("{}", summary(&r));
+    Ok(r)
+}
