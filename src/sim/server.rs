@@ -359,7 +359,12 @@ pub async fn serve(
         }
 
         let now_us = (start.elapsed().as_secs_f64() * speedup * 1e6) as u64;
-        let end_us = cfg.duration_s.map(|d| (d * 1e6) as u64);
+        let replay_end = sim.duration_s().filter(|_| !cfg.hold_at_end);
+        let end_s = match (cfg.duration_s, replay_end) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        let end_us = end_s.map(|d| (d * 1e6).round() as u64);
         let target = end_us.map_or(now_us, |e| now_us.min(e));
         // a finished replay holds its last sample (truth is clamped at the end)
         sim.advance(target, &mut out);
