@@ -163,9 +163,8 @@ async fn tcp_server_serves_clients_and_goes_silent_when_scripted() {
     }
     let att: Vec<f64> = got
         .iter()
-        .filter_map(|(t, m)| {
-            matches!(m, MavMessage::ATTITUDE(_)).then(|| t.duration_since(t0).as_secs_f64())
-        })
+        .filter(|(_, m)| matches!(m, MavMessage::ATTITUDE(_)))
+        .map(|(t, _)| t.duration_since(t0).as_secs_f64())
         .collect();
     assert!(att.len() > 40, "{} ATTITUDE", att.len());
     // nothing during the scripted silence (sim time 1..2 s ≈ wall time here)
