@@ -31,12 +31,15 @@ pub struct Lockstep {
     seq_sim: u8,
     seq_eng: u8,
     next_tick_us: u64,
+    pending_engine_out: Vec<Output>,
     /// Every engine output with its engine time (when `keep_outputs`).
     pub outputs: Vec<(u64, Output)>,
     /// Keep engine outputs in [`Lockstep::outputs`].
     pub keep_outputs: bool,
     /// Frames that failed to decode on either side.
     pub decode_errors: u64,
+    /// Scripted link silence, sim time: nothing crosses in either direction inside.
+    pub silence: Vec<super::autopilot::Interval>,
 }
 
 impl Lockstep {
@@ -51,10 +54,36 @@ impl Lockstep {
             seq_sim: 0,
             seq_eng: 0,
             next_tick_us: 0,
+            pending_engine_out: Vec::new(),
             outputs: Vec::new(),
             keep_outputs: true,
             decode_errors: 0,
+            silence: Vec::new(),
         }
+    }
+
+    /// Deliver `msg` to the engine now, as if sent by (`from_system`, `from_component`)
+    /// (e.g. a ground station's RC_CHANNELS_OVERRIDE or COMMAND_LONG). Engine outputs it
+    /// causes go to the simulator on the next step.
+    pub fn inject_to_engine(
+        &mut self,
+        from_system: u8,
+        from_component: u8,
+        msg: &mavlink::dialects::ardupilotmega::MavMessage,
+    ) {
+        let te = self.sim.t_us() + ENGINE_EPOCH_US;
+        let bytes = encode_v2(from_system, from_component, 0, msg);
+        let mut dec = FrameDecoder::new();
+        dec.push(&bytes);
+        let mut outs = Vec::new();
+        while let Some(FrameEvent::Frame(f)) = dec.next_event() {
+            if let Ok(m) = f.decode() {
+                if let Ok(input) = decode(&self.ids, f.system_id, f.component_id, &m) {
+                    self.engine.step(te, &input, &mut outs);
+                }
+            }
+        }
+        self.pending_engine_out.extend(outs);
     }
 
     /// Run until sim time `until_us`, calling `each_s` about once per simulated second.
@@ -70,6 +99,11 @@ impl Lockstep {
             let t = self.sim.t_us() + self.sim.dt_us;
             self.sim.advance(t, &mut sim_out);
             let te = t + ENGINE_EPOCH_US;
+            let quiet = self.silence.iter().any(|s| s.contains_us(t));
+            eng_out.append(&mut self.pending_engine_out);
+            if quiet {
+                sim_out.clear();
+            }
             for m in sim_out.drain(..) {
                 let bytes = encode_v2(sys, comp, self.seq_sim, &m);
                 self.seq_sim = self.seq_sim.wrapping_add(1);
@@ -93,7 +127,12 @@ impl Lockstep {
             }
             let mut replies = Vec::new();
             for o in eng_out.drain(..) {
-                if let Some(m) = encode(&o, &self.ids, (te / 1000) as u32) {
+                let m = if quiet {
+                    None
+                } else {
+                    encode(&o, &self.ids, (te / 1000) as u32)
+                };
+                if let Some(m) = m {
                     let bytes = encode_v2(
                         self.ids.our_system_id,
                         self.ids.our_component_id,
