@@ -186,3 +186,51 @@ fn lockstep_runs_are_deterministic() {
     };
     assert_eq!(run(), run());
 }
+
+#[test]
+fn a_perfect_model_dead_reckons_a_3_mps_flight_to_within_half_a_metre() {
+    use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
+    let v = [3.0, 1.0, 0.0];
+    let mut ls = hover(
+        Interval {
+            start_s: 12.0,
+            end_s: f64::INFINITY,
+        },
+        true,
+    );
+    ls.engine = Engine::new(
+        EngineConfig::default(),
+        Some(Box::new(ConstantVelocity::new(v))),
+    );
+    let sp = MavMessage::SET_POSITION_TARGET_LOCAL_NED(apm::SET_POSITION_TARGET_LOCAL_NED_DATA {
+        vx: v[0] as f32,
+        vy: v[1] as f32,
+        vz: 0.0,
+        type_mask: apm::PositionTargetTypemask::from_bits_truncate(0x0DC7),
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: apm::MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    });
+    let mut errs = Vec::new();
+    for s in 1..=32u64 {
+        let mut o = Vec::new();
+        ls.sim.handle(255, 190, &sp, &mut o);
+        ls.run_until(s * 1_000_000, |_, _| {});
+        if let Some(last) = ls.sim.autopilot().vpe_stats().last {
+            errs.push((s, last.err_h_m));
+        }
+    }
+    let tr = ls.sim.truth();
+    assert!(
+        (tr.vel_ned_mps[0] - 3.0).abs() < 0.05,
+        "{:?}",
+        tr.vel_ned_mps
+    );
+    let worst = errs
+        .iter()
+        .filter(|(s, _)| *s > 12)
+        .map(|(_, e)| *e)
+        .fold(0.0, f64::max);
+    assert!(worst < 0.5, "{errs:?}");
+}
