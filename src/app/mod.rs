@@ -2,12 +2,27 @@
 
 pub mod demo;
 pub mod fly;
+pub mod replay;
+pub mod replay_cli;
 pub mod score;
 pub mod sim;
 
 use crate::cli::{Cli, Command};
 use crate::error::Error;
 use std::process::ExitCode;
+
+/// The configured model, or None when `[model] path` is empty.
+pub fn load_model(
+    cfg: &crate::config::Config,
+) -> Result<Option<Box<dyn crate::engine::regressor::Regressor>>, Error> {
+    if cfg.model.path.as_os_str().is_empty() {
+        return Ok(None);
+    }
+    Err(Error::Io(format!(
+        "{}: model loading arrives with the models branch",
+        cfg.model.path.display()
+    )))
+}
 
 /// Run the subcommand the command line asks for.
 pub fn main(cli: Cli) -> Result<ExitCode, Error> {
@@ -39,6 +54,15 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
                 r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
             );
             println!("wrote {} and {}", r.csv.display(), r.svg.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Replay(args) => {
+            if let Some(m) = &args.model {
+                cfg.model.path = m.clone();
+            }
+            let regressor = load_model(&cfg)?;
+            let stdout = std::io::stdout();
+            score::replay_scored(args, &cfg, regressor, &mut stdout.lock())?;
             Ok(ExitCode::SUCCESS)
         }
     }
