@@ -234,3 +234,128 @@ fn a_perfect_model_dead_reckons_a_3_mps_flight_to_within_half_a_metre() {
         .fold(0.0, f64::max);
     assert!(worst < 0.5, "{errs:?}");
 }
+
+#[test]
+fn against_the_px4_flavour_the_daemon_gets_highres_imu_and_sends_no_source_switch() {
+    use quadposnet::sim::autopilot::Flavor;
+    let sim = Sim::new(
+        SimConfig {
+            autopilot: AutopilotConfig {
+                flavor: Flavor::Px4,
+                gps_outages: vec![Interval {
+                    start_s: 6.0,
+                    end_s: f64::INFINITY,
+                }],
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        Scenario::Vehicle {
+            start_pos_ned_m: [0.0, 0.0, -10.0],
+            start_yaw_rad: 0.0,
+            limits: VehicleLimits::default(),
+            gains: VehicleGains::default(),
+        },
+    );
+    let engine = Engine::new(
+        EngineConfig::default(),
+        Some(Box::new(ConstantVelocity::new([0.0; 3]))),
+    );
+    let mut ls = Lockstep::new(sim, engine, IDS);
+    ls.run_until(12_000_000, |_, _| {});
+    assert_eq!(ls.sim.autopilot().stream_interval_us(105), Some(5000));
+    assert_eq!(ls.sim.autopilot().stream_interval_us(27), None);
+    let events = ls.sim.take_events();
+    assert!(source_sets(&events).is_empty());
+    assert!(!events
+        .iter()
+        .any(|e| matches!(e, ApEvent::Command { command: 42007, .. })));
+    // dead reckoning still feeds VPE (PX4 maps its usec through TIMESYNC)
+    assert!(ls.sim.report().vpe.count > 300);
+    assert!(ls.engine.status().windows > 10);
+}
+
+#[test]
+fn an_autopilot_reboot_mid_dead_reckoning_is_detected_and_the_streams_requested_again() {
+    let sim = Sim::new(
+        SimConfig {
+            autopilot: AutopilotConfig {
+                gps_outages: vec![Interval {
+                    start_s: 6.0,
+                    end_s: f64::INFINITY,
+                }],
+                reboots_s: vec![10.0],
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        Scenario::Vehicle {
+            start_pos_ned_m: [0.0, 0.0, -10.0],
+            start_yaw_rad: 0.0,
+            limits: VehicleLimits::default(),
+            gains: VehicleGains::default(),
+        },
+    );
+    let engine = Engine::new(
+        EngineConfig::default(),
+        Some(Box::new(ConstantVelocity::new([0.0; 3]))),
+    );
+    let mut ls = Lockstep::new(sim, engine, IDS);
+    ls.run_until(20_000_000, |_, _| {});
+    let events = ls.sim.take_events();
+    // rate requests after the reboot (boot at 11.5 s)
+    let after: Vec<_> = events
+        .iter()
+        .filter(
+            |e| matches!(e, ApEvent::Command { t_s, command: 511, result: 0, .. } if *t_s > 11.5),
+        )
+        .collect();
+    assert!(after.len() >= 5, "{after:?}");
+    assert_eq!(ls.sim.autopilot().stream_interval_us(27), Some(5000));
+    let texts: Vec<_> = ls
+        .outputs
+        .iter()
+        .filter_map(|(_, o)| match o {
+            Output::StatusText { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.contains("reboot")), "{texts:?}");
+}
+
+/// A rebooted ArduPilot comes back on source set 1; with GNSS still gone its EKF fails over to
+/// LAND 8 s later unless the daemon selects set 2 again. Found with this simulator: the engine
+/// re-requests its streams after a reboot but does not re-send 42007 (reported to the engine
+/// owner; run with `cargo test -- --ignored` once fixed).
+#[test]
+#[ignore = "engine does not re-send MAV_CMD_SET_EKF_SOURCE_SET after an autopilot reboot"]
+fn after_a_reboot_mid_dead_reckoning_the_daemon_selects_extnav_again() {
+    let sim = Sim::new(
+        SimConfig {
+            autopilot: AutopilotConfig {
+                gps_outages: vec![Interval {
+                    start_s: 6.0,
+                    end_s: f64::INFINITY,
+                }],
+                reboots_s: vec![10.0],
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        Scenario::Vehicle {
+            start_pos_ned_m: [0.0, 0.0, -10.0],
+            start_yaw_rad: 0.0,
+            limits: VehicleLimits::default(),
+            gains: VehicleGains::default(),
+        },
+    );
+    let engine = Engine::new(
+        EngineConfig::default(),
+        Some(Box::new(ConstantVelocity::new([0.0; 3]))),
+    );
+    let mut ls = Lockstep::new(sim, engine, IDS);
+    ls.run_until(22_000_000, |_, _| {});
+    let sets = source_sets(&ls.sim.take_events());
+    assert!(sets.iter().any(|(t, s)| *t > 11.5 && *s == 2), "{sets:?}");
+    assert_eq!(ls.sim.autopilot().mode(), mode::GUIDED);
+}

@@ -124,6 +124,10 @@ pub struct SimArgs {
     /// Scripted RC stick deflection START..END (RC_CHANNELS ch1 = 1700). Repeatable.
     #[arg(long, value_name = "START..END", value_parser = parse_interval)]
     pub rc_override: Vec<Interval>,
+    /// Scripted autopilot reboot at SECONDS (silent 1.5 s, boot time restarts, streams reset,
+    /// EKF back on source set 1). Repeatable.
+    #[arg(long, value_name = "SECONDS")]
+    pub reboot_at: Vec<f64>,
     /// Imitate PX4 (HIGHRES_IMU, ESTIMATOR_STATUS, no 42007) instead of ArduCopter 4.5.5.
     #[arg(long)]
     pub px4: bool,
@@ -219,6 +223,11 @@ impl SimArgs {
                 gps_outages: self.gps_outage.clone(),
                 mode_script,
                 rc_override: self.rc_override.clone(),
+                reboots_s: {
+                    let mut r = self.reboot_at.clone();
+                    r.sort_by(f64::total_cmp);
+                    r
+                },
                 armed: !self.disarmed,
                 mode: self.mode,
                 ..Default::default()

@@ -143,6 +143,8 @@ pub const FAILSAFE_AFTER_US: u64 = 8_000_000;
 pub const STOP_AIDING_AFTER_US: u64 = 15_000_000;
 /// The failsafe clears this long after aiding returns, µs (measured 1.0–1.06 s).
 pub const FAILSAFE_CLEAR_AFTER_US: u64 = 1_000_000;
+/// A rebooting autopilot says nothing for this long, µs.
+pub const REBOOT_SILENCE_US: u64 = 1_500_000;
 /// Copter guided velocity/acceleration commands time out after this long, µs.
 pub const GUIDED_TIMEOUT_US: u64 = 3_000_000;
 
@@ -197,6 +199,9 @@ pub struct AutopilotConfig {
     pub mode_script: Vec<(f64, u32)>,
     /// Scripted RC stick deflection (RC_CHANNELS shows ch1 at 1700 inside).
     pub rc_override: Vec<Interval>,
+    /// Scripted reboots, s: silent for [`REBOOT_SILENCE_US`], then boot time restarts from 0,
+    /// streams go back to their defaults and the EKF starts over on source set 1.
+    pub reboots_s: Vec<f64>,
     /// EKF position noise while aiding (1σ per axis), m.
     pub ekf_noise_m: f64,
     /// Unaided drift coefficient: horizontal error = k·t³, m/s³ (0.3 m at 7 s by default).
@@ -225,6 +230,7 @@ impl Default for AutopilotConfig {
             gps_outages: Vec::new(),
             mode_script: Vec::new(),
             rc_override: Vec::new(),
+            reboots_s: Vec::new(),
             ekf_noise_m: 0.02,
             unaided_drift_m_per_s3: 0.3 / 343.0,
             max_stream_hz: 400.0,
@@ -390,6 +396,10 @@ pub struct Autopilot {
     last_truth: Option<TruthState>,
     setpoints: u64,
     seq_cmds: u64,
+    /// Simulation time of the last boot, µs (boot time = t − this).
+    boot_base_us: u64,
+    reboots_done: usize,
+    rebooting_until_us: u64,
 }
 
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
@@ -451,6 +461,9 @@ impl Autopilot {
             last_truth: None,
             setpoints: 0,
             seq_cmds: 0,
+            boot_base_us: 0,
+            reboots_done: 0,
+            rebooting_until_us: 0,
             cfg,
         }
     }
@@ -662,8 +675,22 @@ impl Autopilot {
             self.script_done += 1;
             self.set_mode(t_us, m, "script");
         }
+        if let Some(&at_s) = self.cfg.reboots_s.get(self.reboots_done) {
+            if Self::t_s(t_us) >= at_s {
+                self.reboots_done += 1;
+                self.reboot(t_us);
+            }
+        }
         self.update_ekf(t_us, dt_s, truth);
-        self.emit_streams(t_us, truth, imu, out);
+        if t_us < self.rebooting_until_us {
+            self.texts.clear();
+            return;
+        }
+        let imu = ImuReading {
+            t_us: imu.t_us.saturating_sub(self.boot_base_us),
+            ..*imu
+        };
+        self.emit_streams(t_us, truth, &imu, out);
         for (sev, text) in std::mem::take(&mut self.texts) {
             out.push(MavMessage::STATUSTEXT(apm::STATUSTEXT_DATA {
                 severity: sev,
@@ -845,6 +872,36 @@ impl Autopilot {
         }
     }
 
+    /// Reboot now: silent for a while, then boot time from 0, default streams, EKF on set 1.
+    fn reboot(&mut self, t_us: u64) {
+        self.rebooting_until_us = t_us + REBOOT_SILENCE_US;
+        self.boot_base_us = self.rebooting_until_us;
+        self.streams.clear();
+        for &(id, hz) in &self.cfg.default_rates {
+            if hz > 0.0 {
+                self.streams.insert(
+                    id,
+                    Stream {
+                        interval_us: (1e6 / hz).round() as u64,
+                        next_us: self.rebooting_until_us,
+                    },
+                );
+            }
+        }
+        self.ekf.source_set = 1;
+        self.ekf.last_vpe_us = None;
+        self.ekf.last_reset_counter = None;
+        self.events.push(ApEvent::Text {
+            t_s: Self::t_s(t_us),
+            text: "(rebooting)".into(),
+        });
+    }
+
+    /// True while a scripted reboot keeps the autopilot silent.
+    pub fn rebooting(&self, t_us: u64) -> bool {
+        t_us < self.rebooting_until_us
+    }
+
     /// Take one received message from (`from_system`, `from_component`); replies go to `out`.
     pub fn handle(
         &mut self,
@@ -854,6 +911,9 @@ impl Autopilot {
         msg: &MavMessage,
         out: &mut Vec<MavMessage>,
     ) {
+        if self.rebooting(t_us) {
+            return;
+        }
         match msg {
             MavMessage::COMMAND_LONG(c) => {
                 if !self.for_us(c.target_system, c.target_component) {
@@ -1249,7 +1309,8 @@ impl Autopilot {
         imu: &ImuReading,
     ) -> Option<MavMessage> {
         let ap = self.cfg.flavor == Flavor::ArduPilot;
-        let boot_ms = (t_us / 1000) as u32;
+        let boot_us = t_us.saturating_sub(self.boot_base_us);
+        let boot_ms = (boot_us / 1000) as u32;
         let est = self.est_pos(truth);
         Some(match id {
             msg_id::HEARTBEAT => {
@@ -1330,7 +1391,7 @@ impl Autopilot {
                 let v = truth.vel_ned_mps;
                 let spd = v[0].hypot(v[1]);
                 MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
-                    time_usec: t_us,
+                    time_usec: boot_us,
                     lat: if ok { (lat * 1e7).round() as i32 } else { 0 },
                     lon: if ok { (lon * 1e7).round() as i32 } else { 0 },
                     alt: if ok { (alt * 1e3).round() as i32 } else { 0 },
@@ -1464,7 +1525,7 @@ impl Autopilot {
                 let ok = self.has_position(t_us);
                 let flags = if ok { 0x7f } else { 0x25 };
                 MavMessage::ESTIMATOR_STATUS(apm::ESTIMATOR_STATUS_DATA {
-                    time_usec: t_us,
+                    time_usec: boot_us,
                     pos_horiz_ratio: self.ekf.pos_horiz_variance,
                     pos_horiz_accuracy: if ok { 0.3 } else { 50.0 },
                     pos_vert_accuracy: 0.5,

@@ -165,10 +165,14 @@ pub async fn bind(cfg: &ServerConfig) -> Result<(Bound, Sockets), ServerError> {
         };
         match ep {
             Endpoint::UdpOut(peer) => {
-                let local: SocketAddr = if peer.is_ipv4() {
-                    "0.0.0.0:0".parse().expect("literal")
-                } else {
-                    "[::]:0".parse().expect("literal")
+                // stay on loopback when the peer is there
+                let local: SocketAddr = match peer {
+                    SocketAddr::V4(a) if a.ip().is_loopback() => ([127, 0, 0, 1], 0).into(),
+                    SocketAddr::V4(_) => ([0, 0, 0, 0], 0).into(),
+                    SocketAddr::V6(a) if a.ip().is_loopback() => {
+                        (std::net::Ipv6Addr::LOCALHOST, 0).into()
+                    }
+                    SocketAddr::V6(_) => (std::net::Ipv6Addr::UNSPECIFIED, 0).into(),
                 };
                 let sock = UdpSocket::bind(local).await.map_err(err)?;
                 bound.push(sock.local_addr().map_err(err)?);
