@@ -22,14 +22,20 @@ use std::io::{IsTerminal, Write as _};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The committed model the demo runs by default (D3 = ANSFL Horizontal, path_4 held out).
-pub const DEFAULT_MODEL: &str = "models/d3-sh-s0.onnx";
+/// The committed models the demo looks for, in order (D3 = ANSFL Horizontal, trained with
+/// `Horizontal/path_4` held out for testing; see `models/split.toml`).
+pub const DEFAULT_MODELS: [&str; 4] = [
+    "models/d3-mh-s0.onnx",
+    "models/d3-sh-s0.onnx",
+    "models/d3-sh-s1.onnx",
+    "models/d3-quadnet-s0.onnx",
+];
 
 /// `quadposnet demo` arguments.
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
-    /// ONNX model (its .toml sidecar beside it). Default: models/d3-sh-s0.onnx from the
-    /// working directory or the source tree.
+    /// ONNX model (its .toml sidecar beside it). Default: the first committed D3 model found
+    /// (models/d3-mh-s0.onnx, d3-sh-s0, ...) in the working directory or the source tree.
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// GNSS outage START..END, seconds into the 40 s flight.
@@ -102,6 +108,8 @@ pub struct DemoReport {
     pub ekf_unaided: ErrorStats,
     /// Holding the last GNSS velocity from the start of the outage.
     pub constant_velocity: ErrorStats,
+    /// Pure IMU integration (strapdown) from the true state at the start of the outage.
+    pub strapdown: ErrorStats,
     /// When the daemon's 42007 set 2 reached the autopilot, s after the GNSS loss.
     pub switch_after_s: Option<f64>,
     /// Back on source set 1 at, s.
@@ -116,21 +124,27 @@ pub struct DemoReport {
     pub files: Vec<PathBuf>,
 }
 
-/// Find the model: the flag, else [`DEFAULT_MODEL`] in the working directory, else in the source tree.
+/// Find the model: the flag, else the first of [`DEFAULT_MODELS`] in the working directory,
+/// else in the source tree.
 pub fn resolve_model(flag: Option<&Path>) -> Result<PathBuf, DemoError> {
     if let Some(p) = flag {
         return Ok(p.to_path_buf());
     }
-    let here = PathBuf::from(DEFAULT_MODEL);
-    if here.exists() {
-        return Ok(here);
-    }
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join(DEFAULT_MODEL);
-    if src.exists() {
-        return Ok(src);
+    let roots = [
+        PathBuf::from("."),
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")),
+    ];
+    for m in DEFAULT_MODELS {
+        for r in &roots {
+            let p = r.join(m);
+            if p.exists() {
+                return Ok(p);
+            }
+        }
     }
     Err(DemoError::Model(format!(
-        "{DEFAULT_MODEL} not found (run from the repository root or pass --model FILE)"
+        "none of {} found (run from the repository root or pass --model FILE)",
+        DEFAULT_MODELS.join(", ")
     )))
 }
 
@@ -147,6 +161,29 @@ fn stats(errs: &[f64]) -> ErrorStats {
     }
 }
 
+/// Pure IMU integration (strapdown INS, flat-earth NED, no Earth rate) of the replayed IMU
+/// from `t0_s`, started from truth: position, velocity and attitude at `t0_s`. Positions at
+/// every IMU row from `t0_s` on, with their times.
+pub fn strapdown(d: &Dataset, t0_s: f64, t1_s: f64) -> Vec<(f64, [f64; 3])> {
+    use nalgebra::{UnitQuaternion, Vector3};
+    let start = d.truth_at(t0_s);
+    let [r, p, y] = start.rpy_rad;
+    let mut q = UnitQuaternion::from_euler_angles(r, p, y);
+    let mut v = Vector3::from(start.vel_ned_mps);
+    let mut pos = Vector3::from(start.pos_ned_m);
+    let g = Vector3::new(0.0, 0.0, crate::sim::imu::GRAVITY_MPS2);
+    let dt = 1.0 / crate::sim::dataset::ANSFL_IMU_RATE_HZ;
+    let mut out = Vec::new();
+    for row in d.imu.iter().filter(|r| r.t_s >= t0_s && r.t_s <= t1_s) {
+        out.push((row.t_s, [pos.x, pos.y, pos.z]));
+        let a_n = q * Vector3::from(row.acc_frd_mps2) + g;
+        pos += v * dt + a_n * (0.5 * dt * dt);
+        v += a_n * dt;
+        q *= UnitQuaternion::from_scaled_axis(Vector3::from(row.gyro_frd_rps) * dt);
+    }
+    out
+}
+
 /// Score a finished run over `outage`.
 fn score(r: &SimReport, d: &Dataset, outage: Interval) -> Result<ScoreRows, DemoError> {
     let rows: Vec<&SeriesRow> = r
@@ -160,6 +197,11 @@ fn score(r: &SimReport, d: &Dataset, outage: Interval) -> Result<ScoreRows, Demo
     let t0 = first.t_s;
     let p0 = first.truth_ned_m;
     let v0 = d.truth_at(t0).vel_ned_mps;
+    let ins = strapdown(d, t0, outage.end_s);
+    let ins_at = |t: f64| -> [f64; 3] {
+        let k = ins.partition_point(|(ti, _)| *ti <= t).saturating_sub(1);
+        ins.get(k).map(|x| x.1).unwrap_or(p0)
+    };
     let mut out = ScoreRows::default();
     let mut prev = p0;
     for s in rows {
@@ -175,6 +217,9 @@ fn score(r: &SimReport, d: &Dataset, outage: Interval) -> Result<ScoreRows, Demo
             .push(s.unaided_ned_m.map(|u| h(u, s.truth_ned_m)).unwrap_or(0.0));
         out.cv.push(h(cv, s.truth_ned_m));
         out.cv_track.push(cv);
+        let ip = ins_at(s.t_s);
+        out.ins.push(h(ip, s.truth_ned_m));
+        out.ins_track.push(ip);
         out.distance_m += h(s.truth_ned_m, prev);
         prev = s.truth_ned_m;
     }
@@ -189,6 +234,8 @@ struct ScoreRows {
     unaided: Vec<f64>,
     cv: Vec<f64>,
     cv_track: Vec<[f64; 3]>,
+    ins: Vec<f64>,
+    ins_track: Vec<[f64; 3]>,
     distance_m: f64,
 }
 
@@ -309,6 +356,7 @@ pub fn run_demo_with(
         ekf_on_vpe: stats(&sc.ekf),
         ekf_unaided: stats(&sc.unaided),
         constant_velocity: stats(&sc.cv),
+        strapdown: stats(&sc.ins),
         switch_after_s,
         switch_back_at_s,
         final_mode: report.mode,
@@ -366,6 +414,13 @@ fn write_outputs(
     };
     files.push(w("demo-track.svg", track.to_svg())?);
     let pts = |v: &[f64]| sc.t_s.iter().copied().zip(v.iter().copied()).collect();
+    let cap = sc
+        .vpe
+        .iter()
+        .chain(&sc.cv)
+        .chain(&sc.unaided)
+        .copied()
+        .fold(1.0, f64::max);
     let err = Plot {
         title: "Horizontal error against truth during the GNSS outage".into(),
         x_label: "time (s)".into(),
@@ -376,15 +431,27 @@ fn write_outputs(
             Series::new("EKF on VPE (source set 2)", "#ff7f0e", pts(&sc.ekf)).dashed(),
             Series::new("EKF without aiding (model)", "#1f77b4", pts(&sc.unaided)),
             Series::new("hold last GNSS velocity", "#2ca02c", pts(&sc.cv)),
+            Series::new(
+                "pure IMU integration (shown while < 2x the others)",
+                "#9467bd",
+                sc.t_s
+                    .iter()
+                    .copied()
+                    .zip(sc.ins.iter().copied())
+                    .take_while(|(_, e)| *e < 2.0 * cap)
+                    .collect(),
+            )
+            .dashed(),
         ],
     };
     files.push(w("demo-error.svg", err.to_svg())?);
-    let mut csv = String::from("t_s,err_vpe_m,err_ekf_m,err_unaided_m,err_const_vel_m\n");
+    let mut csv =
+        String::from("t_s,err_vpe_m,err_ekf_m,err_unaided_m,err_const_vel_m,err_strapdown_m\n");
     for i in 0..sc.t_s.len() {
         let _ = writeln!(
             csv,
-            "{:.2},{:.3},{:.3},{:.3},{:.3}",
-            sc.t_s[i], sc.vpe[i], sc.ekf[i], sc.unaided[i], sc.cv[i]
+            "{:.2},{:.3},{:.3},{:.3},{:.3},{:.3}",
+            sc.t_s[i], sc.vpe[i], sc.ekf[i], sc.unaided[i], sc.cv[i], sc.ins[i]
         );
     }
     files.push(w("demo-errors.csv", csv)?);
@@ -427,6 +494,11 @@ pub fn summary(r: &DemoReport) -> String {
         &mut s,
         "no aiding: hold last GNSS velocity",
         &r.constant_velocity,
+    );
+    row(
+        &mut s,
+        "no aiding: pure IMU integration (strapdown)",
+        &r.strapdown,
     );
     let _ = writeln!(
         s,
