@@ -160,7 +160,7 @@ fn on_source_set_2_the_ekf_follows_the_vpe_frame_and_stays_healthy() {
             start_s: 3.0,
             end_s: f64::INFINITY,
         }],
-        default_rates: vec![(0, 1.0), (193, 10.0), (32, 30.0)],
+        default_rates: vec![(0, 1.0), (193, 10.0), (32, 30.0), (251, 1.0)],
         ..Default::default()
     });
     let offset = [1.0f32, -0.5, 0.0];
@@ -218,7 +218,14 @@ fn on_source_set_2_the_ekf_follows_the_vpe_frame_and_stays_healthy() {
         (truth[0] + 1.0).abs() < 0.15 && (truth[1] - 0.5).abs() < 0.15,
         "{truth:?}"
     );
-    // VPE scoring: each VPE is 1.1 m off truth
+    // VPE scoring: each VPE is 1.1 m off truth, also told to the GCS as VPE_ERR
+    let told = got.iter().rev().find_map(|(_, m)| match m {
+        MavMessage::NAMED_VALUE_FLOAT(n) if n.name.to_str().unwrap_or("") == "VPE_ERR" => {
+            Some(n.value)
+        }
+        _ => None,
+    });
+    assert!((told.expect("VPE_ERR") - 1.118).abs() < 0.05);
     let st = sim.autopilot().vpe_stats();
     assert!(st.count > 500);
     assert!((st.last.unwrap().err_h_m - 1.118).abs() < 0.05);

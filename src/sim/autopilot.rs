@@ -109,6 +109,8 @@ pub mod msg_id {
     pub const ESTIMATOR_STATUS: u32 = 230;
     /// MESSAGE_INTERVAL.
     pub const MESSAGE_INTERVAL: u32 = 244;
+    /// NAMED_VALUE_FLOAT (the simulator's `VPE_ERR`: last VPE's horizontal distance to truth, m).
+    pub const NAMED_VALUE_FLOAT: u32 = 251;
 }
 
 /// Command numbers handled.
@@ -245,6 +247,7 @@ impl Default for AutopilotConfig {
                 (msg_id::EKF_STATUS_REPORT, 1.0),
                 (msg_id::ESTIMATOR_STATUS, 1.0),
                 (msg_id::SIM_STATE, 10.0),
+                (msg_id::NAMED_VALUE_FLOAT, 1.0),
             ],
             armed: true,
             mode: mode::GUIDED,
@@ -1209,6 +1212,7 @@ impl Autopilot {
                     | RC_CHANNELS
                     | SIM_STATE
                     | EKF_STATUS_REPORT
+                    | NAMED_VALUE_FLOAT
             ),
             Flavor::Px4 => matches!(
                 id,
@@ -1223,6 +1227,7 @@ impl Autopilot {
                     | RC_CHANNELS
                     | HIGHRES_IMU
                     | ESTIMATOR_STATUS
+                    | NAMED_VALUE_FLOAT
             ),
         }
     }
@@ -1531,6 +1536,14 @@ impl Autopilot {
                     pos_vert_accuracy: 0.5,
                     flags: EstimatorStatusFlags::from_bits_truncate(flags),
                     ..Default::default()
+                })
+            }
+            msg_id::NAMED_VALUE_FLOAT => {
+                let last = self.vpe.last?;
+                MavMessage::NAMED_VALUE_FLOAT(apm::NAMED_VALUE_FLOAT_DATA {
+                    time_boot_ms: boot_ms,
+                    value: last.err_h_m as f32,
+                    name: "VPE_ERR".into(),
                 })
             }
             _ => return None,
