@@ -17,6 +17,7 @@ fn args(out: &std::path::Path) -> DemoArgs {
         seed: 1,
         dataset: None,
         quiet: true,
+        fast: true,
     }
 }
 

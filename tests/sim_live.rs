@@ -69,7 +69,11 @@ async fn daemon_and_simulator_over_udp_switch_to_extnav_and_back() {
         })
         .collect();
     let to2 = sets.iter().find(|(_, s)| *s == 2).expect("42007 set 2");
-    assert!(to2.0 > 3.0 && to2.0 < 4.0, "set 2 at {} s, fix lost at 3 s", to2.0);
+    assert!(
+        to2.0 > 3.0 && to2.0 < 4.0,
+        "set 2 at {} s, fix lost at 3 s",
+        to2.0
+    );
     let back = sets.iter().find(|(t, s)| *s == 1 && *t > 6.0);
     assert!(back.is_some(), "no switch back: {sets:?}");
     // the rate plan went through: every 511 ACKed, RAW_IMU streaming at 200 Hz
@@ -87,7 +91,11 @@ async fn daemon_and_simulator_over_udp_switch_to_extnav_and_back() {
     assert!(r511.len() >= 5 && r511.iter().all(|&r| r == 0), "{r511:?}");
     // VPE from the start, fused through the outage: no failsafe
     assert!(sim.report.vpe.count > 200, "{} VPE", sim.report.vpe.count);
-    assert!(sim.report.vpe.max_err_h_m < 1.0, "{}", sim.report.vpe.max_err_h_m);
+    assert!(
+        sim.report.vpe.max_err_h_m < 1.0,
+        "{}",
+        sim.report.vpe.max_err_h_m
+    );
     assert_eq!(sim.report.mode, mode::GUIDED);
     assert_eq!(sim.counters.decode_errors, 0);
     let mut outputs = Vec::new();

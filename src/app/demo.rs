@@ -1,11 +1,13 @@
 //! `quadposnet demo`: the whole system on a laptop, no hardware, no `../shared`: a real flight (ANSFL `Horizontal/path_4`, bundled) replayed by the simulated flight controller, the daemon with a committed QuadPosNet model against it, GNSS dropped mid-flight, scored against truth.
 //!
-//! The daemon's engine and the simulator run in one process on one virtual clock
-//! ([`crate::sim::lockstep`]); every message crosses as MAVLink bytes in both directions
-//! through the same framer, decoder and encoder as a serial or UDP link, so the run is
-//! deterministic and takes seconds instead of the flight's 40 s. At the end it prints the
-//! dead-reckoning error at the end of the outage next to what no aiding would have given, and
-//! writes a CSV and two SVG plots.
+//! By default both run in this process but talk like separate programs: the simulator
+//! ([`crate::sim::server`]) sends to the live daemon ([`crate::app::live::run_live`], the same
+//! code as `quadposnet run`) over UDP on 127.0.0.1 with ephemeral ports, in real time (the
+//! flight is 40 s; the daemon stamps messages with its own clock). `--fast` instead runs the
+//! engine and the simulator on one virtual clock ([`crate::sim::lockstep`]), every message still
+//! crossing as MAVLink bytes through the same framer, decoder and encoder: deterministic, about
+//! two seconds. At the end it prints the dead-reckoning error at the end of the outage next to
+//! what no aiding would have given, and writes a CSV and two SVG plots.
 
 use crate::config::Config;
 use crate::engine::regressor::Regressor;
@@ -53,6 +55,9 @@ pub struct DemoArgs {
     /// No progress line (for logs and tests).
     #[arg(long)]
     pub quiet: bool,
+    /// Lock-step on a virtual clock instead of real time over UDP (deterministic, ~2 s).
+    #[arg(long)]
+    pub fast: bool,
 }
 
 /// Why the demo could not run.
@@ -270,55 +275,56 @@ pub fn run_demo_with(
         Scenario::Dataset(Box::new(dataset.clone())),
     );
     let cfg = Config::default();
-    let ids = Addressing {
-        vehicle_system_id: cfg.mavlink.vehicle_system_id,
-        our_system_id: cfg.mavlink.system_id,
-        our_component_id: cfg.mavlink.component_id,
-    };
-    let engine = Engine::new(cfg.engine_config(), Some(regressor));
-    let mut ls = Lockstep::new(sim, engine, ids);
-    ls.keep_outputs = false;
-
-    let tty = std::io::stderr().is_terminal() && !args.quiet;
-    if !args.quiet {
+    let quiet = args.quiet;
+    let tty = std::io::stderr().is_terminal() && !quiet;
+    if !quiet {
         eprintln!(
-            "demo: replaying {} ({duration_s:.0} s) through the simulated ArduCopter; daemon with {model_name}; GNSS lost {:.0}..{:.0} s",
+            "demo: replaying {} ({duration_s:.0} s) through the simulated ArduCopter; daemon with {model_name}; GNSS lost {:.0}..{:.0} s; {}",
             dataset.name,
             outage.start_s,
-            outage.end_s.min(duration_s)
+            outage.end_s.min(duration_s),
+            if args.fast {
+                "lock-step on a virtual clock"
+            } else {
+                "real time over UDP on 127.0.0.1"
+            }
         );
     }
-    let quiet = args.quiet;
-    ls.run_until((duration_s * 1e6) as u64, |sim, engine| {
+    let mut last_line = -1i64;
+    let mut show = |p: &Progress| {
         if quiet {
             return;
         }
-        let ap = sim.autopilot();
-        let t = sim.t_us() as f64 * 1e-6;
         let width = 30usize;
-        let done = ((t / duration_s) * width as f64).round() as usize;
-        let bar: String = (0..width).map(|i| if i < done { '#' } else { '.' }).collect();
-        let st = engine.status();
+        let done = ((p.t_s / duration_s) * width as f64).round() as usize;
+        let bar: String = (0..width)
+            .map(|i| if i < done { '#' } else { '.' })
+            .collect();
         let line = format!(
-            "[{bar}] {t:4.0}/{duration_s:.0} s  GNSS {}  daemon {:?}  EKF set {} {}  VPE {:5.1} m from truth",
-            if ap.gps_ok(sim.t_us()) { "ok  " } else { "LOST" },
-            st.nav,
-            ap.source_set(),
-            mode::name(ap.mode()),
-            ap.vpe_stats().last.map(|v| v.err_h_m).unwrap_or(f64::NAN),
+            "[{bar}] {:4.0}/{duration_s:.0} s  GNSS {}  EKF set {} {}  VPE {}  last VPE {:5.1} m from truth",
+            p.t_s,
+            if p.gps_ok { "ok  " } else { "LOST" },
+            p.source_set,
+            mode::name(p.mode),
+            p.vpe_count,
+            p.vpe_err_h_m.unwrap_or(f64::NAN),
         );
         if tty {
             eprint!("\r{line}\x1b[K");
             let _ = std::io::stderr().flush();
-        } else if (t as u64).is_multiple_of(5) {
+        } else if (p.t_s as i64) / 5 != last_line {
+            last_line = (p.t_s as i64) / 5;
             eprintln!("{line}");
         }
-    });
+    };
+    let (report, mut events) = if args.fast {
+        run_lockstep(sim, &cfg, regressor, duration_s, &mut show)
+    } else {
+        run_realtime(sim, &cfg, regressor, &mut show)?
+    };
     if tty {
         eprintln!();
     }
-    let mut events = ls.sim.take_events();
-    let report = ls.sim.report();
     events.extend(report.events.iter().cloned());
     let sc = score(&report, &dataset, outage)?;
 
@@ -365,6 +371,125 @@ pub fn run_demo_with(
         files,
     };
     Ok(rep)
+}
+
+/// Progress of either runner, for the progress line.
+#[derive(Debug, Clone, Copy, Default)]
+struct Progress {
+    t_s: f64,
+    gps_ok: bool,
+    source_set: u8,
+    mode: u32,
+    vpe_count: u64,
+    vpe_err_h_m: Option<f64>,
+}
+
+fn run_lockstep(
+    sim: Sim,
+    cfg: &Config,
+    regressor: Box<dyn Regressor>,
+    duration_s: f64,
+    show: &mut dyn FnMut(&Progress),
+) -> (SimReport, Vec<ApEvent>) {
+    let ids = Addressing {
+        vehicle_system_id: cfg.mavlink.vehicle_system_id,
+        our_system_id: cfg.mavlink.system_id,
+        our_component_id: cfg.mavlink.component_id,
+    };
+    let engine = Engine::new(cfg.engine_config(), Some(regressor));
+    let mut ls = Lockstep::new(sim, engine, ids);
+    ls.keep_outputs = false;
+    ls.run_until((duration_s * 1e6) as u64, |sim, _| {
+        let ap = sim.autopilot();
+        show(&Progress {
+            t_s: sim.t_us() as f64 * 1e-6,
+            gps_ok: ap.gps_ok(sim.t_us()),
+            source_set: ap.source_set(),
+            mode: ap.mode(),
+            vpe_count: ap.vpe_stats().count,
+            vpe_err_h_m: ap.vpe_stats().last.map(|v| v.err_h_m),
+        })
+    });
+    let events = ls.sim.take_events();
+    (ls.sim.report(), events)
+}
+
+fn run_realtime(
+    sim: Sim,
+    cfg: &Config,
+    regressor: Box<dyn Regressor>,
+    show: &mut dyn FnMut(&Progress),
+) -> Result<(SimReport, Vec<ApEvent>), DemoError> {
+    use crate::app::live::{run_live, LiveOptions, LiveTaps};
+    use crate::sim::server::{self, Endpoint, ServerConfig, SimProgress};
+    use tokio_util::sync::CancellationToken;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| DemoError::Io(format!("tokio runtime: {e}")))?;
+    rt.block_on(async {
+        let mut cfg = cfg.clone();
+        cfg.link.address = "udpin:127.0.0.1:0".into();
+        cfg.record.enabled = false;
+        let mut opts =
+            LiveOptions::from_config(&cfg).map_err(|e| DemoError::Failed(e.to_string()))?;
+        opts.regressor = Some(regressor);
+        opts.stats_interval_ms = 0;
+        let (open_tx, mut open_rx) = tokio::sync::mpsc::unbounded_channel();
+        opts.taps = LiveTaps {
+            opened: Some(open_tx),
+            ..LiveTaps::default()
+        };
+        let daemon_token = CancellationToken::new();
+        let daemon = tokio::spawn(run_live(opts, daemon_token.clone()));
+        let local = tokio::time::timeout(std::time::Duration::from_secs(10), open_rx.recv())
+            .await
+            .ok()
+            .flatten()
+            .flatten()
+            .ok_or_else(|| DemoError::Failed("the daemon's UDP link did not open".into()))?;
+        let scfg = ServerConfig {
+            endpoints: vec![Endpoint::UdpOut(([127, 0, 0, 1], local.port()).into())],
+            ..ServerConfig::default()
+        };
+        let (_, sockets) = server::bind(&scfg)
+            .await
+            .map_err(|e| DemoError::Failed(e.to_string()))?;
+        let (ptx, mut prx) = tokio::sync::watch::channel(SimProgress::default());
+        let serve = tokio::spawn(server::serve(
+            sim,
+            scfg,
+            sockets,
+            CancellationToken::new(),
+            Some(ptx),
+        ));
+        let mut last_t = -1.0;
+        while prx.changed().await.is_ok() {
+            let p = *prx.borrow();
+            if p.t_s - last_t >= 1.0 {
+                last_t = p.t_s;
+                show(&Progress {
+                    t_s: p.t_s,
+                    gps_ok: p.gps_ok,
+                    source_set: p.source_set,
+                    mode: p.mode,
+                    vpe_count: p.vpe_count,
+                    vpe_err_h_m: p.last_vpe_err_h_m,
+                });
+            }
+        }
+        let (report, _) = serve
+            .await
+            .map_err(|e| DemoError::Failed(format!("simulator task: {e}")))?;
+        daemon_token.cancel();
+        match daemon.await {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => return Err(DemoError::Failed(format!("daemon: {e}"))),
+            Err(e) => return Err(DemoError::Failed(format!("daemon task: {e}"))),
+        }
+        Ok((report, Vec::new()))
+    })
 }
 
 fn write_outputs(
