@@ -270,8 +270,9 @@ fn against_the_px4_flavour_the_daemon_gets_highres_imu_and_sends_no_source_switc
     assert!(!events
         .iter()
         .any(|e| matches!(e, ApEvent::Command { command: 42007, .. })));
-    // dead reckoning still feeds VPE (PX4 maps its usec through TIMESYNC)
+    // dead reckoning still feeds VPE, which EKF2 fuses without a switch: no failsafe
     assert!(ls.sim.report().vpe.count > 300);
+    assert_eq!(ls.sim.autopilot().mode(), mode::GUIDED);
     assert!(ls.engine.status().windows > 10);
 }
 

@@ -727,7 +727,14 @@ impl Autopilot {
         let mut hard = false;
         let mut target = self.ekf.offset_ned_m;
         let mut tau_s = 0.03;
-        match self.ekf.source_set {
+        // PX4 EKF2 (EKF2_EV_CTRL set) fuses external vision beside GPS, no source switch:
+        // modelled as GPS while there is a fix, the VPE otherwise
+        let set = match self.cfg.flavor {
+            Flavor::Px4 if !gps_ok && self.cfg.visodom => 2,
+            Flavor::Px4 => 1,
+            Flavor::ArduPilot => self.ekf.source_set,
+        };
+        match set {
             2 if self.cfg.extnav_buffers => {
                 if let Some((_, p, rc)) = vpe {
                     fused = true;
@@ -768,14 +775,14 @@ impl Autopilot {
         }
         // VPE z is ignored with EK3_SRCn_POSZ = baro, except when the EKF comes back from
         // "stopped aiding" through ExtNav: then it resets its height to the VPE z (measured)
-        if fused && self.ekf.source_set == 2 && !was_stopped {
+        if fused && set == 2 && !was_stopped {
             target[2] = self.ekf.gps_noise_ned_m[2];
         }
         if fused {
             if was_unaided_s * 1e6 >= POS_LOST_AFTER_US as f64 && self.ekf.last_fused_us.is_some() {
                 self.ekf.failsafe_clear_at_us = Some(t_us + FAILSAFE_CLEAR_AFTER_US);
             }
-            if was_stopped && self.ekf.source_set == 2 {
+            if was_stopped && set == 2 {
                 let p = [
                     truth.pos_ned_m[0] + target[0],
                     truth.pos_ned_m[1] + target[1],
