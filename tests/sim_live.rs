@@ -105,3 +105,69 @@ async fn daemon_and_simulator_over_udp_switch_to_extnav_and_back() {
     assert!(outputs.iter().any(|o| matches!(o, Output::Vision(_))));
     assert!(summary.shell.decode_errors == 0, "{summary:?}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_live_daemon_flies_the_trajectory_and_stops_when_the_pilot_takes_over() {
+    let mut cfg = Config::default();
+    cfg.link.address = "udpin:127.0.0.1:0".into();
+    cfg.record.enabled = false;
+    cfg.trajectory.enabled = true;
+    cfg.trajectory.speed_mps = 1.0;
+    let mut opts = LiveOptions::from_config(&cfg).unwrap();
+    opts.engine.fly_when_ready = true; // `quadposnet run --fly`
+    opts.regressor = Some(Box::new(ConstantVelocity::new([0.0; 3])));
+    let (open_tx, mut open_rx) = mpsc::unbounded_channel();
+    let (out_tx, mut out_rx) = mpsc::unbounded_channel();
+    opts.taps = LiveTaps {
+        opened: Some(open_tx),
+        outputs: Some(out_tx),
+        ..LiveTaps::default()
+    };
+    let token = CancellationToken::new();
+    let daemon = tokio::spawn(run_live(opts, token.clone()));
+    let local = tokio::time::timeout(Duration::from_secs(10), open_rx.recv())
+        .await
+        .unwrap()
+        .flatten()
+        .unwrap();
+    let target = format!("127.0.0.1:{}", local.port());
+    let args = Wrap::parse_from([
+        "sim",
+        "--udp-out",
+        target.as_str(),
+        "--mode-at",
+        "4.3:loiter",
+        "--duration",
+        "6",
+    ])
+    .a;
+    let sim = run_sim_async(&args, CancellationToken::new(), None, None)
+        .await
+        .unwrap();
+    token.cancel();
+    daemon.await.unwrap().unwrap();
+    let mut texts = Vec::new();
+    while let Ok(o) = out_rx.try_recv() {
+        if let Output::StatusText { text, .. } = o {
+            texts.push(text);
+        }
+    }
+    // it flew: setpoints reached the copter in GUIDED, and it moved along the heading
+    assert!(
+        sim.report.setpoints > 40,
+        "{} setpoints, {texts:?}",
+        sim.report.setpoints
+    );
+    let moved = sim
+        .report
+        .series
+        .iter()
+        .filter(|r| r.t_s < 4.3)
+        .map(|r| r.truth_ned_m[0].hypot(r.truth_ned_m[1]))
+        .fold(0.0, f64::max);
+    assert!(moved > 0.5, "moved {moved:.2} m");
+    // the pilot's LOITER (seen in the 5 s heartbeat) stopped it
+    let stop = texts.iter().any(|t| t.to_lowercase().contains("mode"));
+    assert!(stop, "{texts:?}");
+    assert_eq!(sim.report.mode, mode::LOITER);
+}
