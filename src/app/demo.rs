@@ -633,7 +633,7 @@ pub fn summary(r: &DemoReport) -> String {
             .unwrap_or_else(|| "never".into()),
         r.switch_back_at_s
             .map(|t| format!("{t:.1} s"))
-            .unwrap_or_else(|| "-".into()),
+            .unwrap_or_else(|| "not before the flight ended (the daemon first blends its offset out at [switching] blend_mps)".into()),
         mode::name(r.final_mode),
         if r.failsafe { " (EKF failsafe fired)" } else { "" }
     );
