@@ -8,6 +8,8 @@
 //!   converted here, once.
 //! - [`io`]: the async shell: links, tlog files, recording. Moves bytes, decides nothing.
 //! - [`app`]: run modes (live, replay) wiring engine and I/O together.
+//! - [`sim`]: the simulated flight controller (`quadposnet sim`, `quadposnet demo`): a pure,
+//!   seeded core and a thin MAVLink server.
 //! - [`config`], [`cli`], [`logging`], [`error`]: configuration, command line, tracing, errors.
 //! - [`dataset`], [`nn`], [`eval`], `train` (feature `train`): flight datasets, tract
 //!   inference behind the engine's regressor seam, evaluation, burn training and ONNX export.
@@ -24,5 +26,6 @@ pub mod logging;
 pub mod mav;
 pub mod nn;
 pub mod report;
+pub mod sim;
 #[cfg(feature = "train")]
 pub mod train;
