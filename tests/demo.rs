@@ -48,3 +48,19 @@ fn demo_pipeline_switches_scores_and_writes_files() {
         .unwrap()
         .starts_with("<svg"));
 }
+
+#[test]
+fn demo_with_the_committed_model_beats_the_no_aiding_baselines() {
+    let Ok(path) = quadposnet::app::demo::resolve_model(None) else {
+        eprintln!("no committed model: skipped");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let reg = quadposnet::app::demo::load_model(&path).unwrap();
+    let r = run_demo_with(&args(dir.path()), reg, &path.display().to_string()).unwrap();
+    print!("{}", summary(&r));
+    assert!(r.switch_after_s.unwrap() < 1.0);
+    assert!(!r.failsafe);
+    assert!(r.vpe.final_m < r.constant_velocity.final_m, "{r:?}");
+    assert!(r.vpe.final_m < r.strapdown.final_m / 10.0, "{r:?}");
+}

@@ -24,12 +24,14 @@ use std::io::{IsTerminal, Write as _};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// The committed models the demo looks for, in order (D3 = ANSFL Horizontal, trained with
-/// `Horizontal/path_4` held out for testing; see `models/split.toml`).
+/// The committed models the demo looks for, in order. D3 = ANSFL Horizontal, trained with
+/// `Horizontal/path_4` held out for testing (`models/split.toml`). First: the D3 QuadPosNet
+/// (Δp NED) with the lowest *validation* MSE (`d3-sh-s2`, 0.90; chosen without looking at the
+/// test trajectory), then the others as fallbacks.
 pub const DEFAULT_MODELS: [&str; 4] = [
+    "models/d3-sh-s2.onnx",
     "models/d3-mh-s0.onnx",
     "models/d3-sh-s0.onnx",
-    "models/d3-sh-s1.onnx",
     "models/d3-quadnet-s0.onnx",
 ];
 
@@ -37,7 +39,7 @@ pub const DEFAULT_MODELS: [&str; 4] = [
 #[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
     /// ONNX model (its .toml sidecar beside it). Default: the first committed D3 model found
-    /// (models/d3-mh-s0.onnx, d3-sh-s0, ...) in the working directory or the source tree.
+    /// (models/d3-sh-s2.onnx, d3-mh-s0, ...) in the working directory or the source tree.
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// GNSS outage START..END, seconds into the 40 s flight.
@@ -627,13 +629,13 @@ pub fn summary(r: &DemoReport) -> String {
     );
     let _ = writeln!(
         s,
-        "  42007 set 2 reached the autopilot {} after the loss; back on GPS at {}; mode at the end {}{}",
+        "  42007 set 2 reached the autopilot {} after the loss; back on GPS {}; mode at the end {}{}",
         r.switch_after_s
             .map(|t| format!("{t:.2} s"))
             .unwrap_or_else(|| "never".into()),
         r.switch_back_at_s
-            .map(|t| format!("{t:.1} s"))
-            .unwrap_or_else(|| "not before the flight ended (the daemon first blends its offset out at [switching] blend_mps)".into()),
+            .map(|t| format!("at {t:.1} s"))
+            .unwrap_or_else(|| "not yet when the flight ended (the daemon first blends its offset out at [switching] blend_mps)".into()),
         mode::name(r.final_mode),
         if r.failsafe { " (EKF failsafe fired)" } else { "" }
     );
@@ -654,10 +656,9 @@ pub fn summary(r: &DemoReport) -> String {
 
 /// Load the model for the demo.
 pub fn load_model(path: &Path) -> Result<Box<dyn Regressor>, DemoError> {
-    let _ = path;
-    Err(DemoError::Model(
-        "model loading (crate::nn) is not on this branch yet".into(),
-    ))
+    crate::nn::TractRegressor::load(path)
+        .map(|r| Box::new(r) as Box<dyn Regressor>)
+        .map_err(|e| DemoError::Model(e.to_string()))
 }
 
 /// `quadposnet demo`: run, print the summary, return the report.
