@@ -325,11 +325,9 @@ fn an_autopilot_reboot_mid_dead_reckoning_is_detected_and_the_streams_requested_
 }
 
 /// A rebooted ArduPilot comes back on source set 1; with GNSS still gone its EKF fails over to
-/// LAND 8 s later unless the daemon selects set 2 again. Found with this simulator: the engine
-/// re-requests its streams after a reboot but does not re-send 42007 (reported to the engine
-/// owner; run with `cargo test -- --ignored` once fixed).
+/// LAND 8 s later unless the daemon selects set 2 again (found with this simulator; the engine
+/// now re-sends 42007 set 2 after a reboot while dead reckoning).
 #[test]
-#[ignore = "engine does not re-send MAV_CMD_SET_EKF_SOURCE_SET after an autopilot reboot"]
 fn after_a_reboot_mid_dead_reckoning_the_daemon_selects_extnav_again() {
     let sim = Sim::new(
         SimConfig {
@@ -357,6 +355,9 @@ fn after_a_reboot_mid_dead_reckoning_the_daemon_selects_extnav_again() {
     let mut ls = Lockstep::new(sim, engine, IDS);
     ls.run_until(22_000_000, |_, _| {});
     let sets = source_sets(&ls.sim.take_events());
-    assert!(sets.iter().any(|(t, s)| *t > 11.5 && *s == 2), "{sets:?}");
+    assert!(
+        sets.iter().any(|(t, s)| *t > 10.0 && *s == 2),
+        "set 2 again after the reboot at 10 s: {sets:?}"
+    );
     assert_eq!(ls.sim.autopilot().mode(), mode::GUIDED);
 }

@@ -1,10 +1,9 @@
 //! Dead-reckoning arithmetic: clock mapping, the position track, and the error-growth model.
 //!
 //! The network predicts Δp over a window of length L ending at `t_end`. Windows overlap
-//! (stride < L), so the estimate is a recursion over window ends with a look-back of L:
-//! `p(t_end) = P(t_end − L) + Δp`, where `P` interpolates the [`Track`] — the EKF's
-//! LOCAL_POSITION_NED while GNSS was good, our own window-end estimates after the anchor.
-//! Every overlapping chain is therefore anchored once and never double-counts motion.
+//! (stride < L); the navigator advances its estimate by each window's mean velocity over the
+//! time since its previous estimate (see [`crate::engine::nav`]), and keeps the result in a
+//! [`Track`] that also holds the EKF's positions up to the anchor.
 
 use std::collections::VecDeque;
 

@@ -306,9 +306,14 @@ impl Engine {
                 }
                 VehicleEvent::Rebooted => {
                     self.nav.on_reboot();
+                    self.switcher.reset();
                     self.say(Severity::Warning, "QPN: autopilot rebooted".into());
                     if let Some(ap) = self.vehicle.autopilot() {
                         self.rates.start(ap);
+                        // a rebooted EKF starts on set 1: select ExtNav again if we are DR
+                        if ap == AutopilotKind::ArduPilot && self.nav.mode() != NavMode::Tracking {
+                            self.request_source(t_us, SourceSet::ExtNav, out);
+                        }
                     }
                 }
                 VehicleEvent::Lost => {}

@@ -3,7 +3,8 @@
 //!
 //! Modes: `Tracking` (VPE = the EKF's LOCAL_POSITION_NED, so it already lives in the EKF frame
 //! when the source switches), `DeadReckoning` (anchored at the last good LOCAL_POSITION_NED,
-//! integrated window by window, see [`crate::engine::dr`]), and `Blending` (GNSS is back: the
+//! integrated window by window: each window's mean velocity over the time since the last
+//! estimate), and `Blending` (GNSS is back: the
 //! VPE slides from our estimate to the GNSS-derived position at a bounded speed before the
 //! source switches back, so the vehicle does not jump by the accumulated offset).
 //! The model runs on every window in every mode; while GNSS is good its Δp is compared with the
@@ -454,17 +455,18 @@ impl Navigator {
                 }
             }
             NavMode::DeadReckoning | NavMode::Blending => {
+                // One chain: each window's mean velocity Δp/span advances the estimate over the
+                // time since the previous estimate. Overlapping windows then cover every
+                // instant len/stride times with weight stride/len — the integral of velocity,
+                // without the jumps two interleaved `P(t − L) + Δp` chains would show every
+                // stride (ArduPilot takes such jumps in with overshoot).
                 let anchor_t = self.anchor.map(|a| a.t_us).unwrap_or(0);
-                if t1 > anchor_t {
-                    // before the anchor the EKF's own history stands in
-                    let base = if t0 <= anchor_t {
-                        self.ekf_track.at(t0)
-                    } else {
-                        self.bridge_to(t0);
-                        self.est_track.at(t0)
-                    };
-                    if let Some(b) = base {
-                        let pos = [b[0] + dp_ned[0], b[1] + dp_ned[1], b[2] + dp_ned[2]];
+                if t1 > anchor_t && span_s > 0.0 {
+                    self.bridge_to(t0);
+                    if let Some((tl, pl)) = self.est_track.last() {
+                        let dt_s = t1.saturating_sub(tl.max(anchor_t)) as f64 * 1e-6;
+                        let k = (dt_s / span_s).min(1.0);
+                        let pos = [0, 1, 2].map(|i| pl[i] + dp_ned[i] * k);
                         if self.est_track.push(t1, pos) {
                             self.last_est_us = Some(t1);
                             self.stats.dr_windows += 1;

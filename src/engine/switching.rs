@@ -110,6 +110,11 @@ impl SourceSwitcher {
         }
     }
 
+    /// Forget what the autopilot was switched to (it rebooted: its EKF starts on set 1).
+    pub fn reset(&mut self) {
+        self.state = SwitchState::Idle;
+    }
+
     /// Current state.
     pub fn state(&self) -> SwitchState {
         self.state
