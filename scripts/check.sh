@@ -17,3 +17,7 @@ cargo clippy --all-targets --locked -- -D warnings
 
 echo "== cargo test"
 cargo test --all-targets --locked
+
+echo "== training pipeline (feature train): tiny train -> ONNX export -> tract, burn/tract parity"
+cargo clippy --locked --features train --lib --tests -- -D warnings
+cargo test --locked --features train --test models_pipeline
