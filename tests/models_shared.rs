@@ -72,6 +72,38 @@ fn check(data: &Path, seeds: u64, all_trajs: bool) {
     }
 }
 
+/// Every committed heading-frame model (`*-heading-s*.onnx`) against its recorded metrics.
+fn check_heading_models(data: &Path) {
+    let sf = SplitFile::load(&models().join("split.toml")).unwrap();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(models())
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "onnx") && p.to_string_lossy().contains("-heading-s")
+        })
+        .collect();
+    files.sort();
+    assert!(!files.is_empty(), "no heading-frame models committed");
+    for f in files {
+        let mut reg = TractRegressor::load(&f).unwrap_or_else(|e| panic!("{e}"));
+        let ds = DatasetId::parse(&reg.meta().dataset).expect("known dataset");
+        let split = sf.get(ds);
+        let trajs = load_trajectories(data, ds, split, &split.test, ImuIndex::default()).unwrap();
+        let m = reg.meta().metrics.clone().expect("metrics");
+        let res = evaluate_regressor(&mut reg, &trajs).unwrap();
+        for (r, rec) in res.iter().zip(&m.test_rmse_per_traj_m) {
+            assert!(
+                (r.rmse_m - rec).abs() < TOL_M,
+                "{} on {}: {:.4} vs recorded {:.4}",
+                f.display(),
+                r.name,
+                r.rmse_m,
+                rec
+            );
+        }
+    }
+}
+
 #[test]
 fn seed0_models_reproduce_recorded_rmse_on_first_test_trajectory() {
     if let Some(d) = shared_data() {
@@ -84,6 +116,7 @@ fn seed0_models_reproduce_recorded_rmse_on_first_test_trajectory() {
 fn all_committed_models_reproduce_recorded_rmse_and_table() {
     let Some(d) = shared_data() else { return };
     check(&d, 3, true);
+    check_heading_models(&d);
     let out = tempfile::tempdir().unwrap();
     let r = eval(&EvalArgs {
         datasets: DatasetId::ALL.to_vec(),
