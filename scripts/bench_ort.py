@@ -4,7 +4,7 @@
 Runs every committed seed-0 model (models/*-s0.onnx) under onnxruntime at batch 1 on one
 thread, with the same fixed input as benches/inference.rs (normalised channel c, sample k =
 sin(0.37*k + c)), checks the output against tract's (target/bench-inference/tract.json), reads
-tract's criterion median (target/criterion/tract/<model>/new/estimates.json), and prints a
+tract's criterion median (target/criterion/tract_<model>/new/estimates.json), and prints a
 Markdown table with the ratio. Run through scripts/bench.sh.
 """
 import json
@@ -58,7 +58,7 @@ def main():
         diff = float("nan")
         if name in tract_out:
             diff = float(np.max(np.abs(np.array(tract_out[name], dtype=np.float32) - y)))
-        est = ROOT / f"target/criterion/tract/{name}/new/estimates.json"
+        est = ROOT / f"target/criterion/tract_{name}/new/estimates.json"
         tract_us = float("nan")
         if est.exists():
             tract_us = json.loads(est.read_text())["median"]["point_estimate"] / 1000.0
