@@ -17,10 +17,9 @@ pub fn load_model(
     if cfg.model.path.as_os_str().is_empty() {
         return Ok(None);
     }
-    Err(Error::Io(format!(
-        "{}: model loading arrives with the models branch",
-        cfg.model.path.display()
-    )))
+    let reg = crate::nn::TractRegressor::load(&cfg.model.path)
+        .map_err(|e| Error::Io(format!("model: {e}")))?;
+    Ok(Some(Box::new(reg)))
 }
 
 /// `quadposnet run`: live mode with the configured model until ctrl-c or SIGTERM.
