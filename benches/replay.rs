@@ -1,0 +1,148 @@
+//! Tlog replay throughput (records/s): the bundled fixtures `tests/data/*.tlog` and, when
+//! present, the shared ArduPilot SITL tlogs (`$QUADPOSNET_SHARED/data` or `../shared/data`,
+//! `mavlink-logs/ardupilot-sitl/`). Three levels per file:
+//!
+//! * `tlog_frames/<log>`: the bare tlog decoder (`io::tlog::TlogReader`: records, framing, CRC);
+//! * `tlog_decode/<log>`: the same plus every known frame decoded into a `MavMessage` (what
+//!   pymavlink does for every message — the like-for-like comparison);
+//! * `replay_engine/<log>`: `app::replay::replay_file` through the real engine with a
+//!   committed model (`models/d3-mh-s0.onnx`, or `$QUADPOSNET_BENCH_MODEL`), as
+//!   `quadposnet replay` runs it (engine built outside the timed part).
+//!
+//! Writes `target/bench-replay/files.json` (per log: path, bytes, records) so
+//! `scripts/bench.sh` can turn criterion's medians into records/s and ratios against
+//! pymavlink (`scripts/bench_pymavlink.py parse`) on the same files.
+
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, SamplingMode, Throughput};
+use quadposnet::app::replay::{replay_file, ReplayOptions};
+use quadposnet::config::Config;
+use quadposnet::engine::Engine;
+use quadposnet::io::tlog::{TlogEvent, TlogReader};
+use quadposnet::nn::TractRegressor;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every tlog to replay: fixtures first, then the shared SITL logs.
+pub fn tlogs() -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let shared = std::env::var_os("QUADPOSNET_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("../shared"))
+        .join("data/mavlink-logs/ardupilot-sitl");
+    for dir in [root().join("tests/data"), shared] {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .map(|d| {
+                d.filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.extension().is_some_and(|x| x == "tlog"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        out.extend(v);
+    }
+    out
+}
+
+fn count_records(path: &Path) -> u64 {
+    TlogReader::open(path)
+        .expect("open tlog")
+        .filter(|e| e.is_ok())
+        .count() as u64
+}
+
+fn model_path() -> PathBuf {
+    std::env::var_os("QUADPOSNET_BENCH_MODEL")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("models/d3-mh-s0.onnx"))
+}
+
+fn bench(c: &mut Criterion) {
+    let files = tlogs();
+    let cfg = Config::default();
+    let opts = ReplayOptions::default();
+    let model = model_path();
+    let mut meta = Vec::new();
+    for path in &files {
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        let records = count_records(path);
+        meta.push(format!(
+            "  \"{name}\": {{\"path\": \"{}\", \"bytes\": {bytes}, \"records\": {records}}}",
+            path.display()
+        ));
+
+        let mut g = c.benchmark_group("tlog_frames");
+        g.sampling_mode(SamplingMode::Flat)
+            .sample_size(10)
+            .throughput(Throughput::Elements(records));
+        g.bench_function(&name, |b| {
+            b.iter(|| {
+                let n = TlogReader::open(path).unwrap().filter(|e| e.is_ok()).count();
+                black_box(n)
+            })
+        });
+        g.finish();
+
+        let mut g = c.benchmark_group("tlog_decode");
+        g.sampling_mode(SamplingMode::Flat)
+            .sample_size(10)
+            .throughput(Throughput::Elements(records));
+        g.bench_function(&name, |b| {
+            b.iter(|| {
+                let mut decoded = 0usize;
+                for ev in TlogReader::open(path).unwrap() {
+                    if let Ok(TlogEvent::Record(r)) = ev {
+                        decoded += r.frame.decode().is_ok() as usize;
+                    }
+                }
+                black_box(decoded)
+            })
+        });
+        g.finish();
+
+        let mut g = c.benchmark_group("replay_engine");
+        g.sampling_mode(SamplingMode::Flat)
+            .sample_size(10)
+            .throughput(Throughput::Elements(records));
+        g.bench_function(&name, |b| {
+            b.iter_batched(
+                || {
+                    let reg = TractRegressor::load(&model).expect("load the bench model");
+                    Engine::new(cfg.engine_config(), Some(Box::new(reg)))
+                },
+                |mut engine| {
+                    let mut outputs = 0usize;
+                    let s = replay_file(path, &opts, &mut engine, &mut |_, o| {
+                        outputs += 1;
+                        black_box(o);
+                    })
+                    .expect("replay");
+                    black_box((s, outputs))
+                },
+                BatchSize::PerIteration,
+            )
+        });
+        g.finish();
+    }
+    let out = root().join("target/bench-replay");
+    let _ = std::fs::create_dir_all(&out);
+    let _ = std::fs::write(
+        out.join("files.json"),
+        format!("{{\n{}\n}}\n", meta.join(",\n")),
+    );
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default()
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(3));
+    targets = bench
+}
+criterion_main!(benches);
