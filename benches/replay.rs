@@ -9,15 +9,21 @@
 //!   committed model (`models/d3-mh-s0.onnx`, or `$QUADPOSNET_BENCH_MODEL`), as
 //!   `quadposnet replay` runs it (engine built outside the timed part).
 //!
+//! Criterion gets wall time; thread CPU time per iteration is recorded beside it (the machine
+//! may be shared: CPU time leaves out waiting for a core) in `target/bench-replay/cpu.json`.
 //! Writes `target/bench-replay/files.json` (per log: path, bytes, records) so
 //! `scripts/bench.sh` can turn criterion's medians into records/s and ratios against
 //! pymavlink (`scripts/bench_pymavlink.py parse`) on the same files.
 
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion, SamplingMode, Throughput};
+#[path = "support/cpu.rs"]
+mod cpu;
+use cpu::{thread_cpu_ns, Samples};
+
+use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};
 use quadposnet::app::replay::{replay_file, ReplayOptions};
 use quadposnet::config::Config;
 use quadposnet::engine::Engine;
@@ -62,12 +68,42 @@ fn model_path() -> PathBuf {
         .unwrap_or_else(|| root().join("models/d3-mh-s0.onnx"))
 }
 
+/// One measured replay level: `run(path)` once per iteration, wall to criterion, CPU beside it.
+fn level(
+    c: &mut Criterion,
+    group: &str,
+    name: &str,
+    records: u64,
+    cpu: &mut Vec<String>,
+    mut run: impl FnMut() -> usize,
+) {
+    let mut samples = Samples::default();
+    let mut g = c.benchmark_group(group);
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .throughput(Throughput::Elements(records));
+    g.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            let (t0, c0) = (Instant::now(), thread_cpu_ns());
+            for _ in 0..iters {
+                black_box(run());
+            }
+            let (wall, cpu_ns) = (t0.elapsed(), thread_cpu_ns() - c0);
+            samples.push(iters, wall, cpu_ns);
+            wall
+        })
+    });
+    g.finish();
+    cpu.push(format!("  \"{group}/{name}\": {}", samples.json()));
+}
+
 fn bench(c: &mut Criterion) {
     let files = tlogs();
     let cfg = Config::default();
     let opts = ReplayOptions::default();
     let model = model_path();
     let mut meta = Vec::new();
+    let mut cpu = Vec::new();
     for path in &files {
         let name = path.file_stem().unwrap().to_string_lossy().to_string();
         let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
@@ -76,65 +112,62 @@ fn bench(c: &mut Criterion) {
             "  \"{name}\": {{\"path\": \"{}\", \"bytes\": {bytes}, \"records\": {records}}}",
             path.display()
         ));
-
-        let mut g = c.benchmark_group("tlog_frames");
-        g.sampling_mode(SamplingMode::Flat)
-            .sample_size(10)
-            .throughput(Throughput::Elements(records));
-        g.bench_function(&name, |b| {
-            b.iter(|| {
-                let n = TlogReader::open(path).unwrap().filter(|e| e.is_ok()).count();
-                black_box(n)
-            })
+        level(c, "tlog_frames", &name, records, &mut cpu, || {
+            TlogReader::open(path).unwrap().filter(|e| e.is_ok()).count()
         });
-        g.finish();
-
-        let mut g = c.benchmark_group("tlog_decode");
-        g.sampling_mode(SamplingMode::Flat)
-            .sample_size(10)
-            .throughput(Throughput::Elements(records));
-        g.bench_function(&name, |b| {
-            b.iter(|| {
-                let mut decoded = 0usize;
-                for ev in TlogReader::open(path).unwrap() {
-                    if let Ok(TlogEvent::Record(r)) = ev {
-                        decoded += r.frame.decode().is_ok() as usize;
-                    }
+        level(c, "tlog_decode", &name, records, &mut cpu, || {
+            let mut decoded = 0usize;
+            for ev in TlogReader::open(path).unwrap() {
+                if let Ok(TlogEvent::Record(r)) = ev {
+                    decoded += r.frame.decode().is_ok() as usize;
                 }
-                black_box(decoded)
-            })
+            }
+            decoded
         });
-        g.finish();
-
+        // the engine (with its model) is built before each timed replay, as the CLI does
+        let mut engine: Option<Engine> = None;
+        let mut fresh = || {
+            let reg = TractRegressor::load(&model).expect("load the bench model");
+            Engine::new(cfg.engine_config(), Some(Box::new(reg)))
+        };
+        let mut samples = Samples::default();
         let mut g = c.benchmark_group("replay_engine");
         g.sampling_mode(SamplingMode::Flat)
             .sample_size(10)
             .throughput(Throughput::Elements(records));
         g.bench_function(&name, |b| {
-            b.iter_batched(
-                || {
-                    let reg = TractRegressor::load(&model).expect("load the bench model");
-                    Engine::new(cfg.engine_config(), Some(Box::new(reg)))
-                },
-                |mut engine| {
+            b.iter_custom(|iters| {
+                let (mut wall, mut cpu_ns) = (Duration::ZERO, 0u64);
+                for _ in 0..iters {
+                    let mut e = engine.take().unwrap_or_else(&mut fresh);
+                    let (t0, c0) = (Instant::now(), thread_cpu_ns());
                     let mut outputs = 0usize;
-                    let s = replay_file(path, &opts, &mut engine, &mut |_, o| {
+                    let s = replay_file(path, &opts, &mut e, &mut |_, o| {
                         outputs += 1;
                         black_box(o);
                     })
                     .expect("replay");
-                    black_box((s, outputs))
-                },
-                BatchSize::PerIteration,
-            )
+                    black_box((s, outputs));
+                    wall += t0.elapsed();
+                    cpu_ns += thread_cpu_ns() - c0;
+                    engine = Some(fresh());
+                }
+                samples.push(iters, wall, cpu_ns);
+                wall
+            })
         });
         g.finish();
+        cpu.push(format!("  \"replay_engine/{name}\": {}", samples.json()));
     }
     let out = root().join("target/bench-replay");
     let _ = std::fs::create_dir_all(&out);
     let _ = std::fs::write(
         out.join("files.json"),
         format!("{{\n{}\n}}\n", meta.join(",\n")),
+    );
+    let _ = std::fs::write(
+        out.join("cpu.json"),
+        format!("{{\n{}\n}}\n", cpu.join(",\n")),
     );
 }
 

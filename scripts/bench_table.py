@@ -1,0 +1,162 @@
+#!/usr/bin/env python3
+"""Turns one scripts/bench.sh run into ONE Markdown table of ratios (stdout).
+
+Reads, from the run's results directory (argument 1, default target/bench-results):
+  machine.txt            the machine line (nproc, CPU model, rustc, load average)
+  inference_pairs.jsonl  per round and model: tract and onnxruntime medians (scripts/bench.sh)
+  pymavlink_parse.jsonl  scripts/bench_pymavlink.py parse, one line per tlog
+  live_ours.json, live_pymavlink.json   examples/bench_live output
+and criterion's estimates (target/criterion/<group>/<log>/new/estimates.json, median) with
+target/bench-replay/files.json (records per log) for the replay rows. Every ratio compares two
+numbers measured in the same run; rows say which baseline. Missing inputs give "n/a" rows.
+Standard library only (runs under the system python3).
+"""
+
+import json
+import pathlib
+import statistics
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def load_json(p):
+    try:
+        return json.loads(pathlib.Path(p).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def load_jsonl(p):
+    out = []
+    try:
+        for line in pathlib.Path(p).read_text().splitlines():
+            line = line.strip()
+            if line.startswith("{"):
+                out.append(json.loads(line))
+    except OSError:
+        pass
+    return out
+
+
+def criterion_median_s(group, name):
+    est = load_json(ROOT / f"target/criterion/{group}/{name}/new/estimates.json")
+    if not est:
+        return None
+    return est["median"]["point_estimate"] * 1e-9
+
+
+def fmt(x, unit="", nd=1):
+    if x is None or x != x:
+        return "n/a"
+    if abs(x) >= 1e6:
+        return f"{x / 1e6:.2f} M{unit}"
+    if abs(x) >= 1e4:
+        return f"{x / 1e3:.0f} k{unit}"
+    return f"{x:.{nd}f}{(' ' + unit) if unit else ''}"
+
+
+def ratio(a, b):
+    if a is None or b is None or b == 0 or a != a or b != b:
+        return None
+    return a / b
+
+
+def verdict(ok):
+    return "n/a" if ok is None else ("yes" if ok else "**no**")
+
+
+def rows_inference(res):
+    rows = []
+    pairs = load_jsonl(res / "inference_pairs.jsonl")
+    models = sorted({p["model"] for p in pairs})
+    for m in models:
+        ps = [p for p in pairs if p["model"] == m]
+        t = statistics.median(p["tract_us"] for p in ps)
+        o = statistics.median(p["ort_us"] for p in ps)
+        r = statistics.median(p["tract_us"] / p["ort_us"] for p in ps)
+        d = max(p.get("max_abs_diff", float("nan")) for p in ps)
+        rows.append((f"inference `{m}` (µs/window, 1 thread, batch 1; max abs Δ {d:.1e})",
+                     fmt(t, "µs"), f"onnxruntime {fmt(o, 'µs')}", f"{r:.2f}× time",
+                     "≤ 1.0×", verdict(r <= 1.0), f"median of {len(ps)} interleaved rounds"))
+    return rows
+
+
+def rows_replay(res):
+    rows = []
+    files = load_json(ROOT / "target/bench-replay/files.json") or {}
+    py = {p["name"]: p for p in load_jsonl(res / "pymavlink_parse.jsonl")}
+    for name, f in files.items():
+        p = py.get(name)
+        py_s = p["seconds_median"] if p else None
+        for group, what, targeted in (("replay_engine", "replay through the engine + model", True),
+                                      ("tlog_decode", "tlog decoder + MAVLink decode", False),
+                                      ("tlog_frames", "bare tlog decoder (framing, CRC)", False)):
+            s = criterion_median_s(group, name)
+            rate = f["records"] / s if s else None
+            r = ratio(py_s, s)
+            rows.append((f"{what} `{name}` ({f['bytes'] / 1e6:.2f} MB)",
+                         fmt(rate, "rec/s"),
+                         f"pymavlink {fmt(p['msgs_per_s'], 'msg/s') if p else 'n/a'}",
+                         f"{r:.1f}× faster" if r else "n/a",
+                         "≥ 20×" if targeted else "—",
+                         verdict(r >= 20 if r else None) if targeted else "—",
+                         "criterion median (10 samples) vs median of 3 pymavlink runs"))
+    return rows
+
+
+def rows_live(res):
+    rows = []
+    ours = load_json(res / "live_ours.json")
+    py = load_json(res / "live_pymavlink.json")
+    if not ours:
+        return [("live benchmark", "n/a", "n/a", "n/a", "—", "n/a", "live_ours.json missing")]
+    g = lambda d, k: (d or {}).get(k)  # noqa: E731
+    n = f"{ours.get('vpe')} VPE in {ours.get('wall_s'):.0f} s, {ours.get('imu_rate_hz'):.0f} Hz IMU"
+    for p in ("p50", "p99"):
+        rtt = g(ours, f"rtt_{p}_us")
+        for kind, label in (("rx", "receive stamp"), ("send", "FC send")):
+            v = g(ours, f"lat_{kind}_{p}_us")
+            r = ratio(v, rtt)
+            rows.append((f"IMU-to-VPE latency {p}, from the triggering frame's {label} (µs)",
+                         fmt(v, "µs"), f"loopback UDP RTT {fmt(rtt, 'µs')}",
+                         f"{r:.1f}× RTT" if r else "n/a",
+                         "p99 ≤ 1000 µs" if p == "p99" else "—",
+                         verdict(v <= 1000 if v is not None else None) if p == "p99" else "—",
+                         n))
+        v, b = g(ours, f"lat_send_{p}_us"), g(py, f"lat_send_{p}_us")
+        r = ratio(v, b)
+        rows.append((f"IMU-to-VPE latency {p} vs pymavlink daemon (from FC send, µs)",
+                     fmt(v, "µs"), f"pymavlink {fmt(b, 'µs')}", f"{r:.2f}× time" if r else "n/a",
+                     "—", "—", "pymavlink daemon runs no model"))
+    cpu, cpu_b = g(ours, "cpu_pct"), g(py, "cpu_pct")
+    r = ratio(cpu, cpu_b)
+    rows.append((f"daemon CPU (% of one core, {ours.get('wall_s'):.0f} s at 200 Hz IMU + 30 Hz VPE)",
+                 fmt(cpu, "%", 2), f"pymavlink {fmt(cpu_b, '%', 2)}", f"{r:.2f}×" if r else "n/a",
+                 f"≤ 2 % ({fmt(ratio(cpu, 2.0), '', 2)}× target)",
+                 verdict(cpu <= 2.0 if cpu is not None else None), "utime+stime / wall, all threads"))
+    hwm, hwm_b = g(ours, "vmhwm_kb"), g(py, "vmhwm_kb")
+    mb = hwm / 1024 if hwm else None
+    mb_b = hwm_b / 1024 if hwm_b else None
+    r = ratio(mb, mb_b)
+    rows.append(("daemon peak RSS (VmHWM, MB)", fmt(mb, "MB"), f"pymavlink {fmt(mb_b, 'MB')}",
+                 f"{r:.2f}×" if r else "n/a", f"≤ 25 MB ({fmt(ratio(mb, 25.0), '', 2)}× target)",
+                 verdict(mb <= 25.0 if mb is not None else None), "whole run incl. model load"))
+    return rows
+
+
+def main():
+    res = pathlib.Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "target/bench-results"
+    machine = (res / "machine.txt").read_text().strip() if (res / "machine.txt").exists() else "unknown"
+    rows = rows_inference(res) + rows_replay(res) + rows_live(res)
+    print(f"Machine: {machine}")
+    print()
+    print("| measurement | ours | baseline (same run) | ratio | target | met | notes |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
