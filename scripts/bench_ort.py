@@ -4,8 +4,9 @@
 Runs every committed seed-0 model (models/*-s0.onnx) under onnxruntime at batch 1 on one
 thread, with the same fixed input as benches/inference.rs (normalised channel c, sample k =
 sin(0.37*k + c)), checks the output against tract's (target/bench-inference/tract.json), reads
-tract's criterion median (target/criterion/tract/<model>/new/estimates.json), and prints a
-Markdown table with the ratio. Run through scripts/bench.sh.
+tract's criterion median (target/criterion/tract/<model>/new/estimates.json) and CPU time
+(target/bench-inference/tract_cpu.json), and prints a Markdown table with the ratios (wall and
+CPU time: on a shared machine CPU time leaves out waiting for a core). Run through scripts/bench.sh.
 """
 import json
 import pathlib
@@ -37,6 +38,10 @@ def main():
     p = ROOT / "target/bench-inference/tract.json"
     if p.exists():
         tract_out = json.loads(p.read_text())
+    tract_cpu = {}
+    p = ROOT / "target/bench-inference/tract_cpu.json"
+    if p.exists():
+        tract_cpu = json.loads(p.read_text())
     rows = []
     for onnx in sorted((ROOT / "models").glob("*-s0.onnx")):
         name = onnx.stem
@@ -49,12 +54,15 @@ def main():
         y = sess.run(None, feeds)[0].ravel()
         for _ in range(300):
             sess.run(None, feeds)
-        ts = []
-        for _ in range(3000):
-            t0 = time.perf_counter_ns()
-            sess.run(None, feeds)
-            ts.append(time.perf_counter_ns() - t0)
+        ts, cs = [], []
+        for _ in range(30):
+            t0, c0 = time.perf_counter_ns(), time.process_time_ns()
+            for _ in range(100):
+                sess.run(None, feeds)
+            ts.append((time.perf_counter_ns() - t0) / 100)
+            cs.append((time.process_time_ns() - c0) / 100)
         ort_us = statistics.median(ts) / 1000.0
+        ort_cpu_us = statistics.median(cs) / 1000.0
         diff = float("nan")
         if name in tract_out:
             diff = float(np.max(np.abs(np.array(tract_out[name], dtype=np.float32) - y)))
@@ -62,13 +70,15 @@ def main():
         tract_us = float("nan")
         if est.exists():
             tract_us = json.loads(est.read_text())["median"]["point_estimate"] / 1000.0
-        rows.append((name, tract_us, ort_us, tract_us / ort_us, diff))
-    print(f"onnxruntime {ort.__version__}, 1 thread, batch 1, median of 3000 runs; tract: criterion median")
+        tract_cpu_us = float(tract_cpu.get(name, {}).get("cpu_us", float("nan")))
+        rows.append((name, tract_us, ort_us, tract_us / ort_us, diff, tract_cpu_us, ort_cpu_us))
+    print(f"onnxruntime {ort.__version__}, 1 thread, batch 1, median of 30 batches of 100 runs; tract: criterion median;"
+          " CPU = process CPU time (ort) / thread CPU time (tract) per run")
     print()
-    print("| model | tract [µs] | onnxruntime [µs] | tract / ort | max |Δ output| |")
-    print("|---|---|---|---|---|")
-    for name, t, o, r, d in rows:
-        print(f"| {name} | {t:.1f} | {o:.1f} | {r:.2f} | {d:.1e} |")
+    print("| model | tract [µs] | onnxruntime [µs] | tract / ort | max |Δ output| | tract CPU [µs] | ort CPU [µs] | CPU tract / ort |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, t, o, r, d, tc, oc in rows:
+        print(f"| {name} | {t:.1f} | {o:.1f} | {r:.2f} | {d:.1e} | {tc:.1f} | {oc:.1f} | {tc / oc:.2f} |")
     if not rows:
         print("no models/*-s0.onnx found", file=sys.stderr)
         return 1
