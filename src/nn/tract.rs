@@ -141,6 +141,104 @@ fn check_dims(what: &str, dims: &[Option<i64>], want: &[usize]) -> Result<(), St
     Ok(())
 }
 
+/// Rewrites the exportable LeakyReLU our burn nets emit (see `train::nets::leaky`),
+/// `Sub(Relu(x), Mul(Relu(Neg(x)), α))`, into one ONNX `LeakyRelu(x, alpha = α)` node.
+/// The two are the same function; tract fuses a `LeakyRelu` into the preceding convolution's
+/// or matmul's kernel, where the five-node form costs three extra passes (and tensors) per
+/// layer. Only rewrites when every intermediate feeds nothing else and α is a scalar
+/// constant. Returns the number of rewrites.
+pub fn fuse_leaky_relu(proto: &mut pb::ModelProto) -> usize {
+    use std::collections::HashMap;
+    let Some(g) = proto.graph.as_mut() else {
+        return 0;
+    };
+    let scalar = |name: &str| -> Option<f32> {
+        let t = g.initializer.iter().find(|t| t.name == name).or_else(|| {
+            g.node
+                .iter()
+                .find(|n| n.op_type == "Constant" && n.output.first().is_some_and(|o| o == name))
+                .and_then(|n| n.attribute.iter().find(|a| a.name == "value"))
+                .and_then(|a| a.t.as_ref())
+        })?;
+        // FLOAT = 1, a single element
+        if t.data_type != 1 || t.dims.iter().product::<i64>() != 1 {
+            return None;
+        }
+        match (t.float_data.first(), t.raw_data.get(..4)) {
+            (Some(v), _) => Some(*v),
+            (None, Some(b)) => Some(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+            _ => None,
+        }
+    };
+    let producer: HashMap<&str, usize> = g
+        .node
+        .iter()
+        .enumerate()
+        .flat_map(|(i, n)| n.output.iter().map(move |o| (o.as_str(), i)))
+        .collect();
+    let mut uses: HashMap<&str, usize> = HashMap::new();
+    for n in &g.node {
+        for i in &n.input {
+            *uses.entry(i.as_str()).or_default() += 1;
+        }
+    }
+    for o in &g.output {
+        *uses.entry(o.name.as_str()).or_default() += 1;
+    }
+    let op_of = |name: &str, op: &str| -> Option<usize> {
+        let i = *producer.get(name)?;
+        (g.node[i].op_type == op && uses.get(name) == Some(&1)).then_some(i)
+    };
+    // (sub node, x, alpha, nodes to drop)
+    let mut found: Vec<(usize, String, f32, [usize; 4])> = Vec::new();
+    for (si, sub) in g.node.iter().enumerate() {
+        if sub.op_type != "Sub" || sub.input.len() != 2 {
+            continue;
+        }
+        let m = (|| {
+            let ra = op_of(&sub.input[0], "Relu")?;
+            let mu = op_of(&sub.input[1], "Mul")?;
+            let x = g.node[ra].input.first()?;
+            let mi = &g.node[mu].input;
+            if mi.len() != 2 {
+                return None;
+            }
+            let (rb, alpha) = match (op_of(&mi[0], "Relu"), op_of(&mi[1], "Relu")) {
+                (Some(r), _) => (r, scalar(&mi[1])?),
+                (None, Some(r)) => (r, scalar(&mi[0])?),
+                _ => return None,
+            };
+            let ng = op_of(g.node[rb].input.first()?, "Neg")?;
+            (g.node[ng].input.first()? == x).then(|| (si, x.clone(), alpha, [ra, mu, rb, ng]))
+        })();
+        found.extend(m);
+    }
+    if found.is_empty() {
+        return 0;
+    }
+    let mut drop = vec![false; g.node.len()];
+    for (si, x, alpha, dead) in &found {
+        for d in dead {
+            drop[*d] = true;
+        }
+        let sub = &mut g.node[*si];
+        sub.op_type = "LeakyRelu".into();
+        sub.input = vec![x.clone()];
+        sub.attribute = vec![pb::AttributeProto {
+            name: "alpha".into(),
+            r#type: pb::attribute_proto::AttributeType::Float as i32,
+            f: *alpha,
+            ..Default::default()
+        }];
+    }
+    let mut k = 0;
+    g.node.retain(|_| {
+        k += 1;
+        !drop[k - 1]
+    });
+    found.len()
+}
+
 impl TractRegressor {
     /// Loads `onnx` with its sidecar `onnx.with_extension("toml")`.
     pub fn load(onnx: &Path) -> Result<Self, ModelError> {
@@ -172,9 +270,10 @@ impl TractRegressor {
                 msg,
             })?;
         let onnx_fw = tract_onnx::onnx();
-        let proto = onnx_fw
+        let mut proto = onnx_fw
             .proto_model_for_read(&mut bytes.as_slice())
             .map_err(|e| tract_err(&path, e))?;
+        fuse_leaky_relu(&mut proto);
         check_io_against_meta(&proto, &meta).map_err(|msg| ModelError::Mismatch {
             path: path.clone(),
             msg,
