@@ -113,7 +113,10 @@ fn bench(c: &mut Criterion) {
             path.display()
         ));
         level(c, "tlog_frames", &name, records, &mut cpu, || {
-            TlogReader::open(path).unwrap().filter(|e| e.is_ok()).count()
+            TlogReader::open(path)
+                .unwrap()
+                .filter(|e| e.is_ok())
+                .count()
         });
         level(c, "tlog_decode", &name, records, &mut cpu, || {
             let mut decoded = 0usize;

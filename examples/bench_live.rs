@@ -62,10 +62,15 @@ fn parse_args() -> Opts {
     while let Some(a) = it.next() {
         match a.as_str() {
             "--label" => o.label = it.next().expect("--label NAME"),
-            "--seconds" => o.measure_s = it.next().and_then(|s| s.parse().ok()).expect("--seconds S"),
+            "--seconds" => {
+                o.measure_s = it.next().and_then(|s| s.parse().ok()).expect("--seconds S")
+            }
             "--warmup" => o.warmup_s = it.next().and_then(|s| s.parse().ok()).expect("--warmup S"),
             "--rtt-samples" => {
-                o.rtt_samples = it.next().and_then(|s| s.parse().ok()).expect("--rtt-samples N")
+                o.rtt_samples = it
+                    .next()
+                    .and_then(|s| s.parse().ok())
+                    .expect("--rtt-samples N")
             }
             "--log" => o.log_path = it.next(),
             "--" => {
@@ -92,7 +97,8 @@ fn udp_rtt_us(samples: usize) -> Vec<f64> {
     let echo_addr = echo.local_addr().unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let stop2 = stop.clone();
-    echo.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    echo.set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
     let th = std::thread::spawn(move || {
         let mut buf = [0u8; 256];
         while !stop2.load(Ordering::Relaxed) {
@@ -102,7 +108,8 @@ fn udp_rtt_us(samples: usize) -> Vec<f64> {
         }
     });
     let c = UdpSocket::bind("127.0.0.1:0").unwrap();
-    c.set_read_timeout(Some(Duration::from_millis(500))).unwrap();
+    c.set_read_timeout(Some(Duration::from_millis(500)))
+        .unwrap();
     let msg = [0x5au8; 40];
     let mut buf = [0u8; 256];
     let mut out = Vec::with_capacity(samples);
@@ -369,16 +376,16 @@ fn main() {
                 imu_sent.fetch_add(1, Ordering::Relaxed);
                 let mid = due + Duration::from_micros(slot_us / 2);
                 let mut mids = Vec::new();
-                if k % 4 == 0 {
+                if k.is_multiple_of(4) {
                     mids.push(fc.attitude());
                 }
                 if k == 0 || (k * 30) / 200 != ((k - 1) * 30) / 200 {
                     mids.push(fc.local_position());
                 }
-                if k % 40 == 0 {
+                if k.is_multiple_of(40) {
                     mids.push(fc.gps());
                 }
-                if k % 200 == 0 {
+                if k.is_multiple_of(200) {
                     mids.push(fc.heartbeat());
                 }
                 if !mids.is_empty() {

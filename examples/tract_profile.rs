@@ -1,9 +1,9 @@
 //! Where tract spends a single-window inference: per-op-type time of the optimised plan of a
-//! model, and the cost of the `TractRegressor` wrapper around it (normalisation, tensor
-//! allocation, output copy) compared with running the bare plan on a prepared input.
+//! model as exported and after `nn::tract::fuse_leaky_relu`, and both against the daemon's
+//! `TractRegressor` (normalisation, tensor allocation, output copy around the fused plan).
 //!
 //! ```sh
-//! cargo run --release --example tract_profile -- models/d3-mh-s0.onnx [ITERATIONS]
+//! cargo run --release --example tract_profile -- models/d3-mh-s0.onnx [ITERATIONS]   # VERBOSE=1: graphs
 //! ```
 //!
 //! Prints medians over interleaved rounds (the machine is shared: compare within one run).
@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use quadposnet::nn::tract::fuse_leaky_relu;
 use quadposnet::nn::{ModelMeta, TractRegressor};
 use tract_onnx::prelude::*;
 
@@ -26,49 +27,27 @@ fn fixed_input(meta: &ModelMeta) -> Vec<f32> {
     let mut x = vec![0f32; 6 * n];
     for c in 0..6 {
         for k in 0..n {
-            x[c * n + k] = meta.norm_mean[c] + meta.norm_std[c] * (0.37 * k as f32 + c as f32).sin();
+            x[c * n + k] =
+                meta.norm_mean[c] + meta.norm_std[c] * (0.37 * k as f32 + c as f32).sin();
         }
     }
     x
 }
 
-fn main() -> TractResult<()> {
-    let mut args = std::env::args().skip(1);
-    let path = PathBuf::from(args.next().unwrap_or_else(|| "models/d3-mh-s0.onnx".into()));
-    let iters_n: usize = args.next().map(|s| s.parse().unwrap()).unwrap_or(2000);
-    let meta = ModelMeta::load_for(&path).map_err(|e| TractError::msg(e.to_string()))?;
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
 
-    // the plan exactly as TractRegressor builds it: batch-1 input facts, optimised, runnable
-    let mut model = tract_onnx::onnx().model_for_path(&path)?;
-    for (k, spec) in meta.inputs.iter().enumerate() {
-        model = model.with_input_fact(k, f32::fact(spec.shape.clone()).into())?;
-    }
-    let typed = model.into_optimized()?;
-    println!("optimised graph: {} nodes", typed.nodes().len());
-    for n in typed.nodes() {
-        println!("  #{:<3} {:<28} {}", n.id, n.op().name(), n.name);
-    }
-    let plan = typed.into_runnable()?;
-    let mut state = plan.spawn()?;
-
-    let x = fixed_input(&meta);
-    let len = meta.window;
-    let idx = meta.input_channel_indices().map_err(|e| TractError::msg(e))?;
-    let inputs: TVec<TValue> = meta
-        .inputs
-        .iter()
-        .zip(&idx)
-        .map(|(spec, ch)| {
-            let mut v = Vec::new();
-            for &c in ch {
-                let (m, s) = (meta.norm_mean[c], meta.norm_std[c]);
-                v.extend(x[c * len..(c + 1) * len].iter().map(|a| (a - m) / s));
-            }
-            Tensor::from_shape(&spec.shape, &v).unwrap().into()
-        })
-        .collect();
-
-    // per-node time via the plan's eval hook
+/// Per-op-type and per-node time of one plan, via the plan's eval hook.
+fn profile(
+    label: &str,
+    state: &mut TypedSimpleState,
+    inputs: &TVec<TValue>,
+    iters_n: usize,
+) -> TractResult<()> {
     let mut per_op: BTreeMap<String, Duration> = BTreeMap::new();
     let mut per_node: BTreeMap<usize, (String, Duration)> = BTreeMap::new();
     for _ in 0..200 {
@@ -83,47 +62,162 @@ fn main() -> TractResult<()> {
             *per_op.entry(node.op().name().to_string()).or_default() += dt;
             per_node
                 .entry(node.id)
-                .or_insert_with(|| (format!("{} {}", node.op().name(), node.name), Duration::ZERO))
+                .or_insert_with(|| {
+                    (
+                        format!("{} {}", node.op().name(), node.name),
+                        Duration::ZERO,
+                    )
+                })
                 .1 += dt;
             r
         })?;
     }
-    let prof_total = t_prof.elapsed().as_secs_f64() * 1e6 / iters_n as f64;
-    let accounted: f64 = per_op.values().map(|d| d.as_secs_f64()).sum::<f64>() * 1e6 / iters_n as f64;
-    println!("\nper op type, µs per inference (profiled run {prof_total:.1} µs, of which in ops {accounted:.1} µs):");
+    let total = t_prof.elapsed().as_secs_f64() * 1e6 / iters_n as f64;
+    let in_ops: f64 = per_op.values().map(|d| d.as_secs_f64()).sum::<f64>() * 1e6 / iters_n as f64;
+    println!("\n{label}: per op type, µs per inference (profiled run {total:.1} µs, in ops {in_ops:.1} µs):");
     let mut ops: Vec<_> = per_op.iter().collect();
     ops.sort_by(|a, b| b.1.cmp(a.1));
     for (name, d) in ops {
         let us = d.as_secs_f64() * 1e6 / iters_n as f64;
-        println!("  {name:<28} {us:7.2} µs  {:5.1} %", 100.0 * us / accounted);
+        println!("  {name:<28} {us:7.2} µs  {:5.1} %", 100.0 * us / in_ops);
     }
-    println!("\nslowest nodes:");
+    println!("{label}: slowest nodes:");
     let mut nodes: Vec<_> = per_node.values().collect();
-    nodes.sort_by(|a, b| b.1.cmp(&a.1));
-    for (name, d) in nodes.into_iter().take(12) {
-        println!("  {:7.2} µs  {name}", d.as_secs_f64() * 1e6 / iters_n as f64);
+    nodes.sort_by_key(|n| std::cmp::Reverse(n.1));
+    for (name, d) in nodes.into_iter().take(8) {
+        println!(
+            "  {:7.2} µs  {name}",
+            d.as_secs_f64() * 1e6 / iters_n as f64
+        );
+    }
+    Ok(())
+}
+
+fn main() -> TractResult<()> {
+    let mut args = std::env::args().skip(1);
+    let path = PathBuf::from(args.next().unwrap_or_else(|| "models/d3-mh-s0.onnx".into()));
+    let iters_n: usize = args.next().map(|s| s.parse().unwrap()).unwrap_or(2000);
+    let verbose = std::env::var_os("VERBOSE").is_some();
+    let meta = ModelMeta::load_for(&path).map_err(|e| TractError::msg(e.to_string()))?;
+
+    // the ONNX graph as exported
+    let proto = tract_onnx::onnx().proto_model_for_path(&path)?;
+    if let Some(g) = proto.graph.as_ref() {
+        println!("ONNX graph: {} nodes", g.node.len());
+        if verbose {
+            for n in &g.node {
+                println!("  {:<12} {:?} -> {:?}", n.op_type, n.input, n.output);
+            }
+        }
+    }
+    let mut fused_proto = proto.clone();
+    let fused_n = fuse_leaky_relu(&mut fused_proto);
+    println!("fuse_leaky_relu: {fused_n} activations rewritten to LeakyRelu");
+
+    // the plans exactly as TractRegressor builds them: batch-1 input facts, optimised, runnable
+    let build = |proto: &tract_onnx::pb::ModelProto| -> TractResult<_> {
+        let mut model = tract_onnx::onnx().model_for_proto_model(proto)?;
+        for (k, spec) in meta.inputs.iter().enumerate() {
+            model = model.with_input_fact(k, f32::fact(spec.shape.clone()).into())?;
+        }
+        let typed = model.into_optimized()?;
+        Ok((typed.nodes().len(), typed.into_runnable()?))
+    };
+    let (n_exported, plan_exported) = build(&proto)?;
+    let (n_fused, plan_fused) = build(&fused_proto)?;
+    println!("optimised plan: {n_exported} nodes as exported, {n_fused} with LeakyRelu");
+    if verbose {
+        for n in plan_fused.model().nodes() {
+            println!("  #{:<3} {:<28} {}", n.id, n.op().name(), n.name);
+        }
+    }
+    let mut state = plan_exported.spawn()?;
+    let mut state_fused = plan_fused.spawn()?;
+
+    let x = fixed_input(&meta);
+    let len = meta.window;
+    let idx = meta.input_channel_indices().map_err(TractError::msg)?;
+    let inputs: TVec<TValue> = meta
+        .inputs
+        .iter()
+        .zip(&idx)
+        .map(|(spec, ch)| {
+            let mut v = Vec::new();
+            for &c in ch {
+                let (m, s) = (meta.norm_mean[c], meta.norm_std[c]);
+                v.extend(x[c * len..(c + 1) * len].iter().map(|a| (a - m) / s));
+            }
+            Tensor::from_shape(&spec.shape, &v).unwrap().into()
+        })
+        .collect();
+
+    for (label, st) in [
+        ("as exported", &mut state),
+        ("with LeakyRelu", &mut state_fused),
+    ] {
+        profile(label, st, &inputs, iters_n)?;
     }
 
-    // wrapper overhead: interleave bare state.run on prepared inputs and the regressor
+    // interleaved timing: exported plan, fused plan, and the daemon's TractRegressor (fused)
     let mut reg = TractRegressor::load(&path).map_err(|e| TractError::msg(e.to_string()))?;
-    let (mut bare, mut wrapped) = (Vec::new(), Vec::new());
+    let (y0, y1) = (state.run(inputs.clone())?, state_fused.run(inputs.clone())?);
+    let (a, b) = (
+        y0[0]
+            .to_plain_array_view::<f32>()?
+            .iter()
+            .copied()
+            .collect::<Vec<_>>(),
+        y1[0]
+            .to_plain_array_view::<f32>()?
+            .iter()
+            .copied()
+            .collect::<Vec<_>>(),
+    );
+    let max_diff = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0f32, f32::max);
+    let (mut t_exp, mut t_fused, mut t_reg) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut c_exp, mut c_fused, mut c_reg) = (Vec::new(), Vec::new(), Vec::new());
+    let batch = (iters_n / 10).max(1);
     for _round in 0..15 {
-        let t0 = Instant::now();
-        for _ in 0..iters_n / 10 {
-            std::hint::black_box(state.run(inputs.clone())?);
+        for (st, tw, tc) in [
+            (&mut state, &mut t_exp, &mut c_exp),
+            (&mut state_fused, &mut t_fused, &mut c_fused),
+        ] {
+            let (t0, c0) = (Instant::now(), thread_cpu_ns());
+            for _ in 0..batch {
+                std::hint::black_box(st.run(inputs.clone())?);
+            }
+            tw.push(t0.elapsed().as_secs_f64() * 1e6 / batch as f64);
+            tc.push((thread_cpu_ns() - c0) as f64 * 1e-3 / batch as f64);
         }
-        bare.push(t0.elapsed().as_secs_f64() * 1e6 / (iters_n / 10) as f64);
-        let t0 = Instant::now();
-        for _ in 0..iters_n / 10 {
+        let (t0, c0) = (Instant::now(), thread_cpu_ns());
+        for _ in 0..batch {
             std::hint::black_box(reg.run_raw(&x).unwrap());
         }
-        wrapped.push(t0.elapsed().as_secs_f64() * 1e6 / (iters_n / 10) as f64);
+        t_reg.push(t0.elapsed().as_secs_f64() * 1e6 / batch as f64);
+        c_reg.push((thread_cpu_ns() - c0) as f64 * 1e-3 / batch as f64);
     }
-    let (b, w) = (median_us(bare), median_us(wrapped));
     println!(
-        "\nbare plan {b:.1} µs, TractRegressor::run_raw {w:.1} µs (wrapper {:.1} µs, {:.1} %), medians of 15 interleaved rounds",
-        w - b,
-        100.0 * (w - b) / b
+        "\nmedians of 15 interleaved rounds of {batch} runs (wall / thread CPU, µs per window):"
+    );
+    println!(
+        "  plan as exported       {:7.1} / {:7.1}",
+        median_us(t_exp.clone()),
+        median_us(c_exp.clone())
+    );
+    println!(
+        "  plan with LeakyRelu    {:7.1} / {:7.1}",
+        median_us(t_fused.clone()),
+        median_us(c_fused.clone())
+    );
+    println!("  TractRegressor::run_raw {:6.1} / {:7.1}  (LeakyRelu plan + normalisation, tensors, output copy)", median_us(t_reg), median_us(c_reg));
+    println!(
+        "  LeakyRelu / exported: {:.2}x wall, {:.2}x CPU; outputs differ by at most {max_diff:.1e}",
+        median_us(t_fused) / median_us(t_exp),
+        median_us(c_fused) / median_us(c_exp)
     );
     Ok(())
 }

@@ -45,9 +45,10 @@ import json, sys
 r = int(sys.argv[1])
 for line in open(sys.argv[2]):
     c = [x.strip() for x in line.strip().strip("|").split("|")]
-    if len(c) == 5 and c[0] not in ("model", "---") and not c[0].startswith("-"):
+    if len(c) >= 7 and c[0] != "model" and not c[0].startswith("-"):
         try:
-            print(json.dumps({"round": r, "model": c[0], "tract_us": float(c[1]), "ort_us": float(c[2]), "max_abs_diff": float(c[4])}))
+            print(json.dumps({"round": r, "model": c[0], "tract_us": float(c[1]), "ort_us": float(c[2]),
+                              "max_abs_diff": float(c[4]), "tract_cpu_us": float(c[5]), "ort_cpu_us": float(c[6])}))
         except ValueError:
             pass
 ' "$r" "$RES/inference_ort_$r.md" >>"$RES/inference_pairs.jsonl"

@@ -72,36 +72,44 @@ def rows_inference(res):
     models = sorted({p["model"] for p in pairs})
     for m in models:
         ps = [p for p in pairs if p["model"] == m]
-        t = statistics.median(p["tract_us"] for p in ps)
-        o = statistics.median(p["ort_us"] for p in ps)
-        r = statistics.median(p["tract_us"] / p["ort_us"] for p in ps)
+        med = lambda k: statistics.median(p[k] for p in ps)  # noqa: E731
+        t, o, tc, oc = med("tract_us"), med("ort_us"), med("tract_cpu_us"), med("ort_cpu_us")
+        r_wall = statistics.median(p["tract_us"] / p["ort_us"] for p in ps)
+        r_cpu = statistics.median(p["tract_cpu_us"] / p["ort_cpu_us"] for p in ps)
         d = max(p.get("max_abs_diff", float("nan")) for p in ps)
-        rows.append((f"inference `{m}` (µs/window, 1 thread, batch 1; max abs Δ {d:.1e})",
-                     fmt(t, "µs"), f"onnxruntime {fmt(o, 'µs')}", f"{r:.2f}× time",
-                     "≤ 1.0×", verdict(r <= 1.0), f"median of {len(ps)} interleaved rounds"))
+        rows.append((f"inference `{m}` per window (1 thread, batch 1)",
+                     f"{fmt(tc, 'µs')} CPU ({fmt(t, 'µs')} wall)",
+                     f"onnxruntime {fmt(oc, 'µs')} CPU ({fmt(o, 'µs')} wall)",
+                     f"**{r_cpu:.2f}×** time (wall {r_wall:.2f}×)",
+                     "≤ 1.0×", verdict(r_cpu <= 1.0),
+                     f"median of {len(ps)} rounds; outputs agree to {d:.1e}"))
     return rows
 
 
 def rows_replay(res):
     rows = []
     files = load_json(ROOT / "target/bench-replay/files.json") or {}
+    cpu = load_json(ROOT / "target/bench-replay/cpu.json") or {}
     py = {p["name"]: p for p in load_jsonl(res / "pymavlink_parse.jsonl")}
     for name, f in files.items():
-        p = py.get(name)
-        py_s = p["seconds_median"] if p else None
+        p = py.get(name) or {}
+        py_wall, py_cpu = p.get("seconds_median"), p.get("cpu_seconds_median")
         for group, what, targeted in (("replay_engine", "replay through the engine + model", True),
                                       ("tlog_decode", "tlog decoder + MAVLink decode", False),
                                       ("tlog_frames", "bare tlog decoder (framing, CRC)", False)):
-            s = criterion_median_s(group, name)
-            rate = f["records"] / s if s else None
-            r = ratio(py_s, s)
-            rows.append((f"{what} `{name}` ({f['bytes'] / 1e6:.2f} MB)",
-                         fmt(rate, "rec/s"),
-                         f"pymavlink {fmt(p['msgs_per_s'], 'msg/s') if p else 'n/a'}",
-                         f"{r:.1f}× faster" if r else "n/a",
+            c = cpu.get(f"{group}/{name}") or {}
+            wall = c.get("wall_us", (criterion_median_s(group, name) or float("nan")) * 1e6) * 1e-6
+            cpu_s = c.get("cpu_us", float("nan")) * 1e-6
+            r_cpu, r_wall = ratio(py_cpu, cpu_s), ratio(py_wall, wall)
+            rate_cpu = f["records"] / cpu_s if cpu_s == cpu_s and cpu_s else None
+            py_rate = p["messages"] / py_cpu if py_cpu else None
+            rows.append((f"{what}: `{name}` ({f['bytes'] / 1e6:.2f} MB, {f['records']} records)",
+                         f"{fmt(rate_cpu, 'rec/s')} per CPU-s",
+                         f"pymavlink {fmt(py_rate, 'msg/s')} per CPU-s",
+                         f"**{r_cpu:.0f}×** faster (wall {r_wall:.0f}×)" if r_cpu and r_wall else "n/a",
                          "≥ 20×" if targeted else "—",
-                         verdict(r >= 20 if r else None) if targeted else "—",
-                         "criterion median (10 samples) vs median of 3 pymavlink runs"))
+                         verdict(r_cpu >= 20 if r_cpu else None) if targeted else "—",
+                         "median of 10 vs 3 runs"))
     return rows
 
 
