@@ -5,6 +5,9 @@
 #
 #   bash scripts/bench.sh                 # everything
 #   ROUNDS=1 LIVE_SECONDS=20 bash scripts/bench.sh   # a quicker, noisier pass
+#   PHASES="live" bash scripts/bench.sh       # some phases only (inference replay live), results
+#                                             # kept in target/bench-results, table from all
+#   SKIP_BUILD=1 ...                          # use what target/release already holds
 #
 # 1. inference: benches/inference.rs (tract, criterion) and scripts/bench_ort.py (onnxruntime,
 #    pinned by scripts/setup-bench.sh), interleaved ROUNDS times, medians;
@@ -19,7 +22,10 @@ VENV=${VENV:-target/bench-venv}
 ROUNDS=${ROUNDS:-3}
 LIVE_SECONDS=${LIVE_SECONDS:-60}
 MODEL=${BENCH_MODEL:-models/d3-mh-s0.onnx}
-rm -rf "$RES" && mkdir -p "$RES"
+PHASES=${PHASES:-inference replay live}
+has() { [[ " $PHASES " == *" $1 "* ]]; }
+if [ "$PHASES" = "inference replay live" ]; then rm -rf "$RES"; fi
+mkdir -p "$RES"
 log() { echo "[bench $(date -u +%H:%M:%S)] $*" >&2; }
 
 # baselines (pip, pinned): onnxruntime + numpy via setup-bench.sh, pymavlink here
@@ -28,16 +34,23 @@ VENV=$VENV bash scripts/setup-bench.sh >&2
 PY=$VENV/bin/python
 
 cpu=$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')
-echo "$(nproc) cores, ${cpu:-unknown CPU}, $(rustc -V), $(uname -sr), load average at start $(cut -d' ' -f1-3 /proc/loadavg), $(date -u +%Y-%m-%dT%H:%MZ), git $(git rev-parse --short HEAD 2>/dev/null || echo '?')" >"$RES/machine.txt"
+echo "$(nproc) cores, ${cpu:-unknown CPU}, $(rustc -V), $(uname -sr); phases [$PHASES] from $(date -u +%Y-%m-%dT%H:%MZ), load average $(cut -d' ' -f1-3 /proc/loadavg); git $(git rev-parse --short HEAD 2>/dev/null || echo '?')" >>"$RES/machine.txt"
 
-log "building release (daemon, live harness, benches)"
-cargo build --release --bin quadposnet --example bench_live >&2
-cargo bench --no-run --bench inference --bench replay >&2
+# the criterion benches run with the release profile so they share its compiled dependencies
+if [ -z "${SKIP_BUILD:-}" ]; then
+  log "building release (daemon, live harness, benches)"
+  cargo build --release --bin quadposnet --example bench_live >&2
+  if has inference || has replay; then
+    cargo bench --profile release --no-run --bench inference --bench replay >&2
+  fi
+fi
 
 # 1. inference, interleaved rounds
+if has inference; then
+rm -f "$RES/inference_pairs.jsonl"
 for r in $(seq 1 "$ROUNDS"); do
   log "inference round $r/$ROUNDS: tract (criterion)"
-  cargo bench --bench inference >"$RES/inference_tract_$r.log" 2>&1
+  cargo bench --profile release --bench inference >"$RES/inference_tract_$r.log" 2>&1
   log "inference round $r/$ROUNDS: onnxruntime"
   "$PY" scripts/bench_ort.py >"$RES/inference_ort_$r.md"
   "$PY" -c '
@@ -53,15 +66,19 @@ for line in open(sys.argv[2]):
             pass
 ' "$r" "$RES/inference_ort_$r.md" >>"$RES/inference_pairs.jsonl"
 done
+fi
 
 # 2. replay throughput: ours (criterion) then pymavlink on the same files
+if has replay; then
 log "replay: criterion (engine + model, decoder, bare framing)"
-cargo bench --bench replay >"$RES/replay.log" 2>&1
+cargo bench --profile release --bench replay >"$RES/replay.log" 2>&1
 mapfile -t TLOGS < <("$PY" -c 'import json; [print(v["path"]) for v in json.load(open("target/bench-replay/files.json")).values()]')
 log "replay: pymavlink parse of ${#TLOGS[@]} tlogs"
 "$PY" scripts/bench_pymavlink.py parse --repeats 3 "${TLOGS[@]}" >"$RES/pymavlink_parse.jsonl"
+fi
 
 # 3+4. live: latency, CPU, RSS (127.0.0.1 only)
+if has live; then
 log "live: our daemon, ${LIVE_SECONDS} s"
 target/release/examples/bench_live --label ours --seconds "$LIVE_SECONDS" --log "$RES/live_ours.log" -- \
   target/release/quadposnet run --link 'udpin:127.0.0.1:{port}' --model "$MODEL" --no-record \
@@ -70,8 +87,9 @@ log "live: pymavlink daemon baseline, ${LIVE_SECONDS} s"
 target/release/examples/bench_live --label pymavlink --seconds "$LIVE_SECONDS" --log "$RES/live_pymavlink.log" -- \
   "$PY" scripts/bench_pymavlink.py daemon --listen '127.0.0.1:{port}' \
   >"$RES/live_pymavlink.json"
+fi
 
-echo "load average at end $(cut -d' ' -f1-3 /proc/loadavg)" >>"$RES/machine.txt"
+echo "phases [$PHASES] ended $(date -u +%H:%MZ), load average $(cut -d' ' -f1-3 /proc/loadavg)" >>"$RES/machine.txt"
 python3 scripts/bench_table.py "$RES" | tee "$RES/table.md"
 echo
 echo "Command: bash scripts/bench.sh (ROUNDS=$ROUNDS LIVE_SECONDS=$LIVE_SECONDS BENCH_MODEL=$MODEL); raw results in $RES/"

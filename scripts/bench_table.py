@@ -155,7 +155,8 @@ def rows_live(res):
 
 def main():
     res = pathlib.Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "target/bench-results"
-    machine = (res / "machine.txt").read_text().strip() if (res / "machine.txt").exists() else "unknown"
+    mt = res / "machine.txt"
+    machine = " / ".join(mt.read_text().split("\n")).strip(" /") if mt.exists() else "unknown"
     rows = rows_inference(res) + rows_replay(res) + rows_live(res)
     print(f"Machine: {machine}")
     print()
