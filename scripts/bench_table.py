@@ -49,6 +49,8 @@ def criterion_median_s(group, name):
 def fmt(x, unit="", nd=1):
     if x is None or x != x:
         return "n/a"
+    if unit == "µs" and abs(x) >= 1000:
+        return f"{x / 1000:.1f} ms"
     if abs(x) >= 1e6:
         return f"{x / 1e6:.2f} M{unit}"
     if abs(x) >= 1e4:
@@ -126,7 +128,7 @@ def rows_live(res):
         for kind, label in (("rx", "receive stamp"), ("send", "FC send")):
             v = g(ours, f"lat_{kind}_{p}_us")
             r = ratio(v, rtt)
-            rows.append((f"IMU-to-VPE latency {p}, from the triggering frame's {label} (µs)",
+            rows.append((f"IMU-to-VPE latency {p}, from the triggering frame's {label}",
                          fmt(v, "µs"), f"loopback UDP RTT {fmt(rtt, 'µs')}",
                          f"{r:.1f}× RTT" if r else "n/a",
                          "p99 ≤ 1000 µs" if p == "p99" else "—",
@@ -134,9 +136,15 @@ def rows_live(res):
                          n))
         v, b = g(ours, f"lat_send_{p}_us"), g(py, f"lat_send_{p}_us")
         r = ratio(v, b)
-        rows.append((f"IMU-to-VPE latency {p} vs pymavlink daemon (from FC send, µs)",
+        rows.append((f"IMU-to-VPE latency {p} vs pymavlink daemon (from FC send)",
                      fmt(v, "µs"), f"pymavlink {fmt(b, 'µs')}", f"{r:.2f}× time" if r else "n/a",
                      "—", "—", "pymavlink daemon runs no model"))
+    fr, fr_b = g(ours, "lat_send_le_1ms_frac"), g(py, "lat_send_le_1ms_frac")
+    if fr is not None:
+        rows.append(("share of VPEs within 1 ms of the FC's send", f"{100 * fr:.1f} %",
+                     f"pymavlink {100 * fr_b:.1f} %" if fr_b is not None else "n/a",
+                     "—", "—", "—", f"p90 {fmt(g(ours, 'lat_send_p90_us'), 'µs')}, "
+                     f"pymavlink p90 {fmt(g(py, 'lat_send_p90_us'), 'µs')}"))
     cpu, cpu_b = g(ours, "cpu_pct"), g(py, "cpu_pct")
     r = ratio(cpu, cpu_b)
     rows.append((f"daemon CPU (% of one core, {ours.get('wall_s'):.0f} s at 200 Hz IMU + 30 Hz VPE)",
