@@ -15,9 +15,10 @@
 //! Latency, per VPE received during the measured window:
 //! * `rx`: FC receive time − the VPE's `usec` (the daemon's receive stamp of the input that
 //!   triggered it, UNIX µs, same clock) — the daemon's own path, stamp to wire;
-//! * `send`: FC receive time − the FC send time of the newest frame sent at or before that
-//!   stamp (the triggering frame; a frame sent back-to-back with it could be chosen instead,
-//!   which can only make this smaller by that spacing) — the full IMU-sample-to-VPE path.
+//! * `send`: FC receive time − the FC send time (stamped just before `send_to`) of the newest
+//!   frame sent at or before that stamp (the triggering frame; a frame sent back-to-back with
+//!   it could be chosen instead, which can only make this smaller by that spacing) — the full
+//!   IMU-sample-to-VPE path.
 //!
 //! CPU % = Δ(utime + stime) of the daemon process over the measured wall time (all threads,
 //! `/proc/PID/stat`); peak RSS = `VmHWM` of `/proc/PID/status` at the end (whole run,
@@ -359,10 +360,14 @@ fn main() {
             let slot_us = 5_000u64;
             let start = Instant::now();
             let mut k: u64 = 0;
+            // stamped just before the send: a daemon that preempts us between send and stamp
+            // would otherwise stamp the frame before we do, and the latency would be
+            // attributed to the previous frame
             let send = |frame: Vec<u8>, log: bool| {
+                let t_us = unix_us();
                 let _ = sock.send_to(&frame, daemon);
                 if log {
-                    sends.lock().unwrap().push(unix_us());
+                    sends.lock().unwrap().push(t_us);
                 }
             };
             while !stop.load(Ordering::Relaxed) {
