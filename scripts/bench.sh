@@ -24,6 +24,16 @@ LIVE_SECONDS=${LIVE_SECONDS:-60}
 MODEL=${BENCH_MODEL:-models/d3-mh-s0.onnx}
 PHASES=${PHASES:-inference replay live}
 has() { [[ " $PHASES " == *" $1 "* ]]; }
+# a criterion bench: through cargo, or with SKIP_BUILD the newest built executable directly
+run_bench() {
+  if [ -n "${SKIP_BUILD:-}" ]; then
+    local exe
+    exe=$(ls -t target/release/deps/"$1"-* 2>/dev/null | grep -v '\.d$' | head -1)
+    "$exe" --bench
+  else
+    cargo bench --profile release --bench "$1"
+  fi
+}
 if [ "$PHASES" = "inference replay live" ]; then rm -rf "$RES"; fi
 mkdir -p "$RES"
 log() { echo "[bench $(date -u +%H:%M:%S)] $*" >&2; }
@@ -50,7 +60,7 @@ if has inference; then
 rm -f "$RES/inference_pairs.jsonl"
 for r in $(seq 1 "$ROUNDS"); do
   log "inference round $r/$ROUNDS: tract (criterion)"
-  cargo bench --profile release --bench inference >"$RES/inference_tract_$r.log" 2>&1
+  run_bench inference >"$RES/inference_tract_$r.log" 2>&1
   log "inference round $r/$ROUNDS: onnxruntime"
   "$PY" scripts/bench_ort.py >"$RES/inference_ort_$r.md"
   "$PY" -c '
@@ -71,7 +81,7 @@ fi
 # 2. replay throughput: ours (criterion) then pymavlink on the same files
 if has replay; then
 log "replay: criterion (engine + model, decoder, bare framing)"
-cargo bench --profile release --bench replay >"$RES/replay.log" 2>&1
+run_bench replay >"$RES/replay.log" 2>&1
 mapfile -t TLOGS < <("$PY" -c 'import json; [print(v["path"]) for v in json.load(open("target/bench-replay/files.json")).values()]')
 log "replay: pymavlink parse of ${#TLOGS[@]} tlogs"
 "$PY" scripts/bench_pymavlink.py parse --repeats 3 "${TLOGS[@]}" >"$RES/pymavlink_parse.jsonl"

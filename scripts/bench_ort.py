@@ -66,10 +66,13 @@ def main():
         diff = float("nan")
         if name in tract_out:
             diff = float(np.max(np.abs(np.array(tract_out[name], dtype=np.float32) - y)))
-        est = ROOT / f"target/criterion/tract/{name}/new/estimates.json"
+        # criterion 0.7 names the folder of bench_function("tract/<model>") tract_<model>
         tract_us = float("nan")
-        if est.exists():
-            tract_us = json.loads(est.read_text())["median"]["point_estimate"] / 1000.0
+        for est in (ROOT / f"target/criterion/tract_{name}/new/estimates.json",
+                    ROOT / f"target/criterion/tract/{name}/new/estimates.json"):
+            if est.exists():
+                tract_us = json.loads(est.read_text())["median"]["point_estimate"] / 1000.0
+                break
         tract_cpu_us = float(tract_cpu.get(name, {}).get("cpu_us", float("nan")))
         rows.append((name, tract_us, ort_us, tract_us / ort_us, diff, tract_cpu_us, ort_cpu_us))
     print(f"onnxruntime {ort.__version__}, 1 thread, batch 1, median of 30 batches of 100 runs; tract: criterion median;"

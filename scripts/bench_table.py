@@ -74,10 +74,13 @@ def rows_inference(res):
     models = sorted({p["model"] for p in pairs})
     for m in models:
         ps = [p for p in pairs if p["model"] == m]
-        med = lambda k: statistics.median(p[k] for p in ps)  # noqa: E731
-        t, o, tc, oc = med("tract_us"), med("ort_us"), med("tract_cpu_us"), med("ort_cpu_us")
-        r_wall = statistics.median(p["tract_us"] / p["ort_us"] for p in ps)
-        r_cpu = statistics.median(p["tract_cpu_us"] / p["ort_cpu_us"] for p in ps)
+        def med(vals):
+            vals = [v for v in vals if v == v]  # rounds without a value (NaN) are left out
+            return statistics.median(vals) if vals else float("nan")
+        t, o = med(p["tract_us"] for p in ps), med(p["ort_us"] for p in ps)
+        tc, oc = med(p["tract_cpu_us"] for p in ps), med(p["ort_cpu_us"] for p in ps)
+        r_wall = med(p["tract_us"] / p["ort_us"] for p in ps)
+        r_cpu = med(p["tract_cpu_us"] / p["ort_cpu_us"] for p in ps)
         d = max(p.get("max_abs_diff", float("nan")) for p in ps)
         rows.append((f"inference `{m}` per window (1 thread, batch 1)",
                      f"{fmt(tc, 'µs')} CPU ({fmt(t, 'µs')} wall)",
