@@ -33,6 +33,28 @@ pub enum Command {
     Replay(crate::app::replay_cli::ReplayArgs),
     /// Plan the periodic trajectory; with --dry-run write it as CSV + SVG and send nothing.
     Fly(FlyArgs),
+    /// Simulated flight controller (ArduCopter-like or PX4-like) on UDP/TCP, simulating a
+    /// vehicle or replaying a dataset; see `quadposnet sim --help`.
+    Sim(crate::app::sim::SimArgs),
+    /// The whole system with no hardware: bundled real flight, simulated autopilot, the daemon
+    /// with a committed model, GNSS dropped mid-flight, scored against truth.
+    Demo(crate::app::demo::DemoArgs),
+    /// Model tools.
+    #[command(subcommand)]
+    Model(ModelCommand),
+    /// Evaluate committed models on the test trajectories: the paper's table and plots.
+    Eval(crate::nn::cli::EvalCli),
+    /// Train one model (built with `--features train`).
+    #[cfg(feature = "train")]
+    Train(crate::train::cli::TrainCli),
+}
+
+/// `model` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Validate an ONNX model (ours or e.g. a PyTorch export) against the contract in
+    /// models/README.md.
+    Check(crate::nn::cli::ModelCheckCli),
 }
 
 /// `fly` arguments.

@@ -1,10 +1,12 @@
 //! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
 
+pub mod demo;
 pub mod fly;
 pub mod live;
 pub mod replay;
 pub mod replay_cli;
 pub mod score;
+pub mod sim;
 
 use crate::cli::{Cli, Command};
 use crate::error::Error;
@@ -17,9 +19,9 @@ pub fn load_model(
     if cfg.model.path.as_os_str().is_empty() {
         return Ok(None);
     }
-    let reg = crate::nn::TractRegressor::load(&cfg.model.path)
-        .map_err(|e| Error::Io(format!("model: {e}")))?;
-    Ok(Some(Box::new(reg)))
+    let r = crate::nn::TractRegressor::load(&cfg.model.path)
+        .map_err(|e| Error::Io(format!("[model] path: {e}")))?;
+    Ok(Some(Box::new(r)))
 }
 
 /// `quadposnet run`: live mode with the configured model until ctrl-c or SIGTERM.
@@ -55,6 +57,14 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
             print!("{}", cfg.to_toml());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Sim(args) => {
+            sim::run_sim(args)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Demo(args) => {
+            demo::run_demo(args)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Fly(args) => {
             args.overrides.apply(&mut cfg)?;
             if !args.dry_run {
@@ -67,6 +77,25 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
                 r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
             );
             println!("wrote {} and {}", r.csv.display(), r.svg.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Model(crate::cli::ModelCommand::Check(m)) => {
+            m.run().map_err(|e| Error::Io(e.to_string()))?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval(e) => {
+            let a = e.to_args().map_err(Error::Io)?;
+            let r = crate::eval::eval(&a).map_err(|e| Error::Io(e.to_string()))?;
+            println!("{}", r.markdown);
+            for f in &r.files {
+                eprintln!("wrote {}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        #[cfg(feature = "train")]
+        Command::Train(t) => {
+            let r = t.run().map_err(Error::Io)?;
+            println!("{r:?}");
             Ok(ExitCode::SUCCESS)
         }
         Command::Replay(args) => {

@@ -306,9 +306,14 @@ impl Engine {
                 }
                 VehicleEvent::Rebooted => {
                     self.nav.on_reboot();
+                    self.switcher.reset();
                     self.say(Severity::Warning, "QPN: autopilot rebooted".into());
                     if let Some(ap) = self.vehicle.autopilot() {
                         self.rates.start(ap);
+                        // a rebooted EKF starts on set 1: select ExtNav again if we are DR
+                        if ap == AutopilotKind::ArduPilot && self.nav.mode() != NavMode::Tracking {
+                            self.request_source(t_us, SourceSet::ExtNav, out);
+                        }
                     }
                 }
                 VehicleEvent::Lost => {}
@@ -467,6 +472,13 @@ impl Engine {
             GnssState::Healthy => {
                 if self.state == DaemonState::Critical && self.nav.mode() == NavMode::Tracking {
                     self.state = DaemonState::Standby;
+                }
+                if tr.from == GnssState::Waiting
+                    && self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot)
+                {
+                    // After a daemon restart (e.g. mid-trial) the EKF may still be on set 2,
+                    // fed by nothing sound: with GNSS good, make sure it is on GPS.
+                    self.request_source(t_us, SourceSet::Gps, out);
                 }
                 if tr.from != GnssState::Waiting && tr.from != GnssState::Degraded {
                     self.say(Severity::Info, "QPN: GNSS healthy".into());
