@@ -449,9 +449,11 @@ fn main() {
             "null".into()
         }
     };
+    let le_1ms_frac =
+        lat_send.iter().filter(|&&v| v <= 1000.0).count() as f64 / lat_send.len().max(1) as f64;
     println!(
         "{{\"label\":\"{}\",\"alive_after_warmup\":{},\"wall_s\":{:.2},\"imu_sent\":{},\"imu_rate_hz\":{:.1},\"vpe\":{},\"vpe_total\":{},\"vpe_rate_hz\":{:.2},\"commands_acked\":{},\"other_frames\":{},\
-\"lat_rx_p50_us\":{},\"lat_rx_p99_us\":{},\"lat_rx_max_us\":{},\"lat_send_p50_us\":{},\"lat_send_p90_us\":{},\"lat_send_p99_us\":{},\"lat_send_max_us\":{},\"lat_send_le_1ms_frac\":{},\
+\"lat_rx_p50_us\":{},\"lat_rx_p99_us\":{},\"lat_rx_max_us\":{},\"lat_send_p50_us\":{},\"lat_send_p90_us\":{},\"lat_send_p99_us\":{},\"lat_send_max_us\":{},\"lat_send_le_1ms_frac\":{:.4},\
 \"rtt_samples\":{},\"rtt_p50_us\":{},\"rtt_p99_us\":{},\"cpu_pct\":{},\"vmhwm_kb\":{},\"vmrss_kb\":{}}}",
         o.label,
         alive,
@@ -470,10 +472,7 @@ fn main() {
         j(pct(&lat_send, 90.0)),
         j(pct(&lat_send, 99.0)),
         j(lat_send.last().copied().unwrap_or(f64::NAN)),
-        format!(
-            "{:.4}",
-            lat_send.iter().filter(|&&v| v <= 1000.0).count() as f64 / lat_send.len().max(1) as f64
-        ),
+        le_1ms_frac,
         rtt.len(),
         j(pct(&rtt, 50.0)),
         j(pct(&rtt, 99.0)),
