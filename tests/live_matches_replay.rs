@@ -1,6 +1,6 @@
 //! Live mode and replay give identical VPE: a bundled SITL tlog is played over UDP loopback
-//! into the running daemon (recording the session), with GNSS denied part-way so the model
-//! dead-reckons; replaying the session recording through the engine must reproduce the live
+//! into the running daemon (recording the session), with GNSS denied part-way by a ground
+//! station command so the model dead-reckons; replaying the session recording through the engine must reproduce the live
 //! VISION_POSITION_ESTIMATE stream exactly.
 
 mod common;
@@ -9,7 +9,7 @@ use common::ConstantVelocity;
 use quadposnet::app::live::{run_live, LiveOptions, LiveTaps};
 use quadposnet::app::replay::{replay_file, ReplayOptions};
 use quadposnet::engine::types::{Output, VisionEstimate};
-use quadposnet::engine::{DenySchedule, Engine, EngineConfig};
+use quadposnet::engine::{Engine, EngineConfig};
 use quadposnet::io::link::LinkAddress;
 use quadposnet::io::reconnect::LinkSettings;
 use quadposnet::io::recorder::RecorderSettings;
@@ -21,13 +21,20 @@ use tokio::net::UdpSocket;
 use tokio_util::sync::CancellationToken;
 
 fn engine_config() -> EngineConfig {
-    EngineConfig {
-        deny: Some(DenySchedule {
-            from_us: 1_500_000,
-            until_us: None,
-        }),
-        ..EngineConfig::default()
-    }
+    EngineConfig::default()
+}
+
+/// A ground station's "deny GNSS" command (31010, param1 = 1) to our component, as a frame.
+fn deny_command_frame() -> Vec<u8> {
+    use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, COMMAND_LONG_DATA};
+    let msg = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: 1.0,
+        command: MavCmd::MAV_CMD_USER_1,
+        target_system: 1,
+        target_component: 197,
+        ..Default::default()
+    });
+    quadposnet::mav::frame::encode_v2(255, 190, 0, &msg)
 }
 
 fn model() -> Box<ConstantVelocity> {
@@ -38,13 +45,17 @@ fn model() -> Box<ConstantVelocity> {
 async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
     let fixture =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/sitl_gnss_outage_onset.tlog");
-    let frames: Vec<(u64, Vec<u8>)> = TlogReader::open(&fixture)
+    let mut frames: Vec<(u64, Vec<u8>)> = TlogReader::open(&fixture)
         .unwrap()
         .filter_map(|e| match e.unwrap() {
             TlogEvent::Record(r) => Some((r.t_us, r.frame.bytes)),
             TlogEvent::Unknown(_) => None,
         })
         .collect();
+    // the GCS denies GNSS 1.5 s into the flight: both runs see it in the same place
+    let t_deny = frames[0].0 + 1_500_000;
+    let k = frames.partition_point(|f| f.0 < t_deny);
+    frames.insert(k, (t_deny, deny_command_frame()));
     // the daemon listens; the "flight controller" sends from its own socket
     let probe = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = probe.local_addr().unwrap().port();
