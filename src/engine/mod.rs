@@ -1,4 +1,5 @@
-//! The pure, synchronous core: no tokio, sockets, files or clocks; every input carries its time.
+//! The pure, synchronous core: no async runtime, network, file system or wall clock; every input
+//! carries its time.
 //!
 //! [`Engine::step`] is the single entry point, identical in live mode and replay: it takes the
 //! receive time `t_us` (µs, from the I/O shell's clock or the tlog record) and one [`Input`],

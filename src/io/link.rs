@@ -375,9 +375,9 @@ impl Connection {
             LinkAddress::UdpOut { host, port } => {
                 let remote = resolve(host, *port).await?;
                 let mut any: SocketAddr = if remote.is_ipv6() {
-                    "[::]:0".parse().expect("literal")
+                    SocketAddr::from((std::net::Ipv6Addr::UNSPECIFIED, 0))
                 } else {
-                    "0.0.0.0:0".parse().expect("literal")
+                    SocketAddr::from((std::net::Ipv4Addr::UNSPECIFIED, 0))
                 };
                 let mut socket = None;
                 if let Some(port) = local_port {
