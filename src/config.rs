@@ -250,6 +250,9 @@ pub struct VisionConfig {
     pub extrapolation_sigma_mps: f64,
     /// IMU gap that restarts the window buffer, ms.
     pub max_imu_gap_ms: u64,
+    /// Seconds of model-vs-EKF residuals before the loss averaged into the velocity bias
+    /// (mostly the wind) added while dead reckoning; 0 turns the correction off.
+    pub velocity_bias_window_s: f64,
 }
 
 impl Default for VisionConfig {
@@ -261,6 +264,7 @@ impl Default for VisionConfig {
             window_sigma_m: 0.5,
             extrapolation_sigma_mps: 1.0,
             max_imu_gap_ms: 100,
+            velocity_bias_window_s: 20.0,
         }
     }
 }
@@ -607,6 +611,13 @@ impl Config {
                 return bad(key, format!("{v} must be a positive number"));
             }
         }
+        let bw = self.vision.velocity_bias_window_s;
+        if !(bw.is_finite() && (0.0..=600.0).contains(&bw)) {
+            return bad(
+                "vision.velocity_bias_window_s",
+                format!("{bw} must be between 0 (off) and 600 s"),
+            );
+        }
         let tr = &self.trajectory;
         if !["vertical", "horizontal"].contains(&tr.shape.as_str()) {
             return bad(
@@ -720,6 +731,7 @@ impl Config {
                 },
                 max_imu_gap_us: ms(self.vision.max_imu_gap_ms),
                 blend_mps: self.switching.blend_mps,
+                bias_window_us: (self.vision.velocity_bias_window_s * 1e6) as u64,
                 ..nav::NavConfig::default()
             },
             switching: SwitchConfig {

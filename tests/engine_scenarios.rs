@@ -519,3 +519,45 @@ fn at_start_with_good_gnss_the_ekf_is_put_on_gps() {
     assert_eq!(sets[0].1, 1.0);
     assert!(sets[0].0 < T0 + 100_000, "at the first good fix");
 }
+
+/// Max |north error| of the VPE against the true 3 m/s flight over 22–39 s.
+fn dr_north_error(r: &Run, speed: f64) -> f64 {
+    vpes(r)
+        .iter()
+        .filter(|(t, _)| (22.0..39.0).contains(&((*t - T0) as f64 * 1e-6)))
+        .map(|(t, e)| (e.pos_ned_m[0] as f64 - speed * (*t - T0) as f64 * 1e-6).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn a_consistent_model_velocity_bias_is_learned_while_tracking_and_removed_in_dr() {
+    // the model sees the air, the vehicle flies in a 1.2 m/s tail wind: it reports 1.8 of the
+    // 3 m/s (and a 0.4 m/s east drift that is not there)
+    let speed = 3.0;
+    let inputs = straight_flight(60.0, speed, |t| !(20.0..40.0).contains(&t), false);
+    let model = || Some(ConstantVelocity::new([1.8, 0.4, 0.0]));
+    let corrected = run(EngineConfig::default(), model(), &inputs);
+    let e = dr_north_error(&corrected, speed);
+    assert!(e < 0.5, "with the bias correction the DR error is {e} m");
+    // the bias is the residual: +1.2 north, −0.4 east, frozen through the outage
+    let mut at_30s = Engine::new(EngineConfig::default(), model().map(|m| Box::new(m) as _));
+    let mut out = Vec::new();
+    for (t, i) in inputs.iter().take_while(|(t, _)| *t < T0 + 30_000_000) {
+        at_30s.step(*t, i, &mut out);
+    }
+    assert_eq!(at_30s.nav().mode(), NavMode::DeadReckoning);
+    let b = at_30s.nav().velocity_bias_mps();
+    assert!(
+        (b[0] - 1.2).abs() < 0.05 && (b[1] + 0.4).abs() < 0.05,
+        "{b:?}"
+    );
+    assert!(out.iter().any(|o| matches!(o,
+        Output::NamedValue { name, value } if name == "QPN_BIAS" && (value - 1.265).abs() < 0.05)));
+
+    // switched off, the same model drifts by the bias: 1.2 m/s × ~19 s
+    let mut cfg = EngineConfig::default();
+    cfg.nav.bias_window_us = 0;
+    let raw = run(cfg, model(), &inputs);
+    let e = dr_north_error(&raw, speed);
+    assert!(e > 15.0, "without the correction the error is only {e} m");
+}

@@ -45,6 +45,7 @@ fn hyper() -> Hyper {
         batch: 8,
         lr: 1e-3,
         progress: false,
+        fit_stride: None,
     }
 }
 

@@ -12,39 +12,90 @@ use std::collections::VecDeque;
 /// The offset `engine − sensor` is tracked as a running minimum (the least-delayed sample
 /// wins), allowed to creep up by `drift_ppm` to follow clock drift; a sensor clock that
 /// jumps (reboot) by more than a second resets it.
-#[derive(Debug, Clone, Default)]
+///
+/// Rate: a real autopilot's clock runs at the engine's rate, but a SITL log recorded at
+/// `SIM_SPEEDUP` N advances the sensor clock N times faster than the receive times. After
+/// [`RATE_BASELINE_US`] of sensor time the ratio is measured once; if it is more than 2 % off
+/// 1 the map scales sensor time by it (otherwise it stays exactly 1, and the map is the plain
+/// offset above), so window spans and velocities stay consistent with engine time.
+#[derive(Debug, Clone)]
 pub struct ClockMap {
     offset_us: Option<i64>,
     last_sensor_us: u64,
+    first: Option<(u64, u64)>,
+    rate: f64,
+    rate_measured: bool,
+}
+
+impl Default for ClockMap {
+    fn default() -> Self {
+        Self {
+            offset_us: None,
+            last_sensor_us: 0,
+            first: None,
+            rate: 1.0,
+            rate_measured: false,
+        }
+    }
 }
 
 /// Allowed drift between the autopilot's and our clock.
 const DRIFT_PPM: i64 = 200;
 
+/// Sensor time over which the engine/sensor clock rate is measured, µs.
+pub const RATE_BASELINE_US: u64 = 20_000_000;
+
 impl ClockMap {
+    fn scaled(&self, sensor_us: u64) -> i64 {
+        if self.rate == 1.0 {
+            sensor_us as i64
+        } else {
+            (sensor_us as f64 * self.rate).round() as i64
+        }
+    }
+
     /// Observe a sample stamped `sensor_us` that arrived at engine time `t_us`.
     pub fn observe(&mut self, t_us: u64, sensor_us: u64) {
-        let sample = t_us as i64 - sensor_us as i64;
         let jumped = sensor_us.abs_diff(self.last_sensor_us) > 1_000_000_000
             || sensor_us + 1_000_000 < self.last_sensor_us;
-        self.offset_us = Some(match self.offset_us {
-            Some(off) if !jumped => {
-                let dt = sensor_us.saturating_sub(self.last_sensor_us) as i64;
-                (off + dt * DRIFT_PPM / 1_000_000).min(sample)
+        if jumped || self.first.is_none() {
+            self.first = Some((t_us, sensor_us));
+            self.rate = 1.0;
+            self.rate_measured = false;
+            self.offset_us = None;
+        }
+        if let (false, Some((t0, s0))) = (self.rate_measured, self.first) {
+            if sensor_us >= s0 + RATE_BASELINE_US {
+                self.rate_measured = true;
+                let r = t_us.saturating_sub(t0) as f64 / (sensor_us - s0) as f64;
+                if r > 0.0 && (r - 1.0).abs() > 0.02 {
+                    self.rate = r;
+                    self.offset_us = None;
+                }
             }
-            _ => sample,
+        }
+        let sample = t_us as i64 - self.scaled(sensor_us);
+        self.offset_us = Some(match self.offset_us {
+            Some(off) => {
+                let dt = self.scaled(sensor_us) - self.scaled(self.last_sensor_us);
+                (off + dt.max(0) * DRIFT_PPM / 1_000_000).min(sample)
+            }
+            None => sample,
         });
         self.last_sensor_us = sensor_us;
     }
     /// Engine time of sensor time `sensor_us`, once an offset is known.
     pub fn to_engine(&self, sensor_us: u64) -> Option<u64> {
         self.offset_us
-            .map(|off| (sensor_us as i64 + off).max(0) as u64)
+            .map(|off| (self.scaled(sensor_us) + off).max(0) as u64)
+    }
+    /// Engine µs per sensor µs (1 unless the log was sped up).
+    pub fn rate(&self) -> f64 {
+        self.rate
     }
     /// Forget the offset.
     pub fn reset(&mut self) {
-        self.offset_us = None;
-        self.last_sensor_us = 0;
+        *self = Self::default();
     }
 }
 
@@ -231,6 +282,29 @@ mod tests {
         c.observe(70_000_000, 60_000_000);
         c.observe(71_000_000, 100);
         assert_eq!(c.to_engine(100), Some(71_000_000));
+    }
+
+    #[test]
+    fn clock_map_follows_a_sped_up_sensor_clock() {
+        // SITL at SIM_SPEEDUP 4: 10 ms of sensor time every 2.5 ms of receive time
+        let mut c = ClockMap::default();
+        for k in 0..4_000u64 {
+            c.observe(1_000_000 + k * 2_500, k * 10_000);
+        }
+        assert!((c.rate() - 0.25).abs() < 1e-3, "{}", c.rate());
+        // a 1 s sensor span maps to 0.25 s of engine time
+        let (a, b) = (
+            c.to_engine(30_000_000).unwrap(),
+            c.to_engine(31_000_000).unwrap(),
+        );
+        assert!((b - a).abs_diff(250_000) < 500, "{}", b - a);
+        // real time stays exactly 1
+        let mut r = ClockMap::default();
+        for k in 0..4_000u64 {
+            r.observe(5_000_000 + k * 10_000 + (k % 3) * 700, k * 10_000);
+        }
+        assert_eq!(r.rate(), 1.0);
+        assert_eq!(r.to_engine(10_000), Some(5_010_000));
     }
 
     #[test]

@@ -631,6 +631,13 @@ impl Engine {
                 value: r as f32,
             });
         }
+        let [bn, be] = self.nav.velocity_bias_mps();
+        if self.nav.has_model() {
+            out.push(Output::NamedValue {
+                name: "QPN_BIAS".into(),
+                value: bn.hypot(be) as f32,
+            });
+        }
         if self.nav.mode() == NavMode::Blending {
             out.push(Output::NamedValue {
                 name: "QPN_OFS".into(),

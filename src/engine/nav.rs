@@ -9,6 +9,12 @@
 //! source switches back, so the vehicle does not jump by the accumulated offset).
 //! The model runs on every window in every mode; while GNSS is good its Δp is compared with the
 //! EKF's, which gives a live residual (a health figure of the model).
+//!
+//! Velocity bias (wind): the median of that residual as a NED velocity over the last
+//! `bias_window_us` before the anchor is what the model misses consistently — for a network
+//! that reads rotor drag from the accelerometer it is mostly the wind (the drag sees the air,
+//! the EKF the ground), for any model also a calibration bias. It is frozen at the anchor and
+//! added to every dead-reckoned window (horizontal only), and sent as `QPN_BIAS` telemetry.
 
 use crate::engine::dr::{ClockMap, ErrorModel, Residuals, Track};
 use crate::engine::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
@@ -51,6 +57,14 @@ pub struct NavConfig {
     pub blend_mps: f64,
     /// The blend is done when the remaining offset is below this, m.
     pub blend_done_m: f64,
+    /// Span of residuals before the anchor averaged into the velocity bias, µs (0 = off).
+    pub bias_window_us: u64,
+    /// Fewest seconds of residuals (window spans) needed before a bias is applied, µs.
+    pub bias_min_us: u64,
+    /// A bias smaller than this (horizontal magnitude) is not applied, m/s: it is within the
+    /// noise of the residual, and in closed loop a slowly drifting VPE makes the vehicle
+    /// follow the drift (the simulated hover did).
+    pub bias_min_mps: f64,
 }
 
 impl Default for NavConfig {
@@ -62,6 +76,9 @@ impl Default for NavConfig {
             max_imu_gap_us: 100_000,
             blend_mps: 0.5,
             blend_done_m: 0.3,
+            bias_window_us: 20_000_000,
+            bias_min_us: 5_000_000,
+            bias_min_mps: 0.1,
         }
     }
 }
@@ -100,6 +117,10 @@ pub struct Navigator {
     last_velocity_ned_mps: [f64; 3],
     last_est_us: Option<u64>,
     residuals: Residuals,
+    /// Velocity residuals EKF − model while tracking: (window end, span µs, north/east m/s).
+    bias_samples: VecDeque<(u64, u64, [f64; 2])>,
+    /// The velocity bias applied while dead reckoning (frozen at the anchor), m/s N/E.
+    bias_ned_mps: [f64; 2],
     /// Windows waiting for the EKF track to pass their end (t0, t1, Δp NED).
     pending_residuals: VecDeque<(u64, u64, [f64; 3])>,
     reset_counter: u8,
@@ -139,6 +160,17 @@ const BRIDGE_MAX_US: u64 = 5_000_000;
 /// WGS-84 equatorial radius, m (for small NED offsets between fixes).
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
 
+/// Median of a non-empty slice (mean of the middle two for an even count); reorders it.
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
 /// North/east metres from fix `a` to fix `b` (flat-earth, fine over kilometres).
 pub fn ne_offset_m(a: &GnssFix, b: &GnssFix) -> [f64; 2] {
     let dlat = (b.lat_deg - a.lat_deg).to_radians();
@@ -171,6 +203,8 @@ impl Navigator {
             last_velocity_ned_mps: [0.0; 3],
             last_est_us: None,
             residuals: Residuals::new(40),
+            bias_samples: VecDeque::new(),
+            bias_ned_mps: [0.0; 2],
             pending_residuals: VecDeque::new(),
             reset_counter: 0,
             blend_offset_m: [0.0; 2],
@@ -210,6 +244,69 @@ impl Navigator {
     pub fn residual_rms_m(&self) -> Option<f64> {
         self.residuals.rms()
     }
+    /// The velocity bias (north, east m/s): frozen while dead reckoning, the running
+    /// estimate while tracking ([0, 0] until enough residuals, or when disabled).
+    pub fn velocity_bias_mps(&self) -> [f64; 2] {
+        match self.mode {
+            NavMode::Tracking => self.bias_before(u64::MAX),
+            _ => self.bias_ned_mps,
+        }
+    }
+
+    /// Component-wise median of the velocity residuals of windows ending at or before `t_us`
+    /// and within `bias_window_us` of the newest of them (a median, so that transients — a
+    /// model lagging an acceleration, a gust — do not bias the constant part).
+    fn bias_before(&self, t_us: u64) -> [f64; 2] {
+        if self.cfg.bias_window_us == 0 {
+            return [0.0; 2];
+        }
+        let Some(newest) = self
+            .bias_samples
+            .iter()
+            .rev()
+            .find(|s| s.0 <= t_us)
+            .map(|s| s.0)
+        else {
+            return [0.0; 2];
+        };
+        let from = newest.saturating_sub(self.cfg.bias_window_us);
+        let mut covered_us = 0u64;
+        let (mut n, mut e) = (Vec::with_capacity(64), Vec::with_capacity(64));
+        for &(t1, span, v) in &self.bias_samples {
+            if t1 > from && t1 <= newest {
+                covered_us += span;
+                n.push(v[0]);
+                e.push(v[1]);
+            }
+        }
+        if covered_us < self.cfg.bias_min_us {
+            return [0.0; 2];
+        }
+        let b = [median(&mut n), median(&mut e)];
+        if b[0].hypot(b[1]) < self.cfg.bias_min_mps {
+            return [0.0; 2];
+        }
+        b
+    }
+
+    /// RMS per-window residual left after removing the bias from the residuals it was
+    /// estimated from, m (None when no bias is applied).
+    fn debiased_residual_rms_m(&self) -> Option<f64> {
+        let b = self.bias_before(u64::MAX);
+        if b == [0.0; 2] || self.bias_samples.len() < 10 {
+            return None;
+        }
+        let sum: f64 = self
+            .bias_samples
+            .iter()
+            .map(|&(_, span, v)| {
+                let s = span as f64 * 1e-6;
+                ((v[0] - b[0]) * s).powi(2) + ((v[1] - b[1]) * s).powi(2)
+            })
+            .sum();
+        Some((sum / self.bias_samples.len() as f64).sqrt())
+    }
+
     /// The last model error, if any.
     pub fn last_error(&self) -> Option<&RegressorError> {
         self.last_error.as_ref()
@@ -249,9 +346,18 @@ impl Navigator {
                 }
                 self.pending_residuals.pop_front();
                 if let (Some(a), Some(b)) = (self.ekf_track.at(t0), self.ekf_track.at(t1)) {
-                    let r =
-                        ((dp[0] - (b[0] - a[0])).powi(2) + (dp[1] - (b[1] - a[1])).powi(2)).sqrt();
-                    self.residuals.push(r);
+                    let res = [b[0] - a[0] - dp[0], b[1] - a[1] - dp[1]];
+                    self.residuals.push(res[0].hypot(res[1]));
+                    let span = t1.saturating_sub(t0);
+                    if span > 0 && res.iter().all(|v| v.is_finite()) {
+                        let s = span as f64 * 1e-6;
+                        self.bias_samples
+                            .push_back((t1, span, [res[0] / s, res[1] / s]));
+                        let keep_from = t1.saturating_sub(self.cfg.bias_window_us);
+                        while self.bias_samples.front().is_some_and(|f| f.0 <= keep_from) {
+                            self.bias_samples.pop_front();
+                        }
+                    }
                 }
             }
         } else {
@@ -285,6 +391,8 @@ impl Navigator {
     }
 
     fn anchor_at(&mut self, t_us: u64, pos: [f64; 3], fix: Option<GnssFix>) {
+        // residuals from before the anchor only: after it the EKF itself was coasting
+        self.bias_ned_mps = self.bias_before(t_us);
         self.est_track.truncate_after(t_us);
         self.est_track.push(t_us, pos);
         self.anchor = Some(Anchor {
@@ -444,12 +552,20 @@ impl Navigator {
             }
         };
         let span_s = (t1.saturating_sub(t0)) as f64 * 1e-6;
+        // the residual compares the model's own Δp; dead reckoning adds the bias to it
+        let bias = self.velocity_bias_mps();
+        let dp_raw = dp_ned;
+        let dp_ned = [
+            dp_raw[0] + bias[0] * span_s,
+            dp_raw[1] + bias[1] * span_s,
+            dp_raw[2],
+        ];
         if span_s > 0.0 {
             self.last_velocity_ned_mps = dp_ned.map(|v| v / span_s);
         }
         match self.mode {
             NavMode::Tracking => {
-                self.pending_residuals.push_back((t0, t1, dp_ned));
+                self.pending_residuals.push_back((t0, t1, dp_raw));
                 if self.pending_residuals.len() > 8 {
                     self.pending_residuals.pop_front();
                 }
@@ -512,7 +628,8 @@ impl Navigator {
     pub fn sigma_h_m(&self, t_us: u64) -> f64 {
         let mut em = self.cfg.error;
         if self.residuals.len() >= 10 {
-            if let Some(r) = self.residuals.rms() {
+            let r = self.debiased_residual_rms_m().or(self.residuals.rms());
+            if let Some(r) = r {
                 // per-axis σ from the 2-D residual magnitude
                 em.window_sigma_m = (r / std::f64::consts::SQRT_2).max(0.05);
             }

@@ -86,6 +86,13 @@ pub struct TrainingInfo {
     pub batch: usize,
     pub lr: f64,
     pub train_windows: usize,
+    /// Stride of the training windows, samples (older sidecars: the model's stride).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fit_stride: Option<usize>,
+    /// Wind removed from the training labels per trajectory (`name: north east m/s`), see
+    /// `train::debias`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub label_wind: Vec<String>,
     pub val_windows: usize,
     pub best_val_mse: f64,
     pub minutes: f64,

@@ -58,6 +58,15 @@ pub struct TrainCli {
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Stride between training windows, samples (default: the model's stride). Validation
+    /// and test windows keep the model's stride.
+    #[arg(long)]
+    pub fit_stride: Option<usize>,
+    /// tlog dataset: passes of wind removal from the training labels before the final
+    /// training (each pass trains, measures every training segment's wind as the mean
+    /// label − model velocity, and subtracts it). 0 = labels as logged.
+    #[arg(long, default_value_t = 0)]
+    pub debias_passes: usize,
 }
 
 impl TrainCli {
@@ -83,6 +92,7 @@ impl TrainCli {
                 batch: self.batch,
                 lr: self.lr,
                 progress: !self.quiet,
+                fit_stride: self.fit_stride,
             },
         })
     }
@@ -101,7 +111,7 @@ impl TrainCli {
             }
             Ok(v)
         };
-        let (fit, val, test) = (
+        let (mut fit, val, test) = (
             load_all(&self.tlog_train)?,
             load_all(&self.tlog_val)?,
             load_all(&self.tlog_test)?,
@@ -137,9 +147,50 @@ impl TrainCli {
             batch: self.batch,
             lr: self.lr,
             progress: !self.quiet,
+            fit_stride: self.fit_stride,
         };
-        super::train_on(arch, output, &base, &hyper, &fit, &val, &test, &self.out)
-            .map_err(|e| e.to_string())
+        let mut label_wind = Vec::new();
+        let mut cum = vec![[0.0f64; 2]; fit.len()];
+        for pass in 1..=self.debias_passes {
+            let tmp = self.out.with_extension(format!("debias{pass}.onnx"));
+            super::train_on(arch, output, &base, &hyper, &fit, &val, &test, &tmp)
+                .map_err(|e| e.to_string())?;
+            let mut reg =
+                crate::nn::tract::TractRegressor::load(&tmp).map_err(|e| e.to_string())?;
+            let winds = super::debias::measure(&mut reg, &fit)?;
+            super::debias::remove(&mut fit, &winds);
+            for side in [
+                tmp.clone(),
+                crate::nn::meta::sidecar_path(&tmp),
+                tmp.with_extension("onnx.sha256"),
+            ] {
+                let _ = std::fs::remove_file(side);
+            }
+            label_wind.clear();
+            for (w, c) in winds.iter().zip(cum.iter_mut()) {
+                c[0] += w.wind_ne_mps[0];
+                c[1] += w.wind_ne_mps[1];
+                let line = format!(
+                    "{}: {:.2} {:.2} m/s over {:.0} s",
+                    w.name, c[0], c[1], w.span_s
+                );
+                eprintln!(
+                    "debias pass {pass}: {line} (this pass {:.2} {:.2})",
+                    w.wind_ne_mps[0], w.wind_ne_mps[1]
+                );
+                label_wind.push(line);
+            }
+        }
+        let mut report = super::train_on(arch, output, &base, &hyper, &fit, &val, &test, &self.out)
+            .map_err(|e| e.to_string())?;
+        if !label_wind.is_empty() {
+            // north/east wind removed in total, per training segment
+            if let Some(t) = report.meta.training.as_mut() {
+                t.label_wind = label_wind;
+            }
+            report.meta.save_for(&self.out).map_err(|e| e.to_string())?;
+        }
+        Ok(report)
     }
 
     /// Prints parameter counts, trains, and prints a summary.

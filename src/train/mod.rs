@@ -6,6 +6,7 @@
 //! the best-validation weights are exported. Seeds fix weight initialisation and batch order.
 
 pub mod cli;
+pub mod debias;
 pub mod nets;
 
 use std::path::{Path, PathBuf};
@@ -66,6 +67,9 @@ pub struct Hyper {
     pub lr: f64,
     /// Show an indicatif progress bar.
     pub progress: bool,
+    /// Stride between training windows, samples (None: the model's own stride). A smaller
+    /// stride gives more, overlapping training windows; the model still runs at its stride.
+    pub fit_stride: Option<usize>,
 }
 
 impl Default for Hyper {
@@ -76,6 +80,7 @@ impl Default for Hyper {
             batch: 64,
             lr: 1e-3,
             progress: true,
+            fit_stride: None,
         }
     }
 }
@@ -322,6 +327,8 @@ fn fit<M: PosNet>(
         batch: hyper.batch,
         lr: hyper.lr,
         train_windows: fit_d.count,
+        fit_stride: hyper.fit_stride,
+        label_wind: Vec::new(),
         val_windows: val_d.count,
         best_val_mse: best.0,
         minutes: t0.elapsed().as_secs_f64() / 60.0,
@@ -370,7 +377,8 @@ pub fn train_on(
     fn refs(t: &[Trajectory]) -> Vec<&Trajectory> {
         t.iter().collect()
     }
-    let wf = make_windows(&refs(fit_t), base.window, base.stride);
+    let fit_stride = hyper.fit_stride.unwrap_or(base.stride).max(1);
+    let wf = make_windows(&refs(fit_t), base.window, fit_stride);
     let wv = make_windows(&refs(val_t), base.window, base.stride);
     if wf.count() == 0 || wv.count() == 0 {
         return Err(TrainError::Invalid(format!(
