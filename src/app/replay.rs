@@ -13,7 +13,6 @@ use crate::engine::types::{ImuSource, Input, Output};
 use crate::engine::Engine;
 use crate::io::tlog::{TlogError, TlogEvent, TlogReader, TlogStats, TruncatedTail};
 use crate::mav::decode::{decode, Addressing, Ignored};
-use crate::mav::frame::RawFrame;
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::Message;
 use serde::Serialize;
@@ -290,10 +289,11 @@ pub fn message_name(message_id: u32) -> Option<&'static str> {
         .copied()
 }
 
-fn type_key(frame: &RawFrame) -> String {
-    match message_name(frame.message_id) {
+/// The summary's name of a message id (unknown ids as `UNKNOWN_<id>`).
+fn type_key(message_id: u32) -> String {
+    match message_name(message_id) {
         Some(n) => n.to_string(),
-        None => format!("UNKNOWN_{}", frame.message_id),
+        None => format!("UNKNOWN_{message_id}"),
     }
 }
 
@@ -321,13 +321,20 @@ fn imu_source_name(s: ImuSource) -> String {
     }
 }
 
-/// The variant name of a `Debug` rendering (`"Heartbeat(Standby)"` → `"Heartbeat"`).
-fn variant_name(debug: &str) -> String {
-    debug
-        .split(|c: char| !c.is_alphanumeric() && c != '_')
-        .next()
-        .unwrap_or("")
-        .to_string()
+/// The variant name of an output, as its `Debug` rendering starts (`Heartbeat(Standby)` →
+/// `"Heartbeat"`), without rendering it.
+fn output_kind(output: &Output) -> &'static str {
+    match output {
+        Output::Heartbeat(_) => "Heartbeat",
+        Output::Command(_) => "Command",
+        Output::Vision(_) => "Vision",
+        Output::Setpoint(_) => "Setpoint",
+        Output::StatusText { .. } => "StatusText",
+        Output::NamedValue { .. } => "NamedValue",
+        Output::Timesync(_) => "Timesync",
+        Output::Ack { .. } => "Ack",
+        Output::Event(_) => "Event",
+    }
 }
 
 fn input_kind(input: &Input) -> &'static str {
@@ -528,8 +535,9 @@ impl CsvExport {
     }
 }
 
-#[derive(Default)]
 struct StreamTrack {
+    /// One of [`GAP_STREAMS`]: keep its gaps.
+    keep_gaps: bool,
     count: u64,
     first_t_us: u64,
     last_t_us: u64,
@@ -538,17 +546,32 @@ struct StreamTrack {
 }
 
 impl StreamTrack {
-    fn see(&mut self, t_us: u64, keep_gaps: bool) {
+    fn new(message_id: u32) -> Self {
+        Self {
+            keep_gaps: GAP_STREAMS.contains(&type_key(message_id).as_str()),
+            count: 0,
+            first_t_us: 0,
+            last_t_us: 0,
+            gaps_us: Vec::new(),
+            largest: Vec::with_capacity(GAPS_KEPT + 1),
+        }
+    }
+
+    fn see(&mut self, t_us: u64) {
         if self.count == 0 {
             self.first_t_us = t_us;
-        } else if keep_gaps {
+        } else if self.keep_gaps {
             let gap = t_us.saturating_sub(self.last_t_us);
             self.gaps_us.push(gap);
-            self.largest.push((gap, self.last_t_us));
-            // largest first; ties: earliest first
-            self.largest
-                .sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
-            self.largest.truncate(GAPS_KEPT);
+            // largest first; ties: earliest first (the order a sort of all gaps would give)
+            let new = (gap, self.last_t_us);
+            let at = self
+                .largest
+                .partition_point(|&(g, a)| g > new.0 || (g == new.0 && a <= new.1));
+            if at < GAPS_KEPT {
+                self.largest.insert(at, new);
+                self.largest.truncate(GAPS_KEPT);
+            }
         }
         self.count += 1;
         self.last_t_us = t_us;
@@ -614,9 +637,50 @@ pub struct Replayer<'e> {
     last_step_t_us: Option<u64>,
     out: Vec<Output>,
     summary: ReplaySummary,
-    streams: BTreeMap<String, StreamTrack>,
-    sensor: BTreeMap<String, SensorTrack>,
+    // Per-record counters are keyed by ids and static names; the summary's String-keyed
+    // maps are built from them once, in `finish`.
+    by_id: BTreeMap<u32, u64>,
+    by_source: BTreeMap<(u8, u8), SourceCounts>,
+    decode_errors_by_id: BTreeMap<u32, u64>,
+    unused_by_id: BTreeMap<u32, u64>,
+    inputs: BTreeMap<&'static str, u64>,
+    outputs: BTreeMap<&'static str, u64>,
+    streams: BTreeMap<u32, StreamTrack>,
+    sensor: Vec<(SensorKey, SensorTrack)>,
     csv: Option<CsvExport>,
+}
+
+/// Frames from one (system, component), by message id.
+#[derive(Default)]
+struct SourceCounts {
+    frames: u64,
+    by_id: BTreeMap<u32, u64>,
+}
+
+/// A stream whose sensor-clock timing the summary reports.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum SensorKey {
+    Imu(ImuSource),
+    Gps,
+}
+
+impl SensorKey {
+    fn name(self) -> String {
+        match self {
+            SensorKey::Imu(s) => imu_source_name(s),
+            SensorKey::Gps => "GPS_RAW_INT".to_string(),
+        }
+    }
+}
+
+/// Add one to `map[key]`.
+fn bump<K: Ord>(map: &mut BTreeMap<K, u64>, key: K) {
+    *map.entry(key).or_insert(0) += 1;
+}
+
+/// `by id` counts as the summary's `by name` counts.
+fn named(by_id: &BTreeMap<u32, u64>) -> BTreeMap<String, u64> {
+    by_id.iter().map(|(&id, &n)| (type_key(id), n)).collect()
 }
 
 impl<'e> Replayer<'e> {
@@ -649,30 +713,37 @@ impl<'e> Replayer<'e> {
                 vehicle_system_id,
                 ..Default::default()
             },
+            by_id: BTreeMap::new(),
+            by_source: BTreeMap::new(),
+            decode_errors_by_id: BTreeMap::new(),
+            unused_by_id: BTreeMap::new(),
+            inputs: BTreeMap::new(),
+            outputs: BTreeMap::new(),
             streams: BTreeMap::new(),
-            sensor: BTreeMap::new(),
+            sensor: Vec::new(),
             csv,
         })
     }
 
     fn step(&mut self, t_us: u64, input: &Input, on_output: &mut dyn FnMut(u64, &Output)) {
-        *self
-            .summary
-            .engine
-            .inputs
-            .entry(input_kind(input).to_string())
-            .or_insert(0) += 1;
+        bump(&mut self.inputs, input_kind(input));
         self.engine.step(t_us, input, &mut self.out);
         self.last_step_t_us = Some(t_us);
         for o in self.out.drain(..) {
-            *self
-                .summary
-                .engine
-                .outputs
-                .entry(variant_name(&format!("{o:?}")))
-                .or_insert(0) += 1;
+            bump(&mut self.outputs, output_kind(&o));
             on_output(t_us, &o);
         }
+    }
+
+    fn see_sensor(&mut self, key: SensorKey, sensor_us: u64) {
+        let i = match self.sensor.iter().position(|(k, _)| *k == key) {
+            Some(i) => i,
+            None => {
+                self.sensor.push((key, SensorTrack::default()));
+                self.sensor.len() - 1
+            }
+        };
+        self.sensor[i].1.see(sensor_us);
     }
 
     /// Ticks for the silence before record time `t_us`.
@@ -707,15 +778,14 @@ impl<'e> Replayer<'e> {
         }
         self.summary.records += 1;
         self.summary.last_t_us = t_us;
-        let key = type_key(frame);
-        *self.summary.by_type.entry(key.clone()).or_insert(0) += 1;
+        let id = frame.message_id;
+        bump(&mut self.by_id, id);
         let src = self
-            .summary
             .by_source
-            .entry(format!("{}/{}", frame.system_id, frame.component_id))
+            .entry((frame.system_id, frame.component_id))
             .or_default();
         src.frames += 1;
-        *src.by_type.entry(key.clone()).or_insert(0) += 1;
+        bump(&mut src.by_id, id);
 
         if self.addressing.is_some() {
             self.ticks_until(t_us, on_output);
@@ -727,12 +797,7 @@ impl<'e> Replayer<'e> {
             Ok(m) => m,
             Err(_) => {
                 self.summary.bad.decode_errors += 1;
-                *self
-                    .summary
-                    .bad
-                    .decode_errors_by_type
-                    .entry(key)
-                    .or_insert(0) += 1;
+                bump(&mut self.decode_errors_by_id, id);
                 return Ok(());
             }
         };
@@ -740,34 +805,20 @@ impl<'e> Replayer<'e> {
             return Ok(());
         };
         if frame.system_id == a.vehicle_system_id {
-            let keep_gaps = GAP_STREAMS.contains(&key.as_str());
             self.streams
-                .entry(key.clone())
-                .or_default()
-                .see(t_us, keep_gaps);
+                .entry(id)
+                .or_insert_with(|| StreamTrack::new(id))
+                .see(t_us);
         }
         match decode(&a, frame.system_id, frame.component_id, &msg) {
             Ok(input) => {
                 match &input {
-                    Input::Imu(i) => self
-                        .sensor
-                        .entry(imu_source_name(i.source))
-                        .or_default()
-                        .see(i.sensor_t_us),
-                    Input::Gnss(g) => self
-                        .sensor
-                        .entry("GPS_RAW_INT".to_string())
-                        .or_default()
-                        .see(g.sensor_t_us),
+                    Input::Imu(i) => self.see_sensor(SensorKey::Imu(i.source), i.sensor_t_us),
+                    Input::Gnss(g) => {
+                        self.see_sensor(SensorKey::Gps, g.sensor_t_us);
+                        self.see_fix(t_us, g.fix, g.satellites);
+                    }
                     _ => {}
-                }
-                if let Input::Gnss(g) = &input {
-                    self.see_fix(
-                        t_us,
-                        fix_number(g.fix),
-                        format!("{:?}", g.fix),
-                        g.satellites,
-                    );
                 }
                 if let Some(csv) = self.csv.as_mut() {
                     csv.row(t_us, &input)?;
@@ -777,14 +828,13 @@ impl<'e> Replayer<'e> {
             Err(Ignored::OtherSystem) => self.summary.engine.other_system += 1,
             Err(Ignored::NotForUs | Ignored::Own) => self.summary.engine.not_for_us += 1,
             Err(Ignored::Invalid) => self.summary.engine.invalid += 1,
-            Err(Ignored::Unused) => {
-                *self.summary.engine.unused.entry(key).or_insert(0) += 1;
-            }
+            Err(Ignored::Unused) => bump(&mut self.unused_by_id, id),
         }
         Ok(())
     }
 
-    fn see_fix(&mut self, t_us: u64, fix_type: u8, fix_name: String, sats: Option<u8>) {
+    fn see_fix(&mut self, t_us: u64, fix: crate::engine::types::FixType, sats: Option<u8>) {
+        let fix_type = fix_number(fix);
         let minmax = |a: Option<u8>, b: Option<u8>, f: fn(u8, u8) -> u8| match (a, b) {
             (Some(x), Some(y)) => Some(f(x, y)),
             (x, None) => x,
@@ -803,7 +853,7 @@ impl<'e> Replayer<'e> {
                 from_s: 0.0,
                 to_s: 0.0,
                 fix_type,
-                fix_name,
+                fix_name: format!("{fix:?}"),
                 satellites_min: sats,
                 satellites_max: sats,
                 reports: 1,
@@ -814,6 +864,25 @@ impl<'e> Replayer<'e> {
     /// Close the replay: fold in the decoder counters and write the CSV files.
     pub fn finish(mut self, stats: &TlogStats) -> Result<ReplaySummary, ReplayError> {
         let s = &mut self.summary;
+        s.by_type = named(&self.by_id);
+        s.by_source = self
+            .by_source
+            .iter()
+            .map(|(&(sys, comp), c)| {
+                let src = SourceSummary {
+                    frames: c.frames,
+                    by_type: named(&c.by_id),
+                };
+                (format!("{sys}/{comp}"), src)
+            })
+            .collect();
+        s.bad.decode_errors_by_type = named(&self.decode_errors_by_id);
+        s.engine.unused = named(&self.unused_by_id);
+        let owned = |m: &BTreeMap<&'static str, u64>| -> BTreeMap<String, u64> {
+            m.iter().map(|(&k, &n)| (k.to_string(), n)).collect()
+        };
+        s.engine.inputs = owned(&self.inputs);
+        s.engine.outputs = owned(&self.outputs);
         s.v1_frames = stats.v1_frames;
         s.v2_frames = stats.v2_frames;
         s.signed_frames = stats.signed_frames;
@@ -832,7 +901,8 @@ impl<'e> Replayer<'e> {
             iv.from_s = rel(iv.from_t_us);
             iv.to_s = rel(iv.to_t_us);
         }
-        for (name, st) in &mut self.streams {
+        for (&id, st) in &mut self.streams {
+            let name = type_key(id);
             let span_us = st.last_t_us - st.first_t_us;
             let rate_hz = if st.count > 1 && span_us > 0 {
                 (st.count - 1) as f64 / (span_us as f64 * 1e-6)
@@ -848,7 +918,7 @@ impl<'e> Replayer<'e> {
                     rate_hz,
                 },
             );
-            if GAP_STREAMS.contains(&name.as_str()) && st.count > 0 {
+            if st.keep_gaps && st.count > 0 {
                 st.gaps_us.sort_unstable();
                 let median_ms = st
                     .gaps_us
@@ -856,7 +926,7 @@ impl<'e> Replayer<'e> {
                     .map(|&g| g as f64 * 1e-3)
                     .unwrap_or(0.0);
                 s.gaps.insert(
-                    name.clone(),
+                    name,
                     GapSummary {
                         count: st.count,
                         median_ms,
@@ -873,8 +943,8 @@ impl<'e> Replayer<'e> {
                 );
             }
         }
-        for (name, st) in &mut self.sensor {
-            s.sensor_timing.insert(name.clone(), st.summary());
+        for (key, st) in &mut self.sensor {
+            s.sensor_timing.insert(key.name(), st.summary());
         }
         if let Some(csv) = self.csv.take() {
             self.summary.csv_files = csv.finish()?;
@@ -1085,10 +1155,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn variant_names() {
-        assert_eq!(variant_name("Heartbeat(Standby)"), "Heartbeat");
-        assert_eq!(variant_name("StatusText { severity: Info }"), "StatusText");
-        assert_eq!(variant_name("Tick"), "Tick");
+    fn output_kinds_are_the_debug_variant_names() {
+        use crate::engine::types::{DaemonState, Severity};
+        let outputs = [
+            Output::Heartbeat(DaemonState::Standby),
+            Output::StatusText {
+                severity: Severity::Info,
+                text: "x".into(),
+            },
+            Output::NamedValue {
+                name: "QPN_SIG".into(),
+                value: 1.0,
+            },
+            Output::Ack {
+                to_system: 255,
+                to_component: 190,
+                command: 31010,
+                result: 0,
+            },
+            Output::Event("e".into()),
+        ];
+        for o in &outputs {
+            let debug = format!("{o:?}");
+            let variant = debug
+                .split(|c: char| !c.is_alphanumeric() && c != '_')
+                .next()
+                .unwrap();
+            assert_eq!(output_kind(o), variant);
+        }
+    }
+
+    #[test]
+    fn largest_gaps_match_a_full_sort() {
+        // gaps with ties, out of order: the kept top 3 equal sorting all of them
+        let times = [0u64, 10, 30, 40, 60, 61, 81, 100, 130, 160, 161];
+        let mut st = StreamTrack::new(27); // RAW_IMU keeps gaps
+        for &t in &times {
+            st.see(t);
+        }
+        let mut all: Vec<(u64, u64)> = times.windows(2).map(|w| (w[1] - w[0], w[0])).collect();
+        all.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.cmp(&b.1)));
+        all.truncate(GAPS_KEPT);
+        assert_eq!(st.largest, all);
     }
 
     #[test]
