@@ -25,6 +25,60 @@ const SIGNATURE_LEN: usize = 13;
 /// Longest possible frame: v2 header + 255 payload + CRC + signature.
 pub const MAX_FRAME_LEN: usize = 1 + V2_HEADER + 255 + 2 + SIGNATURE_LEN;
 
+/// The MAVLink checksum (CRC-16/MCRF4XX, X.25 reflected polynomial 0x8408, initial 0xFFFF)
+/// over `data` followed by the message's `extra_crc` byte: the same value as
+/// `mavlink::calculate_crc`, computed eight bytes per step from precomputed tables
+/// ("slice-by-8") instead of one table lookup chained per byte, which made the check the
+/// largest single cost of reading a tlog.
+pub fn mavlink_crc(data: &[u8], extra_crc: u8) -> u16 {
+    let t = crc_tables();
+    let mut crc: u16 = 0xFFFF;
+    let mut chunks = data.chunks_exact(8);
+    for c in &mut chunks {
+        // the 16-bit register folds into the first two bytes; each byte then advances by
+        // its distance to the end of the block
+        let (a, b) = (c[0] ^ crc as u8, c[1] ^ (crc >> 8) as u8);
+        crc = t[7][a as usize]
+            ^ t[6][b as usize]
+            ^ t[5][c[2] as usize]
+            ^ t[4][c[3] as usize]
+            ^ t[3][c[4] as usize]
+            ^ t[2][c[5] as usize]
+            ^ t[1][c[6] as usize]
+            ^ t[0][c[7] as usize];
+    }
+    for &b in chunks.remainder().iter().chain(std::iter::once(&extra_crc)) {
+        crc = (crc >> 8) ^ t[0][((crc as u8) ^ b) as usize];
+    }
+    crc
+}
+
+/// `t[k][i]`: the CRC register after byte `i` followed by `k` zero bytes, from 0.
+fn crc_tables() -> &'static [[u16; 256]; 8] {
+    static TABLES: OnceLock<Box<[[u16; 256]; 8]>> = OnceLock::new();
+    TABLES.get_or_init(|| {
+        let mut t = Box::new([[0u16; 256]; 8]);
+        for i in 0..256 {
+            let mut crc = i as u16;
+            for _ in 0..8 {
+                crc = if crc & 1 != 0 {
+                    (crc >> 1) ^ 0x8408
+                } else {
+                    crc >> 1
+                };
+            }
+            t[0][i] = crc;
+        }
+        for k in 1..8 {
+            for i in 0..256 {
+                let prev = t[k - 1][i];
+                t[k][i] = (prev >> 8) ^ t[0][(prev & 0xFF) as usize];
+            }
+        }
+        t
+    })
+}
+
 /// One validated frame as it was on the wire.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RawFrame {
@@ -265,7 +319,7 @@ impl FrameDecoder {
         let crc_end = 1 + hdr + payload_len;
         let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
         let extra = MavMessage::extra_crc(msgid);
-        if mavlink::calculate_crc(&b[1..crc_end], extra) != crc {
+        if mavlink_crc(&b[1..crc_end], extra) != crc {
             self.stats.bad_crc += 1;
             return Probe::Skip;
         }
@@ -368,6 +422,28 @@ mod tests {
             }
         }
         assert_eq!(gyros, (0..20).collect::<Vec<i16>>());
+    }
+
+    #[test]
+    fn crc_matches_the_mavlink_crate_on_every_length() {
+        let mut x: u32 = 0x1234_5678;
+        let data: Vec<u8> = (0..600)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x as u8
+            })
+            .collect();
+        for len in 0..data.len() {
+            for extra in [0u8, 50, 255] {
+                assert_eq!(
+                    mavlink_crc(&data[..len], extra),
+                    mavlink::calculate_crc(&data[..len], extra),
+                    "len {len} extra {extra}"
+                );
+            }
+        }
     }
 
     #[test]
