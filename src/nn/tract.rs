@@ -1,8 +1,16 @@
 //! [`TractRegressor`]: a QuadPosNet / QuadNet ONNX model run by tract behind the engine's seam.
 //!
 //! The model is loaded once into a runnable plan with every input fixed at batch 1 (the shape
-//! the sidecar declares) and one spawned state that is reused for every call. At load the ONNX
-//! inputs and outputs are checked against the sidecar; any mismatch is a [`ModelError`].
+//! the sidecar declares) and one spawned state that is reused for every call, with its input
+//! tensors: each window is normalised straight into them. At load the ONNX inputs and outputs
+//! are checked against the sidecar; any mismatch is a [`ModelError`].
+//!
+//! Every convolution with a kernel wider than 1 is planned as a "lazy im2col" matrix product
+//! (tract's `TRACT_LAZY_IM2COL_MIN_KERNEL` knob, scoped to this load): the patches are read
+//! straight from the layer input by the matmul's packer instead of first being copied into an
+//! im2col buffer. The products run the same kernels over the same operands in the same order,
+//! so the outputs are bit-identical to the eager plan (`tests/nn_plan.rs`); the copy it saves
+//! was a tenth of the time per window (`examples/tract_profile.rs`).
 
 use std::path::{Path, PathBuf};
 
@@ -21,8 +29,15 @@ pub struct TractRegressor {
     meta: ModelMeta,
     chan_idx: Vec<Vec<usize>>,
     state: TypedSimpleState,
-    scratch: Vec<f32>,
+    /// One tensor per model input, refilled in place for every window (the plan holds its
+    /// reference only during a run).
+    inputs: Vec<Arc<Tensor>>,
+    /// The canonical 6 × len layout of the window being predicted.
+    channels: Vec<f32>,
 }
+
+/// Tract knobs for planning our models (see the module docs); scoped to the load.
+pub const PLAN_KNOBS: &[(&str, &str)] = &[("TRACT_LAZY_IM2COL_MIN_KERNEL", "2")];
 
 impl std::fmt::Debug for TractRegressor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -286,7 +301,11 @@ impl TractRegressor {
                 .with_input_fact(k, f32::fact(spec.shape.clone()).into())
                 .map_err(|e| tract_err(&path, e))?;
         }
-        let typed = model.into_optimized().map_err(|e| tract_err(&path, e))?;
+        let knobs = tract_onnx::tract_core::knobs::KnobScope::new(PLAN_KNOBS.iter().copied())
+            .map_err(|e| tract_err(&path, e))?;
+        let typed = knobs
+            .enter(|| model.into_optimized())
+            .map_err(|e| tract_err(&path, e))?;
         let out_fact = typed.output_fact(0).map_err(|e| tract_err(&path, e))?;
         let want = &meta.outputs[0].shape;
         match out_fact.shape.as_concrete() {
@@ -307,14 +326,22 @@ impl TractRegressor {
                 msg: format!("output type {:?}, expected f32", out_fact.datum_type),
             });
         }
-        let plan = typed.into_runnable().map_err(|e| tract_err(&path, e))?;
-        let state = plan.spawn().map_err(|e| tract_err(&path, e))?;
+        let state = knobs
+            .enter(|| typed.into_runnable()?.spawn())
+            .map_err(|e| tract_err(&path, e))?;
+        let inputs = meta
+            .inputs
+            .iter()
+            .map(|spec| Tensor::zero::<f32>(&spec.shape).map(Arc::new))
+            .collect::<TractResult<Vec<_>>>()
+            .map_err(|e| tract_err(&path, e))?;
         Ok(TractRegressor {
             path,
             meta,
             chan_idx,
             state,
-            scratch: Vec::new(),
+            inputs,
+            channels: Vec::new(),
         })
     }
 
@@ -336,26 +363,39 @@ impl TractRegressor {
         if x_6xlen.iter().any(|v| !v.is_finite()) {
             return Err(RegressorError::NonFinite);
         }
+        let backend = |e: TractError| RegressorError::Backend(format!("{e:#}"));
         let mut inputs: TVec<TValue> = tvec![];
-        for (spec, idx) in self.meta.inputs.iter().zip(&self.chan_idx) {
-            self.scratch.clear();
-            for &c in idx {
-                let (m, s) = (self.meta.norm_mean[c], self.meta.norm_std[c]);
-                self.scratch
-                    .extend(x_6xlen[c * len..(c + 1) * len].iter().map(|v| (v - m) / s));
+        for ((spec, idx), slot) in self
+            .meta
+            .inputs
+            .iter()
+            .zip(&self.chan_idx)
+            .zip(&mut self.inputs)
+        {
+            if Arc::get_mut(slot).is_none() {
+                // still referenced (not expected once a run is over): use a fresh tensor
+                *slot = Arc::new(Tensor::zero::<f32>(&spec.shape).map_err(backend)?);
             }
-            let t = Tensor::from_shape(&spec.shape, &self.scratch)
-                .map_err(|e| RegressorError::Backend(format!("{e:#}")))?;
-            inputs.push(t.into());
+            let t = Arc::get_mut(slot)
+                .ok_or_else(|| backend(TractError::msg("input tensor shared")))?;
+            let mut view = t.try_as_plain_ram_mut().map_err(backend)?;
+            let buf = view.as_slice_mut::<f32>().map_err(backend)?;
+            for (&c, dst) in idx.iter().zip(buf.chunks_exact_mut(len)) {
+                let (m, s) = (self.meta.norm_mean[c], self.meta.norm_std[c]);
+                for (d, v) in dst.iter_mut().zip(&x_6xlen[c * len..(c + 1) * len]) {
+                    *d = (v - m) / s;
+                }
+            }
+            inputs.push(TValue::from_const(slot.clone()));
         }
         let out = self
             .state
             .run(inputs)
             .map_err(|e| RegressorError::Backend(format!("{}: {e:#}", self.path.display())))?;
-        let view = out[0]
-            .to_plain_array_view::<f32>()
-            .map_err(|e| RegressorError::Backend(format!("{e:#}")))?;
-        let v: Vec<f32> = view.iter().copied().collect();
+        let v: Vec<f32> = out[0]
+            .try_as_plain_ram()
+            .and_then(|p| Ok(p.as_slice::<f32>()?.to_vec()))
+            .map_err(backend)?;
         if v.len() != self.meta.output.dim() {
             return Err(RegressorError::Backend(format!(
                 "output has {} values, expected {}",
@@ -386,15 +426,22 @@ impl TractRegressor {
 
 /// Converts an engine window to the canonical 6 × len channel-major layout.
 pub fn window_to_channels(w: &ImuWindow) -> Vec<f32> {
+    let mut x = Vec::new();
+    window_to_channels_into(w, &mut x);
+    x
+}
+
+/// [`window_to_channels`] into a reused buffer.
+pub fn window_to_channels_into(w: &ImuWindow, x: &mut Vec<f32>) {
     let n = w.len();
-    let mut x = vec![0.0f32; 6 * n];
+    x.clear();
+    x.resize(6 * n, 0.0);
     for k in 0..n {
         for c in 0..3 {
             x[c * n + k] = w.acc_frd_mps2[k][c];
             x[(c + 3) * n + k] = w.gyro_frd_rps[k][c];
         }
     }
-    x
 }
 
 impl Regressor for TractRegressor {
@@ -413,8 +460,10 @@ impl Regressor for TractRegressor {
                 got: window.len(),
             });
         }
-        let x = window_to_channels(window);
-        let raw = self.run_raw(&x)?;
-        Ok(Self::to_prediction(self.meta.output, &raw))
+        let mut x = std::mem::take(&mut self.channels);
+        window_to_channels_into(window, &mut x);
+        let raw = self.run_raw(&x);
+        self.channels = x;
+        Ok(Self::to_prediction(self.meta.output, &raw?))
     }
 }
