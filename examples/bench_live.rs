@@ -20,9 +20,19 @@
 //!   it could be chosen instead, which can only make this smaller by that spacing) — the full
 //!   IMU-sample-to-VPE path.
 //!
+//! The FC receive time is the kernel's receive stamp of the VPE datagram (`SO_TIMESTAMPNS`):
+//! when it reached the FC's socket. The receiver thread's own clock reading after `recvmsg`
+//! returns is kept beside it (`lat_send_user_*`, `fc_wake_*` = user − kernel stamp): on a
+//! loaded machine that thread waits for a core like any other, up to tens of ms, which a real
+//! autopilot's UART does not — it is the fake FC's delay, not the daemon's. (Stamping in the
+//! thread was this harness's first method; its p99 came out at the same 20 ms for our daemon
+//! and the pymavlink one.)
+//!
 //! CPU % = Δ(utime + stime) of the daemon process over the measured wall time (all threads,
-//! `/proc/PID/stat`); peak RSS = `VmHWM` of `/proc/PID/status` at the end (whole run,
-//! including model load). Prints one JSON object on stdout.
+//! `/proc/PID/stat`); wake-ups = Δ(voluntary + involuntary context switches) of all its
+//! threads per second (`/proc/PID/task/*/status`); peak RSS = `VmHWM` of `/proc/PID/status`
+//! at the end (whole run, including model load). `--dump FILE` writes every VPE's stamps as
+//! CSV. Prints one JSON object on stdout.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::process::{Child, Command, Stdio};
@@ -47,6 +57,7 @@ struct Opts {
     warmup_s: f64,
     rtt_samples: usize,
     log_path: Option<String>,
+    dump_path: Option<String>,
     cmd: Vec<String>,
 }
 
@@ -57,6 +68,7 @@ fn parse_args() -> Opts {
         warmup_s: 5.0,
         rtt_samples: 1000,
         log_path: None,
+        dump_path: None,
         cmd: Vec::new(),
     };
     let mut it = std::env::args().skip(1);
@@ -74,6 +86,7 @@ fn parse_args() -> Opts {
                     .expect("--rtt-samples N")
             }
             "--log" => o.log_path = it.next(),
+            "--dump" => o.dump_path = it.next(),
             "--" => {
                 o.cmd = it.by_ref().collect();
             }
@@ -129,6 +142,84 @@ fn udp_rtt_us(samples: usize) -> Vec<f64> {
     stop.store(true, Ordering::Relaxed);
     let _ = th.join();
     out
+}
+
+/// Ask the kernel to stamp every datagram `sock` receives (`SO_TIMESTAMPNS`, UNIX time).
+fn enable_rx_timestamps(sock: &UdpSocket) -> bool {
+    use std::os::fd::AsRawFd;
+    let on: libc::c_int = 1;
+    // SAFETY: a valid socket fd and a c_int option value of the size given
+    unsafe {
+        libc::setsockopt(
+            sock.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_TIMESTAMPNS,
+            &on as *const libc::c_int as *const libc::c_void,
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        ) == 0
+    }
+}
+
+/// `recv_from` plus the kernel's receive stamp of the datagram (UNIX µs), when it has one:
+/// the moment the datagram reached this socket, before this thread was scheduled to read it.
+fn recv_stamped(sock: &UdpSocket, buf: &mut [u8]) -> Option<(usize, SocketAddr, Option<u64>)> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: msghdr points at live buffers of the sizes given; the kernel fills at most
+    // those; control messages are walked with the CMSG_* macros within msg_controllen
+    unsafe {
+        let mut name: libc::sockaddr_in = std::mem::zeroed();
+        let mut iov = libc::iovec {
+            iov_base: buf.as_mut_ptr() as *mut libc::c_void,
+            iov_len: buf.len(),
+        };
+        let mut control = [0u64; 16];
+        let mut msg: libc::msghdr = std::mem::zeroed();
+        msg.msg_name = &mut name as *mut libc::sockaddr_in as *mut libc::c_void;
+        msg.msg_namelen = std::mem::size_of::<libc::sockaddr_in>() as libc::socklen_t;
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control.as_mut_ptr() as *mut libc::c_void;
+        msg.msg_controllen = std::mem::size_of_val(&control) as _;
+        let n = libc::recvmsg(sock.as_raw_fd(), &mut msg, 0);
+        if n < 0 {
+            return None;
+        }
+        let mut stamp = None;
+        let mut c = libc::CMSG_FIRSTHDR(&msg);
+        while !c.is_null() {
+            if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                let ts = std::ptr::read_unaligned(libc::CMSG_DATA(c) as *const libc::timespec);
+                stamp = Some(ts.tv_sec as u64 * 1_000_000 + ts.tv_nsec as u64 / 1000);
+            }
+            c = libc::CMSG_NXTHDR(&msg, c);
+        }
+        let from = SocketAddr::from((
+            std::net::Ipv4Addr::from(u32::from_be(name.sin_addr.s_addr)),
+            u16::from_be(name.sin_port),
+        ));
+        Some((n as usize, from, stamp))
+    }
+}
+
+/// Context switches of a process so far, all threads (voluntary + involuntary): its wake-ups.
+fn ctx_switches(pid: u32) -> Option<u64> {
+    let mut total = 0;
+    for t in std::fs::read_dir(format!("/proc/{pid}/task")).ok()? {
+        let s = std::fs::read_to_string(t.ok()?.path().join("status")).ok()?;
+        for l in s.lines() {
+            if l.starts_with("voluntary_ctxt_switches:")
+                || l.starts_with("nonvoluntary_ctxt_switches:")
+            {
+                total += l.split_whitespace().nth(1)?.parse::<u64>().ok()?;
+            }
+        }
+    }
+    Some(total)
+}
+
+/// Threads of a process.
+fn threads(pid: u32) -> Option<usize> {
+    Some(std::fs::read_dir(format!("/proc/{pid}/task")).ok()?.count())
 }
 
 /// utime + stime of a process, seconds (all threads).
@@ -294,6 +385,7 @@ fn main() {
     let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
     sock.set_read_timeout(Some(Duration::from_millis(50)))
         .unwrap();
+    let kernel_stamps = enable_rx_timestamps(&sock);
     let stop = Arc::new(AtomicBool::new(false));
     let measuring = Arc::new(AtomicBool::new(false));
     let sends: Arc<Mutex<Vec<u64>>> = Arc::new(Mutex::new(Vec::with_capacity(40_000)));
@@ -307,14 +399,16 @@ fn main() {
         std::thread::spawn(move || {
             let mut dec = FrameDecoder::default();
             let mut buf = vec![0u8; 65_536];
-            let mut vpe: Vec<(u64, u64)> = Vec::new();
+            // (kernel arrival stamp, this thread's stamp, the VPE's usec)
+            let mut vpe: Vec<(u64, u64, u64)> = Vec::new();
             let (mut vpe_all, mut cmds, mut other) = (0u64, 0u64, 0u64);
             let mut ack_seq = 0u8;
             while !stop.load(Ordering::Relaxed) {
-                let Ok((n, from)) = sock.recv_from(&mut buf) else {
+                let Some((n, from, t_kernel_us)) = recv_stamped(&sock, &mut buf) else {
                     continue;
                 };
-                let t_rx_us = unix_us();
+                let t_user_us = unix_us();
+                let t_rx_us = t_kernel_us.unwrap_or(t_user_us);
                 dec.push_bounded(&buf[..n]);
                 while let Some(ev) = dec.next_event() {
                     let FrameEvent::Frame(f) = ev else { continue };
@@ -322,7 +416,7 @@ fn main() {
                         Ok(MavMessage::VISION_POSITION_ESTIMATE(v)) => {
                             vpe_all += 1;
                             if measuring.load(Ordering::Relaxed) {
-                                vpe.push((t_rx_us, v.usec));
+                                vpe.push((t_rx_us, t_user_us, v.usec));
                             }
                         }
                         Ok(MavMessage::COMMAND_LONG(c)) => {
@@ -411,9 +505,12 @@ fn main() {
     measuring.store(true, Ordering::Relaxed);
     let imu0 = imu_sent.load(Ordering::Relaxed);
     let cpu0 = cpu_s(pid);
+    let cs0 = ctx_switches(pid);
     let t0 = Instant::now();
     std::thread::sleep(Duration::from_secs_f64(o.measure_s));
     let cpu1 = cpu_s(pid);
+    let cs1 = ctx_switches(pid);
+    let n_threads = threads(pid);
     let wall_s = t0.elapsed().as_secs_f64();
     measuring.store(false, Ordering::Relaxed);
     let imu_n = imu_sent.load(Ordering::Relaxed) - imu0;
@@ -429,15 +526,41 @@ fn main() {
     sends.sort_unstable();
     let mut lat_rx: Vec<f64> = Vec::new();
     let mut lat_send: Vec<f64> = Vec::new();
-    for &(t_rx, usec) in &vpe {
+    // the same from the FC receiver thread's own stamp (includes its wake-up delay)
+    let mut lat_send_user: Vec<f64> = Vec::new();
+    let mut fc_wake: Vec<f64> = Vec::new();
+    let mut dump = String::new();
+    for &(t_rx, t_user, usec) in &vpe {
         lat_rx.push(t_rx as f64 - usec as f64);
+        fc_wake.push(t_user as f64 - t_rx as f64);
         let i = sends.partition_point(|&s| s <= usec);
-        if i > 0 {
-            lat_send.push(t_rx as f64 - sends[i - 1] as f64);
+        let sent = (i > 0).then(|| sends[i - 1]);
+        if let Some(s) = sent {
+            lat_send.push(t_rx as f64 - s as f64);
+            lat_send_user.push(t_user as f64 - s as f64);
         }
+        if o.dump_path.is_some() {
+            dump.push_str(&format!(
+                "{t_rx},{t_user},{usec},{}\n",
+                sent.map(|s| s.to_string()).unwrap_or_default()
+            ));
+        }
+    }
+    if let Some(p) = &o.dump_path {
+        std::fs::write(
+            p,
+            format!("fc_rx_kernel_us,fc_rx_user_us,vpe_usec,fc_send_us\n{dump}"),
+        )
+        .expect("write --dump");
     }
     lat_rx.sort_by(|a, b| a.total_cmp(b));
     lat_send.sort_by(|a, b| a.total_cmp(b));
+    lat_send_user.sort_by(|a, b| a.total_cmp(b));
+    fc_wake.sort_by(|a, b| a.total_cmp(b));
+    let cs_per_s = match (cs0, cs1) {
+        (Some(a), Some(b)) => (b - a) as f64 / wall_s,
+        _ => f64::NAN,
+    };
     let cpu_pct = match (cpu0, cpu1) {
         (Some(a), Some(b)) => 100.0 * (b - a) / wall_s,
         _ => f64::NAN,
@@ -454,7 +577,8 @@ fn main() {
     println!(
         "{{\"label\":\"{}\",\"alive_after_warmup\":{},\"wall_s\":{:.2},\"imu_sent\":{},\"imu_rate_hz\":{:.1},\"vpe\":{},\"vpe_total\":{},\"vpe_rate_hz\":{:.2},\"commands_acked\":{},\"other_frames\":{},\
 \"lat_rx_p50_us\":{},\"lat_rx_p99_us\":{},\"lat_rx_max_us\":{},\"lat_send_p50_us\":{},\"lat_send_p90_us\":{},\"lat_send_p99_us\":{},\"lat_send_max_us\":{},\"lat_send_le_1ms_frac\":{:.4},\
-\"rtt_samples\":{},\"rtt_p50_us\":{},\"rtt_p99_us\":{},\"cpu_pct\":{},\"vmhwm_kb\":{},\"vmrss_kb\":{}}}",
+\"kernel_rx_stamps\":{},\"lat_send_user_p99_us\":{},\"fc_wake_p50_us\":{},\"fc_wake_p99_us\":{},\"fc_wake_max_us\":{},\
+\"rtt_samples\":{},\"rtt_p50_us\":{},\"rtt_p99_us\":{},\"cpu_pct\":{},\"ctx_switches_per_s\":{},\"threads\":{},\"vmhwm_kb\":{},\"vmrss_kb\":{}}}",
         o.label,
         alive,
         wall_s,
@@ -473,10 +597,17 @@ fn main() {
         j(pct(&lat_send, 99.0)),
         j(lat_send.last().copied().unwrap_or(f64::NAN)),
         le_1ms_frac,
+        kernel_stamps,
+        j(pct(&lat_send_user, 99.0)),
+        j(pct(&fc_wake, 50.0)),
+        j(pct(&fc_wake, 99.0)),
+        j(fc_wake.last().copied().unwrap_or(f64::NAN)),
         rtt.len(),
         j(pct(&rtt, 50.0)),
         j(pct(&rtt, 99.0)),
         j(cpu_pct),
+        j(cs_per_s),
+        n_threads.map(|v| v.to_string()).unwrap_or("null".into()),
         hwm_kb.map(|v| v.to_string()).unwrap_or("null".into()),
         rss_kb.map(|v| v.to_string()).unwrap_or("null".into()),
     );

@@ -126,6 +126,8 @@ def rows_live(res):
         return [("live benchmark", "n/a", "n/a", "n/a", "—", "n/a", "live_ours.json missing")]
     g = lambda d, k: (d or {}).get(k)  # noqa: E731
     n = f"{ours.get('vpe')} VPE in {ours.get('wall_s'):.0f} s, {ours.get('imu_rate_hz'):.0f} Hz IMU"
+    if ours.get("kernel_rx_stamps"):
+        n += "; FC receive = kernel stamp"
     for p in ("p50", "p99"):
         rtt = g(ours, f"rtt_{p}_us")
         for kind, label in (("rx", "receive stamp"), ("send", "FC send")):
@@ -142,6 +144,15 @@ def rows_live(res):
         rows.append((f"IMU-to-VPE latency {p} vs pymavlink daemon (from FC send)",
                      fmt(v, "µs"), f"pymavlink {fmt(b, 'µs')}", f"{r:.2f}× time" if r else "n/a",
                      "—", "—", "pymavlink daemon runs no model"))
+    wake, wake_b = g(ours, "fc_wake_p99_us"), g(py, "fc_wake_p99_us")
+    if wake is not None:
+        u, u_b = g(ours, "lat_send_user_p99_us"), g(py, "lat_send_user_p99_us")
+        rows.append(("IMU-to-VPE p99 from FC send, stamped by the FC receiver thread instead "
+                     "(the pre-fix harness method)", fmt(u, "µs"), f"pymavlink {fmt(u_b, 'µs')}",
+                     "—", "—", "—",
+                     f"includes the fake FC thread's own wake-up: p99 {fmt(wake, 'µs')} "
+                     f"(max {fmt(g(ours, 'fc_wake_max_us'), 'µs')}), pymavlink run "
+                     f"{fmt(wake_b, 'µs')}"))
     fr, fr_b = g(ours, "lat_send_le_1ms_frac"), g(py, "lat_send_le_1ms_frac")
     if fr is not None:
         rows.append(("share of VPEs within 1 ms of the FC's send", f"{100 * fr:.1f} %",
@@ -153,7 +164,10 @@ def rows_live(res):
     rows.append((f"daemon CPU (% of one core, {ours.get('wall_s'):.0f} s at 200 Hz IMU + 30 Hz VPE)",
                  fmt(cpu, "%", 2), f"pymavlink {fmt(cpu_b, '%', 2)}", f"{r:.2f}×" if r else "n/a",
                  f"≤ 2 % ({fmt(ratio(cpu, 2.0), '', 2)}× target)",
-                 verdict(cpu <= 2.0 if cpu is not None else None), "utime+stime / wall, all threads"))
+                 verdict(cpu <= 2.0 if cpu is not None else None),
+                 f"utime+stime / wall, all threads ({g(ours, 'threads')} threads, "
+                 f"{fmt(g(ours, 'ctx_switches_per_s'), '/s', 0)} wake-ups; pymavlink "
+                 f"{fmt(g(py, 'ctx_switches_per_s'), '/s', 0)})"))
     hwm, hwm_b = g(ours, "vmhwm_kb"), g(py, "vmhwm_kb")
     mb = hwm / 1024 if hwm else None
     mb_b = hwm_b / 1024 if hwm_b else None
