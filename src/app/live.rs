@@ -1,16 +1,21 @@
-//! Live mode: the link, the engine on its own thread, and the tasks that connect them.
+//! Live mode: the link and the engine task that it feeds.
 //!
 //! ```text
-//!  link (io::reconnect) ─LinkRx─► rx_task ─(t_us, Input)─► engine thread ─Output─► tx_task ─frames─► link
-//!        │ raw frames + rx stamp   decode (mav), Ticks   mpsc(1024), awaits   Engine::step   mpsc(64), try_send   encode (mav), seq
+//!  link (io::reconnect) ─LinkRx─► engine task ──────────────────────────────────────► link
+//!        │ raw frames + rx stamp   mpsc(256)   decode (mav), Ticks, Engine::step,   frames, mpsc(256),
+//!        │                         awaits      encode (mav), seq                    try_send
 //!        └──► recorder (io::recorder, try_send; a failing disk never blocks)
 //! ```
 //!
 //! Each received frame is stamped once by the link with wall-clock UNIX µs; that stamp goes to
 //! the recorder and, as `t_us`, to [`Engine::step`], so a replay of the recorded tlog feeds the
-//! engine the same times. The engine runs on a dedicated std thread so inference never stalls
-//! I/O. Ingress is bounded and the sender waits when it is full (counted, with a high-water
-//! mark); egress uses `try_send` so a stuck link can never block the engine (drops counted).
+//! engine the same times. The engine is stepped inside the task that receives from the link,
+//! and its outputs are encoded and queued to the link there too: an input reaches the wire
+//! without crossing a thread (one wake-up per datagram; the daemon's runtime is single
+//! threaded). A window's inference (a fraction of a millisecond every half second) delays the
+//! next reads by as much; the kernel buffers the frames meanwhile and nothing is lost.
+//! Ingress is bounded and the link waits when it is full (the engine queue's high-water mark is
+//! counted); egress uses `try_send` so a stuck link can never block the engine (drops counted).
 //!
 //! `Input::Tick` follows the replay rule, so a replay of the recorded tlog sees the same ticks:
 //! when a full tick period (100 ms) has passed since the last input with nothing else arriving,
@@ -19,9 +24,9 @@
 //! deadline is never overtaken by the tick. (Link up/down events are inputs live mode has and
 //! a tlog does not; across a reconnect live and replay can differ.)
 //!
-//! Shutdown: the [`CancellationToken`] stops the link and rx tasks; the engine thread and tx
-//! task then drain and end as their channels close. This module decides nothing: all
-//! decisions are the engine's, all unit conversions `mav`'s.
+//! Shutdown: the [`CancellationToken`] stops the link and engine tasks (the engine task also
+//! fires it when it ends on its own, e.g. after a panic, so the session ends with it). This
+//! module decides nothing: all decisions are the engine's, all unit conversions `mav`'s.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -45,12 +50,10 @@ use crate::mav::decode::{decode, Addressing, Ignored};
 use crate::mav::encode::encode;
 use crate::mav::frame::{encode_v2, FrameEvent};
 
-/// Capacity of the engine's input queue (the sender waits when it is full).
-pub const ENGINE_QUEUE_LEN: usize = 1024;
-/// Capacity of the engine's output queue (the engine drops when it is full).
-pub const OUTPUT_QUEUE_LEN: usize = 64;
-/// Capacity of the link's frame channels.
-const LINK_QUEUE_LEN: usize = 256;
+/// Capacity of the engine's input queue, link to engine task (the link waits when it is full).
+pub const ENGINE_QUEUE_LEN: usize = 256;
+/// Capacity of the output queue, engine task to link (the engine drops when it is full).
+pub const OUTPUT_QUEUE_LEN: usize = 256;
 /// A Tick is issued this long after its deadline (so late frames stamped before it go first).
 pub const TICK_GRACE_US: u64 = 20_000;
 
@@ -112,11 +115,8 @@ pub enum LiveError {
     /// The configured link address is invalid.
     #[error("link.address: {0}")]
     Address(#[from] AddressError),
-    /// The engine thread could not be started.
-    #[error("cannot start the engine thread: {0}")]
-    EngineThread(std::io::Error),
-    /// The engine thread panicked (a bug; the message says where).
-    #[error("the engine thread panicked: {0}")]
+    /// The engine panicked (a bug; the message says where).
+    #[error("the engine panicked: {0}")]
     EnginePanicked(String),
 }
 
@@ -159,9 +159,9 @@ impl LiveOptions {
 pub struct ShellCounters {
     /// Inputs handed to the engine (frames, link events, ticks).
     pub engine_inputs: AtomicU64,
-    /// Times the engine queue was full and the rx task had to wait.
+    /// Times the engine task found its input queue full (the link was waiting on it).
     pub engine_queue_full: AtomicU64,
-    /// Highest engine queue depth seen.
+    /// Highest engine input queue depth seen.
     pub engine_queue_high_water: AtomicU64,
     /// Ticks sent (periods with no other input).
     pub ticks: AtomicU64,
@@ -331,10 +331,8 @@ pub async fn run_live(
         (None, None) => None,
     };
 
-    let (link_up_tx, link_up_rx) = mpsc::channel::<LinkRx>(LINK_QUEUE_LEN);
-    let (frames_tx, frames_rx) = mpsc::channel::<Vec<u8>>(LINK_QUEUE_LEN);
-    let (engine_tx, engine_rx) = mpsc::channel::<(u64, Input)>(ENGINE_QUEUE_LEN);
-    let (out_tx, out_rx) = mpsc::channel::<Output>(OUTPUT_QUEUE_LEN);
+    let (link_up_tx, link_up_rx) = mpsc::channel::<LinkRx>(ENGINE_QUEUE_LEN);
+    let (frames_tx, frames_rx) = mpsc::channel::<Vec<u8>>(OUTPUT_QUEUE_LEN);
 
     let link_task = tokio::spawn(
         run_link(
@@ -351,22 +349,13 @@ pub async fn run_live(
         .instrument(tracing::info_span!("link", address = %address)),
     );
 
-    let engine_thread = {
-        let shell = shell.clone();
-        let cfg = opts.engine.clone();
-        let regressor = opts.regressor;
-        let tap = opts.taps.outputs.clone();
-        std::thread::Builder::new()
-            .name("engine".into())
-            .spawn(move || engine_loop(cfg, regressor, engine_rx, out_tx, shell, tap))
-            .map_err(LiveError::EngineThread)?
-    };
-
-    let rx_task = tokio::spawn(
-        rx_task(
+    let engine_task = tokio::spawn(
+        engine_task(
             link_up_rx,
-            engine_tx,
-            RxSpec {
+            frames_tx,
+            EngineSpec {
+                cfg: opts.engine.clone(),
+                regressor: opts.regressor,
                 ids: opts.ids,
                 tick_period_us: opts.tick_period_ms.max(1) * 1000,
             },
@@ -374,10 +363,7 @@ pub async fn run_live(
             opts.taps.clone(),
             token.clone(),
         )
-        .instrument(tracing::info_span!("rx")),
-    );
-    let tx_task = tokio::spawn(
-        tx_task(out_rx, frames_tx, opts.ids, shell.clone()).instrument(tracing::info_span!("tx")),
+        .instrument(tracing::info_span!("engine")),
     );
     let stats_task = tokio::spawn(stats_task(
         opts.stats_interval_ms,
@@ -387,22 +373,25 @@ pub async fn run_live(
         token.clone(),
     ));
 
-    // Everything below ends once the token fires; order follows the data flow.
+    // Everything below ends once the token fires (the engine task fires it when it ends,
+    // panics included); order follows the data flow.
     let _ = link_task.await;
-    let _ = rx_task.await;
-    let joined = tokio::task::spawn_blocking(move || engine_thread.join())
-        .await
-        .map_err(|e| LiveError::EnginePanicked(e.to_string()))?;
-    let engine_panic = joined.err().map(|panic| {
-        panic
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown panic".into())
-    });
-    // even after an engine panic: let tx, stats and the recorder finish (the tlog is evidence)
+    let engine_panic = match engine_task.await {
+        Ok(()) => None,
+        Err(e) if e.is_panic() => {
+            let panic = e.into_panic();
+            Some(
+                panic
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown panic".into()),
+            )
+        }
+        Err(e) => Some(e.to_string()),
+    };
+    // even after an engine panic: let stats and the recorder finish (the tlog is evidence)
     token.cancel();
-    let _ = tx_task.await;
     let _ = stats_task.await;
     // every handle is gone now (the link's with its task): the writer flushes and ends
     drop(recorder_handle);
@@ -432,41 +421,79 @@ pub async fn run_live(
     Ok(summary)
 }
 
-/// Hand one input to the engine: wait if the queue is full, and keep the high-water mark.
-async fn to_engine(
-    tx: &mpsc::Sender<(u64, Input)>,
-    shell: &ShellCounters,
-    tap: &Option<mpsc::UnboundedSender<(u64, Input)>>,
-    t_us: u64,
-    input: Input,
-) -> bool {
-    if let Some(tap) = tap {
-        let _ = tap.send((t_us, input.clone()));
-    }
-    let item = match tx.try_send((t_us, input)) {
-        Ok(()) => None,
-        Err(mpsc::error::TrySendError::Full(item)) => Some(item),
-        Err(mpsc::error::TrySendError::Closed(_)) => return false,
-    };
-    if let Some(item) = item {
-        bump(&shell.engine_queue_full);
-        if tx.send(item).await.is_err() {
-            return false;
-        }
-    }
-    bump(&shell.engine_inputs);
-    let depth = (tx.max_capacity() - tx.capacity()) as u64;
-    shell
-        .engine_queue_high_water
-        .fetch_max(depth, Ordering::Relaxed);
-    true
-}
-
-/// What the rx task needs besides its channels.
-#[derive(Debug, Clone, Copy)]
-struct RxSpec {
+/// What the engine task needs besides its channels.
+struct EngineSpec {
+    cfg: EngineConfig,
+    regressor: Option<Box<dyn Regressor>>,
     ids: Addressing,
     tick_period_us: u64,
+}
+
+/// The engine and what goes around each step: taps, counters, event logging, encoding.
+struct Stepper {
+    engine: Engine,
+    out: Vec<Output>,
+    frames_tx: mpsc::Sender<Vec<u8>>,
+    ids: Addressing,
+    shell: Arc<ShellCounters>,
+    taps: LiveTaps,
+    started: Instant,
+    sequence: u8,
+    warned_full: bool,
+}
+
+impl Stepper {
+    /// Step the engine with one input and queue what it produced to the link.
+    fn step(&mut self, t_us: u64, input: Input) {
+        if let Some(tap) = &self.taps.inputs {
+            let _ = tap.send((t_us, input.clone()));
+        }
+        bump(&self.shell.engine_inputs);
+        self.engine.step(t_us, &input, &mut self.out);
+        let mut out = std::mem::take(&mut self.out);
+        for o in out.drain(..) {
+            self.emit(o);
+        }
+        self.out = out;
+    }
+
+    fn emit(&mut self, o: Output) {
+        bump(&self.shell.outputs);
+        if let Some(tap) = &self.taps.outputs {
+            let _ = tap.send(o.clone());
+        }
+        if let Output::Event(text) = &o {
+            // the engine never logs; its events are logged here
+            info!(target: "quadposnet::engine", "{text}");
+            return;
+        }
+        let boot_t_ms = self.started.elapsed().as_millis() as u32;
+        let Some(msg) = encode(&o, &self.ids, boot_t_ms) else {
+            bump(&self.shell.outputs_unencodable);
+            return;
+        };
+        let frame = encode_v2(
+            self.ids.our_system_id,
+            self.ids.our_component_id,
+            self.sequence,
+            &msg,
+        );
+        match self.frames_tx.try_send(frame) {
+            Ok(()) => {
+                self.sequence = self.sequence.wrapping_add(1);
+                bump(&self.shell.frames_encoded);
+                self.warned_full = false;
+            }
+            Err(mpsc::error::TrySendError::Full(_)) => {
+                bump(&self.shell.outputs_dropped);
+                if !self.warned_full {
+                    warn!("link tx queue full: dropping engine outputs");
+                    self.warned_full = true;
+                }
+            }
+            Err(mpsc::error::TrySendError::Closed(_)) => {}
+        }
+    }
 }
 
 /// One link event turned into an engine input, or `None` when it is not one (counted).
@@ -515,109 +542,84 @@ fn to_input(
     }
 }
 
-async fn rx_task(
+/// The engine task: the only owner of [`Engine`]. Turns link events into inputs (and Ticks),
+/// steps the engine, and queues its outputs to the link. Cancels `cancel` when it ends, so an
+/// engine panic ends the whole session.
+async fn engine_task(
     mut link_rx: mpsc::Receiver<LinkRx>,
-    engine_tx: mpsc::Sender<(u64, Input)>,
-    spec: RxSpec,
+    frames_tx: mpsc::Sender<Vec<u8>>,
+    spec: EngineSpec,
     shell: Arc<ShellCounters>,
     taps: LiveTaps,
     cancel: CancellationToken,
 ) {
+    let _end_session = cancel.clone().drop_guard();
+    let mut st = Stepper {
+        engine: Engine::new(spec.cfg, spec.regressor),
+        out: Vec::with_capacity(16),
+        frames_tx,
+        ids: spec.ids,
+        shell,
+        taps,
+        started: Instant::now(),
+        sequence: 0,
+        warned_full: false,
+    };
     // time of the last input handed to the engine (ticks included), UNIX µs
     let mut last_t_us = unix_time_us();
+    let tick_deadline = |last_t_us: u64| {
+        let due = last_t_us.saturating_add(spec.tick_period_us) + TICK_GRACE_US;
+        Instant::now() + Duration::from_micros(due.saturating_sub(unix_time_us()))
+    };
+    // One timer, re-armed only when it fires early (inputs moved the deadline meanwhile), not
+    // on every input: the timer wheel is touched about once per tick period.
+    let timer = tokio::time::sleep_until(tick_deadline(last_t_us));
+    tokio::pin!(timer);
     loop {
-        let tick_due_us = last_t_us.saturating_add(spec.tick_period_us);
-        let wait_us = (tick_due_us + TICK_GRACE_US).saturating_sub(unix_time_us());
         let ev = tokio::select! {
             biased;
             _ = cancel.cancelled() => break,
             ev = link_rx.recv() => match ev { Some(ev) => Some(ev), None => break },
-            _ = tokio::time::sleep(Duration::from_micros(wait_us)) => None,
+            _ = &mut timer => None,
         };
-        let mut batch = Vec::new();
         match ev {
-            Some(ev) => batch.extend(to_input(ev, &spec.ids, &shell, &taps)),
+            Some(ev) => {
+                // the depth behind this event: the engine's input queue
+                let depth = link_rx.len() as u64 + 1;
+                if depth >= ENGINE_QUEUE_LEN as u64 {
+                    bump(&st.shell.engine_queue_full);
+                }
+                st.shell
+                    .engine_queue_high_water
+                    .fetch_max(depth, Ordering::Relaxed);
+                if let Some((t_us, input)) = to_input(ev, &st.ids, &st.shell, &st.taps) {
+                    last_t_us = last_t_us.max(t_us);
+                    st.step(t_us, input);
+                }
+            }
             None => {
+                let tick_due_us = last_t_us.saturating_add(spec.tick_period_us);
+                if unix_time_us() < tick_due_us + TICK_GRACE_US {
+                    // inputs came since the timer was set: not due yet
+                    timer.as_mut().reset(tick_deadline(last_t_us));
+                    continue;
+                }
                 // the tick is due: first take whatever the link already delivered
+                let mut any = false;
                 while let Ok(ev) = link_rx.try_recv() {
-                    batch.extend(to_input(ev, &spec.ids, &shell, &taps));
-                }
-                if batch.is_empty() {
-                    bump(&shell.ticks);
-                    batch.push((tick_due_us, Input::Tick));
-                }
-            }
-        }
-        for (t_us, input) in batch {
-            last_t_us = last_t_us.max(t_us);
-            if !to_engine(&engine_tx, &shell, &taps.inputs, t_us, input).await {
-                // the engine is gone (it panicked): stop the rest of the session
-                warn!("engine input closed; stopping live mode");
-                cancel.cancel();
-                return;
-            }
-        }
-    }
-}
-
-/// The engine thread: the only owner of [`Engine`].
-fn engine_loop(
-    cfg: EngineConfig,
-    regressor: Option<Box<dyn Regressor>>,
-    mut rx: mpsc::Receiver<(u64, Input)>,
-    out_tx: mpsc::Sender<Output>,
-    shell: Arc<ShellCounters>,
-    tap: Option<mpsc::UnboundedSender<Output>>,
-) {
-    let mut engine = Engine::new(cfg, regressor);
-    let mut out = Vec::with_capacity(16);
-    let mut warned_full = false;
-    while let Some((t_us, input)) = rx.blocking_recv() {
-        engine.step(t_us, &input, &mut out);
-        for o in out.drain(..) {
-            bump(&shell.outputs);
-            if let Some(tap) = &tap {
-                let _ = tap.send(o.clone());
-            }
-            if let Output::Event(text) = &o {
-                // the engine never logs; its events are logged here
-                info!(target: "quadposnet::engine", "{text}");
-                continue;
-            }
-            match out_tx.try_send(o) {
-                Ok(()) => warned_full = false,
-                Err(mpsc::error::TrySendError::Full(_)) => {
-                    bump(&shell.outputs_dropped);
-                    if !warned_full {
-                        warn!("tx queue full: dropping engine outputs");
-                        warned_full = true;
+                    if let Some((t_us, input)) = to_input(ev, &st.ids, &st.shell, &st.taps) {
+                        any = true;
+                        last_t_us = last_t_us.max(t_us);
+                        st.step(t_us, input);
                     }
                 }
-                Err(mpsc::error::TrySendError::Closed(_)) => {}
+                if !any {
+                    bump(&st.shell.ticks);
+                    last_t_us = last_t_us.max(tick_due_us);
+                    st.step(tick_due_us, Input::Tick);
+                }
+                timer.as_mut().reset(tick_deadline(last_t_us));
             }
-        }
-    }
-}
-
-async fn tx_task(
-    mut out_rx: mpsc::Receiver<Output>,
-    frames_tx: mpsc::Sender<Vec<u8>>,
-    ids: Addressing,
-    shell: Arc<ShellCounters>,
-) {
-    let started = Instant::now();
-    let mut sequence: u8 = 0;
-    while let Some(out) = out_rx.recv().await {
-        let boot_t_ms = started.elapsed().as_millis() as u32;
-        let Some(msg) = encode(&out, &ids, boot_t_ms) else {
-            bump(&shell.outputs_unencodable);
-            continue;
-        };
-        let frame = encode_v2(ids.our_system_id, ids.our_component_id, sequence, &msg);
-        sequence = sequence.wrapping_add(1);
-        bump(&shell.frames_encoded);
-        if frames_tx.send(frame).await.is_err() {
-            break;
         }
     }
 }

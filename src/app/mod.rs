@@ -31,8 +31,9 @@ fn run_live_mode(cfg: &crate::config::Config, fly: bool) -> Result<ExitCode, Err
     let mut opts = live::LiveOptions::from_config(cfg)?;
     opts.regressor = regressor;
     opts.engine.fly_when_ready = fly;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // One thread does all of live mode's work (link, engine, encoding; see `app::live`):
+    // a frame wakes one thread, not a worker pool.
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .map_err(|e| Error::Io(format!("cannot start the async runtime: {e}")))?;

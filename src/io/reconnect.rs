@@ -406,12 +406,21 @@ async fn serve(
     let silence = Duration::from_millis(settings.silence_timeout_ms);
     let write_timeout = Duration::from_millis(settings.write_timeout_ms);
     let mut deadline = Instant::now() + silence;
+    // One watchdog timer, re-armed when it fires before the (moving) deadline rather than
+    // rebuilt for every read: the timer wheel is touched about once per silence period.
+    let watchdog = tokio::time::sleep_until(deadline);
+    tokio::pin!(watchdog);
     let mut tx_open = true;
     loop {
         tokio::select! {
             biased;
             _ = w.cancel.cancelled() => return ServeEnd::Cancelled,
-            _ = tokio::time::sleep_until(deadline) => return ServeEnd::Lost(DownReason::Silence),
+            _ = &mut watchdog => {
+                if Instant::now() >= deadline {
+                    return ServeEnd::Lost(DownReason::Silence);
+                }
+                watchdog.as_mut().reset(deadline);
+            }
             r = conn.read(&mut buf) => {
                 let n = match r {
                     Ok(ReadOutcome::Eof) => return ServeEnd::Lost(DownReason::Eof),
