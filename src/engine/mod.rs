@@ -572,6 +572,11 @@ impl Engine {
     }
 
     fn step_flight(&mut self, t_us: u64, input: &Input, out: &mut Vec<Output>) {
+        if *self.flight.state() == flight::FlightState::Idle {
+            // an idle runner neither aborts nor steps: skip building its context (σ and the
+            // residual RMS) on every input
+            return;
+        }
         let ctx = self.flight_context(t_us);
         let mut fo = Vec::new();
         match input {
