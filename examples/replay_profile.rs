@@ -31,7 +31,7 @@ use quadposnet::io::tlog::{TlogEvent, TlogReader};
 use quadposnet::nn::TractRegressor;
 
 /// This thread's CPU time, ns (`CLOCK_THREAD_CPUTIME_ID`: cheap and precise, unlike reading
-/// `/proc/thread-self/schedstat`, which costs a file read per call).
+/// `/proc/thread-self/schedstat`, which costs a file read per call and only moves at ticks).
 fn thread_cpu_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,

@@ -1,6 +1,8 @@
 //! Where tract spends a single-window inference: per-op-type time of the optimised plan of a
-//! model as exported and after `nn::tract::fuse_leaky_relu`, and both against the daemon's
-//! `TractRegressor` (normalisation, tensor allocation, output copy around the fused plan).
+//! model as exported and after `nn::tract::fuse_leaky_relu` (both planned under
+//! `nn::tract::PLAN_KNOBS`, as the daemon plans them; run with `TRACT_LAZY_IM2COL_MIN_KERNEL`
+//! unset vs the daemon to see tract's default codegen), and both against the daemon's
+//! `TractRegressor` (normalisation into its input tensors, output copy around the fused plan).
 //!
 //! ```sh
 //! cargo run --release --example tract_profile -- models/d3-mh-s0.onnx [ITERATIONS]   # VERBOSE=1: graphs
@@ -12,9 +14,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use quadposnet::nn::tract::fuse_leaky_relu;
+use quadposnet::nn::tract::{fuse_leaky_relu, PLAN_KNOBS};
 use quadposnet::nn::{ModelMeta, TractRegressor};
 use tract_onnx::prelude::*;
+use tract_onnx::tract_core::knobs::KnobScope;
 
 fn median_us(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -34,11 +37,15 @@ fn fixed_input(meta: &ModelMeta) -> Vec<f32> {
     x
 }
 
+/// This thread's CPU time, ns (`CLOCK_THREAD_CPUTIME_ID`; schedstat only moves at ticks).
 fn thread_cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0)
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid clock id and a timespec to write into
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Per-op-type and per-node time of one plan, via the plan's eval hook.
@@ -114,13 +121,15 @@ fn main() -> TractResult<()> {
     let fused_n = fuse_leaky_relu(&mut fused_proto);
     println!("fuse_leaky_relu: {fused_n} activations rewritten to LeakyRelu");
 
-    // the plans exactly as TractRegressor builds them: batch-1 input facts, optimised, runnable
+    // the plans exactly as TractRegressor builds them: batch-1 input facts, optimised under
+    // its tract knobs (lazy im2col), runnable
+    let knobs = KnobScope::new(PLAN_KNOBS.iter().copied())?;
     let build = |proto: &tract_onnx::pb::ModelProto| -> TractResult<_> {
         let mut model = tract_onnx::onnx().model_for_proto_model(proto)?;
         for (k, spec) in meta.inputs.iter().enumerate() {
             model = model.with_input_fact(k, f32::fact(spec.shape.clone()).into())?;
         }
-        let typed = model.into_optimized()?;
+        let typed = knobs.enter(|| model.into_optimized())?;
         Ok((typed.nodes().len(), typed.into_runnable()?))
     };
     let (n_exported, plan_exported) = build(&proto)?;

@@ -1,15 +1,22 @@
 //! Thread CPU time for benchmarks on a shared machine: wall time includes the time spent
-//! waiting for a core, CPU time (Linux `/proc/thread-self/schedstat`, ns on the CPU) does not.
+//! waiting for a core, CPU time (`CLOCK_THREAD_CPUTIME_ID`, ns on the CPU) does not.
 //! Benches return wall time to criterion and record CPU time per iteration beside it.
+//!
+//! (`/proc/thread-self/schedstat` was read before: for the running thread it is only brought
+//! up to date at scheduler ticks, so it moved in 4 ms steps here — a 100-run batch of an
+//! 80 µs inference read as 0 or 4 ms. The clock is exact and costs no file read.)
 
 use std::time::Duration;
 
-/// Nanoseconds this thread has run on a CPU (0 where schedstat is unavailable).
+/// Nanoseconds this thread has run on a CPU.
 pub fn thread_cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0)
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid clock id and a timespec to write into
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Per-iteration samples of one benchmark, in µs: wall and CPU.
