@@ -17,20 +17,6 @@ use quadposnet::nn::TractRegressor;
 mod cpu;
 use cpu::{thread_cpu_ns, Samples};
 
-/// The fixed input both sides use: channel c, sample k → sin(0.37·k + c) in normalised units,
-/// i.e. SI value = mean + std · sin(…).
-pub fn fixed_input(reg: &TractRegressor) -> Vec<f32> {
-    let m = reg.meta();
-    let n = m.window;
-    let mut x = vec![0f32; 6 * n];
-    for c in 0..6 {
-        for k in 0..n {
-            x[c * n + k] = m.norm_mean[c] + m.norm_std[c] * (0.37 * k as f32 + c as f32).sin();
-        }
-    }
-    x
-}
-
 fn bench(c: &mut Criterion) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
@@ -56,7 +42,7 @@ fn bench(c: &mut Criterion) {
                 continue;
             }
         };
-        let x = fixed_input(&reg);
+        let x = reg.meta().probe_window();
         let y = reg.run_raw(&x).expect("tract run");
         outputs.push(format!("  \"{name}\": {y:?}"));
         // wall time to criterion; thread CPU time beside it (tract_cpu.json)

@@ -22,13 +22,12 @@ use std::time::{Duration, Instant};
 #[path = "support/cpu.rs"]
 mod cpu;
 use cpu::{thread_cpu_ns, Samples};
+#[path = "support/levels.rs"]
+mod levels;
 
 use criterion::{criterion_group, criterion_main, Criterion, SamplingMode, Throughput};
-use quadposnet::app::replay::{replay_file, ReplayOptions};
-use quadposnet::config::Config;
 use quadposnet::engine::Engine;
-use quadposnet::io::tlog::{TlogEvent, TlogReader};
-use quadposnet::nn::TractRegressor;
+use quadposnet::io::tlog::TlogReader;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -99,8 +98,6 @@ fn level(
 
 fn bench(c: &mut Criterion) {
     let files = tlogs();
-    let cfg = Config::default();
-    let opts = ReplayOptions::default();
     let model = model_path();
     let mut meta = Vec::new();
     let mut cpu = Vec::new();
@@ -113,26 +110,14 @@ fn bench(c: &mut Criterion) {
             path.display()
         ));
         level(c, "tlog_frames", &name, records, &mut cpu, || {
-            TlogReader::open(path)
-                .unwrap()
-                .filter(|e| e.is_ok())
-                .count()
+            levels::frames(path)
         });
         level(c, "tlog_decode", &name, records, &mut cpu, || {
-            let mut decoded = 0usize;
-            for ev in TlogReader::open(path).unwrap() {
-                if let Ok(TlogEvent::Record(r)) = ev {
-                    decoded += r.frame.decode().is_ok() as usize;
-                }
-            }
-            decoded
+            levels::decode(path)
         });
         // the engine (with its model) is built before each timed replay, as the CLI does
         let mut engine: Option<Engine> = None;
-        let mut fresh = || {
-            let reg = TractRegressor::load(&model).expect("load the bench model");
-            Engine::new(cfg.engine_config(), Some(Box::new(reg)))
-        };
+        let fresh = || levels::engine(&model);
         let mut samples = Samples::default();
         let mut g = c.benchmark_group("replay_engine");
         g.sampling_mode(SamplingMode::Flat)
@@ -142,15 +127,9 @@ fn bench(c: &mut Criterion) {
             b.iter_custom(|iters| {
                 let (mut wall, mut cpu_ns) = (Duration::ZERO, 0u64);
                 for _ in 0..iters {
-                    let mut e = engine.take().unwrap_or_else(&mut fresh);
+                    let mut e = engine.take().unwrap_or_else(fresh);
                     let (t0, c0) = (Instant::now(), thread_cpu_ns());
-                    let mut outputs = 0usize;
-                    let s = replay_file(path, &opts, &mut e, &mut |_, o| {
-                        outputs += 1;
-                        black_box(o);
-                    })
-                    .expect("replay");
-                    black_box((s, outputs));
+                    black_box(levels::replay(path, &mut e));
                     wall += t0.elapsed();
                     cpu_ns += thread_cpu_ns() - c0;
                     engine = Some(fresh());

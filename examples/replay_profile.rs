@@ -30,17 +30,10 @@ use quadposnet::engine::Engine;
 use quadposnet::io::tlog::{TlogEvent, TlogReader};
 use quadposnet::nn::TractRegressor;
 
-/// This thread's CPU time, ns (`CLOCK_THREAD_CPUTIME_ID`: cheap and precise, unlike reading
-/// `/proc/thread-self/schedstat`, which costs a file read per call and only moves at ticks).
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: a valid clock id and a timespec to write into
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+#[path = "../benches/support/cpu.rs"]
+#[allow(dead_code)]
+mod cpu;
+use cpu::thread_cpu_ns;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));

@@ -14,38 +14,19 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use quadposnet::nn::tract::{fuse_leaky_relu, PLAN_KNOBS};
+use quadposnet::nn::tract::{fuse_leaky_relu, plan_inputs, PLAN_KNOBS};
 use quadposnet::nn::{ModelMeta, TractRegressor};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::knobs::KnobScope;
 
+#[path = "../benches/support/cpu.rs"]
+#[allow(dead_code)]
+mod cpu;
+use cpu::thread_cpu_ns;
+
 fn median_us(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
-}
-
-/// The fixed input of `benches/inference.rs` (SI units), channel-major 6 × len.
-fn fixed_input(meta: &ModelMeta) -> Vec<f32> {
-    let n = meta.window;
-    let mut x = vec![0f32; 6 * n];
-    for c in 0..6 {
-        for k in 0..n {
-            x[c * n + k] =
-                meta.norm_mean[c] + meta.norm_std[c] * (0.37 * k as f32 + c as f32).sin();
-        }
-    }
-    x
-}
-
-/// This thread's CPU time, ns (`CLOCK_THREAD_CPUTIME_ID`; schedstat only moves at ticks).
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: a valid clock id and a timespec to write into
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Per-op-type and per-node time of one plan, via the plan's eval hook.
@@ -143,22 +124,8 @@ fn main() -> TractResult<()> {
     let mut state = plan_exported.spawn()?;
     let mut state_fused = plan_fused.spawn()?;
 
-    let x = fixed_input(&meta);
-    let len = meta.window;
-    let idx = meta.input_channel_indices().map_err(TractError::msg)?;
-    let inputs: TVec<TValue> = meta
-        .inputs
-        .iter()
-        .zip(&idx)
-        .map(|(spec, ch)| {
-            let mut v = Vec::new();
-            for &c in ch {
-                let (m, s) = (meta.norm_mean[c], meta.norm_std[c]);
-                v.extend(x[c * len..(c + 1) * len].iter().map(|a| (a - m) / s));
-            }
-            Tensor::from_shape(&spec.shape, &v).unwrap().into()
-        })
-        .collect();
+    let x = meta.probe_window();
+    let inputs = plan_inputs(&meta, &x)?;
 
     for (label, st) in [
         ("as exported", &mut state),

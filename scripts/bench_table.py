@@ -3,12 +3,12 @@
 
 Reads, from the run's results directory (argument 1, default target/bench-results):
   machine.txt            the machine line (nproc, CPU model, rustc, load average)
-  inference_pairs.jsonl  per round and model: tract and onnxruntime medians (scripts/bench.sh)
-  pymavlink_parse.jsonl  scripts/bench_pymavlink.py parse, one line per tlog
+  inference_pairs.jsonl  scripts/bench_paired.py inference: per round and model, tract and
+                         onnxruntime from one A-B-B-A block of batches
+  replay_pairs.jsonl     scripts/bench_paired.py replay: per round and tlog, ours (engine +
+                         model, decoder, bare framing) and pymavlink parsing, paired the same way
   live_ours.json, live_pymavlink.json   examples/bench_live output
-and criterion's estimates (target/criterion/<group>/<log>/new/estimates.json, median) with
-target/bench-replay/files.json (records per log) for the replay rows. Every ratio compares two
-numbers measured in the same run; rows say which baseline. Missing inputs give "n/a" rows.
+Every ratio compares numbers measured seconds apart in the same run; rows say which baseline. Missing inputs give "n/a" rows.
 Standard library only (runs under the system python3).
 """
 
@@ -37,13 +37,6 @@ def load_jsonl(p):
     except OSError:
         pass
     return out
-
-
-def criterion_median_s(group, name):
-    est = load_json(ROOT / f"target/criterion/{group}/{name}/new/estimates.json")
-    if not est:
-        return None
-    return est["median"]["point_estimate"] * 1e-9
 
 
 def fmt(x, unit="", nd=1):
@@ -81,40 +74,42 @@ def rows_inference(res):
         tc, oc = med(p["tract_cpu_us"] for p in ps), med(p["ort_cpu_us"] for p in ps)
         r_wall = med(p["tract_us"] / p["ort_us"] for p in ps)
         r_cpu = med(p["tract_cpu_us"] / p["ort_cpu_us"] for p in ps)
+        rs = [p["tract_cpu_us"] / p["ort_cpu_us"] for p in ps]
         d = max(p.get("max_abs_diff", float("nan")) for p in ps)
         rows.append((f"inference `{m}` per window (1 thread, batch 1)",
                      f"{fmt(tc, 'µs')} CPU ({fmt(t, 'µs')} wall)",
                      f"onnxruntime {fmt(oc, 'µs')} CPU ({fmt(o, 'µs')} wall)",
-                     f"**{r_cpu:.2f}×** time (wall {r_wall:.2f}×)",
+                     f"**{r_cpu:.2f}×** time (wall {r_wall:.2f}×; rounds {min(rs):.2f}–{max(rs):.2f}×)",
                      "≤ 1.0×", verdict(r_cpu <= 1.0),
-                     f"median of {len(ps)} rounds; outputs agree to {d:.1e}"))
+                     f"median of {len(ps)} paired rounds (A-B-B-A, {ps[0].get('runs_per_batch', '?')} runs a batch); outputs agree to {d:.1e}"))
     return rows
 
 
 def rows_replay(res):
     rows = []
-    files = load_json(ROOT / "target/bench-replay/files.json") or {}
-    cpu = load_json(ROOT / "target/bench-replay/cpu.json") or {}
-    py = {p["name"]: p for p in load_jsonl(res / "pymavlink_parse.jsonl")}
-    for name, f in files.items():
-        p = py.get(name) or {}
-        py_wall, py_cpu = p.get("seconds_median"), p.get("cpu_seconds_median")
-        for group, what, targeted in (("replay_engine", "replay through the engine + model", True),
-                                      ("tlog_decode", "tlog decoder + MAVLink decode", False),
-                                      ("tlog_frames", "bare tlog decoder (framing, CRC)", False)):
-            c = cpu.get(f"{group}/{name}") or {}
-            wall = c.get("wall_us", (criterion_median_s(group, name) or float("nan")) * 1e6) * 1e-6
-            cpu_s = c.get("cpu_us", float("nan")) * 1e-6
-            r_cpu, r_wall = ratio(py_cpu, cpu_s), ratio(py_wall, wall)
-            rate_cpu = f["records"] / cpu_s if cpu_s == cpu_s and cpu_s else None
-            py_rate = p["messages"] / py_cpu if py_cpu else None
+    pairs = load_jsonl(res / "replay_pairs.jsonl")
+    for name in dict.fromkeys(p["name"] for p in pairs):
+        ps = [p for p in pairs if p["name"] == name]
+        f = ps[0]
+        med = statistics.median
+        py_cpu, py_wall = med(p["py_cpu_s"] for p in ps), med(p["py_wall_s"] for p in ps)
+        for key, what, targeted in (("engine", "replay through the engine + model", True),
+                                    ("decode", "tlog decoder + MAVLink decode", False),
+                                    ("frames", "bare tlog decoder (framing, CRC)", False)):
+            # per round: pymavlink CPU time / ours, from batches seconds apart; median of rounds
+            r_cpu = med(p["py_cpu_s"] / p[f"{key}_cpu_s"] for p in ps)
+            r_wall = med(p["py_wall_s"] / p[f"{key}_wall_s"] for p in ps)
+            cpu_s = med(p[f"{key}_cpu_s"] for p in ps)
             rows.append((f"{what}: `{name}` ({f['bytes'] / 1e6:.2f} MB, {f['records']} records)",
-                         f"{fmt(rate_cpu, 'rec/s')} per CPU-s",
-                         f"pymavlink {fmt(py_rate, 'msg/s')} per CPU-s",
-                         f"**{r_cpu:.0f}×** faster (wall {r_wall:.0f}×)" if r_cpu and r_wall else "n/a",
+                         f"{fmt(f['records'] / cpu_s, 'rec/s')} per CPU-s",
+                         f"pymavlink {fmt(f['messages'] / py_cpu, 'msg/s')} per CPU-s",
+                         f"**{r_cpu:.0f}×** faster (wall {r_wall:.0f}×; rounds "
+                         f"{min(p['py_cpu_s'] / p[f'{key}_cpu_s'] for p in ps):.0f}–"
+                         f"{max(p['py_cpu_s'] / p[f'{key}_cpu_s'] for p in ps):.0f}×)",
                          "≥ 20×" if targeted else "—",
-                         verdict(r_cpu >= 20 if r_cpu else None) if targeted else "—",
-                         "median of 10 vs 3 runs"))
+                         verdict(r_cpu >= 20) if targeted else "—",
+                         f"median of {len(ps)} paired rounds" + (
+                             f" (A-B-B-A, ours ×{f['reps']} per slot)" if targeted else "")))
     return rows
 
 

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use quadposnet::nn::tract::{fuse_leaky_relu, PLAN_KNOBS};
+use quadposnet::nn::tract::{fuse_leaky_relu, plan_inputs, PLAN_KNOBS};
 use quadposnet::nn::{ModelMeta, TractRegressor};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_core::knobs::KnobScope;
@@ -67,22 +67,8 @@ fn regressor_outputs_are_bit_identical_to_the_default_plan() {
         let reference = plan(&path, &meta, &[]);
         let mut state = reference.spawn().unwrap();
         let mut reg = TractRegressor::load(&path).unwrap();
-        let idx = meta.input_channel_indices().unwrap();
-        let len = meta.window;
         for x in windows(&meta, 8) {
-            let inputs: TVec<TValue> = meta
-                .inputs
-                .iter()
-                .zip(&idx)
-                .map(|(spec, ch)| {
-                    let mut v = Vec::new();
-                    for &c in ch {
-                        let (m, s) = (meta.norm_mean[c], meta.norm_std[c]);
-                        v.extend(x[c * len..(c + 1) * len].iter().map(|a| (a - m) / s));
-                    }
-                    Tensor::from_shape(&spec.shape, &v).unwrap().into()
-                })
-                .collect();
+            let inputs = plan_inputs(&meta, &x).unwrap();
             let want: Vec<u32> = state.run(inputs).unwrap()[0]
                 .to_plain_array_view::<f32>()
                 .unwrap()
@@ -118,4 +104,31 @@ fn the_knobs_plan_convolutions_as_lazy_im2col() {
         ops(&lazy, "LazyIm2col"),
         ops(&eager, "LazyIm2col") + ops(&eager, "Im2col")
     );
+}
+
+#[test]
+fn the_probe_window_normalises_to_the_documented_sines() {
+    // what scripts/bench_ort.py feeds onnxruntime: normalised channel c, sample k = sin(0.37k + c)
+    for path in models() {
+        let meta = ModelMeta::load_for(&path).unwrap();
+        let inputs = plan_inputs(&meta, &meta.probe_window()).unwrap();
+        let idx = meta.input_channel_indices().unwrap();
+        let n = meta.window;
+        for (t, ch) in inputs.iter().zip(&idx) {
+            let v = t.to_plain_array_view::<f32>().unwrap();
+            let v = v.as_slice().unwrap();
+            assert_eq!(v.len(), ch.len() * n);
+            for (j, &c) in ch.iter().enumerate() {
+                for k in 0..n {
+                    let want = (0.37 * k as f32 + c as f32).sin();
+                    let got = v[j * n + k];
+                    assert!(
+                        (got - want).abs() < 1e-4,
+                        "{}: c{c} k{k}: {got} vs {want}",
+                        path.display()
+                    );
+                }
+            }
+        }
+    }
 }

@@ -35,7 +35,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 use tokio_util::sync::CancellationToken;
-use tracing::{debug, info, warn, Instrument};
+use tracing::{debug, info, warn};
 
 use crate::config::Config;
 use crate::engine::regressor::Regressor;
@@ -334,37 +334,34 @@ pub async fn run_live(
     let (link_up_tx, link_up_rx) = mpsc::channel::<LinkRx>(ENGINE_QUEUE_LEN);
     let (frames_tx, frames_rx) = mpsc::channel::<Vec<u8>>(OUTPUT_QUEUE_LEN);
 
-    let link_task = tokio::spawn(
-        run_link(
-            opts.address.clone(),
-            opts.link,
-            LinkWiring {
-                to_app: link_up_tx,
-                from_app: frames_rx,
-                cancel: token.clone(),
-                counters: link_counters.clone(),
-                recorder,
-            },
-        )
-        .instrument(tracing::info_span!("link", address = %address)),
-    );
+    // No tracing spans around the two hot tasks: a span is entered and left on every poll
+    // (measured: ~5 % of the daemon's CPU at 200 Hz IMU); their log lines carry the address
+    // or the `quadposnet::engine` target themselves.
+    let link_task = tokio::spawn(run_link(
+        opts.address.clone(),
+        opts.link,
+        LinkWiring {
+            to_app: link_up_tx,
+            from_app: frames_rx,
+            cancel: token.clone(),
+            counters: link_counters.clone(),
+            recorder,
+        },
+    ));
 
-    let engine_task = tokio::spawn(
-        engine_task(
-            link_up_rx,
-            frames_tx,
-            EngineSpec {
-                cfg: opts.engine.clone(),
-                regressor: opts.regressor,
-                ids: opts.ids,
-                tick_period_us: opts.tick_period_ms.max(1) * 1000,
-            },
-            shell.clone(),
-            opts.taps.clone(),
-            token.clone(),
-        )
-        .instrument(tracing::info_span!("engine")),
-    );
+    let engine_task = tokio::spawn(engine_task(
+        link_up_rx,
+        frames_tx,
+        EngineSpec {
+            cfg: opts.engine.clone(),
+            regressor: opts.regressor,
+            ids: opts.ids,
+            tick_period_us: opts.tick_period_ms.max(1) * 1000,
+        },
+        shell.clone(),
+        opts.taps.clone(),
+        token.clone(),
+    ));
     let stats_task = tokio::spawn(stats_task(
         opts.stats_interval_ms,
         link_counters.clone(),
@@ -575,10 +572,13 @@ async fn engine_task(
     // on every input: the timer wheel is touched about once per tick period.
     let timer = tokio::time::sleep_until(tick_deadline(last_t_us));
     tokio::pin!(timer);
+    // one cancellation future for the whole loop (a fresh one per input costs a lock twice)
+    let cancelled = cancel.cancelled();
+    tokio::pin!(cancelled);
     loop {
         let ev = tokio::select! {
             biased;
-            _ = cancel.cancelled() => break,
+            _ = &mut cancelled => break,
             ev = link_rx.recv() => match ev { Some(ev) => Some(ev), None => break },
             _ = &mut timer => None,
         };

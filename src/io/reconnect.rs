@@ -411,10 +411,15 @@ async fn serve(
     let watchdog = tokio::time::sleep_until(deadline);
     tokio::pin!(watchdog);
     let mut tx_open = true;
+    // one cancellation future for the whole loop: a fresh one per iteration registers and
+    // unregisters a waiter under the token's lock on every datagram
+    let cancel = w.cancel.clone();
+    let cancelled = cancel.cancelled();
+    tokio::pin!(cancelled);
     loop {
         tokio::select! {
             biased;
-            _ = w.cancel.cancelled() => return ServeEnd::Cancelled,
+            _ = &mut cancelled => return ServeEnd::Cancelled,
             _ = &mut watchdog => {
                 if Instant::now() >= deadline {
                     return ServeEnd::Lost(DownReason::Silence);

@@ -218,6 +218,20 @@ impl ModelMeta {
             .collect()
     }
 
+    /// The fixed probe window every benchmark and profile feeds this model (and
+    /// `scripts/bench_ort.py` rebuilds): channel c, sample k is `sin(0.37·k + c)` in normalised
+    /// units, i.e. `mean + std · sin(…)` in SI units; canonical layout, 6 × `window`.
+    pub fn probe_window(&self) -> Vec<f32> {
+        let n = self.window;
+        let mut x = vec![0f32; 6 * n];
+        for (c, chan) in x.chunks_exact_mut(n).enumerate() {
+            for (k, v) in chan.iter_mut().enumerate() {
+                *v = self.norm_mean[c] + self.norm_std[c] * (0.37 * k as f32 + c as f32).sin();
+            }
+        }
+        x
+    }
+
     /// Checks the sidecar on its own (not against an ONNX file).
     pub fn validate(&self) -> Result<(), String> {
         if self.format != FORMAT {

@@ -380,12 +380,7 @@ impl TractRegressor {
                 .ok_or_else(|| backend(TractError::msg("input tensor shared")))?;
             let mut view = t.try_as_plain_ram_mut().map_err(backend)?;
             let buf = view.as_slice_mut::<f32>().map_err(backend)?;
-            for (&c, dst) in idx.iter().zip(buf.chunks_exact_mut(len)) {
-                let (m, s) = (self.meta.norm_mean[c], self.meta.norm_std[c]);
-                for (d, v) in dst.iter_mut().zip(&x_6xlen[c * len..(c + 1) * len]) {
-                    *d = (v - m) / s;
-                }
-            }
+            normalize_into(&self.meta, idx, x_6xlen, buf);
             inputs.push(TValue::from_const(slot.clone()));
         }
         let out = self
@@ -422,6 +417,34 @@ impl TractRegressor {
             sigma_m: None,
         }
     }
+}
+
+/// Normalises the channels `idx` of a canonical window (6 × len, SI) into `dst`, one input
+/// tensor's data (`(x − mean) / std` per channel, in `idx` order).
+fn normalize_into(meta: &ModelMeta, idx: &[usize], x_6xlen: &[f32], dst: &mut [f32]) {
+    let len = meta.window;
+    for (&c, d) in idx.iter().zip(dst.chunks_exact_mut(len)) {
+        let (m, s) = (meta.norm_mean[c], meta.norm_std[c]);
+        for (d, v) in d.iter_mut().zip(&x_6xlen[c * len..(c + 1) * len]) {
+            *d = (v - m) / s;
+        }
+    }
+}
+
+/// The model's input tensors for a canonical window (6 × len, SI, not normalised), built
+/// fresh: what [`TractRegressor::run_raw`] writes into its reused tensors, for feeding a plan
+/// directly (profiles, plan tests).
+pub fn plan_inputs(meta: &ModelMeta, x_6xlen: &[f32]) -> TractResult<TVec<TValue>> {
+    let idx = meta.input_channel_indices().map_err(TractError::msg)?;
+    meta.inputs
+        .iter()
+        .zip(&idx)
+        .map(|(spec, ch)| {
+            let mut v = vec![0f32; ch.len() * meta.window];
+            normalize_into(meta, ch, x_6xlen, &mut v);
+            Ok(Tensor::from_shape(&spec.shape, &v)?.into())
+        })
+        .collect()
 }
 
 /// Converts an engine window to the canonical 6 × len channel-major layout.
