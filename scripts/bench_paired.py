@@ -114,6 +114,7 @@ def cmd_replay(args):
     from bench_pymavlink import parse_once
 
     w = Worker(args.worker)
+    reps_of = {}
     for r in range(1, args.rounds + 1):
         for tlog in args.tlogs:
             good = [0]
@@ -123,10 +124,13 @@ def cmd_replay(args):
                 good[0] = g
                 return dt, dc
 
-            # ours, repeated to last about as long as one pymavlink parse (not timed: a probe)
-            probe = w("replay", tlog, args.model)
-            guess = theirs()
-            reps = max(1, min(50, round(guess[1] / max(probe["cpu_ns"] * 1e-9, 1e-6))))
+            # ours, repeated to last about as long as one pymavlink parse: sized once per file
+            # by an untimed probe of each side
+            if tlog not in reps_of:
+                probe = w("replay", tlog, args.model)
+                guess = theirs()
+                reps_of[tlog] = max(1, min(50, round(guess[1] / max(probe["cpu_ns"] * 1e-9, 1e-6))))
+            reps = reps_of[tlog]
 
             def ours(reps=reps):
                 wall = cpu = 0.0

@@ -12,19 +12,20 @@ use quadposnet::nn::TractRegressor;
 
 /// The bare tlog reader (records, framing, CRC): good records.
 pub fn frames(path: &Path) -> usize {
-    TlogReader::open(path)
-        .map(|r| r.filter(|e| e.is_ok()).count())
-        .unwrap_or(0)
+    open(path).filter(|e| e.is_ok()).count()
+}
+
+/// The tlog reader on `path`; a missing file ends the benchmark (a 0-record level would read
+/// as infinitely fast).
+fn open(path: &Path) -> TlogReader<std::io::BufReader<std::fs::File>> {
+    TlogReader::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 /// The tlog reader plus every frame decoded into a `MavMessage` (what pymavlink does for
 /// every message): frames decoded.
 pub fn decode(path: &Path) -> usize {
-    let Ok(reader) = TlogReader::open(path) else {
-        return 0;
-    };
     let mut decoded = 0usize;
-    for ev in reader {
+    for ev in open(path) {
         if let Ok(TlogEvent::Record(r)) = ev {
             decoded += r.frame.decode().is_ok() as usize;
         }

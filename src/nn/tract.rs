@@ -435,6 +435,13 @@ fn normalize_into(meta: &ModelMeta, idx: &[usize], x_6xlen: &[f32], dst: &mut [f
 /// fresh: what [`TractRegressor::run_raw`] writes into its reused tensors, for feeding a plan
 /// directly (profiles, plan tests).
 pub fn plan_inputs(meta: &ModelMeta, x_6xlen: &[f32]) -> TractResult<TVec<TValue>> {
+    if x_6xlen.len() != 6 * meta.window {
+        return Err(TractError::msg(format!(
+            "window has {} values, expected 6 × {}",
+            x_6xlen.len(),
+            meta.window
+        )));
+    }
     let idx = meta.input_channel_indices().map_err(TractError::msg)?;
     meta.inputs
         .iter()
