@@ -86,6 +86,12 @@ pub struct TrajectoryConfig {
     pub leg_m: f64,
     /// Number of legs (back and forth).
     pub legs: u32,
+    /// "fixed" (the nose keeps the heading; return legs fly backwards, like the ANSFL
+    /// recordings) or "track" (nose first on every leg, turning at each leg's end, like the
+    /// shared SITL flights the SITL models were trained on).
+    pub nose: String,
+    /// With nose = "track": hold at each leg's end this long while turning, s.
+    pub turn_s: f64,
     /// Setpoint rate, Hz (10–50).
     pub setpoint_rate_hz: f64,
     /// Half-size of the box around the start, m.
@@ -122,6 +128,8 @@ impl Default for TrajectoryConfig {
             heading_from_vehicle: true,
             leg_m: p.leg_m,
             legs: p.legs,
+            nose: "fixed".into(),
+            turn_s: 5.0,
             setpoint_rate_hz: 20.0,
             box_half_size_m: e.half_box_m,
             min_rel_alt_m: e.min_rel_alt_m,
@@ -152,6 +160,11 @@ impl TrajectoryConfig {
             heading_rad: self.heading_deg.to_radians(),
             leg_m: self.leg_m,
             legs: self.legs,
+            turn_s: if self.nose == "track" {
+                self.turn_s
+            } else {
+                0.0
+            },
         }
     }
     /// The envelope.
@@ -234,6 +247,26 @@ pub enum ZSourceName {
     Model,
 }
 
+/// Dead-reckoning estimator names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EstimatorName {
+    /// IMU-propagated filter, the network's velocities as measurements.
+    Filter,
+    /// Window Δp integrated on one chain.
+    Chain,
+}
+
+/// What the daemon does when its dead reckoning can no longer be trusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UntrustedName {
+    /// Stop the VPE: the autopilot's own failsafe acts as it would without the daemon.
+    Stop,
+    /// Keep sending (with the widened covariance).
+    Continue,
+}
+
 /// `[vision]`: the VPE stream and the dead-reckoning error model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -253,6 +286,16 @@ pub struct VisionConfig {
     /// Seconds of model-vs-EKF residuals before the loss averaged into the velocity bias
     /// (mostly the wind) added while dead reckoning; 0 turns the correction off.
     pub velocity_bias_window_s: f64,
+    /// Dead-reckoning estimator: "filter" or "chain".
+    pub estimator: EstimatorName,
+    /// Rotor drag, fitted online while GNSS is good, as a second velocity sensor (filter only).
+    pub drag: bool,
+    /// Dead reckoning counts as untrusted above this horizontal σ, m.
+    pub untrusted_sigma_m: f64,
+    /// ... or after this many consecutive windows disagreeing with the IMU.
+    pub untrusted_windows: u32,
+    /// Then: "stop" the VPE (the autopilot's failsafe acts) or "continue".
+    pub on_untrusted: UntrustedName,
 }
 
 impl Default for VisionConfig {
@@ -265,6 +308,11 @@ impl Default for VisionConfig {
             extrapolation_sigma_mps: 1.0,
             max_imu_gap_ms: 100,
             velocity_bias_window_s: 20.0,
+            estimator: EstimatorName::Filter,
+            drag: true,
+            untrusted_sigma_m: 15.0,
+            untrusted_windows: 6,
+            on_untrusted: UntrustedName::Stop,
         }
     }
 }
@@ -293,21 +341,27 @@ pub struct SwitchingConfig {
     pub confirm_timeout_ms: u64,
     /// Re-sends before giving up.
     pub retries: u8,
+    /// Confirmed within this long of the first send, or failed (CRITICAL), ms.
+    pub budget_ms: u64,
     /// When GNSS returns: "blend", "immediate" or "hold".
     pub recovery: RecoveryName,
     /// Blend speed, m/s.
     pub blend_mps: f64,
+    /// Offsets larger than this at GNSS return are switched at once, not blended, m.
+    pub blend_max_m: f64,
 }
 
 impl Default for SwitchingConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            ack_timeout_ms: 1000,
-            confirm_timeout_ms: 3000,
+            ack_timeout_ms: 400,
+            confirm_timeout_ms: 900,
             retries: 3,
+            budget_ms: 1900,
             recovery: RecoveryName::Blend,
             blend_mps: 0.5,
+            blend_max_m: 5.0,
         }
     }
 }
@@ -606,6 +660,7 @@ impl Config {
             ("gnss.max_h_acc_m", self.gnss.max_h_acc_m),
             ("gnss.max_hdop", self.gnss.max_hdop),
             ("switching.blend_mps", self.switching.blend_mps),
+            ("switching.blend_max_m", self.switching.blend_max_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(key, format!("{v} must be a positive number"));
@@ -618,11 +673,33 @@ impl Config {
                 format!("{bw} must be between 0 (off) and 600 s"),
             );
         }
+        let us = self.vision.untrusted_sigma_m;
+        if !(us.is_finite() && us >= 1.0) {
+            return bad(
+                "vision.untrusted_sigma_m",
+                format!("{us} must be at least 1 m"),
+            );
+        }
+        if self.vision.untrusted_windows == 0 {
+            return bad("vision.untrusted_windows", "must be at least 1".into());
+        }
         let tr = &self.trajectory;
         if !["vertical", "horizontal"].contains(&tr.shape.as_str()) {
             return bad(
                 "trajectory.shape",
                 format!("`{}` is not vertical|horizontal", tr.shape),
+            );
+        }
+        if !["fixed", "track"].contains(&tr.nose.as_str()) {
+            return bad(
+                "trajectory.nose",
+                format!("`{}` is not fixed|track", tr.nose),
+            );
+        }
+        if !(tr.turn_s.is_finite() && (0.5..=60.0).contains(&tr.turn_s)) {
+            return bad(
+                "trajectory.turn_s",
+                format!("{} is outside 0.5..=60 s", tr.turn_s),
             );
         }
         if !["hold", "stop"].contains(&tr.abort.as_str()) {
@@ -719,6 +796,18 @@ impl Config {
                 use_estimator_flags: g.use_estimator_flags,
             },
             nav: nav::NavConfig {
+                estimator: match self.vision.estimator {
+                    EstimatorName::Filter => nav::Estimator::Filter,
+                    EstimatorName::Chain => nav::Estimator::Chain,
+                },
+                filter: crate::engine::dr_filter::FilterConfig {
+                    max_speed_mps: 2.0 * self.trajectory.max_speed_mps,
+                    ..Default::default()
+                },
+                drag: crate::engine::drag::DragConfig {
+                    enabled: self.vision.drag,
+                    ..Default::default()
+                },
                 z_source: match self.vision.z_source {
                     ZSourceName::Ekf => nav::ZSource::Ekf,
                     ZSourceName::Model => nav::ZSource::Model,
@@ -731,14 +820,19 @@ impl Config {
                 },
                 max_imu_gap_us: ms(self.vision.max_imu_gap_ms),
                 blend_mps: self.switching.blend_mps,
+                blend_max_m: self.switching.blend_max_m,
                 bias_window_us: (self.vision.velocity_bias_window_s * 1e6) as u64,
                 ..nav::NavConfig::default()
             },
+            untrusted_sigma_m: self.vision.untrusted_sigma_m,
+            untrusted_windows: self.vision.untrusted_windows,
+            stop_when_untrusted: self.vision.on_untrusted == UntrustedName::Stop,
             switching: SwitchConfig {
                 enabled: self.switching.enabled,
                 ack_timeout_us: ms(self.switching.ack_timeout_ms),
                 confirm_timeout_us: ms(self.switching.confirm_timeout_ms),
                 retries: self.switching.retries,
+                budget_us: ms(self.switching.budget_ms),
                 ..SwitchConfig::default()
             },
             vision_period_us: (1e6 / self.vision.rate_hz).round() as u64,

@@ -561,3 +561,145 @@ fn a_consistent_model_velocity_bias_is_learned_while_tracking_and_removed_in_dr(
     let e = dr_north_error(&raw, speed);
     assert!(e > 15.0, "without the correction the error is only {e} m");
 }
+
+fn texts(r: &Run) -> Vec<(u64, String)> {
+    r.outputs
+        .iter()
+        .filter_map(|(t, o)| match o {
+            Output::StatusText { text, .. } => Some((*t, text.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_small_offset_is_blended_within_its_bound_a_large_one_switched_at_once() {
+    // GNSS lost 10–30 s; healthy again (after the 3 s hold) at about 33 s
+    let inputs = straight_flight(60.0, 3.0, |t| !(10.0..30.0).contains(&t), false);
+    let first_set1_after = |r: &Run| {
+        source_set_commands(r)
+            .iter()
+            .find(|c| c.1 == 1.0 && c.0 > T0 + 30_000_000)
+            .map(|c| (c.0 - T0) as f64 * 1e-6)
+    };
+    // a model right while tracking (so no bias is learnt) and 0.1 m/s fast in the outage:
+    // about 2 m off at the return, blended at 0.5 m/s in ≤ 4 s (after the 3 s hold)
+    let drifting = |v: f64| {
+        let mut m = ConstantVelocity::new([3.0, 0.0, 0.0]);
+        m.change_after = Some((18, [v, 0.0, 0.0]));
+        Some(m)
+    };
+    let small = run(EngineConfig::default(), drifting(3.1), &inputs);
+    let t_small = first_set1_after(&small).expect("set 1 after a blend");
+    assert!(
+        (34.0..39.0).contains(&t_small),
+        "blend ended at {t_small} s"
+    );
+    assert!(texts(&small).iter().any(|(_, t)| t.contains("blend")));
+    // 0.6 m/s fast: about 12 m off: no blend, set 1 at once with a VPE reset
+    let large = run(EngineConfig::default(), drifting(3.6), &inputs);
+    let t_large = first_set1_after(&large).expect("set 1 at once");
+    assert!(t_large < 33.6, "switched back at {t_large} s");
+    assert!(texts(&large).iter().any(|(_, t)| t.contains("switch")));
+    let v = vpes(&large);
+    let (before, after): (Vec<&(u64, VisionEstimate)>, Vec<_>) = v
+        .iter()
+        .filter(|(t, _)| (31.0..36.0).contains(&((*t - T0) as f64 * 1e-6)))
+        .partition(|(t, _)| *t < T0 + 33_000_000);
+    assert!(after.last().unwrap().1.reset_counter != before.first().unwrap().1.reset_counter);
+}
+
+#[test]
+fn the_blend_follows_the_live_offset_not_the_one_frozen_at_its_start() {
+    // with a slow blend (0.1 m/s) the estimate keeps drifting while blending; the VPE must
+    // still end on the GNSS position, not on the position the offset was measured from
+    let inputs = straight_flight(80.0, 3.0, |t| !(10.0..30.0).contains(&t), false);
+    let mut cfg = EngineConfig::default();
+    cfg.nav.blend_mps = 0.1;
+    let mut model = ConstantVelocity::new([3.0, 0.0, 0.0]);
+    model.change_after = Some((18, [3.05, 0.0, 0.0]));
+    let r = run(cfg, Some(model), &inputs);
+    let sets = source_set_commands(&r);
+    let set1 = sets
+        .iter()
+        .find(|c| c.1 == 1.0 && c.0 > T0 + 30_000_000)
+        .expect("set 1 after the blend");
+    // the last VPE before the switch is on the true position (3 m/s north), not 1 m+ off
+    let last = vpes(&r)
+        .into_iter()
+        .filter(|(t, _)| *t <= set1.0)
+        .last()
+        .unwrap();
+    let truth = 3.0 * (last.0 - T0) as f64 * 1e-6;
+    let err = (last.1.pos_ned_m[0] as f64 - truth).abs();
+    assert!(err < 0.5, "VPE {err} m off the GNSS position at the switch");
+}
+
+#[test]
+fn untrusted_dead_reckoning_stops_the_vpe_and_says_so_then_recovers() {
+    // the model fails (NaN) on every window from 25 s on: σ grows with the missing time
+    // past the (lowered) limit during the 20 s outage
+    let inputs = straight_flight(60.0, 3.0, |t| !(20.0..40.0).contains(&t), false);
+    let cfg = EngineConfig {
+        untrusted_sigma_m: 3.0,
+        ..EngineConfig::default()
+    };
+    let failing = || {
+        let mut m = ConstantVelocity::new([3.0, 0.0, 0.0]);
+        m.fail_on = (48..80).collect();
+        Some(m)
+    };
+    let r = run(cfg.clone(), failing(), &inputs);
+    let said = texts(&r)
+        .into_iter()
+        .find(|(_, t)| t.contains("DR untrusted"))
+        .expect("a CRITICAL text");
+    assert!(said.1.contains("VPE stopped"), "{said:?}");
+    let v = vpes(&r);
+    let gap: Vec<_> = v
+        .iter()
+        .filter(|(t, _)| *t > said.0 + 100_000 && *t < T0 + 40_000_000)
+        .collect();
+    assert!(gap.is_empty(), "{} VPE sent while untrusted", gap.len());
+    assert!(
+        v.iter().any(|(t, _)| *t > T0 + 45_000_000),
+        "VPE again once back on GNSS"
+    );
+    assert!(r.outputs.iter().any(|(_, o)| matches!(o,
+        Output::Heartbeat(s) if *s == quadposnet::engine::types::DaemonState::Critical)));
+    // "continue" keeps sending
+    let kept = run(
+        EngineConfig {
+            stop_when_untrusted: false,
+            ..cfg
+        },
+        failing(),
+        &inputs,
+    );
+    assert!(texts(&kept).iter().any(|(_, t)| t.contains("VPE kept")));
+    assert!(vpes(&kept)
+        .iter()
+        .any(|(t, _)| (T0 + 35_000_000..T0 + 40_000_000).contains(t)));
+}
+
+#[test]
+fn a_model_that_turns_against_the_imu_in_dr_is_rejected_and_judged_untrusted() {
+    // a perfect model until about 25 s, then it reports 9 m/s north while the IMU says the
+    // vehicle keeps its 3 m/s: the filter rejects those windows and the engine stops trusting
+    let inputs = straight_flight(50.0, 3.0, |t| !(20.0..45.0).contains(&t), false);
+    let mut model = ConstantVelocity::new([3.0, 0.0, 0.0]);
+    model.change_after = Some((50, [9.0, 0.0, 0.0]));
+    let r = run(EngineConfig::default(), Some(model), &inputs);
+    let said = texts(&r)
+        .into_iter()
+        .find(|(_, t)| t.contains("DR untrusted"))
+        .expect("judged untrusted");
+    assert!(said.1.contains("model vs IMU"), "{said:?}");
+    // until then the estimate kept to the IMU: at most a window or two of the wrong speed
+    let worst = vpes(&r)
+        .iter()
+        .filter(|(t, _)| *t < said.0 && *t > T0 + 20_000_000)
+        .map(|(t, e)| (e.pos_ned_m[0] as f64 - 3.0 * (*t - T0) as f64 * 1e-6).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 3.0, "the VPE was {worst} m off before it stopped");
+}

@@ -3,7 +3,7 @@
 mod common;
 
 use common::ConstantVelocity;
-use quadposnet::engine::types::Output;
+use quadposnet::engine::types::{Output, Severity};
 use quadposnet::engine::{Engine, EngineConfig};
 use quadposnet::mav::decode::Addressing;
 use quadposnet::sim::autopilot::{mode, ApEvent, AutopilotConfig, Interval};
@@ -160,8 +160,46 @@ fn without_extnav_buffers_the_switch_is_acked_but_never_confirmed_and_the_copter
     assert!(
         texts
             .iter()
-            .any(|t| t.contains("not confirmed") || t.contains("Failed(ExtNav)")),
+            .any(|t| t.contains("EKF not on set 2") || t.contains("Failed(ExtNav)")),
         "{texts:?}"
+    );
+    // said (CRITICAL) within 2 s of the first 42007, and before the EKF failsafe lands it
+    let first_switch_us = ls
+        .outputs
+        .iter()
+        .find_map(|(t, o)| match o {
+            Output::Command(c) if c.command == 42007 => Some(*t),
+            _ => None,
+        })
+        .expect("42007 sent");
+    let failed_us = ls
+        .outputs
+        .iter()
+        .find_map(|(t, o)| match o {
+            Output::StatusText { severity, text }
+                if *severity == Severity::Critical && text.contains("EKF not on set 2") =>
+            {
+                Some(*t)
+            }
+            _ => None,
+        })
+        .expect("a CRITICAL STATUSTEXT says the switch failed");
+    assert!(
+        failed_us - first_switch_us <= 2_000_000,
+        "failure said {} ms after the first 42007",
+        (failed_us - first_switch_us) / 1000
+    );
+    let land_s = events
+        .iter()
+        .find_map(|e| match e {
+            ApEvent::Mode { t_s, mode: m, .. } if *m == mode::LAND => Some(*t_s),
+            _ => None,
+        })
+        .expect("LAND");
+    let failed_sim_s = (failed_us - ENGINE_EPOCH_US) as f64 * 1e-6;
+    assert!(
+        failed_sim_s < land_s,
+        "failure said at {failed_sim_s:.1} s, LAND at {land_s:.1} s"
     );
 }
 

@@ -35,11 +35,11 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 use tokio_util::sync::CancellationToken;
-use tracing::{debug, info, warn};
+use tracing::{debug, error, info, warn};
 
 use crate::config::Config;
 use crate::engine::regressor::Regressor;
-use crate::engine::types::{Input, LinkEvent, Output};
+use crate::engine::types::{Input, LinkEvent, Output, Severity};
 use crate::engine::{Engine, EngineConfig};
 use crate::io::link::{unix_time_us, AddressError, LinkAddress};
 use crate::io::reconnect::{
@@ -463,6 +463,16 @@ impl Stepper {
             // the engine never logs; its events are logged here
             info!(target: "quadposnet::engine", "{text}");
             return;
+        }
+        if let Output::StatusText { severity, text } = &o {
+            // what the ground station hears goes to the journal at the same severity
+            match severity {
+                Severity::Emergency | Severity::Alert | Severity::Critical | Severity::Error => {
+                    error!(target: "quadposnet::statustext", "{text}")
+                }
+                Severity::Warning => warn!(target: "quadposnet::statustext", "{text}"),
+                _ => info!(target: "quadposnet::statustext", "{text}"),
+            }
         }
         let boot_t_ms = self.started.elapsed().as_millis() as u32;
         let Some(msg) = encode(&o, &self.ids, boot_t_ms) else {

@@ -84,6 +84,9 @@ pub enum Refusal {
     NoVehicle,
     /// No sound position estimate.
     NoPosition,
+    /// A position, but GNSS is not (yet) trusted and the daemon is not dead reckoning, or σ
+    /// is over the limit.
+    EstimateNotReady,
     /// Already flying.
     Busy,
     /// The plan leaves the envelope.
@@ -98,6 +101,7 @@ impl std::fmt::Display for Refusal {
             Refusal::WrongMode(m) => write!(f, "mode {m} not GUIDED"),
             Refusal::NoVehicle => write!(f, "no vehicle"),
             Refusal::NoPosition => write!(f, "no position"),
+            Refusal::EstimateNotReady => write!(f, "GNSS not healthy yet"),
             Refusal::Busy => write!(f, "already flying"),
             Refusal::Envelope(e) => write!(f, "plan {e}"),
         }
@@ -146,6 +150,9 @@ pub struct FlightContext {
     pub estimate_ok: bool,
     /// Horizontal σ of the navigation solution, m.
     pub sigma_h_m: f64,
+    /// The autopilot's seconds per engine second (1 on a vehicle; N for a SITL at speed-up
+    /// N): the plan is a physical path, so it advances on the vehicle's clock.
+    pub time_scale: f64,
 }
 
 /// Where the runner stands.
@@ -279,11 +286,11 @@ impl FlightRunner {
             return Err(Refusal::NotArmed);
         }
         let (pos_t, pos, _) = ctx.position.ok_or(Refusal::NoPosition)?;
-        if !ctx.estimate_ok
-            || ctx.t_us.saturating_sub(pos_t) > self.cfg.max_position_age_us
-            || ctx.sigma_h_m > self.cfg.max_sigma_m
-        {
+        if ctx.t_us.saturating_sub(pos_t) > self.cfg.max_position_age_us {
             return Err(Refusal::NoPosition);
+        }
+        if !ctx.estimate_ok || ctx.sigma_h_m > self.cfg.max_sigma_m {
+            return Err(Refusal::EstimateNotReady);
         }
         let yaw = if self.cfg.heading_from_vehicle {
             ctx.yaw_rad.unwrap_or(self.cfg.params.heading_rad)
@@ -425,10 +432,10 @@ impl FlightRunner {
             return;
         };
         let t = ctx.t_us;
-        let rel_s = t.saturating_sub(*start_us) as f64 * 1e-6;
+        let rel_s = t.saturating_sub(*start_us) as f64 * 1e-6 * ctx.time_scale;
         if rel_s > trajectory.duration_s() {
             let end = trajectory.at(trajectory.duration_s()).pos_ned_m;
-            let yaw = trajectory.params().heading_rad;
+            let yaw = trajectory.yaw_at(trajectory.duration_s());
             self.state = FlightState::Idle;
             out.push(FlightOutput::Setpoint(hold(end, yaw)));
             out.push(FlightOutput::Stopped(StopReason::Finished));
@@ -464,6 +471,7 @@ mod tests {
             yaw_rad: Some(0.3),
             estimate_ok: true,
             sigma_h_m: 0.5,
+            time_scale: 1.0,
         }
     }
 
@@ -494,7 +502,7 @@ mod tests {
         let mut c = ctx(0, Some(&g), [0.0; 3]);
         c.estimate_ok = false;
         r.command_start(&c, &mut out);
-        assert_eq!(out, vec![FlightOutput::Refused(Refusal::NoPosition)]);
+        assert_eq!(out, vec![FlightOutput::Refused(Refusal::EstimateNotReady)]);
     }
 
     #[test]

@@ -104,6 +104,9 @@ pub struct GnssMonitor {
     denied: bool,
     last_reason: Option<LossReason>,
     last_good_fix: Option<(u64, GnssFix)>,
+    /// The EKF's flags speak about GNSS only while it navigates on GNSS; on our VPE (source
+    /// set 2) "no absolute position" is about us, and must not count as a GNSS loss.
+    ekf_on_gnss: bool,
 }
 
 impl GnssMonitor {
@@ -119,6 +122,16 @@ impl GnssMonitor {
             denied: false,
             last_reason: None,
             last_good_fix: None,
+            ekf_on_gnss: true,
+        }
+    }
+
+    /// Say whether the autopilot's EKF navigates on GNSS (its flags then count) or not (on
+    /// the daemon's VPE, or starved of it: its flags are then ignored here).
+    pub fn set_ekf_on_gnss(&mut self, on_gnss: bool) {
+        self.ekf_on_gnss = on_gnss;
+        if !on_gnss {
+            self.estimator_bad = None;
         }
     }
 
@@ -232,6 +245,7 @@ impl GnssMonitor {
                 }
                 Some(v)
             }
+            Input::EkfStatus(_) | Input::EstimatorStatus(_) if !self.ekf_on_gnss => None,
             Input::EkfStatus(e) if self.cfg.use_estimator_flags => {
                 self.estimator_bad = self.ekf_judge(e);
                 // the EKF only ever makes things worse here; goodness comes from GPS reports
@@ -444,6 +458,29 @@ mod tests {
             (3_700_000, good(), Healthy),
             (3_800_000, ekf(0x0025), Degraded),
         ]);
+    }
+
+    #[test]
+    fn ekf_flags_are_ignored_while_the_ekf_is_not_on_gnss() {
+        // dead reckoning: the EKF is on our VPE (or starved of it); its "no absolute
+        // position" says nothing about GNSS, so the receiver's good fixes recover alone
+        let mut m = GnssMonitor::new(GnssConfig::default());
+        m.step(0, &good());
+        m.set_denied(100_000, true);
+        m.set_denied(200_000, false);
+        assert_eq!(m.state(), Lost);
+        m.set_ekf_on_gnss(false);
+        let mut t = 300_000;
+        while t < 4_000_000 {
+            m.step(t, &ekf(0x0025));
+            m.step(t + 1, &good());
+            t += 200_000;
+        }
+        assert_eq!(m.state(), Healthy);
+        // back on GNSS, the same flags count again
+        m.set_ekf_on_gnss(true);
+        m.step(t, &ekf(0x0025));
+        assert_eq!(m.state(), Degraded);
     }
 
     #[test]

@@ -16,6 +16,8 @@
 //!   param1 = 0 switches at once, param1 = 1 blends first.
 
 pub mod dr;
+pub mod dr_filter;
+pub mod drag;
 pub mod flight;
 pub mod gnss;
 pub mod nav;
@@ -34,7 +36,7 @@ use nav::{NavConfig, NavMode, Navigator};
 use rates::{RateEvent, RatePlan, RateRequester};
 use regressor::Regressor;
 use std::collections::VecDeque;
-use switching::{SourceSet, SourceSwitcher, SwitchConfig, SwitchEvent};
+use switching::{SourceSet, SourceSwitcher, SwitchConfig, SwitchEvent, SwitchState};
 use types::{AutopilotKind, CommandIn, DaemonState, Input, LinkEvent, Output, Severity, Timesync};
 use vehicle::{VehicleEvent, VehicleTracker};
 
@@ -94,6 +96,12 @@ pub struct EngineConfig {
     pub flight: FlightConfig,
     /// Fly as soon as the vehicle is armed and in GUIDED/OFFBOARD (CLI `--fly`).
     pub fly_when_ready: bool,
+    /// Dead reckoning is untrusted above this horizontal σ, m.
+    pub untrusted_sigma_m: f64,
+    /// ... or after this many consecutive windows disagreeing with the IMU.
+    pub untrusted_windows: u32,
+    /// Stop the VPE when untrusted (the autopilot's failsafe then acts as without us).
+    pub stop_when_untrusted: bool,
 }
 
 impl Default for EngineConfig {
@@ -112,6 +120,9 @@ impl Default for EngineConfig {
             deny: None,
             flight: FlightConfig::default(),
             fly_when_ready: false,
+            untrusted_sigma_m: 15.0,
+            untrusted_windows: 6,
+            stop_when_untrusted: true,
         }
     }
 }
@@ -181,6 +192,8 @@ pub struct Engine {
     deny_started: bool,
     deny_lifted: bool,
     awaiting_approval: bool,
+    /// Dead reckoning was judged untrusted in this run (latched until back on GNSS).
+    untrusted: bool,
     last_vpe_pos: Option<[f64; 3]>,
     last_t_us: u64,
 }
@@ -212,6 +225,7 @@ impl Engine {
             deny_started: false,
             deny_lifted: false,
             awaiting_approval: false,
+            untrusted: false,
             last_vpe_pos: None,
             last_t_us: 0,
         }
@@ -256,6 +270,13 @@ impl Engine {
             Input::Command(c) => transitions.extend(self.on_command(t_us, c, out)),
             _ => {}
         }
+        // the EKF's flags are about GNSS only while it navigates on GNSS
+        let ekf_on_gnss = self.nav.mode() == NavMode::Tracking
+            && matches!(
+                self.switcher.state(),
+                SwitchState::Idle | SwitchState::Confirmed(SourceSet::Gps)
+            );
+        self.gnss.set_ekf_on_gnss(ekf_on_gnss);
         transitions.extend(self.gnss.step(t_us, input));
         for tr in transitions {
             self.on_gnss_transition(t_us, tr, out);
@@ -272,7 +293,10 @@ impl Engine {
 
         self.step_flight(t_us, input, out);
 
-        if self.vision.due(t_us, self.cfg.vision_period_us) {
+        self.check_trust(t_us, out);
+        if self.vision.due(t_us, self.cfg.vision_period_us)
+            && !(self.untrusted && self.cfg.stop_when_untrusted)
+        {
             if let Some(v) = self.nav.vision_estimate(t_us) {
                 self.last_vpe_pos = Some(v.pos_ned_m.map(|x| x as f64));
                 out.push(Output::Vision(v));
@@ -466,7 +490,8 @@ impl Engine {
                             format!("QPN: GNSS ok, ofs {}, hold: cmd 31012", fmt_m(ofs)),
                         );
                     }
-                    RecoveryPolicy::Blend => self.begin_switch_back(t_us, false, out),
+                    // nothing sound to blend from once untrusted: switch at once
+                    RecoveryPolicy::Blend => self.begin_switch_back(t_us, self.untrusted, out),
                     RecoveryPolicy::Immediate => self.begin_switch_back(t_us, true, out),
                 }
             }
@@ -512,10 +537,58 @@ impl Engine {
     }
 
     fn step_blend(&mut self, t_us: u64, dt_s: f64, out: &mut Vec<Output>) {
-        if self.nav.mode() == NavMode::Blending && self.nav.advance_blend(dt_s) {
+        if self.nav.mode() != NavMode::Blending {
+            return;
+        }
+        let live = self
+            .gnss
+            .last_good_fix()
+            .and_then(|f| self.nav.gnss_offset(t_us, &f.1));
+        if self.nav.advance_blend(dt_s, live) {
             self.nav.finish_recovery();
             self.end_dead_reckoning(t_us, out);
         }
+    }
+
+    /// Do no harm: once dead reckoning cannot be trusted (σ over the limit, or the network
+    /// disagreeing with the IMU window after window), say so and — by default — stop the VPE,
+    /// so the autopilot's own failsafe acts as it would without the daemon.
+    fn check_trust(&mut self, t_us: u64, out: &mut Vec<Output>) {
+        if self.nav.mode() == NavMode::Tracking {
+            self.untrusted = false;
+            return;
+        }
+        if self.untrusted {
+            return;
+        }
+        let sigma = self.nav.sigma_h_m(t_us);
+        let run = self.nav.stats().disagreement_run;
+        let why = if sigma > self.cfg.untrusted_sigma_m {
+            format!("sigma {sigma:.0}m")
+        } else if run >= self.cfg.untrusted_windows {
+            "model vs IMU".to_string()
+        } else {
+            return;
+        };
+        self.untrusted = true;
+        self.state = DaemonState::Critical;
+        out.push(Output::Event(format!(
+            "dead reckoning untrusted: {why} (σ {sigma:.1} m, {run} disagreeing windows)"
+        )));
+        let action = if self.cfg.stop_when_untrusted {
+            "VPE stopped"
+        } else {
+            "VPE kept"
+        };
+        self.say(
+            Severity::Critical,
+            format!("QPN: DR untrusted ({why}), {action}"),
+        );
+    }
+
+    /// True while dead reckoning is judged untrusted (VPE withheld by default).
+    pub fn untrusted(&self) -> bool {
+        self.untrusted
     }
 
     fn end_dead_reckoning(&mut self, t_us: u64, out: &mut Vec<Output>) {
@@ -546,10 +619,13 @@ impl Engine {
                 Severity::Critical,
                 format!("QPN: set {} refused ({r})", s as u8),
             ),
-            SwitchEvent::Failed(s) => self.say(
+            SwitchEvent::Failed(SourceSet::ExtNav) => self.say(
                 Severity::Critical,
-                format!("QPN: set {} not confirmed", s as u8),
+                "QPN: EKF not on set 2: check VISO/EK3_SRC2".into(),
             ),
+            SwitchEvent::Failed(SourceSet::Gps) => {
+                self.say(Severity::Critical, "QPN: EKF not on set 1 (GPS)".into())
+            }
             SwitchEvent::Sent(..) => {}
         }
     }
@@ -568,6 +644,7 @@ impl Engine {
             yaw_rad: self.nav.yaw_rad(),
             estimate_ok: self.gnss.usable() || dr_ok,
             sigma_h_m: self.nav.sigma_h_m(t_us),
+            time_scale: 1.0 / self.nav.sensor_clock_rate(),
         }
     }
 

@@ -10,6 +10,12 @@
 //! The model runs on every window in every mode; while GNSS is good its Δp is compared with the
 //! EKF's, which gives a live residual (a health figure of the model).
 //!
+//! Estimator (`NavConfig::estimator`): `Filter` (default) runs [`DrFilter`] — the IMU with the
+//! autopilot's attitude propagates position and velocity, the EKF corrects it while GNSS is
+//! good, the network's window velocities while dead reckoning — so the estimate is smooth and
+//! follows what the accelerometer says between windows; `Chain` is the earlier one-chain
+//! integration of window Δp, kept to measure the two side by side.
+//!
 //! Velocity bias (wind): the median of that residual as a NED velocity over the last
 //! `bias_window_us` before the anchor is what the model misses consistently — for a network
 //! that reads rotor drag from the accelerometer it is mostly the wind (the drag sees the air,
@@ -17,6 +23,8 @@
 //! added to every dead-reckoned window (horizontal only), and sent as `QPN_BIAS` telemetry.
 
 use crate::engine::dr::{ClockMap, ErrorModel, Residuals, Track};
+use crate::engine::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
+use crate::engine::drag::{level_force_ne, DragConfig, DragFit};
 use crate::engine::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
 use crate::engine::types::{Attitude, GnssFix, ImuSample, LocalPosition, VisionEstimate};
 use crate::engine::window::{TimedWindow, Windower};
@@ -42,9 +50,24 @@ pub enum ZSource {
     Model,
 }
 
+/// How dead reckoning turns windows into a position.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Estimator {
+    /// IMU-propagated filter with the network's velocities as measurements ([`DrFilter`]).
+    Filter,
+    /// Each window's mean velocity integrated on one chain.
+    Chain,
+}
+
 /// Navigator settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NavConfig {
+    /// Dead-reckoning estimator.
+    pub estimator: Estimator,
+    /// Its tuning.
+    pub filter: FilterConfig,
+    /// Rotor drag as a second velocity measurement for the filter.
+    pub drag: DragConfig,
     /// VPE z source.
     pub z_source: ZSource,
     /// Error-growth model (window σ is replaced by the live residual once known).
@@ -57,6 +80,9 @@ pub struct NavConfig {
     pub blend_mps: f64,
     /// The blend is done when the remaining offset is below this, m.
     pub blend_done_m: f64,
+    /// An offset at GNSS return larger than this is not blended but switched at once (with a
+    /// reset): a slow blend of a large offset feeds the EKF a wrong position for minutes, m.
+    pub blend_max_m: f64,
     /// Span of residuals before the anchor averaged into the velocity bias, µs (0 = off).
     pub bias_window_us: u64,
     /// Fewest seconds of residuals (window spans) needed before a bias is applied, µs.
@@ -70,12 +96,16 @@ pub struct NavConfig {
 impl Default for NavConfig {
     fn default() -> Self {
         Self {
+            estimator: Estimator::Filter,
+            filter: FilterConfig::default(),
+            drag: DragConfig::default(),
             z_source: ZSource::Ekf,
             error: ErrorModel::default(),
             max_extrapolation_us: 1_000_000,
             max_imu_gap_us: 100_000,
             blend_mps: 0.5,
             blend_done_m: 0.3,
+            blend_max_m: 5.0,
             bias_window_us: 20_000_000,
             bias_min_us: 5_000_000,
             bias_min_mps: 0.1,
@@ -96,6 +126,22 @@ pub struct NavStats {
     pub dr_missing_s: f64,
     /// Anchors / re-anchors so far (= reset_counter bumps).
     pub anchors: u64,
+    /// Consecutive windows whose velocity disagreed with the IMU-propagated filter beyond its
+    /// gate (dead reckoning; 0 with the chain estimator).
+    pub disagreement_run: u32,
+    /// Rotor-drag velocities the filter took / rejected (dead reckoning).
+    pub drag_accepted: u64,
+    /// See `drag_accepted`.
+    pub drag_rejected: u64,
+}
+
+/// IMU samples being averaged into one drag block.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DragBlock {
+    start_sensor_us: u64,
+    start_engine_us: u64,
+    sum_ne: [f64; 2],
+    n: u32,
 }
 
 /// The navigator.
@@ -126,8 +172,15 @@ pub struct Navigator {
     reset_counter: u8,
     blend_offset_m: [f64; 2],
     blend_start_m: [f64; 2],
+    /// Share of the live offset still in the VPE while blending (1 → 0).
+    blend_k: f64,
+    /// The live offset (our estimate − GNSS) at the last blend step, m.
+    blend_live_m: [f64; 2],
     stats: NavStats,
     last_error: Option<RegressorError>,
+    filter: DrFilter,
+    drag: DragFit,
+    drag_block: Option<DragBlock>,
 }
 
 /// The point dead reckoning started from.
@@ -187,6 +240,8 @@ impl Navigator {
         let windower = regressor
             .as_ref()
             .map(|r| Windower::new(r.spec(), cfg.max_imu_gap_us));
+        let filter_cfg = cfg.filter;
+        let drag_cfg = cfg.drag;
         Self {
             cfg,
             regressor,
@@ -209,14 +264,44 @@ impl Navigator {
             reset_counter: 0,
             blend_offset_m: [0.0; 2],
             blend_start_m: [0.0; 2],
+            blend_k: 0.0,
+            blend_live_m: [0.0; 2],
             stats: NavStats::default(),
             last_error: None,
+            filter: DrFilter::new(filter_cfg),
+            drag: DragFit::new(drag_cfg),
+            drag_block: None,
         }
+    }
+
+    /// The rotor-drag fit (for telemetry and tests).
+    pub fn drag(&self) -> &DragFit {
+        &self.drag
+    }
+
+    /// True when the IMU-propagated filter provides the dead-reckoned position.
+    fn filtering(&self) -> bool {
+        self.cfg.estimator == Estimator::Filter && self.filter.ready()
+    }
+
+    /// The dead-reckoning filter (for telemetry and tests).
+    pub fn filter(&self) -> &DrFilter {
+        &self.filter
     }
 
     /// The EKF's latest position: (engine receive time, position, velocity).
     pub fn ekf_position(&self) -> Option<(u64, [f64; 3], [f64; 3])> {
         self.last_lpn.map(|(t, p)| (t, p.pos_ned_m, p.vel_ned_mps))
+    }
+
+    /// Engine µs per autopilot µs, as measured on the IMU stream (1 unless sped up).
+    pub fn sensor_clock_rate(&self) -> f64 {
+        let r = self.imu_clock.rate();
+        if r.is_finite() && r > 0.0 {
+            r
+        } else {
+            1.0
+        }
     }
 
     /// The vehicle's latest yaw, rad.
@@ -327,6 +412,8 @@ impl Navigator {
         self.ekf_track.clear();
         self.last_lpn = None;
         self.attitudes.clear();
+        self.filter.reset();
+        self.drag_block = None;
         if self.mode != NavMode::Tracking {
             // the EKF frame is new: continue from its first position with a reset
             self.anchor = None;
@@ -339,6 +426,11 @@ impl Navigator {
         let te = self.lpn_clock.to_engine(p.boot_t_us).unwrap_or(t_us);
         self.ekf_track.push(te, p.pos_ned_m);
         if self.mode == NavMode::Tracking {
+            self.filter.ekf_update(
+                te,
+                [p.pos_ned_m[0], p.pos_ned_m[1]],
+                [p.vel_ned_mps[0], p.vel_ned_mps[1]],
+            );
             self.est_track.push(te, p.pos_ned_m);
             while let Some(&(t0, t1, dp)) = self.pending_residuals.front() {
                 if t1 > te {
@@ -366,6 +458,17 @@ impl Navigator {
         if self.mode != NavMode::Tracking && self.anchor.is_none() {
             // dead reckoning without an anchor (after a reboot): take the EKF's position
             self.anchor_at(te, p.pos_ned_m, None);
+            if !self.filter.ready() {
+                self.filter.ekf_update(
+                    te,
+                    [p.pos_ned_m[0], p.pos_ned_m[1]],
+                    [p.vel_ned_mps[0], p.vel_ned_mps[1]],
+                );
+            }
+            self.filter.reposition(
+                [p.pos_ned_m[0], p.pos_ned_m[1]],
+                self.cfg.error.anchor_sigma_m,
+            );
         }
         self.last_lpn = Some((t_us, *p));
     }
@@ -403,8 +506,10 @@ impl Navigator {
         self.last_est_us = Some(t_us);
         self.stats.dr_windows = 0;
         self.stats.dr_missing_s = 0.0;
+        self.stats.disagreement_run = 0;
         self.stats.anchors += 1;
         self.reset_counter = self.reset_counter.wrapping_add(1);
+        self.filter.clear_window_stats();
     }
 
     /// Start dead reckoning, anchored at the EKF's position at the last moment GNSS was
@@ -439,9 +544,11 @@ impl Navigator {
         }
         let offset = self.gnss_offset(t_us, fix);
         match (offset, immediate) {
-            (Some(o), false) => {
+            (Some(o), false) if o[0].hypot(o[1]) <= self.cfg.blend_max_m => {
                 self.blend_offset_m = o;
                 self.blend_start_m = o;
+                self.blend_live_m = o;
+                self.blend_k = 1.0;
                 self.mode = NavMode::Blending;
             }
             _ => self.finish_recovery(),
@@ -481,17 +588,27 @@ impl Navigator {
         }
     }
 
-    /// Advance the blend by `dt_s`; true when the remaining offset is small enough.
-    pub fn advance_blend(&mut self, dt_s: f64) -> bool {
-        let [n, e] = self.blend_offset_m;
-        let d = n.hypot(e);
-        let step = self.cfg.blend_mps * dt_s;
-        if d <= step || d <= self.cfg.blend_done_m {
+    /// Advance the blend by `dt_s` against the live offset (our estimate − GNSS, from the
+    /// latest good fix; the last one when None). The share of the offset left in the VPE falls
+    /// at `blend_mps` of the offset at the start, so the blend ends within
+    /// `blend_max_m / blend_mps` s however our estimate drifts meanwhile. True when done.
+    pub fn advance_blend(&mut self, dt_s: f64, live_offset_m: Option<[f64; 2]>) -> bool {
+        if let Some(o) = live_offset_m.filter(|o| o.iter().all(|v| v.is_finite())) {
+            self.blend_live_m = o;
+        }
+        let d0 = self.blend_start_m[0].hypot(self.blend_start_m[1]);
+        let rate = if d0 > 1e-9 {
+            self.cfg.blend_mps / d0
+        } else {
+            f64::INFINITY
+        };
+        self.blend_k = (self.blend_k - rate * dt_s.max(0.0)).max(0.0);
+        self.blend_offset_m = self.blend_live_m.map(|v| v * self.blend_k);
+        let left = self.blend_offset_m[0].hypot(self.blend_offset_m[1]);
+        if self.blend_k <= 0.0 || left <= self.cfg.blend_done_m {
             self.blend_offset_m = [0.0; 2];
             return true;
         }
-        let k = (d - step) / d;
-        self.blend_offset_m = [n * k, e * k];
         false
     }
 
@@ -507,8 +624,83 @@ impl Navigator {
         s: &ImuSample,
     ) -> Option<Result<Prediction, RegressorError>> {
         self.imu_clock.observe(t_us, s.sensor_t_us);
-        let win = self.windower.as_mut()?.push(s)?;
-        Some(self.run_window(&win))
+        let win = self.windower.as_mut()?.push(s);
+        self.propagate_filter(s);
+        Some(self.run_window(&win?))
+    }
+
+    /// Propagate the filter with one sample of the IMU stream the windows use.
+    fn propagate_filter(&mut self, s: &ImuSample) {
+        if self.windower.as_ref().and_then(|w| w.source()) != Some(s.source) {
+            return;
+        }
+        let (Some(te), Some((_, att))) = (
+            self.imu_clock.to_engine(s.sensor_t_us),
+            self.attitudes.back(),
+        ) else {
+            return;
+        };
+        let acc = horizontal_accel_ne(s.acc_frd_mps2, att.roll_rad, att.pitch_rad, att.yaw_rad);
+        self.filter.set_time_scale(1.0 / self.sensor_clock_rate());
+        self.filter.propagate(te, acc);
+        let g = level_force_ne(s.acc_frd_mps2, att.yaw_rad);
+        self.drag_sample(s.sensor_t_us, te, g);
+    }
+
+    /// Average the level-frame force into blocks; fit drag while tracking, measure with it
+    /// while dead reckoning.
+    fn drag_sample(&mut self, sensor_us: u64, te: u64, g: [f64; 2]) {
+        if !self.cfg.drag.enabled || !g.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let b = self.drag_block.get_or_insert(DragBlock {
+            start_sensor_us: sensor_us,
+            start_engine_us: te,
+            sum_ne: [0.0; 2],
+            n: 0,
+        });
+        if sensor_us < b.start_sensor_us
+            || sensor_us.saturating_sub(b.start_sensor_us) > 4 * self.cfg.drag.block_us
+        {
+            // the clock went back or a gap: start over
+            *b = DragBlock {
+                start_sensor_us: sensor_us,
+                start_engine_us: te,
+                sum_ne: [0.0; 2],
+                n: 0,
+            };
+        }
+        b.sum_ne[0] += g[0];
+        b.sum_ne[1] += g[1];
+        b.n += 1;
+        if sensor_us.saturating_sub(b.start_sensor_us) < self.cfg.drag.block_us {
+            return;
+        }
+        let block = *b;
+        self.drag_block = None;
+        let mean = block.sum_ne.map(|v| v / block.n.max(1) as f64);
+        match self.mode {
+            NavMode::Tracking => {
+                if let Some((rx, p)) = self.last_lpn {
+                    if te.saturating_sub(rx) < 300_000 {
+                        self.drag
+                            .observe(mean, [p.vel_ned_mps[0], p.vel_ned_mps[1]]);
+                    }
+                }
+            }
+            NavMode::DeadReckoning | NavMode::Blending => {
+                if self.cfg.estimator != Estimator::Filter {
+                    return;
+                }
+                if let Some((v, sigma)) = self.drag.velocity(mean) {
+                    match self.filter.drag_update(block.start_engine_us, te, v, sigma) {
+                        Some((_, true)) => self.stats.drag_accepted += 1,
+                        Some((_, false)) => self.stats.drag_rejected += 1,
+                        None => {}
+                    }
+                }
+            }
+        }
     }
 
     fn run_window(&mut self, win: &TimedWindow) -> Result<Prediction, RegressorError> {
@@ -577,6 +769,16 @@ impl Navigator {
                 // without the jumps two interleaved `P(t − L) + Δp` chains would show every
                 // stride (ArduPilot takes such jumps in with overshoot).
                 let anchor_t = self.anchor.map(|a| a.t_us).unwrap_or(0);
+                // physical span: the sensor clock's (a sped-up SITL runs it faster than ours)
+                let span_phys_s =
+                    win.end_sensor_us.saturating_sub(win.start_sensor_us) as f64 * 1e-6;
+                if t1 > anchor_t && span_phys_s > 0.0 && self.cfg.estimator == Estimator::Filter {
+                    let sigma = self.window_velocity_sigma_mps(span_phys_s);
+                    let v = [dp_ned[0] / span_phys_s, dp_ned[1] / span_phys_s];
+                    if self.filter.window_update(t0, t1, v, sigma).is_some() {
+                        self.stats.disagreement_run = self.filter.disagreement_run();
+                    }
+                }
                 if t1 > anchor_t && span_s > 0.0 {
                     self.bridge_to(t0);
                     if let Some((tl, pl)) = self.est_track.last() {
@@ -612,9 +814,32 @@ impl Navigator {
         }
     }
 
+    /// Per-axis 1σ of one window's mean velocity, m/s: the live residual (debiased when a
+    /// bias is applied) once known, else the configured window σ.
+    fn window_velocity_sigma_mps(&self, span_s: f64) -> f64 {
+        let per_axis_m = if self.residuals.len() >= 10 {
+            self.debiased_residual_rms_m()
+                .or(self.residuals.rms())
+                .map(|r| r / std::f64::consts::SQRT_2)
+                .unwrap_or(self.cfg.error.window_sigma_m)
+        } else {
+            self.cfg.error.window_sigma_m
+        };
+        (per_axis_m.max(0.05) / span_s.max(0.05)).max(0.1)
+    }
+
     /// Our horizontal+vertical estimate at engine time `t_us` (extrapolated past the last
     /// window end by the last velocity, up to the limit).
     pub fn estimate_at(&self, t_us: u64) -> Option<[f64; 3]> {
+        let chain = self.chain_estimate_at(t_us)?;
+        if self.mode != NavMode::Tracking && self.filtering() {
+            let ne = self.filter.position_ne_m(t_us)?;
+            return Some([ne[0], ne[1], chain[2]]);
+        }
+        Some(chain)
+    }
+
+    fn chain_estimate_at(&self, t_us: u64) -> Option<[f64; 3]> {
         let (tl, pl) = self.est_track.last()?;
         if t_us <= tl {
             return self.est_track.at(t_us);
@@ -642,7 +867,15 @@ impl Navigator {
                         .last_est_us
                         .map(|t| t_us.saturating_sub(t) as f64 * 1e-6)
                         .unwrap_or(0.0);
-                em.horizontal_sigma_m(self.stats.dr_windows, extra_s)
+                let chain = em.horizontal_sigma_m(self.stats.dr_windows, extra_s);
+                if !self.filtering() {
+                    return chain;
+                }
+                // the filter's own σ where it is larger (gaps, IMU-only stretches); a network
+                // that keeps disagreeing with the IMU widens it at once
+                let filt = self.filter.position_sigma_m().unwrap_or(0.0);
+                let run = self.stats.disagreement_run.min(10) as f64;
+                chain.max(filt) * (1.0 + 0.5 * run)
             }
         }
     }
@@ -701,9 +934,10 @@ impl Navigator {
     }
 
     fn blend_removed_m(&self) -> [f64; 2] {
+        // of the live offset, the part no longer in the VPE
         [
-            self.blend_start_m[0] - self.blend_offset_m[0],
-            self.blend_start_m[1] - self.blend_offset_m[1],
+            self.blend_live_m[0] - self.blend_offset_m[0],
+            self.blend_live_m[1] - self.blend_offset_m[1],
         ]
     }
 }

@@ -107,6 +107,8 @@ pub struct Request {
     pub state: RequestState,
     /// True for the IMU request (which has fallbacks).
     pub is_imu: bool,
+    /// Accepted-but-silent timeouts so far (a non-IMU stream is asked for again each time).
+    pub silent_timeouts: u32,
 }
 
 /// Something the requester wants reported.
@@ -125,6 +127,9 @@ pub enum RateEvent {
     },
     /// No IMU message could be had at all.
     NoImu,
+    /// Accepted but nothing arrived yet: asked again (ArduPilot sends LOCAL_POSITION_NED only
+    /// once its EKF has an origin, so this is normal before the first GNSS fix). Reported once.
+    StillSilent(u32),
 }
 
 /// The IMU message preference per autopilot.
@@ -233,6 +238,7 @@ impl RateRequester {
             rate_hz: p.imu_hz,
             state: RequestState::Queued,
             is_imu: true,
+            silent_timeouts: 0,
         }];
         for (id, hz) in [
             (msg_id::ATTITUDE, p.attitude_hz),
@@ -246,6 +252,7 @@ impl RateRequester {
                 rate_hz: hz,
                 state: RequestState::Queued,
                 is_imu: false,
+                silent_timeouts: 0,
             });
         }
         self.requests = reqs;
@@ -333,7 +340,17 @@ impl RateRequester {
                 RequestState::Verifying { since_us }
                     if t_us.saturating_sub(since_us) >= self.plan.verify_timeout_us =>
                 {
-                    self.fail(i, Some(0), events);
+                    if self.requests[i].is_imu {
+                        self.fail(i, Some(0), events);
+                    } else {
+                        // keep asking: the stream may depend on the autopilot's state
+                        let r = &mut self.requests[i];
+                        if r.silent_timeouts == 0 {
+                            events.push(RateEvent::StillSilent(r.message_id));
+                        }
+                        r.silent_timeouts = r.silent_timeouts.saturating_add(1);
+                        r.state = RequestState::Queued;
+                    }
                 }
                 _ => {}
             }
@@ -494,6 +511,53 @@ mod tests {
         );
         assert!(evs.contains(&RateEvent::Failed(27, Some(0))));
         assert!(evs.contains(&RateEvent::ImuFallback { from: 27, to: 26 }));
+    }
+
+    #[test]
+    fn accepted_but_silent_position_is_asked_again_until_it_arrives() {
+        // ArduPilot ACKs LOCAL_POSITION_NED but sends none until its EKF has an origin
+        // (measured on ArduCopter 4.5.5 SITL: 20 s after boot)
+        let mut script = vec![(0, Input::Tick)];
+        for k in 1..=6u64 {
+            script.push((k * 1_000, ack(0))); // IMU, attitude, LPN, GPS, EKF, SYS_STATUS
+        }
+        script.push((10_000, imu(ImuSource::RawImu)));
+        for k in 1..=40u64 {
+            script.push((k * 500_000, ack(0)));
+            script.push((k * 500_000 + 1, Input::Tick));
+        }
+        let (sent, evs, r) = run(AutopilotKind::ArduPilot, &script);
+        let lpn_sends = sent.iter().filter(|s| s.0 == 32).count();
+        assert!(lpn_sends >= 4, "asked {lpn_sends} times in 20 s");
+        assert!(!evs.iter().any(|e| matches!(e, RateEvent::Failed(32, _))));
+        assert_eq!(
+            evs.iter()
+                .filter(|e| **e == RateEvent::StillSilent(32))
+                .count(),
+            1,
+            "reported once"
+        );
+        let mut r = r;
+        let (mut c, mut e) = (Vec::new(), Vec::new());
+        r.step(
+            20_600_000,
+            &Input::LocalPosition(crate::engine::types::LocalPosition {
+                boot_t_us: 0,
+                pos_ned_m: [0.0; 3],
+                vel_ned_mps: [0.0; 3],
+            }),
+            &mut c,
+            &mut e,
+        );
+        let lpn = r.requests().iter().find(|q| q.message_id == 32).unwrap();
+        assert!(
+            matches!(
+                lpn.state,
+                RequestState::Streaming | RequestState::AwaitingAck { .. } | RequestState::Queued
+            ),
+            "{:?}",
+            lpn.state
+        );
     }
 
     #[test]

@@ -3,7 +3,10 @@
 //! ArduCopter ACKs 42007 with ACCEPTED even when it cannot use ExtNav, so an ACK is only the
 //! first half: the switch counts as done when EKF_STATUS_REPORT's `pos_horiz_variance` keeps
 //! changing (something is being fused) and LOCAL_POSITION_NED is close to what we send (the
-//! EKF lives in our frame). Unconfirmed requests are re-sent, a bounded number of times.
+//! EKF lives in our frame). Unconfirmed requests are re-sent inside one time budget
+//! (`budget_us`, 1.9 s by default), so a switch that cannot work (ExtNav buffers missing:
+//! ACKed, never fused) is declared failed about 6 s before ArduCopter's EKF failsafe lands the
+//! vehicle (it acts about 8 s after the fix is lost).
 
 use crate::engine::types::{CommandOut, Input};
 
@@ -30,6 +33,8 @@ pub struct SwitchConfig {
     pub confirm_timeout_us: u64,
     /// Re-sends before giving up.
     pub retries: u8,
+    /// From the first send, confirmed by then or failed, µs.
+    pub budget_us: u64,
     /// LOCAL_POSITION_NED within this horizontal distance of our estimate counts, m.
     pub confirm_tolerance_m: f64,
 }
@@ -38,9 +43,10 @@ impl Default for SwitchConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            ack_timeout_us: 1_000_000,
-            confirm_timeout_us: 3_000_000,
+            ack_timeout_us: 400_000,
+            confirm_timeout_us: 900_000,
             retries: 3,
+            budget_us: 1_900_000,
             confirm_tolerance_m: 2.0,
         }
     }
@@ -57,6 +63,8 @@ pub enum SwitchState {
         target: SourceSet,
         /// When sent, µs.
         sent_us: u64,
+        /// When the first request of this switch was sent, µs.
+        first_us: u64,
         /// Sends so far.
         attempts: u8,
     },
@@ -66,6 +74,8 @@ pub enum SwitchState {
         target: SourceSet,
         /// When ACKed, µs.
         acked_us: u64,
+        /// When the first request of this switch was sent, µs.
+        first_us: u64,
         /// Sends so far.
         attempts: u8,
         /// Distinct `pos_horiz_variance` changes seen since the ACK.
@@ -131,10 +141,17 @@ impl SourceSwitcher {
         }
     }
 
-    fn send(&mut self, t_us: u64, target: SourceSet, attempts: u8) -> (CommandOut, SwitchEvent) {
+    fn send(
+        &mut self,
+        t_us: u64,
+        first_us: u64,
+        target: SourceSet,
+        attempts: u8,
+    ) -> (CommandOut, SwitchEvent) {
         self.state = SwitchState::AwaitingAck {
             target,
             sent_us: t_us,
+            first_us,
             attempts,
         };
         (
@@ -155,7 +172,7 @@ impl SourceSwitcher {
         if self.target() == Some(target) && !matches!(self.state, SwitchState::Failed(_)) {
             return None; // already in progress
         }
-        Some(self.send(t_us, target, 1))
+        Some(self.send(t_us, t_us, target, 1))
     }
 
     /// Feed an input. `our_pos_ned_m` is the estimate we last sent (for the position check).
@@ -171,15 +188,19 @@ impl SourceSwitcher {
         match (&mut self.state, input) {
             (
                 SwitchState::AwaitingAck {
-                    target, attempts, ..
+                    target,
+                    attempts,
+                    first_us,
+                    ..
                 },
                 Input::CommandAck(a),
             ) if a.command == CMD_SET_EKF_SOURCE_SET => {
-                let (target, attempts) = (*target, *attempts);
+                let (target, attempts, first_us) = (*target, *attempts, *first_us);
                 if a.result == 0 {
                     self.state = SwitchState::Confirming {
                         target,
                         acked_us: t_us,
+                        first_us,
                         attempts,
                         variance_changes: 0,
                         last_variance: None,
@@ -222,18 +243,24 @@ impl SourceSwitcher {
             }
             _ => {}
         }
-        // timeouts and confirmation
+        // timeouts and confirmation, all inside the budget from the first send
         match self.state {
             SwitchState::AwaitingAck {
                 target,
                 sent_us,
+                first_us,
                 attempts,
-            } if t_us.saturating_sub(sent_us) >= self.cfg.ack_timeout_us => {
-                self.retry(t_us, target, attempts, cmds, events);
+            } => {
+                if t_us.saturating_sub(first_us) >= self.cfg.budget_us {
+                    self.fail(target, events);
+                } else if t_us.saturating_sub(sent_us) >= self.cfg.ack_timeout_us {
+                    self.retry(t_us, first_us, target, attempts, cmds, events);
+                }
             }
             SwitchState::Confirming {
                 target,
                 acked_us,
+                first_us,
                 attempts,
                 variance_changes,
                 position_agrees,
@@ -242,27 +269,34 @@ impl SourceSwitcher {
                 if variance_changes >= 2 && position_agrees {
                     self.state = SwitchState::Confirmed(target);
                     events.push(SwitchEvent::Confirmed(target));
+                } else if t_us.saturating_sub(first_us) >= self.cfg.budget_us {
+                    self.fail(target, events);
                 } else if t_us.saturating_sub(acked_us) >= self.cfg.confirm_timeout_us {
-                    self.retry(t_us, target, attempts, cmds, events);
+                    self.retry(t_us, first_us, target, attempts, cmds, events);
                 }
             }
             _ => {}
         }
     }
 
+    fn fail(&mut self, target: SourceSet, events: &mut Vec<SwitchEvent>) {
+        self.state = SwitchState::Failed(target);
+        events.push(SwitchEvent::Failed(target));
+    }
+
     fn retry(
         &mut self,
         t_us: u64,
+        first_us: u64,
         target: SourceSet,
         attempts: u8,
         cmds: &mut Vec<CommandOut>,
         events: &mut Vec<SwitchEvent>,
     ) {
         if attempts > self.cfg.retries {
-            self.state = SwitchState::Failed(target);
-            events.push(SwitchEvent::Failed(target));
+            self.fail(target, events);
         } else {
-            let (c, e) = self.send(t_us, target, attempts + 1);
+            let (c, e) = self.send(t_us, first_us, target, attempts + 1);
             cmds.push(c);
             events.push(e);
         }
@@ -338,24 +372,42 @@ mod tests {
     }
 
     #[test]
-    fn frozen_variance_means_retry_then_failure() {
+    fn frozen_variance_means_retry_then_failure_inside_the_budget() {
+        // ExtNav buffers missing: every request is ACKed in 6 ms, nothing is ever fused
         let mut s = SourceSwitcher::new(SwitchConfig::default());
         s.request(0, SourceSet::ExtNav).unwrap();
-        let mut rows = vec![(1_000, ack(0))];
+        let (mut cmds, mut ev) = (Vec::new(), Vec::new());
+        let mut failed_at = None;
         for k in 1..=60u64 {
-            rows.push((k * 250_000, ekf(0.5))); // never changes
-            if k % 4 == 1 {
-                rows.push((k * 250_000 + 1, ack(0)));
+            let t = k * 50_000;
+            s.step(t, &ekf(0.5), Some([0.0; 3]), &mut cmds, &mut ev); // never changes
+            if matches!(s.state(), SwitchState::AwaitingAck { .. }) {
+                s.step(t + 6_000, &ack(0), Some([0.0; 3]), &mut cmds, &mut ev);
+            }
+            if failed_at.is_none() && ev.contains(&SwitchEvent::Failed(SourceSet::ExtNav)) {
+                failed_at = Some(t);
             }
         }
-        let (cmds, ev) = drive(&mut s, &rows, [0.0; 3]);
-        assert_eq!(
-            cmds.iter().map(|c| c.confirmation).collect::<Vec<_>>(),
-            vec![1, 2, 3]
+        assert!(!cmds.is_empty(), "re-sent inside the budget");
+        let t_fail = failed_at.expect("declared failed");
+        assert!(
+            (1_900_000..=2_000_000).contains(&t_fail),
+            "failed at {t_fail} µs, want within 2 s of the first send"
         );
-        assert!(ev.contains(&SwitchEvent::Failed(SourceSet::ExtNav)));
         // a later request starts over
         assert!(s.request(20_000_000, SourceSet::ExtNav).is_some());
+    }
+
+    #[test]
+    fn no_ack_at_all_fails_within_the_budget() {
+        let mut s = SourceSwitcher::new(SwitchConfig::default());
+        s.request(0, SourceSet::ExtNav).unwrap();
+        let (mut cmds, mut ev) = (Vec::new(), Vec::new());
+        for k in 1..=40u64 {
+            s.step(k * 50_000, &ekf(0.01 * k as f64), None, &mut cmds, &mut ev);
+        }
+        assert_eq!(cmds.len(), 3, "three re-sends 400 ms apart, then failed");
+        assert_eq!(ev.last(), Some(&SwitchEvent::Failed(SourceSet::ExtNav)));
     }
 
     #[test]

@@ -3,8 +3,10 @@
 //! The vehicle advances along a fixed heading with along-track coordinate `x(t)` and either
 //! climbs/descends (`vertical`: altitude `A·sin(2π·x/P)`) or swings sideways (`horizontal`:
 //! lateral offset `A·sin(2π·x/P)`), `P` being the distance between two peaks. Legs go back and
-//! forth over the same stretch, so every leg retraces the same sinusoid; the nose keeps the
-//! fixed heading (return legs fly backwards, as in the ANSFL recordings). Each leg's speed
+//! forth over the same stretch, so every leg retraces the same sinusoid. The nose either keeps
+//! the fixed heading (`turn_s` = 0: return legs fly backwards, as in the ANSFL recordings) or
+//! follows the track (`turn_s` > 0: at each leg's end the vehicle holds for `turn_s` while it
+//! yaws round, so every leg is flown nose first, as in the shared SITL flights). Each leg's speed
 //! follows a raised-cosine ramp up and down, so velocity, acceleration and jerk are
 //! continuous and bounded. [`Trajectory::plan`] checks the whole path against the
 //! [`Envelope`] before anything flies; a plan that would leave it is refused.
@@ -39,6 +41,9 @@ pub struct TrajectoryParams {
     pub leg_m: f64,
     /// Number of legs (back and forth), at least 1.
     pub legs: u32,
+    /// 0: the nose keeps `heading_rad` on every leg (return legs fly backwards). Otherwise the
+    /// nose follows the track: each leg's end is held this long, s, while the vehicle turns.
+    pub turn_s: f64,
 }
 
 impl TrajectoryParams {
@@ -52,6 +57,7 @@ impl TrajectoryParams {
             heading_rad: 0.0,
             leg_m: 3.6,
             legs: 2,
+            turn_s: 0.0,
         }
     }
     /// The paper's indoor D5 sinusoid: amplitude 0.1 m, peak-to-peak 0.7 m, over 3.6 m.
@@ -72,6 +78,7 @@ impl TrajectoryParams {
             heading_rad: 0.0,
             leg_m: 48.0,
             legs: 2,
+            turn_s: 0.0,
         }
     }
     /// An outdoor vertical sinusoid like the ANSFL set (±1 m).
@@ -235,6 +242,7 @@ impl Trajectory {
             ("leg_m", p.leg_m, p.leg_m > 0.0 && p.leg_m <= 10_000.0),
             ("heading_rad", p.heading_rad, p.heading_rad.is_finite()),
             ("legs", p.legs as f64, (1..=1000).contains(&p.legs)),
+            ("turn_s", p.turn_s, (0.0..=60.0).contains(&p.turn_s)),
         ];
         for (name, v, ok) in checks {
             if !ok || !v.is_finite() {
@@ -275,7 +283,36 @@ impl Trajectory {
 
     /// Total duration, s.
     pub fn duration_s(&self) -> f64 {
-        self.leg_s * self.params.legs as f64
+        self.leg_s * self.params.legs as f64 + self.params.turn_s * (self.params.legs - 1) as f64
+    }
+
+    /// The leg flown (or just finished, during a turn) at `t` s, the time into it, and whether
+    /// the vehicle is holding at its end for the turn.
+    fn leg_at(&self, t: f64) -> (u32, f64, bool) {
+        let period = self.leg_s + self.params.turn_s;
+        let leg = ((t / period).floor() as u32).min(self.params.legs - 1);
+        let tau = t - leg as f64 * period;
+        if tau > self.leg_s {
+            (leg, self.leg_s, true)
+        } else {
+            (leg, tau, false)
+        }
+    }
+
+    /// Nose heading at `t` s: fixed, or along the leg flown (the next leg's while turning).
+    pub fn yaw_at(&self, t_s: f64) -> f64 {
+        let h = self.params.heading_rad;
+        if self.params.turn_s <= 0.0 {
+            return h;
+        }
+        let t = t_s.clamp(0.0, self.duration_s());
+        let (leg, _, turning) = self.leg_at(t);
+        let leg = if turning { leg + 1 } else { leg };
+        if leg.is_multiple_of(2) {
+            h
+        } else {
+            (h + PI).rem_euclid(2.0 * PI)
+        }
     }
     /// Parameters.
     pub fn params(&self) -> &TrajectoryParams {
@@ -326,9 +363,12 @@ impl Trajectory {
     /// The path at `t_s` seconds after start (clamped to the end).
     pub fn at(&self, t_s: f64) -> PathPoint {
         let t = t_s.clamp(0.0, self.duration_s());
-        let leg = ((t / self.leg_s).floor() as u32).min(self.params.legs - 1);
-        let tau = t - leg as f64 * self.leg_s;
-        let [s, sd, sdd, sddd] = self.leg_profile(tau);
+        let (leg, tau, turning) = self.leg_at(t);
+        let [s, sd, sdd, sddd] = if turning {
+            [self.leg_profile(tau)[0], 0.0, 0.0, 0.0]
+        } else {
+            self.leg_profile(tau)
+        };
         // even legs go out, odd legs come back over the same stretch
         let (x, xd, xdd, xddd) = if leg.is_multiple_of(2) {
             (s, sd, sdd, sddd)
@@ -360,7 +400,7 @@ impl Trajectory {
         }
     }
 
-    /// The setpoint to send at `t_s` (position, velocity, acceleration, fixed yaw).
+    /// The setpoint to send at `t_s` (position, velocity, acceleration, yaw).
     pub fn setpoint_at(&self, t_s: f64) -> Setpoint {
         let pp = self.at(t_s);
         Setpoint {
@@ -368,7 +408,7 @@ impl Trajectory {
             pos_ned_m: pp.pos_ned_m.map(|v| v as f32),
             vel_ned_mps: pp.vel_ned_mps.map(|v| v as f32),
             acc_ned_mps2: pp.acc_ned_mps2.map(|v| v as f32),
-            yaw_rad: self.params.heading_rad as f32,
+            yaw_rad: self.yaw_at(t_s) as f32,
             yaw_rate_rps: 0.0,
         }
     }
@@ -524,6 +564,42 @@ mod tests {
     }
 
     #[test]
+    fn track_nose_holds_and_turns_between_legs_and_flies_every_leg_nose_first() {
+        let fixed = TrajectoryParams {
+            heading_rad: 0.5,
+            legs: 3,
+            ..TrajectoryParams::preset_outdoor_horizontal()
+        };
+        let track = TrajectoryParams {
+            turn_s: 5.0,
+            ..fixed
+        };
+        let tf = Trajectory::plan(fixed, Envelope::default(), [0.0; 3]).unwrap();
+        let tt = Trajectory::plan(track, Envelope::default(), [0.0; 3]).unwrap();
+        assert!((tt.duration_s() - tf.duration_s() - 10.0).abs() < 1e-9);
+        let leg_s = tf.duration_s() / 3.0;
+        // fixed nose: the same yaw everywhere
+        assert_eq!(tf.setpoint_at(leg_s * 1.5).yaw_rad, 0.5);
+        // track nose: leg 0 forward, hold at its end turning to leg 1's heading, leg 1 reversed
+        let yaw1 = (0.5 + PI) as f32;
+        assert_eq!(tt.setpoint_at(leg_s * 0.5).yaw_rad, 0.5);
+        let hold = tt.at(leg_s + 2.5);
+        assert_eq!(hold.vel_ned_mps, [0.0; 3]);
+        assert!((hold.pos_ned_m[0] - tf.at(leg_s).pos_ned_m[0]).abs() < 1e-9);
+        assert!((tt.setpoint_at(leg_s + 2.5).yaw_rad - yaw1).abs() < 1e-6);
+        assert!((tt.setpoint_at(leg_s + 5.0 + leg_s * 0.5).yaw_rad - yaw1).abs() < 1e-6);
+        // the same path, shifted by the turns: leg 1 of `track` = leg 1 of `fixed`
+        let (a, b) = (tt.at(leg_s + 5.0 + 7.0), tf.at(leg_s + 7.0));
+        assert!((0..3).all(|i| (a.pos_ned_m[i] - b.pos_ned_m[i]).abs() < 1e-9));
+        // velocity along the nose is positive on every leg (nose first)
+        for leg in 0..3 {
+            let t = leg as f64 * (leg_s + 5.0) + leg_s * 0.5;
+            let (v, yaw) = (tt.at(t).vel_ned_mps, tt.yaw_at(t));
+            assert!(v[0] * yaw.cos() + v[1] * yaw.sin() > 1.0, "leg {leg}");
+        }
+    }
+
+    #[test]
     fn random_plans_are_often_accepted_so_the_property_is_not_vacuous() {
         let mut x: u64 = 7;
         let mut rnd = |lo: f64, hi: f64| {
@@ -542,6 +618,7 @@ mod tests {
                 heading_rad: rnd(-4.0, 4.0),
                 leg_m: rnd(0.5, 120.0),
                 legs: 2,
+                turn_s: 0.0,
             };
             if Trajectory::plan(params, Envelope::default(), [0.0; 3]).is_ok() {
                 accepted += 1;
@@ -561,6 +638,7 @@ mod tests {
             heading_rad in -4.0f64..4.0,
             leg_m in 0.5f64..120.0,
             legs in 1u32..4,
+            turn_s in prop_oneof![Just(0.0f64), 0.5f64..8.0],
             half_box_m in 5.0f64..100.0,
             max_accel_mps2 in 0.5f64..5.0,
             max_jerk_mps3 in 1.0f64..20.0,
@@ -568,7 +646,7 @@ mod tests {
         ) {
             let params = TrajectoryParams {
                 shape: if vertical { Shape::Vertical } else { Shape::Horizontal },
-                amplitude_m, peak_to_peak_m, speed_mps, heading_rad, leg_m, legs,
+                amplitude_m, peak_to_peak_m, speed_mps, heading_rad, leg_m, legs, turn_s,
             };
             let env = Envelope { half_box_m, max_accel_mps2, max_jerk_mps3, ..Envelope::default() };
             if let Ok(t) = Trajectory::plan(params, env, [1.0, 2.0, -15.0]) {

@@ -96,6 +96,11 @@ impl Windower {
         self.since_emit = 0;
     }
 
+    /// The IMU source in use (the first seen, until it falls silent).
+    pub fn source(&self) -> Option<ImuSource> {
+        self.source
+    }
+
     /// Feed one sample; returns a window when one is complete.
     pub fn push(&mut self, s: &ImuSample) -> Option<TimedWindow> {
         if !(s.acc_frd_mps2.iter().chain(&s.gyro_frd_rps)).all(|v| v.is_finite()) {

@@ -17,6 +17,8 @@ pub struct ConstantVelocity {
     pub calls: usize,
     /// Answer NaN on these call numbers.
     pub fail_on: Vec<usize>,
+    /// From this call number on, answer this velocity instead (a model that goes wrong).
+    pub change_after: Option<(usize, [f64; 3])>,
 }
 
 impl ConstantVelocity {
@@ -30,6 +32,7 @@ impl ConstantVelocity {
             },
             calls: 0,
             fail_on: Vec::new(),
+            change_after: None,
         }
     }
 }
@@ -57,8 +60,12 @@ impl Regressor for ConstantVelocity {
         }
         // the window spans (len − 1) sample intervals
         let span_s = (self.spec.len - 1) as f64 / self.spec.rate_hz;
+        let v = match self.change_after {
+            Some((n, v)) if self.calls >= n => v,
+            _ => self.vel_ned_mps,
+        };
         Ok(Prediction {
-            dp_m: self.vel_ned_mps.map(|v| v * span_s),
+            dp_m: v.map(|v| v * span_s),
             sigma_m: None,
         })
     }

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# The SITL closed-loop harness, one command: the release daemon flying a real ArduCopter 4.5.5
+# SITL (../shared/tools/ardupilot-sitl) through a GNSS outage, against the same flight without
+# the daemon (stock EKF3, EKF3 drag fusion). Runs everything in its own loopback-only network
+# namespace (unshare -n). Arguments go to closed_loop.py; e.g.
+#   bash scripts/sitl/closed-loop.sh                       # case nominal: daemon, stock, drag
+#   bash scripts/sitl/closed-loop.sh --case ci --check     # the short CI case
+#   bash scripts/sitl/closed-loop.sh --list                # the named cases
+# Exit 77 (skip) when ../shared's SITL or unshare -n is not available here.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+SHARED=${QUADPOSNET_SHARED:-$(cd .. && pwd)/shared}
+if [ "${1:-}" = "--list" ]; then
+    python3 -c 'import sys; sys.path.insert(0, "scripts/sitl"); import closed_loop as c; [print(f"{k:20s} {v[\"doc\"]}") for k, v in c.CASES.items()]'
+    exit 0
+fi
+if [ ! -x "$SHARED/tools/ardupilot-sitl/arducopter" ]; then
+    echo "SKIP closed loop: no ArduCopter SITL at $SHARED/tools/ardupilot-sitl (set QUADPOSNET_SHARED)"
+    exit 77
+fi
+if ! unshare -n true 2>/dev/null; then
+    echo "SKIP closed loop: unshare -n is not permitted here (needs root or user namespaces)"
+    exit 77
+fi
+python3 -c 'import pymavlink' 2>/dev/null || { echo "closed loop needs pymavlink: bash scripts/setup-test-deps.sh" >&2; exit 1; }
+if [ -z "${SKIP_BUILD:-}" ]; then
+    cargo build --release --locked --bin quadposnet
+fi
+export QUADPOSNET_SHARED=$SHARED
+exec unshare -n bash -c 'ip link set lo up && exec python3 scripts/sitl/closed_loop.py "$@"' closed-loop "$@"

@@ -1,0 +1,630 @@
+#!/usr/bin/env python3
+"""The closed-loop harness: the daemon flying a real ArduCopter 4.5.5 SITL through a GNSS outage.
+
+Run through `scripts/sitl/closed-loop.sh` (it enters a loopback-only network namespace).
+Each flight: SITL boots with the ExternalNav parameters (and optionally the noise and wind of
+the shared noisy flights); the ground station (pymavlink, 255/190 on SERIAL0) takes off in
+GUIDED, starts the daemon's periodic trajectory with 31011, cuts GNSS with SIM_GPS_DISABLE for
+the outage, restores it, lands. Truth is SIM_STATE. The same flight is flown without the daemon
+(stock EKF3; EKF3 with drag-fusion dead reckoning), the ground station streaming the same plan
+(`quadposnet fly --dry-run`). Writes a table (stdout, table.md), per-flight CSV, events, plots.
+"""
+
+import argparse
+import bisect
+import csv
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import sitl_gcs as sg  # noqa: E402
+
+DAEMON = (1, 197)
+
+# Named scenarios (issue 10 item 2). Durations are FC (simulated) seconds.
+CASES = {
+    "nominal": dict(doc="40 s outage mid-trajectory, noise and 4 m/s wind", outage_s=40),
+    "ci": dict(doc="short CI case: 15 s outage at speed-up 4, noise and wind", outage_s=15,
+               speedup=4, variants=["daemon"], after_s=15, cut_at_s=20),
+    "no-extnav-buffers": dict(doc="VISO_TYPE / EK3_SRC2_POSXY set at run time, no reboot",
+                              outage_s=40, runtime_extnav=True),
+    "fc-reboot": dict(doc="autopilot reboots during dead reckoning (on the ground: a reboot in "
+                      "flight drops the vehicle)", ground_reboot=True),
+    "gnss-glitch": dict(doc="GNSS jumps 25 m for 40 s instead of dropping out", outage_s=40,
+                        glitch_m=25.0),
+    "link-drop": dict(doc="daemon <-> autopilot link cut for 4 s, 10 s into the outage",
+                      outage_s=40, link_drop=(10.0, 4.0)),
+    "speedup4": dict(doc="the nominal flight at SITL speed-up 4 (FC time != host time)",
+                     outage_s=40, speedup=4),
+    "long-outage": dict(doc="120 s outage: sigma crosses the trajectory's abort limit",
+                        outage_s=120, after_s=20),
+}
+
+
+def daemon_config(path, args, link_port, rec_dir, estimator="filter"):
+    with open(path, "w") as f:
+        f.write(f"""# written by scripts/sitl/closed_loop.py
+[vision]
+estimator = "{estimator}"
+[link]
+address = "tcpout:127.0.0.1:{link_port}"
+[record]
+dir = "{rec_dir}"
+[model]
+path = "{os.path.abspath(args.model)}"
+[trajectory]
+enabled = true
+shape = "{args.shape}"
+amplitude_m = {args.amplitude}
+peak_to_peak_m = {args.period}
+speed_mps = {args.speed}
+heading_deg = {args.heading}
+heading_from_vehicle = false
+leg_m = {args.leg}
+legs = {args.legs}
+nose = "{args.nose}"
+turn_s = {args.turn_s}
+box_half_size_m = {args.leg * 0.5 + 45.0}
+max_speed_mps = {max(5.0, args.speed * 1.5)}
+""")
+
+
+def plan(args, cfg_path, out_dir):
+    """The daemon's own plan (fly --dry-run) as rows of floats, for the no-daemon flights."""
+    d = os.path.join(out_dir, "plan")
+    subprocess.run([args.binary, "--config", cfg_path, "fly", "--dry-run", "--out", d],
+                   check=True, stdout=subprocess.DEVNULL)
+    with open(os.path.join(d, "trajectory.csv")) as f:
+        rows = [[float(x) for x in r] for r in list(csv.reader(f))[1:]]
+    return rows
+
+
+class PlanStreamer:
+    """Streams the plan as SET_POSITION_TARGET_LOCAL_NED at 20 Hz of FC time from `origin`."""
+
+    def __init__(self, rows, origin, t0_fc):
+        self.rows, self.origin, self.t0 = rows, origin, t0_fc
+        self.times = [r[0] for r in rows]
+        self.next_fc = t0_fc
+        self.active = True
+
+    def __call__(self, g):
+        if not self.active:
+            return
+        now = g.fc_s()
+        if now < self.next_fc:
+            return
+        self.next_fc = now + 0.05
+        i = min(bisect.bisect_left(self.times, now - self.t0), len(self.rows) - 1)
+        r = self.rows[i]
+        o = self.origin
+        g.setpoint((o[0] + r[1], o[1] + r[2], o[2] + r[3]), r[4:7], r[7:10], r[10], int(r[11]))
+
+
+def fly(case, variant, args, out_dir):
+    """One flight; returns its raw record (the Gcs) and the key times."""
+    c = CASES[case]
+    speedup = c.get("speedup", args.speedup)
+    params = list(sg.GUIDED_PARAMS)
+    is_daemon = variant.startswith("daemon")
+    if args.noise:
+        params += sg.NOISE_WIND_PARAMS
+    if is_daemon and not c.get("runtime_extnav"):
+        params += sg.EXTNAV_PARAMS
+    if variant == "drag":
+        params += sg.DRAG_PARAMS
+    os.makedirs(out_dir, exist_ok=True)
+    events = []
+    sitl = sg.Sitl(os.path.join(out_dir, "sitl"), params, speedup=speedup,
+                   instance=args.instance)
+    gcs = None
+    daemon = None
+    relay = None
+    times = {}
+    try:
+        gcs = sg.Gcs(sitl.port(0), os.path.join(out_dir, "gcs.tlog"), events)
+        gcs.speedup_hint = float(speedup)
+        gcs.wait(lambda g: g.mode is not None, 60, "the autopilot's HEARTBEAT")
+        gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+        cfg_path = os.path.join(out_dir, "daemon.toml")
+        link_port = sitl.port(1)
+        if c.get("link_drop"):
+            link_port = 15762 + args.instance
+            relay = sg.TcpRelay(link_port, sitl.port(1))
+        daemon_config(cfg_path, args, link_port, os.path.join(out_dir, "daemon-tlogs"),
+                      "chain" if variant == "daemon-chain" else "filter")
+        if is_daemon:
+            daemon = sg.start_daemon(args.binary, cfg_path, os.path.join(out_dir, "daemon.log"))
+        gcs.wait(lambda g: g.ekf_uses_gps(), 150, "EKF3 using GPS (flags 0x33f, 3D fix, origin)")
+        gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+        gcs.ev("ekf_ready")
+        if c.get("ground_reboot"):
+            return gcs, fly_ground_reboot(gcs, sitl, times), sitl, daemon
+        if c.get("runtime_extnav"):
+            pass  # set after arming below: VisOdom would fail the pre-arm checks otherwise
+        if is_daemon:
+            gcs.wait(lambda g: any(n[1] == "QPN_SIG" for n in g.named), 30,
+                     "the daemon's telemetry (NAMED_VALUE_FLOAT via the autopilot)")
+            # the daemon trusts GNSS only after its hysteresis (host time: longer in FC time
+            # at a speed-up)
+            gcs.wait(lambda g: any("GNSS healthy" in t[3] for t in g.texts if t[1] == "1/197"),
+                     120, "the daemon to trust GNSS ('QPN: GNSS healthy')")
+        arm_and_takeoff(gcs, args.alt)
+        if c.get("runtime_extnav"):
+            for name, value in sg.EXTNAV_PARAMS:
+                gcs.set_param(name, value)
+                gcs.pump(0.05)
+        gcs.wait_fc(3.0)
+        start = gcs.last["LOCAL_POSITION_NED"]
+        origin = (start.x, start.y, start.z)
+        times["traj_start"] = gcs.fc_s()
+        streamer = None
+        if is_daemon:
+            r = gcs.command(DAEMON, 31011, 1)
+            gcs.ev("traj_command", result=r)
+            if r != 0:
+                raise RuntimeError(f"the daemon refused 31011 (result {r})")
+        else:
+            streamer = PlanStreamer(plan(args, cfg_path, out_dir), origin, times["traj_start"])
+            gcs.on_tick = streamer
+        gcs.wait_fc(c.get("cut_at_s", args.cut_at))
+        times["cut"] = gcs.fc_s()
+        if c.get("glitch_m"):
+            # SIM_GPS_GLITCH_X/Y are latitude/longitude offsets in degrees
+            gcs.set_param("SIM_GPS_GLITCH_X", c["glitch_m"] / 111320.0)
+            gcs.ev("gnss_glitch_on", m=c["glitch_m"])
+        else:
+            gcs.set_param("SIM_GPS_DISABLE", 1)
+            gcs.ev("gnss_cut")
+        outage = c.get("outage_s", args.outage)
+        if c.get("link_drop") and relay is not None:
+            at, dur = c["link_drop"]
+            gcs.wait_fc(at)
+            relay.cut()
+            times["link_cut"] = gcs.fc_s()
+            gcs.ev("link_cut")
+            gcs.wait_fc(dur)
+            relay.restore()
+            times["link_restored"] = gcs.fc_s()
+            gcs.ev("link_restored")
+            gcs.wait_fc(outage - at - dur)
+        else:
+            gcs.wait_fc(outage)
+        times["restore"] = gcs.fc_s()
+        if c.get("glitch_m"):
+            gcs.set_param("SIM_GPS_GLITCH_X", 0)
+        else:
+            gcs.set_param("SIM_GPS_DISABLE", 0)
+        gcs.ev("gnss_restore")
+        gcs.wait_fc(c.get("after_s", args.after))
+        times["land"] = gcs.fc_s()
+        if streamer is not None:
+            streamer.active = False
+        if is_daemon:
+            gcs.command(DAEMON, 31011, 0)
+        gcs.set_mode(sg.LAND)
+        gcs.ev("land_command")
+        try:
+            gcs.wait(lambda g: not g.armed, 90, "disarm after LAND")
+        except TimeoutError as e:
+            gcs.ev("land_timeout", error=str(e))
+        times["end"] = gcs.fc_s()
+        return gcs, times, sitl, daemon
+    finally:
+        if gcs is not None:
+            gcs.on_tick = None
+        sg.stop_daemon(daemon)
+        sitl.stop()
+        if relay is not None:
+            relay.cut()
+        with open(os.path.join(out_dir, "events.jsonl"), "w") as f:
+            for e in events:
+                f.write(json.dumps(e) + "\n")
+        with open(os.path.join(out_dir, "times.json"), "w") as f:
+            json.dump(times, f, indent=1)
+
+
+def arm_and_takeoff(gcs, alt_m):
+    """GUIDED, arm (retrying while pre-arm checks settle), NAV_TAKEOFF, climb."""
+    gcs.wait(lambda g: g.set_mode(sg.GUIDED) == 0, 60, "GUIDED accepted")
+    t0 = gcs.fc_s()
+    while True:
+        if gcs.command((1, 1), 400, 1) == 0:
+            break
+        if gcs.fc_s() - t0 > 90:
+            pre = [t[3] for t in gcs.texts if "PreArm" in t[3]][-3:]
+            raise RuntimeError(f"arming refused for 90 s: {pre}")
+        gcs.wait_fc(2.0)
+    gcs.ev("armed_ok")
+    if gcs.command((1, 1), 22, 0, 0, 0, 0, 0, 0, alt_m) != 0:
+        raise RuntimeError("NAV_TAKEOFF refused")
+    gcs.wait(lambda g: (g.rel_alt_m() or 0) >= alt_m * 0.95, 60, f"climb to {alt_m} m")
+
+
+def fly_ground_reboot(gcs, sitl, times):
+    """Deny GNSS to the daemon on the ground (31010), reboot the autopilot, watch the switch."""
+    gcs.wait_fc(5.0)
+    times["cut"] = gcs.fc_s()
+    if gcs.command(DAEMON, 31010, 1) != 0:
+        raise RuntimeError("the daemon refused 31010")
+    gcs.wait_fc(8.0)
+    times["reboot"] = gcs.fc_s()
+    gcs.ev("reboot_command", result=gcs.command((1, 1), 246, 1, ack_timeout_s=2.0))
+    gcs.wait(lambda g: any(e["kind"] == "fc_clock_reset" for e in g.events), 60,
+             "the autopilot to come back")
+    times["rebooted"] = gcs.fc_s()
+    gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+    n0 = len(gcs.texts)
+    try:
+        gcs.wait(lambda g: any("ExtNav" in t[3] and t[1] == "1/197" for t in g.texts[n0:]),
+                 60, "the daemon to put the rebooted EKF on ExtNav again")
+        times["reselected"] = gcs.fc_s()
+    except TimeoutError as e:
+        gcs.ev("reselect_timeout", error=str(e))
+    gcs.wait_fc(10.0)
+    times["restore"] = gcs.fc_s()
+    gcs.command(DAEMON, 31010, 0)
+    gcs.wait_fc(10.0)
+    times["end"] = gcs.fc_s()
+    return times
+
+
+# ------------------------------------------------------------------------------- analysis
+def interp(series, t, idx=(1, 2)):
+    """Linear interpolation of columns `idx` of a time-sorted series at time t."""
+    ts = [s[0] for s in series]
+    i = bisect.bisect_left(ts, t)
+    if i <= 0:
+        return tuple(series[0][k] for k in idx)
+    if i >= len(series):
+        return tuple(series[-1][k] for k in idx)
+    a, b = series[i - 1], series[i]
+    w = 0.0 if b[0] == a[0] else (t - a[0]) / (b[0] - a[0])
+    return tuple(a[k] + w * (b[k] - a[k]) for k in idx)
+
+
+def daemon_tlog_commands(out_dir):
+    """42007 requests the daemon sent, as (fc_s, set), from its own recording."""
+    d = os.path.join(out_dir, "daemon-tlogs")
+    if not os.path.isdir(d):
+        return []
+    recs = []
+    for name in sorted(os.listdir(d)):
+        if name.endswith(".tlog"):
+            recs += sg.read_tlog(os.path.join(d, name))
+    fc_of_unix = []  # (unix_s, fc_s) from the autopilot's timestamped messages
+    sent = []
+    for unix_s, msg in recs:
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        tb = getattr(msg, "time_boot_ms", None)
+        if src == (1, 1) and tb:
+            fc_of_unix.append((unix_s, tb / 1000.0))
+        if msg.get_type() == "COMMAND_LONG" and msg.command == 42007 and src == DAEMON:
+            sent.append((unix_s, int(msg.param1)))
+    out = []
+    keys = [u for u, _ in fc_of_unix]
+    for unix_s, s in sent:
+        i = min(bisect.bisect_left(keys, unix_s), len(keys) - 1)
+        if i < 0 or not keys:
+            continue
+        out.append((fc_of_unix[i][1] - (keys[i] - unix_s), s))
+    return out
+
+
+def analyse(gcs, times, variant, out_dir, plan_max_speed):
+    """The flight's numbers over the outage, and its CSV."""
+    res = {"variant": variant}
+    if gcs.origin is None or not gcs.truth:
+        res["error"] = "no origin or no truth"
+        return res
+    o = gcs.origin
+    truth = [(t, *sg.ne_from_latlon(la, lo, o), vn, ve) for t, la, lo, _a, vn, ve, _vd
+             in gcs.truth]
+    ekf = [(t, *sg.ne_from_latlon(la, lo, o)) for t, la, lo, _ in gcs.ekf]
+    t_cut, t_res = times.get("cut"), times.get("restore")
+    if t_cut is None or t_res is None:
+        res["error"] = "no outage flown"
+        return res
+    win = [e for e in ekf if t_cut <= e[0] <= t_res]
+    errs = [(e[0], math.dist(e[1:3], interp(truth, e[0]))) for e in win]
+    if errs:
+        res["end_m"] = errs[-1][1]
+        res["rmse_m"] = math.sqrt(sum(e * e for _, e in errs) / len(errs))
+        res["max_m"] = max(e for _, e in errs)
+    tw = [s for s in truth if t_cut <= s[0] <= t_res]
+    res["flown_m"] = sum(math.dist(a[1:3], b[1:3]) for a, b in zip(tw, tw[1:]))
+    res["away_m"] = math.dist(tw[0][1:3], tw[-1][1:3]) if tw else 0.0
+    res["max_speed_mps"] = max((math.hypot(s[3], s[4]) for s in tw), default=0.0)
+    res["plan_max_speed_mps"] = plan_max_speed
+    tilt = [max(abs(r), abs(p)) for t, r, p in gcs.att if t_cut <= t <= t_res]
+    res["max_tilt_deg"] = math.degrees(max(tilt, default=0.0))
+    # modes from take-off to our LAND command
+    t_land = times.get("land", times.get("end", t_res))
+    flight_modes = [m for t, m in gcs.modes if times.get("traj_start", 0) <= t <= t_land]
+    res["modes"] = sorted(set(flight_modes) | {gcs_mode_at(gcs, times.get("traj_start", 0))})
+    res["stayed_guided"] = all(m == "GUIDED" for m in res["modes"])
+    failsafe = [t for t, m in gcs.modes if m == "LAND" and t_cut <= t < t_land]
+    res["failsafe_land_s"] = (failsafe[0] - t_cut) if failsafe else None
+    # the daemon's VPE, as forwarded by the autopilot
+    vpe = [v for v in gcs.vpe if t_cut <= v[0] <= t_res]
+    if vpe:
+        verr = [math.dist(v[1:3], interp(truth, v[0])) for v in vpe]
+        res["vpe_end_m"] = verr[-1]
+        res["vpe_rmse_m"] = math.sqrt(sum(e * e for e in verr) / len(verr))
+    sig = {t: v for t, n, v in gcs.named if n == "QPN_SIG"}
+    if vpe and sig:
+        st = sorted(sig.items())
+        inside1 = inside2 = total = 0
+        for v in vpe:
+            s = interp(st, v[0], idx=(1,))[0]
+            e = math.dist(v[1:3], interp(truth, v[0]))
+            total += 1
+            inside1 += e <= s
+            inside2 += e <= 2 * s
+        res["sigma_cover_1"] = inside1 / total
+        res["sigma_cover_2"] = inside2 / total
+    # timeline, s after the cut
+    lost = [t for t, fix, _ in gcs.gps if t >= t_cut and fix < 3]
+    res["t_fix_lost"] = lost[0] - t_cut if lost else None
+    dtexts = [(t, x) for t, src, _s, x in gcs.texts if src == "1/197" and t >= t_cut]
+    declared = [t for t, x in dtexts if "GNSS lost" in x]
+    res["t_loss_declared"] = declared[0] - t_cut if declared else None
+    cmds = daemon_tlog_commands(out_dir)
+    s2 = [t for t, s in cmds if s == 2 and t >= t_cut - 0.5]
+    res["t_set2_sent"] = s2[0] - t_cut if s2 else None
+    conf = [t for t, x in dtexts if "ExtNav (set 2)" in x]
+    res["t_extnav_confirmed"] = conf[0] - t_cut if conf else None
+    fails = [(t - t_cut, x) for t, x in dtexts if "switch" in x.lower() and "fail" in x.lower()]
+    res["switch_failed"] = fails[0] if fails else None
+    healthy = [t for t, fix, _ in gcs.gps if t >= t_res and fix >= 3]
+    res["t_gnss_back"] = healthy[0] - t_res if healthy else None
+    s1 = [t for t, s in cmds if s == 1 and t >= t_res]
+    res["t_set1_sent"] = s1[0] - t_res if s1 else None
+    back = [t for t, x in dtexts if "on GPS (set 1)" in x and t >= t_res]
+    res["t_set1_confirmed"] = back[0] - t_res if back else None
+    # step of the EKF against truth across the switch back (or the GNSS return)
+    t_sw = back[0] if back else (healthy[0] if healthy else None)
+    if t_sw is not None:
+        before = [e for e in ekf if t_sw - 1.0 <= e[0] <= t_sw]
+        after = [e for e in ekf if t_sw < e[0] <= t_sw + 3.0]
+        if before and after:
+            def off(e):
+                tr = interp(truth, e[0])
+                return (e[1] - tr[0], e[2] - tr[1])
+            ob = off(before[-1])
+            res["switch_back_step_m"] = max(math.dist(ob, off(a)) for a in after)
+        aft = [s for s in truth if t_sw <= s[0] <= t_sw + 15.0]
+        res["speed_after_switch_back_mps"] = max((math.hypot(s[3], s[4]) for s in aft),
+                                                 default=0.0)
+    again = [t for t, x in dtexts if "lost again" in x and t >= t_res]
+    res["lost_again_after_return"] = len(again)
+    write_csv(out_dir, truth, ekf, gcs, t_cut, t_res)
+    return res
+
+
+def gcs_mode_at(gcs, t):
+    m = None
+    for tm, name in gcs.modes:
+        if tm <= t:
+            m = name
+    return m or "?"
+
+
+def write_csv(out_dir, truth, ekf, gcs, t_cut, t_res):
+    sig = sorted((t, v) for t, n, v in gcs.named if n == "QPN_SIG")
+    with open(os.path.join(out_dir, "track.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["fc_s", "t_from_cut_s", "in_outage", "truth_n_m", "truth_e_m", "ekf_n_m",
+                    "ekf_e_m", "ekf_err_m", "vpe_n_m", "vpe_e_m", "vpe_err_m", "sigma_m"])
+        vpe = gcs.vpe
+        for e in ekf:
+            tr = interp(truth, e[0])
+            row = [f"{e[0]:.3f}", f"{e[0] - t_cut:.3f}", int(t_cut <= e[0] <= t_res),
+                   f"{tr[0]:.3f}", f"{tr[1]:.3f}", f"{e[1]:.3f}", f"{e[2]:.3f}",
+                   f"{math.dist(e[1:3], tr):.3f}"]
+            if vpe:
+                v = interp(vpe, e[0])
+                row += [f"{v[0]:.3f}", f"{v[1]:.3f}", f"{math.dist(v, tr):.3f}"]
+            else:
+                row += ["", "", ""]
+            row.append(f"{interp(sig, e[0], idx=(1,))[0]:.3f}" if sig else "")
+            w.writerow(row)
+
+
+def fmt(v, unit="", nd=1):
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "**no**"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}{unit}"
+    return str(v)
+
+
+LABELS = {"daemon": "with the daemon", "daemon-chain": "with the daemon, chain estimator",
+          "stock": "no daemon: stock EKF3",
+          "drag": "no daemon: EKF3 drag fusion"}
+
+
+def table(results, case):
+    lines = [f"### closed loop, case `{case}`: {CASES[case]['doc']}", "",
+             "| flight | end of outage | RMSE | max | flown (away) | max speed (plan) | "
+             "max tilt | modes | LAND failsafe |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        if "error" in r:
+            lines.append(f"| {LABELS[r['variant']]} | {r['error']} |||||||")
+            continue
+        lines.append(
+            f"| {LABELS[r['variant']]} | {fmt(r.get('end_m'), ' m')} | {fmt(r.get('rmse_m'), ' m')}"
+            f" | {fmt(r.get('max_m'), ' m')} | {fmt(r.get('flown_m'), ' m', 0)} "
+            f"({fmt(r.get('away_m'), ' m', 0)}) | {fmt(r.get('max_speed_mps'), ' m/s')} "
+            f"({fmt(r.get('plan_max_speed_mps'), ' m/s')}) | {fmt(r.get('max_tilt_deg'), '°', 0)}"
+            f" | {', '.join(r.get('modes', []))} | "
+            f"{fmt(r.get('failsafe_land_s'), ' s after the cut')} |")
+    for d in [r for r in results if r["variant"].startswith("daemon") and "error" not in r]:
+        lines += ["", f"| {LABELS[d['variant']]}: timeline (FC s) | |", "|---|---|"]
+        for k, label in [("t_fix_lost", "fix lost, after the cut"),
+                         ("t_loss_declared", "loss declared, after the cut"),
+                         ("t_set2_sent", "42007 set 2 sent, after the cut"),
+                         ("t_extnav_confirmed", "EKF on ExtNav confirmed, after the cut"),
+                         ("switch_failed", "switch failure said, after the cut"),
+                         ("t_gnss_back", "3D fix back, after the restore"),
+                         ("t_set1_sent", "42007 set 1 sent, after the restore"),
+                         ("t_set1_confirmed", "EKF on GPS confirmed, after the restore"),
+                         ("switch_back_step_m", "EKF step at switch-back, m"),
+                         ("speed_after_switch_back_mps", "max speed 15 s after switch-back, m/s"),
+                         ("lost_again_after_return", "'GNSS lost again' after the return"),
+                         ("vpe_end_m", "VPE error at end of outage, m"),
+                         ("vpe_rmse_m", "VPE RMSE over the outage, m"),
+                         ("sigma_cover_1", "share of VPE errors within 1σ"),
+                         ("sigma_cover_2", "share of VPE errors within 2σ")]:
+            v = d.get(k)
+            if isinstance(v, (list, tuple)):
+                v = f"{v[0]:.2f} s: {v[1]}"
+            lines.append(f"| {label} | {fmt(v, '', 2)} |")
+    return "\n".join(lines)
+
+
+def plots(results_dirs, out_dir, case):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("note: matplotlib not installed; no plots (bash scripts/setup-test-deps.sh)")
+        return
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for variant, d in results_dirs:
+        p = os.path.join(d, "track.csv")
+        if not os.path.exists(p):
+            continue
+        with open(p) as f:
+            rows = list(csv.DictReader(f))
+        t = [float(r["t_from_cut_s"]) for r in rows]
+        ax1.plot(t, [float(r["ekf_err_m"]) for r in rows], label=LABELS[variant])
+        ax2.plot([float(r["truth_e_m"]) for r in rows], [float(r["truth_n_m"]) for r in rows],
+                 label=f"truth, {LABELS[variant]}")
+        if variant.startswith("daemon") and rows and rows[0]["vpe_n_m"]:
+            ax1.plot(t, [float(r["vpe_err_m"]) for r in rows], "--", label="daemon's VPE")
+    with open(os.path.join(results_dirs[0][1], "times.json")) as f:
+        tm = json.load(f)
+    if "restore" in tm and "cut" in tm:
+        ax1.axvspan(0, tm["restore"] - tm["cut"], color="0.9", label="GNSS outage")
+    ax1.set_xlabel("s after GNSS cut (FC time)")
+    ax1.set_ylabel("horizontal error vs SIM_STATE truth, m")
+    ax1.set_title(f"autopilot position error, case {case}")
+    ax1.legend(fontsize=7)
+    ax2.set_xlabel("east, m")
+    ax2.set_ylabel("north, m")
+    ax2.set_aspect("equal", "datalim")
+    ax2.set_title("flown path (truth)")
+    ax2.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out_dir, f"closed-loop-{case}.png"), dpi=110)
+    fig.savefig(os.path.join(out_dir, f"closed-loop-{case}.svg"))
+
+
+def check(r, case):
+    """The CI case's pass criteria; returns a list of failures."""
+    bad = []
+    if "error" in r:
+        return [r["error"]]
+    if not r.get("stayed_guided"):
+        bad.append(f"left GUIDED: {r.get('modes')}")
+    for k, lim in [("t_loss_declared", 3.0), ("t_extnav_confirmed", 4.0),
+                   ("t_set1_confirmed", 20.0)]:
+        if r.get(k) is None or r[k] > lim:
+            bad.append(f"{k} = {r.get(k)} (limit {lim} s)")
+    if r.get("switch_failed"):
+        bad.append(f"switch failed: {r['switch_failed']}")
+    if r.get("end_m") is None or r["end_m"] > 15.0:
+        bad.append(f"autopilot error at end of outage {r.get('end_m')} m (limit 15 m)")
+    if r.get("lost_again_after_return"):
+        bad.append("GNSS lost again after the return")
+    return bad
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--case", default="nominal", choices=sorted(CASES))
+    ap.add_argument("--variants", default=None,
+                    help="comma list of daemon,daemon-chain,stock,drag (default: daemon, "
+                    "stock, drag; ci: daemon)")
+    ap.add_argument("--model", default=os.path.join(sg.REPO, "models", "sitl-mh-heading-s0.onnx"))
+    ap.add_argument("--binary", default=os.path.join(sg.REPO, "target", "release", "quadposnet"))
+    ap.add_argument("--out", default=os.path.join(sg.REPO, "out", "sitl"))
+    ap.add_argument("--speedup", type=int, default=1)
+    ap.add_argument("--instance", type=int, default=0)
+    ap.add_argument("--no-noise", dest="noise", action="store_false")
+    ap.add_argument("--shape", default="horizontal")
+    ap.add_argument("--amplitude", type=float, default=1.0)
+    ap.add_argument("--period", type=float, default=8.0)
+    ap.add_argument("--speed", type=float, default=2.0)
+    ap.add_argument("--heading", type=float, default=0.0)
+    ap.add_argument("--nose", default="track", choices=["track", "fixed"],
+                    help="track: every leg nose first, as the SITL models were trained")
+    ap.add_argument("--turn-s", dest="turn_s", type=float, default=5.0)
+    ap.add_argument("--leg", type=float, default=60.0)
+    ap.add_argument("--legs", type=int, default=6)
+    ap.add_argument("--alt", type=float, default=10.0)
+    ap.add_argument("--cut-at", type=float, default=35.0, help="s of trajectory before the cut")
+    ap.add_argument("--outage", type=float, default=40.0)
+    ap.add_argument("--after", type=float, default=25.0, help="s flown after the restore")
+    ap.add_argument("--check", action="store_true", help="exit 1 if the CI criteria fail")
+    args = ap.parse_args()
+    sg.check_namespace()
+    c = CASES[args.case]
+    variants = (args.variants.split(",") if args.variants
+                else c.get("variants", ["daemon"] if c.get("ground_reboot") or
+                           c.get("runtime_extnav") or c.get("link_drop") or
+                           c.get("glitch_m") or c.get("speedup") else
+                           ["daemon", "stock", "drag"]))
+    case_dir = os.path.join(args.out, args.case)
+    results, dirs = [], []
+    for v in variants:
+        d = os.path.join(case_dir, v)
+        shutil.rmtree(d, ignore_errors=True)
+        t0 = time.monotonic()
+        print(f"== {args.case}/{v}: flying (speed-up {c.get('speedup', args.speedup)})",
+              flush=True)
+        try:
+            gcs, times, _sitl, _d = fly(args.case, v, args, d)
+            if c.get("ground_reboot"):
+                r = {"variant": v, **{k: round(x - times['cut'], 2) for k, x in times.items()}}
+            else:
+                rows = plan(args, os.path.join(d, "daemon.toml"), d)
+                plan_vmax = max(math.hypot(r_[4], r_[5]) for r_ in rows)
+                r = analyse(gcs, times, v, d, plan_vmax)
+        except (RuntimeError, TimeoutError) as e:
+            r = {"variant": v, "error": f"flight failed: {e}"}
+        r["host_s"] = round(time.monotonic() - t0, 1)
+        print(json.dumps(r, default=str), flush=True)
+        with open(os.path.join(d, "result.json"), "w") as f:
+            json.dump(r, f, indent=1, default=str)
+        results.append(r)
+        dirs.append((v, d))
+    if c.get("ground_reboot"):
+        print(json.dumps(results, indent=1))
+        return 0
+    md = table(results, args.case)
+    print(md)
+    with open(os.path.join(case_dir, "table.md"), "w") as f:
+        f.write(md + "\n")
+    plots(dirs, case_dir, args.case)
+    if args.check:
+        bad = [f"{r['variant']}: {b}" for r in results for b in check(r, args.case)]
+        for b in bad:
+            print("FAIL", b)
+        print(f"closed loop {args.case}: {'FAILED' if bad else 'passed'}")
+        return 1 if bad else 0
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
