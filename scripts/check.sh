@@ -21,3 +21,20 @@ cargo test --all-targets --locked
 echo "== training pipeline (feature train): tiny train -> ONNX export -> tract, burn/tract parity"
 cargo clippy --locked --features train --lib --tests -- -D warnings
 cargo test --locked --features train --test models_pipeline
+
+echo "== SITL closed loop: the release daemon flying a real ArduCopter 4.5.5 SITL (needs ../shared)"
+# The short case (15 s outage at speed-up 4) everywhere; on a developer machine (CI unset) also
+# the nominal 40 s outage. Skipped, with the reason, where ../shared's SITL or unshare -n is missing.
+set +e
+bash scripts/sitl/closed-loop.sh --case ci --check --out target/sitl
+rc=$?
+set -e
+case $rc in
+    0) ;;
+    77) echo "(closed loop skipped: see the line above)" ;;
+    *) echo "closed loop failed (rc $rc): see target/sitl/ci/" >&2; exit "$rc" ;;
+esac
+if [ "$rc" = 0 ] && [ -z "${CI:-}" ]; then
+    SKIP_BUILD=1 bash scripts/sitl/closed-loop.sh --case nominal --variants daemon --speedup 4 \
+        --check --out target/sitl
+fi

@@ -194,6 +194,8 @@ pub struct GnssSection {
     pub timeout_ms: u64,
     /// Bad reports for this long ⇒ lost, ms.
     pub confirm_ms: u64,
+    /// EKF glitch / lost-position flags for this long ⇒ lost, ms.
+    pub ekf_confirm_ms: u64,
     /// Good for this long before GNSS is trusted again, ms.
     pub recover_hold_ms: u64,
     /// Also use EKF_STATUS_REPORT / ESTIMATOR_STATUS (GPS glitch, lost absolute position).
@@ -212,6 +214,7 @@ impl Default for GnssSection {
             max_hdop: 3.0,
             timeout_ms: 1000,
             confirm_ms: 300,
+            ekf_confirm_ms: 2000,
             recover_hold_ms: 3000,
             use_estimator_flags: true,
             deny_after_s: 0.0,
@@ -792,6 +795,7 @@ impl Config {
                 max_hdop: g.max_hdop,
                 timeout_us: ms(g.timeout_ms),
                 confirm_us: ms(g.confirm_ms),
+                ekf_confirm_us: ms(g.ekf_confirm_ms),
                 recover_hold_us: ms(g.recover_hold_ms),
                 use_estimator_flags: g.use_estimator_flags,
             },

@@ -10,7 +10,7 @@
 use clap::Parser;
 use quadposnet::app::replay_cli::ReplayArgs;
 use quadposnet::app::score::replay_scored;
-use quadposnet::config::Config;
+use quadposnet::config::{Config, EstimatorName};
 use quadposnet::nn::tract::TractRegressor;
 use std::path::{Path, PathBuf};
 
@@ -40,7 +40,12 @@ fn shared_log() -> Option<PathBuf> {
     }
 }
 
-fn score(log: &Path, dir: &Path, bias_window_s: f64) -> quadposnet::app::score::Score {
+fn score(
+    log: &Path,
+    dir: &Path,
+    bias_window_s: f64,
+    estimator: EstimatorName,
+) -> quadposnet::app::score::Score {
     let w = Wrap::parse_from([
         "x",
         log.to_str().unwrap(),
@@ -49,6 +54,7 @@ fn score(log: &Path, dir: &Path, bias_window_s: f64) -> quadposnet::app::score::
     ]);
     let mut cfg = Config::default();
     cfg.vision.velocity_bias_window_s = bias_window_s;
+    cfg.vision.estimator = estimator;
     let model = TractRegressor::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(MODEL)).unwrap();
     let mut out = Vec::new();
     let s = replay_scored(&w.args, &cfg, Some(Box::new(model)), &mut out)
@@ -62,11 +68,9 @@ fn score(log: &Path, dir: &Path, bias_window_s: f64) -> quadposnet::app::score::
 fn sitl_model_ends_the_noisy_outage_within_a_third_of_ekf3() {
     let Some(log) = shared_log() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let s = score(
-        &log,
-        dir.path(),
-        Config::default().vision.velocity_bias_window_s,
-    );
+    let bias_s = Config::default().vision.velocity_bias_window_s;
+    // the default estimator: IMU-propagated filter with the network's and rotor drag's velocities
+    let s = score(&log, dir.path(), bias_s, EstimatorName::Filter);
     let ekf = s
         .ekf_final_m
         .expect("EKF baseline from GLOBAL_POSITION_INT");
@@ -79,12 +83,19 @@ fn sitl_model_ends_the_noisy_outage_within_a_third_of_ekf3() {
         s.final_m,
         ekf
     );
-    // without the wind correction the same model is far off: the bias is doing real work
-    let raw = score(&log, dir.path(), 0.0);
+    // the network alone, integrated on one chain, also meets it — with the wind correction;
+    // without it the same model is far off: the bias is doing real work there
+    let chain = score(&log, dir.path(), bias_s, EstimatorName::Chain);
     assert!(
-        raw.final_m > 2.0 * s.final_m,
+        chain.final_m <= ekf / 3.0,
+        "chain estimator: final error {:.1} m",
+        chain.final_m
+    );
+    let raw = score(&log, dir.path(), 0.0, EstimatorName::Chain);
+    assert!(
+        raw.final_m > 2.0 * chain.final_m,
         "{} vs {}",
         raw.final_m,
-        s.final_m
+        chain.final_m
     );
 }

@@ -625,11 +625,7 @@ fn the_blend_follows_the_live_offset_not_the_one_frozen_at_its_start() {
         .find(|c| c.1 == 1.0 && c.0 > T0 + 30_000_000)
         .expect("set 1 after the blend");
     // the last VPE before the switch is on the true position (3 m/s north), not 1 m+ off
-    let last = vpes(&r)
-        .into_iter()
-        .filter(|(t, _)| *t <= set1.0)
-        .last()
-        .unwrap();
+    let last = vpes(&r).into_iter().rfind(|(t, _)| *t <= set1.0).unwrap();
     let truth = 3.0 * (last.0 - T0) as f64 * 1e-6;
     let err = (last.1.pos_ned_m[0] as f64 - truth).abs();
     assert!(err < 0.5, "VPE {err} m off the GNSS position at the switch");

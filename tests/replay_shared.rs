@@ -111,13 +111,19 @@ fn every_shared_tlog_matches_pymavlink() {
             assert_eq!(ty, "COMMAND_ACK", "{name}: {n} undecodable {ty}");
         }
         assert_eq!(s.vehicle_system_id, Some(1), "{name}");
-        assert!(s.rates["RAW_IMU"].rate_hz > 0.5, "{name}");
         assert!(s.rates["GPS_RAW_INT"].count > 0, "{name}");
         assert!(!s.gnss_fix.is_empty(), "{name}");
-        assert!(
-            s.engine.inputs.get("Imu").copied().unwrap_or(0) > 0,
-            "{name}"
-        );
+        // the closed-loop flight's ground-station recording asked for no IMU stream
+        if !name.ends_with("_gcs.tlog") {
+            assert!(
+                s.rates.get("RAW_IMU").is_some_and(|r| r.rate_hz > 0.5),
+                "{name}"
+            );
+            assert!(
+                s.engine.inputs.get("Imu").copied().unwrap_or(0) > 0,
+                "{name}"
+            );
+        }
         if name.contains("gnss-outage") {
             // the outage shows as a NoFix span between two good spans
             let fixes: Vec<u8> = s.gnss_fix.iter().map(|i| i.fix_type).collect();

@@ -168,10 +168,10 @@ fn without_extnav_buffers_the_switch_is_acked_but_never_confirmed_and_the_copter
         .outputs
         .iter()
         .find_map(|(t, o)| match o {
-            Output::Command(c) if c.command == 42007 => Some(*t),
+            Output::Command(c) if c.command == 42007 && c.params[0] == 2.0 => Some(*t),
             _ => None,
         })
-        .expect("42007 sent");
+        .expect("42007 set 2 sent");
     let failed_us = ls
         .outputs
         .iter()

@@ -17,6 +17,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -28,9 +29,11 @@ DAEMON = (1, 197)
 
 # Named scenarios (issue 10 item 2). Durations are FC (simulated) seconds.
 CASES = {
-    "nominal": dict(doc="40 s outage mid-trajectory, noise and 4 m/s wind", outage_s=40),
+    # check_end_m: 18.7 m is where the stock EKF3 failsafe landing ended this outage (issue 11)
+    "nominal": dict(doc="40 s outage mid-trajectory, noise and 4 m/s wind", outage_s=40,
+                    check_end_m=18.7),
     "ci": dict(doc="short CI case: 15 s outage at speed-up 4, noise and wind", outage_s=15,
-               speedup=4, variants=["daemon"], after_s=15, cut_at_s=20),
+               speedup=4, variants=["daemon"], after_s=20, cut_at_s=20, check_end_m=15.0),
     "no-extnav-buffers": dict(doc="VISO_TYPE / EK3_SRC2_POSXY set at run time, no reboot",
                               outage_s=40, runtime_extnav=True),
     "fc-reboot": dict(doc="autopilot reboots during dead reckoning (on the ground: a reboot in "
@@ -69,7 +72,7 @@ leg_m = {args.leg}
 legs = {args.legs}
 nose = "{args.nose}"
 turn_s = {args.turn_s}
-box_half_size_m = {args.leg * 0.5 + 45.0}
+box_half_size_m = {args.leg + 15.0}
 max_speed_mps = {max(5.0, args.speed * 1.5)}
 """)
 
@@ -202,7 +205,8 @@ def fly(case, variant, args, out_dir):
             gcs.set_param("SIM_GPS_DISABLE", 0)
         gcs.ev("gnss_restore")
         gcs.wait_fc(c.get("after_s", args.after))
-        times["land"] = gcs.fc_s()
+        # the message clock (not the extrapolated one): every report after the command is later
+        times["land"] = gcs.fc_ms / 1000.0
         if streamer is not None:
             streamer.active = False
         if is_daemon:
@@ -218,6 +222,7 @@ def fly(case, variant, args, out_dir):
     finally:
         if gcs is not None:
             gcs.on_tick = None
+            gcs.close()
         sg.stop_daemon(daemon)
         sitl.stop()
         if relay is not None:
@@ -325,7 +330,8 @@ def analyse(gcs, times, variant, out_dir, plan_max_speed):
     o = gcs.origin
     truth = [(t, *sg.ne_from_latlon(la, lo, o), vn, ve) for t, la, lo, _a, vn, ve, _vd
              in gcs.truth]
-    ekf = [(t, *sg.ne_from_latlon(la, lo, o)) for t, la, lo, _ in gcs.ekf]
+    # GLOBAL_POSITION_INT is 0/0 until the EKF has an origin
+    ekf = [(t, *sg.ne_from_latlon(la, lo, o)) for t, la, lo, _ in gcs.ekf if la != 0 or lo != 0]
     t_cut, t_res = times.get("cut"), times.get("restore")
     if t_cut is None or t_res is None:
         res["error"] = "no outage flown"
@@ -345,7 +351,7 @@ def analyse(gcs, times, variant, out_dir, plan_max_speed):
     res["max_tilt_deg"] = math.degrees(max(tilt, default=0.0))
     # modes from take-off to our LAND command
     t_land = times.get("land", times.get("end", t_res))
-    flight_modes = [m for t, m in gcs.modes if times.get("traj_start", 0) <= t <= t_land]
+    flight_modes = [m for t, m in gcs.modes if times.get("traj_start", 0) <= t < t_land]
     res["modes"] = sorted(set(flight_modes) | {gcs_mode_at(gcs, times.get("traj_start", 0))})
     res["stayed_guided"] = all(m == "GUIDED" for m in res["modes"])
     failsafe = [t for t, m in gcs.modes if m == "LAND" and t_cut <= t < t_land]
@@ -379,7 +385,8 @@ def analyse(gcs, times, variant, out_dir, plan_max_speed):
     res["t_set2_sent"] = s2[0] - t_cut if s2 else None
     conf = [t for t, x in dtexts if "ExtNav (set 2)" in x]
     res["t_extnav_confirmed"] = conf[0] - t_cut if conf else None
-    fails = [(t - t_cut, x) for t, x in dtexts if "switch" in x.lower() and "fail" in x.lower()]
+    fails = [(t - t_cut, x) for t, x in dtexts
+             if "not on set 2" in x or "set 2 refused" in x or "not confirmed" in x]
     res["switch_failed"] = fails[0] if fails else None
     healthy = [t for t, fix, _ in gcs.gps if t >= t_res and fix >= 3]
     res["t_gnss_back"] = healthy[0] - t_res if healthy else None
@@ -403,6 +410,8 @@ def analyse(gcs, times, variant, out_dir, plan_max_speed):
                                                  default=0.0)
     again = [t for t, x in dtexts if "lost again" in x and t >= t_res]
     res["lost_again_after_return"] = len(again)
+    untrusted = [t for t, x in dtexts if "DR untrusted" in x and t <= t_res]
+    res["t_untrusted"] = untrusted[0] - t_cut if untrusted else None
     write_csv(out_dir, truth, ekf, gcs, t_cut, t_res)
     return res
 
@@ -474,6 +483,7 @@ def table(results, case):
                          ("t_set2_sent", "42007 set 2 sent, after the cut"),
                          ("t_extnav_confirmed", "EKF on ExtNav confirmed, after the cut"),
                          ("switch_failed", "switch failure said, after the cut"),
+                         ("t_untrusted", "'DR untrusted' said, after the cut"),
                          ("t_gnss_back", "3D fix back, after the restore"),
                          ("t_set1_sent", "42007 set 1 sent, after the restore"),
                          ("t_set1_confirmed", "EKF on GPS confirmed, after the restore"),
@@ -491,7 +501,12 @@ def table(results, case):
     return "\n".join(lines)
 
 
+COLOURS = {"daemon": "tab:blue", "daemon-chain": "tab:purple", "stock": "tab:orange",
+           "drag": "tab:green"}
+
+
 def plots(results_dirs, out_dir, case):
+    """Error over time and the flown paths, from 20 s before the cut to 30 s after the restore."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -499,55 +514,95 @@ def plots(results_dirs, out_dir, case):
     except ImportError:
         print("note: matplotlib not installed; no plots (bash scripts/setup-test-deps.sh)")
         return
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
+    outage_s = None
     for variant, d in results_dirs:
         p = os.path.join(d, "track.csv")
         if not os.path.exists(p):
             continue
+        with open(os.path.join(d, "times.json")) as f:
+            tm = json.load(f)
+        if "restore" not in tm or "cut" not in tm:
+            continue
+        outage_s = tm["restore"] - tm["cut"]
         with open(p) as f:
-            rows = list(csv.DictReader(f))
+            rows = [r for r in csv.DictReader(f)
+                    if -20.0 <= float(r["t_from_cut_s"]) <= outage_s + 30.0]
+        col = COLOURS.get(variant)
         t = [float(r["t_from_cut_s"]) for r in rows]
-        ax1.plot(t, [float(r["ekf_err_m"]) for r in rows], label=LABELS[variant])
-        ax2.plot([float(r["truth_e_m"]) for r in rows], [float(r["truth_n_m"]) for r in rows],
-                 label=f"truth, {LABELS[variant]}")
+        ax1.plot(t, [float(r["ekf_err_m"]) for r in rows], color=col,
+                 label=f"autopilot, {LABELS[variant]}")
         if variant.startswith("daemon") and rows and rows[0]["vpe_n_m"]:
-            ax1.plot(t, [float(r["vpe_err_m"]) for r in rows], "--", label="daemon's VPE")
-    with open(os.path.join(results_dirs[0][1], "times.json")) as f:
-        tm = json.load(f)
-    if "restore" in tm and "cut" in tm:
-        ax1.axvspan(0, tm["restore"] - tm["cut"], color="0.9", label="GNSS outage")
-    ax1.set_xlabel("s after GNSS cut (FC time)")
+            ax1.plot(t, [float(r["vpe_err_m"]) for r in rows], "--", color=col, alpha=0.6,
+                     label="the daemon's VPE")
+            sig = [float(r["sigma_m"]) if r["sigma_m"] else float("nan") for r in rows]
+            ax1.plot(t, sig, ":", color="0.3", label="the daemon's σ")
+        ax2.plot([float(r["truth_e_m"]) for r in rows], [float(r["truth_n_m"]) for r in rows],
+                 color=col, label=LABELS[variant])
+        cut = [r for r in rows if r["in_outage"] == "1"]
+        if cut:
+            ax2.plot(float(cut[0]["truth_e_m"]), float(cut[0]["truth_n_m"]), "k^")
+            ax2.plot(float(cut[-1]["truth_e_m"]), float(cut[-1]["truth_n_m"]), "o", color=col)
+    if outage_s is not None:
+        ax1.axvspan(0, outage_s, color="0.92", label="GNSS outage")
+    ax1.set_xlabel("s after the GNSS cut (autopilot time)")
     ax1.set_ylabel("horizontal error vs SIM_STATE truth, m")
-    ax1.set_title(f"autopilot position error, case {case}")
+    ax1.set_title(f"ArduCopter 4.5.5 SITL, case {case}")
     ax1.legend(fontsize=7)
     ax2.set_xlabel("east, m")
     ax2.set_ylabel("north, m")
     ax2.set_aspect("equal", "datalim")
-    ax2.set_title("flown path (truth)")
+    ax2.set_title("true path (▲ GNSS cut, ● end of the outage)")
     ax2.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(os.path.join(out_dir, f"closed-loop-{case}.png"), dpi=110)
     fig.savefig(os.path.join(out_dir, f"closed-loop-{case}.svg"))
 
 
-def check(r, case):
-    """The CI case's pass criteria; returns a list of failures."""
+def check(r, case, speedup):
+    """Pass criteria of a daemon flight (FC seconds); returns a list of failures."""
     bad = []
     if "error" in r:
         return [r["error"]]
     if not r.get("stayed_guided"):
         bad.append(f"left GUIDED: {r.get('modes')}")
-    for k, lim in [("t_loss_declared", 3.0), ("t_extnav_confirmed", 4.0),
-                   ("t_set1_confirmed", 20.0)]:
+    # the daemon's own timers run on the host clock: at speed-up N they last N times longer
+    # in FC time (loss: confirmation 0.3 s; switch budget 1.9 s; GNSS hold 3 s)
+    for k, lim in [("t_loss_declared", 1.0 + 0.5 * speedup),
+                   ("t_extnav_confirmed", 1.0 + 2.5 * speedup),
+                   ("t_set1_confirmed", 5.0 + 4.0 * speedup)]:
         if r.get(k) is None or r[k] > lim:
             bad.append(f"{k} = {r.get(k)} (limit {lim} s)")
     if r.get("switch_failed"):
         bad.append(f"switch failed: {r['switch_failed']}")
-    if r.get("end_m") is None or r["end_m"] > 15.0:
-        bad.append(f"autopilot error at end of outage {r.get('end_m')} m (limit 15 m)")
+    lim = CASES[case].get("check_end_m", 18.7)
+    if r.get("end_m") is None or r["end_m"] > lim:
+        bad.append(f"autopilot error at end of outage {r.get('end_m')} m (limit {lim} m)")
     if r.get("lost_again_after_return"):
         bad.append("GNSS lost again after the return")
     return bad
+
+
+def report_only(args):
+    """Table and plots from flights already flown (e.g. variants flown in separate runs)."""
+    case_dir = os.path.join(args.out, args.case)
+    order = ["daemon", "daemon-chain", "stock", "drag"]
+    results, dirs = [], []
+    for v in sorted(os.listdir(case_dir), key=lambda v: order.index(v) if v in order else 9):
+        p = os.path.join(case_dir, v, "result.json")
+        if v in LABELS and os.path.exists(p):
+            with open(p) as f:
+                results.append(json.load(f))
+            dirs.append((v, os.path.join(case_dir, v)))
+    if not results:
+        print(f"no result.json under {case_dir}")
+        return 1
+    md = table(results, args.case)
+    print(md)
+    with open(os.path.join(case_dir, "table.md"), "w") as f:
+        f.write(md + "\n")
+    plots(dirs, case_dir, args.case)
+    return 0
 
 
 def main():
@@ -577,8 +632,14 @@ def main():
     ap.add_argument("--outage", type=float, default=40.0)
     ap.add_argument("--after", type=float, default=25.0, help="s flown after the restore")
     ap.add_argument("--check", action="store_true", help="exit 1 if the CI criteria fail")
+    ap.add_argument("--report-only", action="store_true",
+                    help="fly nothing: rebuild table.md and the plots from OUT/CASE/*/result.json")
     args = ap.parse_args()
+    if args.report_only:
+        return report_only(args)
     sg.check_namespace()
+    # a SIGTERM (timeout, ctrl-c in a wrapper) must still stop SITL and the daemon
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     c = CASES[args.case]
     variants = (args.variants.split(",") if args.variants
                 else c.get("variants", ["daemon"] if c.get("ground_reboot") or
@@ -618,7 +679,9 @@ def main():
         f.write(md + "\n")
     plots(dirs, case_dir, args.case)
     if args.check:
-        bad = [f"{r['variant']}: {b}" for r in results for b in check(r, args.case)]
+        sp = c.get("speedup", args.speedup)
+        bad = [f"{r['variant']}: {b}" for r in results if r["variant"].startswith("daemon")
+               for b in check(r, args.case, sp)]
         for b in bad:
             print("FAIL", b)
         print(f"closed loop {args.case}: {'FAILED' if bad else 'passed'}")

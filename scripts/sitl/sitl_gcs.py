@@ -35,9 +35,11 @@ EXTNAV_PARAMS = [("VISO_TYPE", 1), ("EK3_SRC2_POSXY", 6), ("EK3_SRC2_VELXY", 0),
 NOISE_WIND_PARAMS = [("SIM_VIB_MOT_MAX", 250), ("SIM_ACC1_RND", 1.5), ("SIM_ACC2_RND", 1.5),
                      ("SIM_GYR1_RND", 3), ("SIM_GYR2_RND", 3), ("SIM_WIND_SPD", 4),
                      ("SIM_WIND_DIR", 250), ("SIM_WIND_TURB", 1.5)]
-# EKF3 drag-fusion dead reckoning: the strongest thing the autopilot can do alone.
+# EKF3 drag-fusion dead reckoning: the strongest thing the autopilot can do alone. ArduCopter
+# stops dead reckoning after FS_DR_TIMEOUT (default 30 s, "Dead Reckoning stopped"), which
+# would end it inside a 40 s outage: 90 s as in the shared drag flight.
 DRAG_PARAMS = [("EK3_DRAG_BCOEF_X", 16.288), ("EK3_DRAG_BCOEF_Y", 16.288),
-               ("EK3_DRAG_MCOEF", 0.209), ("FS_DR_ENABLE", 0)]
+               ("EK3_DRAG_MCOEF", 0.209), ("FS_DR_ENABLE", 0), ("FS_DR_TIMEOUT", 90)]
 # Position controller settings of the shared periodic flights (GUIDED follows fast setpoints).
 GUIDED_PARAMS = [("PSC_JERK_XY", 20), ("PSC_JERK_Z", 20), ("WPNAV_ACCEL_Z", 250),
                  ("WPNAV_SPEED", 500)]
@@ -229,6 +231,16 @@ class Gcs:
         self.att = []       # (fc_s, roll, pitch)
         self.on_tick = None
         self.last_hb = 0.0
+
+    def close(self):
+        """Flush and close the tlog and the link (pymavlink may have dropped the socket)."""
+        try:
+            if getattr(self.m, "logfile", None) is not None:
+                self.m.logfile.close()
+                self.m.logfile = None
+            self.m.close()
+        except (AttributeError, OSError):
+            pass
 
     # --- clocks -------------------------------------------------------------------------
     def fc_s(self):

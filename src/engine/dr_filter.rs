@@ -85,18 +85,13 @@ impl Axis {
         let acc = a - b;
         self.x = [p + v * dt + 0.5 * acc * dt * dt, v + acc * dt, b];
         let f = [[1.0, dt, -0.5 * dt * dt], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]];
-        let mut fp = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                fp[i][j] = (0..3).map(|k| f[i][k] * self.p[k][j]).sum();
-            }
-        }
-        let mut np = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                np[i][j] = (0..3).map(|k| fp[i][k] * f[j][k]).sum();
-            }
-        }
+        let p0 = self.p;
+        let fp: [[f64; 3]; 3] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..3).map(|k| f[i][k] * p0[k][j]).sum())
+        });
+        let mut np: [[f64; 3]; 3] = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..3).map(|k| fp[i][k] * f[j][k]).sum())
+        });
         // white acceleration noise (continuous, density q_a²) and bias random walk
         let qa = q_a * q_a;
         np[0][0] += qa * dt.powi(3) / 3.0;

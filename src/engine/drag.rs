@@ -83,13 +83,12 @@ impl DragFit {
             return;
         }
         let lambda = self.cfg.forgetting;
-        for k in 0..2 {
+        for (k, &y) in g_ne.iter().enumerate() {
             let h = if k == 0 {
                 [-v_ne[0], 1.0, 0.0]
             } else {
                 [-v_ne[1], 0.0, 1.0]
             };
-            let y = g_ne[k];
             let pred: f64 = (0..3).map(|i| h[i] * self.theta[i]).sum();
             let e = y - pred;
             let ph: [f64; 3] = [0, 1, 2].map(|i| (0..3).map(|j| self.p[i][j] * h[j]).sum());

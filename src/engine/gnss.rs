@@ -29,6 +29,9 @@ pub struct GnssConfig {
     pub recover_hold_us: u64,
     /// Honour EKF_STATUS_REPORT / ESTIMATOR_STATUS glitch and position flags.
     pub use_estimator_flags: bool,
+    /// Those flags must hold this long before they mean a loss, µs: ArduPilot raises "GPS
+    /// glitching" for about a second at an EKF lane switch (measured in SITL, after landing).
+    pub ekf_confirm_us: u64,
 }
 
 impl Default for GnssConfig {
@@ -41,6 +44,7 @@ impl Default for GnssConfig {
             confirm_us: 300_000,
             recover_hold_us: 3_000_000,
             use_estimator_flags: true,
+            ekf_confirm_us: 2_000_000,
         }
     }
 }
@@ -181,6 +185,16 @@ impl GnssMonitor {
         }
     }
 
+    /// How long a bad verdict must hold before it is a loss.
+    fn confirm_for(&self, reason: Option<LossReason>) -> u64 {
+        match reason {
+            Some(LossReason::EkfGlitch | LossReason::EkfNoAbsPosition) => {
+                self.cfg.confirm_us.max(self.cfg.ekf_confirm_us)
+            }
+            _ => self.cfg.confirm_us,
+        }
+    }
+
     fn ekf_judge(&self, e: &EkfStatus) -> Option<LossReason> {
         if e.flags & EkfStatus::GPS_GLITCHING != 0 {
             Some(LossReason::EkfGlitch)
@@ -277,7 +291,7 @@ impl GnssMonitor {
                     }
                     GnssState::Degraded => {
                         let since = *self.bad_since_us.get_or_insert(t_us);
-                        if t_us.saturating_sub(since) >= self.cfg.confirm_us {
+                        if t_us.saturating_sub(since) >= self.confirm_for(Some(reason)) {
                             out.extend(self.go(t_us, GnssState::Lost, Some(reason)));
                         }
                     }
@@ -310,7 +324,7 @@ impl GnssMonitor {
                 // Degraded confirmed by time alone (no new report needed)
                 if self.state == GnssState::Degraded {
                     if let Some(since) = self.bad_since_us {
-                        if t_us.saturating_sub(since) >= self.cfg.confirm_us {
+                        if t_us.saturating_sub(since) >= self.confirm_for(self.last_reason) {
                             let r = self.last_reason;
                             out.extend(self.go(t_us, GnssState::Lost, r));
                         }
@@ -449,14 +463,29 @@ mod tests {
             (0, good(), Healthy),
             (100_000, ekf(0x033f | EkfStatus::GPS_GLITCHING), Degraded),
             (200_000, good(), Degraded),
-            (400_000, good(), Lost),
-            (500_000, ekf(0x033f), Lost),
-            (600_000, good(), Recovering),
-            (1_500_000, good(), Recovering),
+            (400_000, good(), Degraded),
+            (2_200_000, good(), Lost),
+            (2_300_000, ekf(0x033f), Lost),
             (2_400_000, good(), Recovering),
             (3_300_000, good(), Recovering),
-            (3_700_000, good(), Healthy),
-            (3_800_000, ekf(0x0025), Degraded),
+            (4_200_000, good(), Recovering),
+            (5_100_000, good(), Recovering),
+            (5_500_000, good(), Healthy),
+        ]);
+        // a glitch flag that clears within a second (an EKF lane switch) is no loss
+        run(&[
+            (0, good(), Healthy),
+            (100_000, ekf(0x033f | EkfStatus::GPS_GLITCHING), Degraded),
+            (600_000, good(), Degraded),
+            (1_100_000, ekf(0x033f), Degraded),
+            (1_200_000, good(), Healthy),
+        ]);
+        // lost absolute position counts too (after the same confirmation)
+        run(&[
+            (0, good(), Healthy),
+            (100_000, ekf(0x0025), Degraded),
+            (1_000_000, good(), Degraded),
+            (2_200_000, good(), Lost),
         ]);
     }
 

@@ -83,6 +83,8 @@ pub struct NavConfig {
     /// An offset at GNSS return larger than this is not blended but switched at once (with a
     /// reset): a slow blend of a large offset feeds the EKF a wrong position for minutes, m.
     pub blend_max_m: f64,
+    /// A blend lasts at most this long (faster than `blend_mps` for larger offsets), s.
+    pub blend_max_s: f64,
     /// Span of residuals before the anchor averaged into the velocity bias, µs (0 = off).
     pub bias_window_us: u64,
     /// Fewest seconds of residuals (window spans) needed before a bias is applied, µs.
@@ -106,6 +108,7 @@ impl Default for NavConfig {
             blend_mps: 0.5,
             blend_done_m: 0.3,
             blend_max_m: 5.0,
+            blend_max_s: 4.0,
             bias_window_us: 20_000_000,
             bias_min_us: 5_000_000,
             bias_min_mps: 0.1,
@@ -590,15 +593,15 @@ impl Navigator {
 
     /// Advance the blend by `dt_s` against the live offset (our estimate − GNSS, from the
     /// latest good fix; the last one when None). The share of the offset left in the VPE falls
-    /// at `blend_mps` of the offset at the start, so the blend ends within
-    /// `blend_max_m / blend_mps` s however our estimate drifts meanwhile. True when done.
+    /// at `blend_mps` of the offset at the start (faster if that would take longer than
+    /// `blend_max_s`), so the blend ends in time however our estimate drifts. True when done.
     pub fn advance_blend(&mut self, dt_s: f64, live_offset_m: Option<[f64; 2]>) -> bool {
         if let Some(o) = live_offset_m.filter(|o| o.iter().all(|v| v.is_finite())) {
             self.blend_live_m = o;
         }
         let d0 = self.blend_start_m[0].hypot(self.blend_start_m[1]);
         let rate = if d0 > 1e-9 {
-            self.cfg.blend_mps / d0
+            (self.cfg.blend_mps / d0).max(1.0 / self.cfg.blend_max_s.max(0.1))
         } else {
             f64::INFINITY
         };
