@@ -161,8 +161,9 @@ pub struct DrFilter {
     time_scale: f64,
 }
 
-/// How much velocity history is kept, µs (more than one window).
-const HISTORY_US: u64 = 3_000_000;
+/// How much velocity history is kept, µs: more than one window, and enough to re-anchor
+/// at the last good GNSS report when a loss is only confirmed seconds later (a glitch).
+const HISTORY_US: u64 = 10_000_000;
 
 impl DrFilter {
     /// A filter that starts on the first EKF position it is given.
@@ -213,7 +214,8 @@ impl DrFilter {
         }
         if dt_us > self.cfg.max_step_us {
             // an IMU gap: bridge it at constant velocity (up to 5 s), uncertainty growing as
-            // if the acceleration were unknown
+            // if the acceleration were unknown; the network's run of disagreement is stale
+            self.over_gate_run = 0;
             let dt = dt_us.min(5_000_000) as f64 * 1e-6 * self.time_scale;
             for ax in axes.iter_mut() {
                 let b = ax.x[2];
@@ -291,6 +293,32 @@ impl DrFilter {
                 ax.p[2][0] = 0.0;
             }
         }
+    }
+
+    /// Re-anchor: the position at engine time `t_anchor_us` was `pos_ne_m` (the EKF's at the
+    /// last good GNSS report); move to it plus the filter's own velocity integrated since.
+    /// For a loss confirmed late (a GNSS glitch the EKF followed meanwhile) this drops what
+    /// the EKF took in after the anchor.
+    pub fn rewind_to(&mut self, t_anchor_us: u64, pos_ne_m: [f64; 2], pos_sigma_m: f64) {
+        if !pos_ne_m.iter().all(|v| v.is_finite()) || self.axes.is_none() {
+            return;
+        }
+        let mut d = [0.0; 2];
+        let mut prev: Option<(u64, [f64; 2])> = None;
+        for &(t, v) in self.vel_history.iter().filter(|(t, _)| *t >= t_anchor_us) {
+            if let Some((tp, vp)) = prev {
+                let dt = t.saturating_sub(tp) as f64 * 1e-6 * self.time_scale;
+                d[0] += 0.5 * (v[0] + vp[0]) * dt;
+                d[1] += 0.5 * (v[1] + vp[1]) * dt;
+            }
+            prev = Some((t, v));
+        }
+        self.reposition([pos_ne_m[0] + d[0], pos_ne_m[1] + d[1]], pos_sigma_m);
+    }
+
+    /// Forget the network's recent disagreement (after a gap its windows are not comparable).
+    pub fn clear_disagreement(&mut self) {
+        self.over_gate_run = 0;
     }
 
     /// The velocity the filter had at `t_us` (from its history; the current one if later).
@@ -562,6 +590,34 @@ mod tests {
         assert!((v - 4.0).abs() < 0.05, "1 m/s² for 4 physical s: {v} m/s");
         let p = f.position_ne_m(1_000_000).unwrap()[0];
         assert!((p - 8.0).abs() < 0.1, "½·1·4² = 8 m: {p}");
+    }
+
+    #[test]
+    fn rewind_drops_what_came_after_the_anchor() {
+        // 2 m/s north; at 5 s the EKF jumps 25 m east (a GNSS glitch it took in) and the filter
+        // follows it; re-anchored at 4 s the estimate is the true path again
+        let mut f = DrFilter::new(FilterConfig::default());
+        f.ekf_update(0, [0.0, 0.0], [2.0, 0.0]);
+        run(
+            &mut f,
+            0,
+            7_000_000,
+            |_| [0.0, 0.0],
+            |f, t| {
+                if t % 100_000 == 0 {
+                    let s = t as f64 * 1e-6;
+                    let east = if s >= 5.0 { 25.0 } else { 0.0 };
+                    f.ekf_update(t, [2.0 * s, east], [2.0, 0.0]);
+                }
+            },
+        );
+        assert!(
+            f.position_ne_m(7_000_000).unwrap()[1] > 10.0,
+            "followed the glitch"
+        );
+        f.rewind_to(4_000_000, [8.0, 0.0], 0.2);
+        let p = f.position_ne_m(7_000_000).unwrap();
+        assert!((p[0] - 14.0).abs() < 1.0 && p[1].abs() < 3.0, "{p:?}");
     }
 
     #[test]

@@ -194,6 +194,8 @@ pub struct Engine {
     awaiting_approval: bool,
     /// Dead reckoning was judged untrusted in this run (latched until back on GNSS).
     untrusted: bool,
+    /// Since when σ has been over the untrusted limit (it must stay there).
+    sigma_over_since_us: Option<u64>,
     last_vpe_pos: Option<[f64; 3]>,
     last_t_us: u64,
 }
@@ -226,6 +228,7 @@ impl Engine {
             deny_lifted: false,
             awaiting_approval: false,
             untrusted: false,
+            sigma_over_since_us: None,
             last_vpe_pos: None,
             last_t_us: 0,
         }
@@ -556,6 +559,7 @@ impl Engine {
     fn check_trust(&mut self, t_us: u64, out: &mut Vec<Output>) {
         if self.nav.mode() == NavMode::Tracking {
             self.untrusted = false;
+            self.sigma_over_since_us = None;
             return;
         }
         if self.untrusted {
@@ -563,7 +567,14 @@ impl Engine {
         }
         let sigma = self.nav.sigma_h_m(t_us);
         let run = self.nav.stats().disagreement_run;
-        let why = if sigma > self.cfg.untrusted_sigma_m {
+        // σ must stay over the limit for a second: one window's widening is no verdict
+        let since = if sigma > self.cfg.untrusted_sigma_m {
+            *self.sigma_over_since_us.get_or_insert(t_us)
+        } else {
+            self.sigma_over_since_us = None;
+            u64::MAX
+        };
+        let why = if t_us.saturating_sub(since) >= 1_000_000 && since != u64::MAX {
             format!("sigma {sigma:.0}m")
         } else if run >= self.cfg.untrusted_windows {
             "model vs IMU".to_string()

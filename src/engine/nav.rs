@@ -536,6 +536,10 @@ impl Navigator {
         };
         self.mode = NavMode::DeadReckoning;
         self.anchor_at(t_anchor, pos, last_good.map(|g| g.1));
+        // the filter tracked the EKF up to now; what the EKF took in since the last good report
+        // (a glitch it followed) goes: back to the anchor, forward with the filter's velocity
+        self.filter
+            .rewind_to(t_anchor, [pos[0], pos[1]], self.cfg.error.anchor_sigma_m);
         true
     }
 
