@@ -159,7 +159,17 @@ pub struct DrFilter {
     /// Physical (autopilot) seconds per engine second: 1 on a vehicle, N for a SITL run at
     /// speed-up N, whose sensor clock runs N times faster than the host's.
     time_scale: f64,
+    /// Since when the EKF's position has disagreed with ours by more than a jump (its reset
+    /// onto a glitching GNSS, say); a disagreement that lasts is taken over.
+    ekf_jump_since_us: Option<u64>,
+    /// Take the EKF's next position as it is (after our own switch back to GNSS).
+    follow_next_ekf: bool,
 }
+
+/// An EKF position this far from ours is a jump (a reset), not a measurement, m.
+const EKF_JUMP_M: f64 = 5.0;
+/// A jump that lasts this long is the EKF's new frame, taken over, µs.
+const EKF_JUMP_ACCEPT_US: u64 = 3_000_000;
 
 /// How much velocity history is kept, µs: more than one window, and enough to re-anchor
 /// at the last good GNSS report when a loss is only confirmed seconds later (a glitch).
@@ -176,7 +186,20 @@ impl DrFilter {
             nis: std::collections::VecDeque::with_capacity(16),
             over_gate_run: 0,
             time_scale: 1.0,
+            ekf_jump_since_us: None,
+            follow_next_ekf: false,
         }
+    }
+
+    /// The EKF is about to move to another frame on purpose (we switched it back to GNSS):
+    /// take its next position as it is.
+    pub fn follow_next_ekf(&mut self) {
+        self.follow_next_ekf = true;
+    }
+
+    /// True while the EKF's position has jumped away from ours and not been taken over yet.
+    pub fn ekf_jumped(&self) -> bool {
+        self.ekf_jump_since_us.is_some()
     }
 
     /// Physical seconds per engine second (the inverse of the IMU clock's measured rate).
@@ -274,6 +297,26 @@ impl DrFilter {
                 self.t_us = t_us;
             }
             Some(axes) => {
+                let d = (pos_ne_m[0] - axes[0].x[0]).hypot(pos_ne_m[1] - axes[1].x[0]);
+                let follow = std::mem::take(&mut self.follow_next_ekf);
+                if d > EKF_JUMP_M && !follow {
+                    // a jump: the EKF reset its position (e.g. onto a GNSS glitch). Keep our
+                    // frame for now, and take the EKF's over only if it lasts.
+                    let since = *self.ekf_jump_since_us.get_or_insert(t_us);
+                    if t_us.saturating_sub(since) < EKF_JUMP_ACCEPT_US {
+                        for (k, ax) in axes.iter_mut().enumerate() {
+                            ax.update(1, vel_ne_mps[k], rv, true);
+                        }
+                        return;
+                    }
+                }
+                self.ekf_jump_since_us = None;
+                if d > EKF_JUMP_M {
+                    for (k, ax) in axes.iter_mut().enumerate() {
+                        ax.x[0] = pos_ne_m[k];
+                        ax.p[0][0] = rp;
+                    }
+                }
                 for (k, ax) in axes.iter_mut().enumerate() {
                     ax.update(0, pos_ne_m[k], rp, true);
                     ax.update(1, vel_ne_mps[k], rv, true);
@@ -593,9 +636,39 @@ mod tests {
     }
 
     #[test]
+    fn an_ekf_position_jump_is_held_off_then_taken_over_if_it_lasts() {
+        let mut f = DrFilter::new(FilterConfig::default());
+        f.ekf_update(0, [0.0, 0.0], [0.0, 0.0]);
+        run(
+            &mut f,
+            0,
+            6_000_000,
+            |_| [0.0, 0.0],
+            |f, t| {
+                if t % 100_000 == 0 {
+                    // the EKF jumps 25 m east at 1 s and stays there
+                    let east = if t >= 1_000_000 { 25.0 } else { 0.0 };
+                    f.ekf_update(t, [0.0, east], [0.0, 0.0]);
+                    if (1_100_000..3_900_000).contains(&t) {
+                        assert!(f.ekf_jumped());
+                        assert!(f.position_ne_m(t).unwrap()[1].abs() < 1.0, "held at {t}");
+                    }
+                }
+            },
+        );
+        assert!(!f.ekf_jumped());
+        assert!((f.position_ne_m(6_000_000).unwrap()[1] - 25.0).abs() < 0.5);
+        // a jump we asked for (switch back to GNSS) is followed at once
+        f.follow_next_ekf();
+        f.ekf_update(6_100_000, [40.0, 25.0], [0.0, 0.0]);
+        assert!((f.position_ne_m(6_100_000).unwrap()[0] - 40.0).abs() < 0.5);
+    }
+
+    #[test]
     fn rewind_drops_what_came_after_the_anchor() {
-        // 2 m/s north; at 5 s the EKF jumps 25 m east (a GNSS glitch it took in) and the filter
-        // follows it; re-anchored at 4 s the estimate is the true path again
+        // 2 m/s north; from 5 s the EKF drifts 4 m east (a slow GNSS glitch it took in, under
+        // the jump threshold) and the filter follows; re-anchored at 4 s the estimate is the
+        // true path again
         let mut f = DrFilter::new(FilterConfig::default());
         f.ekf_update(0, [0.0, 0.0], [2.0, 0.0]);
         run(
@@ -606,18 +679,18 @@ mod tests {
             |f, t| {
                 if t % 100_000 == 0 {
                     let s = t as f64 * 1e-6;
-                    let east = if s >= 5.0 { 25.0 } else { 0.0 };
+                    let east = if s >= 5.0 { (s - 5.0) * 2.0 } else { 0.0 };
                     f.ekf_update(t, [2.0 * s, east], [2.0, 0.0]);
                 }
             },
         );
         assert!(
-            f.position_ne_m(7_000_000).unwrap()[1] > 10.0,
+            f.position_ne_m(7_000_000).unwrap()[1] > 1.0,
             "followed the glitch"
         );
         f.rewind_to(4_000_000, [8.0, 0.0], 0.2);
         let p = f.position_ne_m(7_000_000).unwrap();
-        assert!((p[0] - 14.0).abs() < 1.0 && p[1].abs() < 3.0, "{p:?}");
+        assert!((p[0] - 14.0).abs() < 1.0 && p[1].abs() < 1.5, "{p:?}");
     }
 
     #[test]

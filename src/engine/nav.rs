@@ -538,8 +538,10 @@ impl Navigator {
         self.anchor_at(t_anchor, pos, last_good.map(|g| g.1));
         // the filter tracked the EKF up to now; what the EKF took in since the last good report
         // (a glitch it followed) goes: back to the anchor, forward with the filter's velocity
-        self.filter
-            .rewind_to(t_anchor, [pos[0], pos[1]], self.cfg.error.anchor_sigma_m);
+        if !self.filter.ekf_jumped() {
+            self.filter
+                .rewind_to(t_anchor, [pos[0], pos[1]], self.cfg.error.anchor_sigma_m);
+        }
         true
     }
 
@@ -584,6 +586,8 @@ impl Navigator {
 
     /// Blend finished (or skipped): back to tracking the EKF, with a reset.
     pub fn finish_recovery(&mut self) {
+        // the EKF moves to the GNSS frame on purpose now
+        self.filter.follow_next_ekf();
         self.mode = NavMode::Tracking;
         self.anchor = None;
         self.blend_offset_m = [0.0; 2];
