@@ -635,6 +635,7 @@ def main():
     ap.add_argument("--report-only", action="store_true",
                     help="fly nothing: rebuild table.md and the plots from OUT/CASE/*/result.json")
     args = ap.parse_args()
+    args.out = os.path.abspath(args.out)
     if args.report_only:
         return report_only(args)
     sg.check_namespace()

@@ -68,6 +68,8 @@ class Sitl:
     """One ArduCopter SITL process (run-sitl.sh), parameters from boot."""
 
     def __init__(self, workdir, params, speedup=1, instance=0, wipe=True):
+        # absolute: run-sitl.sh changes into the work directory before it writes the pid files
+        workdir = os.path.abspath(workdir)
         self.workdir = workdir
         self.speedup = speedup
         self.instance = instance
