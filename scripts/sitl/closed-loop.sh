@@ -11,7 +11,13 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 SHARED=${QUADPOSNET_SHARED:-$(cd .. && pwd)/shared}
 if [ "${1:-}" = "--list" ]; then
-    python3 -c 'import sys; sys.path.insert(0, "scripts/sitl"); import closed_loop as c; [print(f"{k:20s} {v[\"doc\"]}") for k, v in c.CASES.items()]'
+    python3 - <<'PY'
+import sys
+sys.path.insert(0, "scripts/sitl")
+import closed_loop
+for name, case in closed_loop.CASES.items():
+    print(name.ljust(20), case["doc"])
+PY
     exit 0
 fi
 if [ ! -x "$SHARED/tools/ardupilot-sitl/arducopter" ]; then

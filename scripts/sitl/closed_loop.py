@@ -44,7 +44,7 @@ CASES = {
                       outage_s=40, link_drop=(10.0, 4.0)),
     "speedup4": dict(doc="the nominal flight at SITL speed-up 4 (FC time != host time)",
                      outage_s=40, speedup=4),
-    "long-outage": dict(doc="120 s outage: sigma crosses the trajectory's abort limit",
+    "long-outage": dict(doc="120 s outage: sigma may cross the abort (10 m) and untrusted (15 m) limits",
                         outage_s=120, after_s=20),
 }
 
