@@ -583,6 +583,15 @@ def check(r, case, speedup):
     return bad
 
 
+def write_report(results, dirs, case_dir, case):
+    """The table (stdout and table.md) and the plots of one case's flights."""
+    md = table(results, case)
+    print(md)
+    with open(os.path.join(case_dir, "table.md"), "w") as f:
+        f.write(md + "\n")
+    plots(dirs, case_dir, case)
+
+
 def report_only(args):
     """Table and plots from flights already flown (e.g. variants flown in separate runs)."""
     case_dir = os.path.join(args.out, args.case)
@@ -597,11 +606,7 @@ def report_only(args):
     if not results:
         print(f"no result.json under {case_dir}")
         return 1
-    md = table(results, args.case)
-    print(md)
-    with open(os.path.join(case_dir, "table.md"), "w") as f:
-        f.write(md + "\n")
-    plots(dirs, case_dir, args.case)
+    write_report(results, dirs, case_dir, args.case)
     return 0
 
 
@@ -674,11 +679,7 @@ def main():
     if c.get("ground_reboot"):
         print(json.dumps(results, indent=1))
         return 0
-    md = table(results, args.case)
-    print(md)
-    with open(os.path.join(case_dir, "table.md"), "w") as f:
-        f.write(md + "\n")
-    plots(dirs, case_dir, args.case)
+    write_report(results, dirs, case_dir, args.case)
     if args.check:
         sp = c.get("speedup", args.speedup)
         bad = [f"{r['variant']}: {b}" for r in results if r["variant"].startswith("daemon")
