@@ -3,6 +3,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+echo "== test dependencies (pymavlink, matplotlib) in target/pyenv"
+# the judge tests run, never skip: the same here as in CI. The venv's python3 comes first on
+# PATH, so every test and script that runs python3 gets the pinned packages.
+PYENV=$(bash scripts/setup-test-deps.sh | tail -n 1)
+export PATH="$PYENV/bin:$PATH" PYTHON="$PYENV/bin/python" QUADPOSNET_REQUIRE_PYMAVLINK=1
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 

@@ -198,6 +198,9 @@ pub struct GnssSection {
     pub ekf_confirm_ms: u64,
     /// Good for this long before GNSS is trusted again, ms.
     pub recover_hold_ms: u64,
+    /// A fix this far (or 3 σ of our estimate, if more) from where the inertial estimate
+    /// puts it is a jump (a glitch, a spoofer), m; 0 = no check.
+    pub jump_gate_m: f64,
     /// Also use EKF_STATUS_REPORT / ESTIMATOR_STATUS (GPS glitch, lost absolute position).
     pub use_estimator_flags: bool,
     /// Field trials: deny GNSS to the daemon this many seconds after start (0 = never).
@@ -216,6 +219,7 @@ impl Default for GnssSection {
             confirm_ms: 300,
             ekf_confirm_ms: 2000,
             recover_hold_ms: 3000,
+            jump_gate_m: 5.0,
             use_estimator_flags: true,
             deny_after_s: 0.0,
             deny_until_s: 0.0,
@@ -798,6 +802,7 @@ impl Config {
                 ekf_confirm_us: ms(g.ekf_confirm_ms),
                 recover_hold_us: ms(g.recover_hold_ms),
                 use_estimator_flags: g.use_estimator_flags,
+                jump_gate_m: g.jump_gate_m,
             },
             nav: nav::NavConfig {
                 estimator: match self.vision.estimator {

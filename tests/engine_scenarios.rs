@@ -359,17 +359,26 @@ fn receive_time_going_backwards_and_imu_gaps_do_not_break_dr() {
     assert!(r.engine.nav().window_stats().unwrap().gaps >= 1);
 }
 
+/// A reboot mid dead reckoning: the new EKF has no position of its own (no LOCAL_POSITION_NED
+/// for 5 s, EKF_STATUS_REPORT flags 0 for 3 s). Dead reckoning goes on in the old frame without
+/// a gap or a reset, and set 2 is selected again only once the new EKF runs (a 42007 sent into
+/// a booting autopilot is ACKed and lost: seen on ArduCopter 4.5.5 SITL).
 #[test]
-fn autopilot_reboot_mid_dr_reanchors_with_a_reset() {
+fn autopilot_reboot_mid_dr_keeps_the_frame_and_reselects_extnav_once_the_ekf_runs() {
+    let reboot_us = T0 + 20_000_000;
     let mut inputs = straight_flight(30.0, 2.0, |t| t < 10.0, false);
-    // from 20 s on the autopilot's boot clock restarts near zero
+    inputs.retain(|(t, i)| {
+        !(matches!(i, Input::LocalPosition(_)) && (reboot_us..reboot_us + 5_000_000).contains(t))
+    });
     for (t, i) in inputs.iter_mut() {
-        if *t >= T0 + 20_000_000 {
+        if *t >= reboot_us {
+            // the autopilot's boot clock restarts near zero
             let shift = 24_000_000u64;
             match i {
                 Input::Imu(s) => s.sensor_t_us -= shift,
                 Input::Attitude(a) => a.boot_t_us -= shift,
                 Input::LocalPosition(p) => p.boot_t_us -= shift,
+                Input::EkfStatus(e) if *t < reboot_us + 3_000_000 => e.flags = 0,
                 _ => {}
             }
         }
@@ -389,15 +398,35 @@ fn autopilot_reboot_mid_dr_reanchors_with_a_reset() {
         .collect();
     assert!(texts.iter().any(|t| t.contains("rebooted")), "{texts:?}");
     let v = vpes(&r);
-    let before = v
+    let before = v.iter().rev().find(|(t, _)| *t < reboot_us).unwrap().1;
+    // no VPE gap through the reboot, and no reset: the EKF takes our frame
+    assert!(v.windows(2).all(|w| w[1].0 - w[0].0 < 200_000));
+    assert!(v
+        .iter()
+        .filter(|(t, _)| *t >= reboot_us)
+        .all(|(_, e)| e.reset_counter == before.reset_counter));
+    let (t_mid, mid) = v
         .iter()
         .rev()
-        .find(|(t, _)| *t < T0 + 20_000_000)
-        .unwrap()
-        .1
-        .reset_counter;
-    let after = v.last().unwrap().1.reset_counter;
-    assert_ne!(before, after, "re-anchor must bump reset_counter");
+        .find(|(t, _)| *t < reboot_us + 5_000_000)
+        .unwrap();
+    let truth = 2.0 * (*t_mid - T0) as f64 * 1e-6;
+    assert!(
+        (mid.pos_ned_m[0] as f64 - truth).abs() < 2.0,
+        "{} vs {truth}",
+        mid.pos_ned_m[0]
+    );
+    let sets: Vec<(u64, f32)> = source_set_commands(&r)
+        .into_iter()
+        .filter(|(t, _)| *t >= reboot_us)
+        .collect();
+    assert!(
+        !sets.is_empty()
+            && sets
+                .iter()
+                .all(|(t, s)| *s == 2.0 && *t >= reboot_us + 3_000_000),
+        "set 2 once the new EKF runs (3 s after the reboot): {sets:?}"
+    );
     assert_eq!(r.engine.nav().mode(), NavMode::DeadReckoning);
 }
 
@@ -698,4 +727,138 @@ fn a_model_that_turns_against_the_imu_in_dr_is_rejected_and_judged_untrusted() {
         .map(|(t, e)| (e.pos_ned_m[0] as f64 - 3.0 * (*t - T0) as f64 * 1e-6).abs())
         .fold(0.0, f64::max);
     assert!(worst < 3.0, "the VPE was {worst} m off before it stopped");
+}
+
+/// A GNSS glitch: the receiver keeps a good 3D fix but its position jumps 25 m east for 20 s,
+/// while the EKF (LOCAL_POSITION_NED here) does not follow it. The daemon must see the jump
+/// against its own estimate within two fixes, dead-reckon through it (not blend towards the
+/// glitched fixes), and come back once the fixes agree again. ArduCopter SITL, for comparison,
+/// took a 25 m `SIM_GPS_GLITCH` in within about a second.
+#[test]
+fn a_gnss_jump_is_a_loss_until_the_fixes_agree_again() {
+    use quadposnet::engine::gnss::LossReason;
+    let (glitch_from_us, glitch_to_us) = (T0 + 15_000_000, T0 + 35_000_000);
+    let east_deg = (25.0f64 / (6_378_137.0 * (-35.363261f64).to_radians().cos())).to_degrees();
+    let mut inputs = straight_flight(48.0, 2.0, |_| true, true);
+    for (t, i) in inputs.iter_mut() {
+        if let Input::Gnss(f) = i {
+            if (glitch_from_us..glitch_to_us).contains(t) {
+                f.lon_deg += east_deg;
+            }
+        }
+    }
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let sets = source_set_commands(&r);
+    assert!(
+        sets.first().is_some_and(
+            |(t, s)| *s == 2.0 && (glitch_from_us..glitch_from_us + 600_000).contains(t)
+        ),
+        "set 2 within two fixes of the jump: {sets:?}"
+    );
+    let lost_reason = r.outputs.iter().find_map(|(_, o)| match o {
+        Output::Event(e) if e.contains("-> Lost") => Some(e.clone()),
+        _ => None,
+    });
+    assert!(
+        lost_reason
+            .as_deref()
+            .is_some_and(|e| e.contains(&format!("{:?}", LossReason::Jump))),
+        "{lost_reason:?}"
+    );
+    // through the glitch the VPE stays on the vehicle (north at 2 m/s, east 0), never east
+    let v = vpes(&r);
+    for (t, e) in v
+        .iter()
+        .filter(|(t, _)| (glitch_from_us..glitch_to_us).contains(t))
+    {
+        let truth_n = 2.0 * (*t - T0) as f64 * 1e-6;
+        assert!(
+            (e.pos_ned_m[0] as f64 - truth_n).abs() < 2.0 && (e.pos_ned_m[1] as f64).abs() < 2.0,
+            "VPE {:?} at {} s",
+            e.pos_ned_m,
+            (*t - T0) as f64 * 1e-6
+        );
+    }
+    // back on GNSS after the glitch (set 1 again) and tracking at the end
+    assert!(
+        sets.iter().any(|(t, s)| *s == 1.0 && *t > glitch_to_us),
+        "back on set 1 after the glitch: {sets:?}"
+    );
+    assert_eq!(r.engine.nav().mode(), NavMode::Tracking);
+}
+
+/// A switch back to GPS that the EKF does not take at once (seen on ArduCopter 4.5.5 SITL after
+/// a reboot without GNSS: its EKF sets an origin, and takes GPS, only about 10 s after the fix
+/// returns): failed once, said once, tried again every 5 s until confirmed.
+#[test]
+fn a_failed_switch_back_to_gps_is_retried_until_confirmed() {
+    let mut inputs = straight_flight(50.0, 2.0, |t| !(10.0..20.0).contains(&t), true);
+    // nothing fused (the test ratio frozen) for 10 s after the fix returns
+    for (t, i) in inputs.iter_mut() {
+        if let Input::EkfStatus(e) = i {
+            if (T0 + 20_000_000..T0 + 36_000_000).contains(t) {
+                e.pos_horiz_variance = 0.5;
+            }
+        }
+    }
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let t = texts(&r);
+    let fails = t.iter().filter(|(_, s)| s.contains("not on set 1")).count();
+    assert_eq!(fails, 1, "said once: {t:?}");
+    let confirmed = t
+        .iter()
+        .find(|(t, s)| s.contains("EKF on GPS") && *t > T0 + 20_000_000)
+        .map(|(t, _)| (*t - T0) as f64 * 1e-6);
+    assert!(
+        confirmed.is_some_and(|c| c > 36.0 && c < 44.0),
+        "confirmed by a retry once the EKF fuses GPS: {confirmed:?} {t:?}"
+    );
+    let set1 = source_set_commands(&r)
+        .iter()
+        .filter(|(_, s)| *s == 1.0)
+        .count();
+    assert!(set1 >= 5, "first attempt (up to 4 sends) and retries: {set1}");
+}
+
+/// On the ground, disarmed, the EKF's "GPS glitch" flag is not a GNSS loss: after landing in
+/// wind ArduCopter SITL switched EKF lanes, reset yaw and raised it every few seconds, and dead
+/// reckoning there (a model on a landed airframe) fed a loop of switches. A real loss of the fix
+/// still counts (the reboot case: the ground is where an autopilot reboots).
+#[test]
+fn disarmed_the_ekf_glitch_flag_is_not_a_loss_but_a_lost_fix_is() {
+    let inputs = |fix_lost: bool| {
+        let mut v = straight_flight(30.0, 0.0, |t| !(fix_lost && t >= 15.0), true);
+        for (t, i) in v.iter_mut() {
+            match i {
+                Input::Heartbeat(h) => h.base_mode = 1, // disarmed
+                Input::EkfStatus(e) if *t >= T0 + 15_000_000 && !fix_lost => e.flags |= 0x8000,
+                _ => {}
+            }
+        }
+        v
+    };
+    let flags_only = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([0.0; 3])),
+        &inputs(false),
+    );
+    assert!(
+        source_set_commands(&flags_only).is_empty(),
+        "{:?}",
+        texts(&flags_only)
+    );
+    let lost = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([0.0; 3])),
+        &inputs(true),
+    );
+    assert!(source_set_commands(&lost).iter().any(|(_, s)| *s == 2.0));
 }

@@ -28,7 +28,9 @@ if ! unshare -n true 2>/dev/null; then
     echo "SKIP closed loop: unshare -n is not permitted here (needs root or user namespaces)"
     exit 77
 fi
-python3 -c 'import pymavlink' 2>/dev/null || { echo "closed loop needs pymavlink: bash scripts/setup-test-deps.sh" >&2; exit 1; }
+# pymavlink and matplotlib, pinned, in the project's venv (target/pyenv)
+PYENV=$(bash scripts/setup-test-deps.sh | tail -n 1)
+export PATH="$PYENV/bin:$PATH"
 if [ -z "${SKIP_BUILD:-}" ]; then
     cargo build --release --locked --bin quadposnet
 fi

@@ -252,31 +252,87 @@ def arm_and_takeoff(gcs, alt_m):
 
 
 def fly_ground_reboot(gcs, sitl, times):
-    """Deny GNSS to the daemon on the ground (31010), reboot the autopilot, watch the switch."""
+    """GNSS cut on the ground (the daemon dead-reckons, EKF on ExtNav), then the autopilot
+    reboots: it comes back without GNSS, on source set 1, with no position of its own.
+
+    FC times after the reboot are on the new boot clock; `times` keeps both ("*_new" keys)."""
     gcs.wait_fc(5.0)
     times["cut"] = gcs.fc_s()
-    if gcs.command(DAEMON, 31010, 1) != 0:
-        raise RuntimeError("the daemon refused 31010")
-    gcs.wait_fc(8.0)
-    times["reboot"] = gcs.fc_s()
-    gcs.ev("reboot_command", result=gcs.command((1, 1), 246, 1, ack_timeout_s=2.0))
-    gcs.wait(lambda g: any(e["kind"] == "fc_clock_reset" for e in g.events), 60,
-             "the autopilot to come back")
-    times["rebooted"] = gcs.fc_s()
-    gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+    gcs.set_param("SIM_GPS_DISABLE", 1)
+    gcs.ev("gnss_cut")
     n0 = len(gcs.texts)
+    gcs.wait(lambda g: any("EKF on ExtNav" in t[3] and t[1] == "1/197" for t in g.texts[n0:]),
+             30, "the daemon to put the EKF on ExtNav ('QPN: EKF on ExtNav')")
+    times["extnav"] = gcs.fc_s()
+    gcs.wait_fc(5.0)
+    times["reboot"] = gcs.fc_s()
+    n_pre = len(gcs.lpn)
+    n1 = len(gcs.texts)
+    gcs.ev("reboot_command", result=gcs.command((1, 1), 246, 1, ack_timeout_s=2.0))
+    host_reboot = time.monotonic()
+    # the re-exec'd autopilot streams only its defaults: no timed messages until asked again
+    gcs.wait(lambda g: any(t[1] == "1/1" and "ArduPilot Ready" in t[3] for t in g.texts[n1:]),
+             60, "the rebooted autopilot ('ArduPilot Ready')")
+    gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+    gcs.wait(lambda g: any(e["kind"] == "fc_clock_reset" for e in g.events), 30,
+             "the new boot clock")
+    times["rebooted_host_s"] = round(time.monotonic() - host_reboot, 2)
+    times["rebooted_new"] = gcs.fc_s()
     try:
-        gcs.wait(lambda g: any("ExtNav" in t[3] and t[1] == "1/197" for t in g.texts[n0:]),
+        gcs.wait(lambda g: any("EKF on ExtNav" in t[3] and t[1] == "1/197"
+                               for t in g.texts[n1:]),
                  60, "the daemon to put the rebooted EKF on ExtNav again")
-        times["reselected"] = gcs.fc_s()
+        times["reselected_new"] = gcs.fc_s()
     except TimeoutError as e:
         gcs.ev("reselect_timeout", error=str(e))
-    gcs.wait_fc(10.0)
-    times["restore"] = gcs.fc_s()
-    gcs.command(DAEMON, 31010, 0)
-    gcs.wait_fc(10.0)
-    times["end"] = gcs.fc_s()
+    gcs.wait_fc(15.0)
+    times["restore_new"] = gcs.fc_s()
+    gcs.set_param("SIM_GPS_DISABLE", 0)
+    gcs.ev("gnss_restore")
+    n2 = len(gcs.texts)
+    try:
+        gcs.wait(lambda g: any("EKF on GPS" in t[3] and t[1] == "1/197" for t in g.texts[n2:]),
+                 120, "the daemon to put the EKF back on GPS")
+        times["back_on_gps_new"] = gcs.fc_s()
+    except TimeoutError as e:
+        gcs.ev("back_on_gps_timeout", error=str(e))
+    gcs.wait_fc(5.0)
+    times["end_new"] = gcs.fc_s()
+    times["_lpn_before"] = gcs.lpn[n_pre - 1] if n_pre else None
+    times["_texts_from"] = n1
     return times
+
+
+def analyse_ground_reboot(gcs, times, variant):
+    """What the rebooted EKF did with the daemon's VPE (FC seconds of each boot)."""
+    r = {"variant": variant,
+         "t_extnav_after_cut": round(times["extnav"] - times["cut"], 2),
+         "reboot_host_s": times.get("rebooted_host_s")}
+    before = times.pop("_lpn_before", None)
+    n_texts = times.pop("_texts_from", 0)
+    t_new = times.get("rebooted_new")
+    if "reselected_new" in times and t_new is not None:
+        r["t_reselected_after_back"] = round(times["reselected_new"] - t_new, 2)
+    else:
+        r["error"] = "the daemon did not put the rebooted EKF on ExtNav"
+    after = [row for row in gcs.lpn if t_new is not None and row[0] >= t_new
+             and row[0] <= times.get("restore_new", 1e9)]
+    r["lpn_after_reboot"] = len(after)
+    if before is not None and after:
+        # on the ground the vehicle does not move: the new EKF should sit where the old one was
+        r["ekf_step_m"] = round(math.hypot(after[-1][1] - before[1], after[-1][2] - before[2]), 2)
+    vpe_after = [v for v in gcs.vpe if t_new is not None and v[0] >= t_new]
+    if after and vpe_after:
+        last = after[-1]
+        v = min(vpe_after, key=lambda v: abs(v[0] - last[0]))
+        r["ekf_minus_vpe_m"] = round(math.hypot(last[1] - v[1], last[2] - v[2]), 2)
+    if "back_on_gps_new" in times:
+        r["t_back_on_gps_after_restore"] = round(times["back_on_gps_new"] -
+                                                 times["restore_new"], 2)
+    r["daemon_texts_after_reboot"] = [f"{t[0]:.1f} {t[3]}" for t in gcs.texts[n_texts:]
+                                      if t[1] == "1/197"][:12]
+    r["modes"] = [m[1] for m in gcs.modes]
+    return r
 
 
 # ------------------------------------------------------------------------------- analysis
@@ -663,7 +719,7 @@ def main():
         try:
             gcs, times, _sitl, _d = fly(args.case, v, args, d)
             if c.get("ground_reboot"):
-                r = {"variant": v, **{k: round(x - times['cut'], 2) for k, x in times.items()}}
+                r = analyse_ground_reboot(gcs, times, v)
             else:
                 rows = plan(args, os.path.join(d, "daemon.toml"), d)
                 plan_vmax = max(math.hypot(r_[4], r_[5]) for r_ in rows)
@@ -678,7 +734,14 @@ def main():
         dirs.append((v, d))
     if c.get("ground_reboot"):
         print(json.dumps(results, indent=1))
-        return 0
+        bad = [f"{r['variant']}: {r['error']}" for r in results if "error" in r]
+        for r in results:
+            if r.get("ekf_minus_vpe_m") is None or r["ekf_minus_vpe_m"] > 1.0:
+                bad.append(f"{r['variant']}: the rebooted EKF does not follow the VPE "
+                           f"({r.get('ekf_minus_vpe_m')} m)")
+        for b in bad:
+            print("FAIL", b)
+        return 1 if (bad and args.check) else 0
     write_report(results, dirs, case_dir, args.case)
     if args.check:
         sp = c.get("speedup", args.speedup)

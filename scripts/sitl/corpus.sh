@@ -26,5 +26,7 @@ if ! unshare -n true 2>/dev/null; then
     echo "SKIP corpus: unshare -n is not permitted here (needs root or user namespaces)"
     exit 77
 fi
-python3 -c 'import pymavlink' 2>/dev/null || { echo "corpus needs pymavlink: bash scripts/setup-test-deps.sh" >&2; exit 1; }
+# pymavlink and matplotlib, pinned, in the project's venv (target/pyenv)
+PYENV=$(bash scripts/setup-test-deps.sh | tail -n 1)
+export PATH="$PYENV/bin:$PATH"
 exec unshare -n bash -c 'ip link set lo up && exec python3 scripts/sitl/corpus.py "$@"' corpus "$@"

@@ -32,6 +32,8 @@ pub struct GnssConfig {
     /// Those flags must hold this long before they mean a loss, µs: ArduPilot raises "GPS
     /// glitching" for about a second at an EKF lane switch (measured in SITL, after landing).
     pub ekf_confirm_us: u64,
+    /// A fix this far from the daemon's own estimate (or 3 σ of it) is a jump, m; 0 = off.
+    pub jump_gate_m: f64,
 }
 
 impl Default for GnssConfig {
@@ -45,6 +47,7 @@ impl Default for GnssConfig {
             recover_hold_us: 3_000_000,
             use_estimator_flags: true,
             ekf_confirm_us: 2_000_000,
+            jump_gate_m: 5.0,
         }
     }
 }
@@ -81,6 +84,9 @@ pub enum LossReason {
     EkfNoAbsPosition,
     /// Denied by the operator (ground-station command, CLI or config).
     ManualDenial,
+    /// The fix jumped away from where the daemon's inertial estimate says the vehicle is
+    /// (a glitch or a spoofer: the receiver itself reports a good fix).
+    Jump,
 }
 
 /// A state change, with its cause.
@@ -111,6 +117,8 @@ pub struct GnssMonitor {
     /// The EKF's flags speak about GNSS only while it navigates on GNSS; on our VPE (source
     /// set 2) "no absolute position" is about us, and must not count as a GNSS loss.
     ekf_on_gnss: bool,
+    /// The next fix disagrees with the daemon's own estimate (see [`LossReason::Jump`]).
+    jumped: bool,
 }
 
 impl GnssMonitor {
@@ -127,7 +135,13 @@ impl GnssMonitor {
             last_reason: None,
             last_good_fix: None,
             ekf_on_gnss: true,
+            jumped: false,
         }
+    }
+
+    /// Say whether the fix about to be fed disagrees with the daemon's own estimate.
+    pub fn set_jumped(&mut self, jumped: bool) {
+        self.jumped = jumped;
     }
 
     /// Say whether the autopilot's EKF navigates on GNSS (its flags then count) or not (on
@@ -253,7 +267,10 @@ impl GnssMonitor {
         let verdict = match input {
             Input::Gnss(f) => {
                 self.last_report_us = Some(t_us);
-                let v = self.judge(f).or(self.estimator_bad);
+                let v = self
+                    .judge(f)
+                    .or(self.estimator_bad)
+                    .or(self.jumped.then_some(LossReason::Jump));
                 if v.is_none() {
                     self.last_good_fix = Some((t_us, *f));
                 }

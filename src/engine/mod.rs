@@ -37,7 +37,9 @@ use rates::{RateEvent, RatePlan, RateRequester};
 use regressor::Regressor;
 use std::collections::VecDeque;
 use switching::{SourceSet, SourceSwitcher, SwitchConfig, SwitchEvent, SwitchState};
-use types::{AutopilotKind, CommandIn, DaemonState, Input, LinkEvent, Output, Severity, Timesync};
+use types::{
+    AutopilotKind, CommandIn, DaemonState, EkfStatus, Input, LinkEvent, Output, Severity, Timesync,
+};
 use vehicle::{VehicleEvent, VehicleTracker};
 
 /// MAV_CMD_USER_1: deny / restore GNSS (param1 1 / 0).
@@ -198,7 +200,27 @@ pub struct Engine {
     sigma_over_since_us: Option<u64>,
     last_vpe_pos: Option<[f64; 3]>,
     last_t_us: u64,
+    /// The autopilot's EKF reports attitude (false from a reboot until it does).
+    ekf_alive: bool,
+    /// (Re)select this source set at this time once the EKF is alive: ExtNav while dead
+    /// reckoning after an autopilot reboot (its EKF starts on set 1) or a failed switch; GPS
+    /// while tracking after a failed switch back (a rebooted EKF without an origin takes GPS
+    /// only once it has set one from it, ≈ 10 s after the fix returns).
+    reselect: Option<(u64, SourceSet)>,
+    /// The failed switch to ExtNav was said in this dead-reckoning run (retries stay quiet).
+    extnav_failure_said: bool,
+    /// The same for the switch back to GPS.
+    gps_failure_said: bool,
+    /// When the switch back to GPS was asked for (the EKF settles in the GNSS frame after it).
+    back_on_gps_us: Option<u64>,
 }
+
+/// After the switch back to GPS the EKF's flags and the GNSS jump check wait this long, µs: the
+/// EKF's "GPS glitch" then is about the step our switch made, and its frame is still moving.
+const EKF_SETTLE_US: u64 = 10_000_000;
+
+/// A failed switch is tried again this long after (while it still makes sense), µs.
+const RESELECT_RETRY_US: u64 = 5_000_000;
 
 impl Engine {
     /// A new engine; without a regressor it tracks and reports but cannot dead-reckon.
@@ -231,6 +253,11 @@ impl Engine {
             sigma_over_since_us: None,
             last_vpe_pos: None,
             last_t_us: 0,
+            ekf_alive: true,
+            reselect: None,
+            extnav_failure_said: false,
+            gps_failure_said: false,
+            back_on_gps_us: None,
         }
     }
 
@@ -273,13 +300,37 @@ impl Engine {
             Input::Command(c) => transitions.extend(self.on_command(t_us, c, out)),
             _ => {}
         }
-        // the EKF's flags are about GNSS only while it navigates on GNSS
+        // the EKF's flags are about GNSS only while it navigates on GNSS, has settled there
+        // after a switch back (until then its glitch flag is about our switch), and flies: on
+        // the ground after landing ArduCopter SITL switched lanes, reset yaw and flagged "GPS
+        // glitch" every few seconds, and dead reckoning there fed the loop (measured)
+        let armed = self.vehicle.heartbeat().is_none_or(|h| h.armed());
+        let settled = self
+            .back_on_gps_us
+            .is_none_or(|t0| t_us.saturating_sub(t0) >= EKF_SETTLE_US);
         let ekf_on_gnss = self.nav.mode() == NavMode::Tracking
             && matches!(
                 self.switcher.state(),
                 SwitchState::Idle | SwitchState::Confirmed(SourceSet::Gps)
-            );
+            )
+            && armed
+            && settled;
         self.gnss.set_ekf_on_gnss(ekf_on_gnss);
+        if let Input::Gnss(f) = input {
+            // judged only on fixes the receiver itself calls good, in flight: while tracking
+            // (a jump is a loss), and after a loss that was a jump (it ends when the fixes agree
+            // again, or when our own estimate is no longer trusted). After a real outage the
+            // returning fix is believed, however far dead reckoning drifted.
+            let check = armed
+                && settled
+                && (self.nav.mode() == NavMode::Tracking
+                    || (self.gnss.last_reason() == Some(gnss::LossReason::Jump)
+                        && !self.untrusted));
+            let jumped = check
+                && self.gnss.judge(f).is_none()
+                && self.nav.gnss_jumped(t_us, f, self.cfg.gnss.jump_gate_m);
+            self.gnss.set_jumped(jumped);
+        }
         transitions.extend(self.gnss.step(t_us, input));
         for tr in transitions {
             self.on_gnss_transition(t_us, tr, out);
@@ -291,8 +342,14 @@ impl Engine {
             .step(t_us, input, self.last_vpe_pos, &mut cmds, &mut sw_events);
         out.extend(cmds.into_iter().map(Output::Command));
         for ev in sw_events {
-            self.on_switch_event(ev, out);
+            self.on_switch_event(t_us, ev, out);
         }
+        if let Input::EkfStatus(s) = input {
+            if s.flags & EkfStatus::ATTITUDE != 0 {
+                self.ekf_alive = true;
+            }
+        }
+        self.step_reselect(t_us, out);
 
         self.step_flight(t_us, input, out);
 
@@ -335,12 +392,14 @@ impl Engine {
                 VehicleEvent::Rebooted => {
                     self.nav.on_reboot();
                     self.switcher.reset();
+                    self.ekf_alive = false;
                     self.say(Severity::Warning, "QPN: autopilot rebooted".into());
                     if let Some(ap) = self.vehicle.autopilot() {
                         self.rates.start(ap);
-                        // a rebooted EKF starts on set 1: select ExtNav again if we are DR
+                        // a rebooted EKF starts on set 1: select ExtNav again if we are DR,
+                        // as soon as the new EKF runs (a 42007 before that is ACKed and lost)
                         if ap == AutopilotKind::ArduPilot && self.nav.mode() != NavMode::Tracking {
-                            self.request_source(t_us, SourceSet::ExtNav, out);
+                            self.reselect = Some((t_us, SourceSet::ExtNav));
                         }
                     }
                 }
@@ -604,6 +663,9 @@ impl Engine {
 
     fn end_dead_reckoning(&mut self, t_us: u64, out: &mut Vec<Output>) {
         self.dr_started_us = None;
+        self.reselect = None;
+        self.extnav_failure_said = false;
+        self.back_on_gps_us = Some(t_us);
         self.state = DaemonState::Standby;
         if self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot) {
             self.request_source(t_us, SourceSet::Gps, out);
@@ -617,25 +679,69 @@ impl Engine {
         }
     }
 
-    fn on_switch_event(&mut self, ev: SwitchEvent, out: &mut Vec<Output>) {
+    /// On ArduPilot, put the EKF on the source set it should be on when that is due: ExtNav
+    /// while dead reckoning (after a reboot, once the new EKF runs; after a failed switch),
+    /// GPS while tracking (after a failed switch back), every few seconds until confirmed.
+    fn step_reselect(&mut self, t_us: u64, out: &mut Vec<Output>) {
+        let Some((at, set)) = self.reselect else {
+            return;
+        };
+        let wanted = match set {
+            SourceSet::ExtNav => self.nav.mode() != NavMode::Tracking,
+            SourceSet::Gps => self.nav.mode() == NavMode::Tracking,
+        };
+        if !wanted || self.vehicle.autopilot() != Some(AutopilotKind::ArduPilot) {
+            self.reselect = None;
+            return;
+        }
+        let idle = matches!(
+            self.switcher.state(),
+            SwitchState::Idle | SwitchState::Failed(_) | SwitchState::Confirmed(_)
+        ) && self.switcher.state() != SwitchState::Confirmed(set);
+        if t_us >= at && self.ekf_alive && idle {
+            self.reselect = None;
+            self.request_source(t_us, set, out);
+        }
+    }
+
+    fn on_switch_event(&mut self, t_us: u64, ev: SwitchEvent, out: &mut Vec<Output>) {
         out.push(Output::Event(format!("switch: {ev:?}")));
         match ev {
             SwitchEvent::Confirmed(SourceSet::ExtNav) => {
+                self.extnav_failure_said = false;
                 self.say(Severity::Info, "QPN: EKF on ExtNav (set 2)".into())
             }
             SwitchEvent::Confirmed(SourceSet::Gps) => {
+                self.gps_failure_said = false;
                 self.say(Severity::Info, "QPN: EKF on GPS (set 1)".into())
             }
             SwitchEvent::Refused(s, r) => self.say(
                 Severity::Critical,
                 format!("QPN: set {} refused ({r})", s as u8),
             ),
-            SwitchEvent::Failed(SourceSet::ExtNav) => self.say(
-                Severity::Critical,
-                "QPN: EKF not on set 2: check VISO/EK3_SRC2".into(),
-            ),
+            SwitchEvent::Failed(SourceSet::ExtNav) => {
+                if self.nav.mode() != NavMode::Tracking {
+                    self.reselect = Some((t_us + RESELECT_RETRY_US, SourceSet::ExtNav));
+                }
+                if !self.extnav_failure_said {
+                    self.extnav_failure_said = true;
+                    self.say(
+                        Severity::Critical,
+                        "QPN: EKF not on set 2: check VISO/EK3_SRC2".into(),
+                    );
+                }
+            }
             SwitchEvent::Failed(SourceSet::Gps) => {
-                self.say(Severity::Critical, "QPN: EKF not on set 1 (GPS)".into())
+                if self.nav.mode() == NavMode::Tracking {
+                    self.reselect = Some((t_us + RESELECT_RETRY_US, SourceSet::Gps));
+                }
+                if !self.gps_failure_said {
+                    self.gps_failure_said = true;
+                    self.say(
+                        Severity::Critical,
+                        "QPN: EKF not on set 1 (GPS) yet: retrying".into(),
+                    );
+                }
             }
             SwitchEvent::Sent(..) => {}
         }

@@ -184,7 +184,25 @@ pub struct Navigator {
     filter: DrFilter,
     drag: DragFit,
     drag_block: Option<DragBlock>,
+    gnss_check: Option<GnssCheck>,
 }
+
+/// GNSS fixes against the daemon's own estimate: while both are good the offset between the
+/// GNSS-derived position and ours (the EKF frame) is steady; a glitch or a spoofer moves it.
+#[derive(Debug, Clone, Copy)]
+struct GnssCheck {
+    /// Fixes are turned into north/east metres about this one.
+    ref_fix: GnssFix,
+    /// GNSS-derived position minus ours, averaged over consistent fixes while tracking, m.
+    offset_ne_m: [f64; 2],
+    /// Consistent fixes averaged so far.
+    samples: u32,
+}
+
+/// Fixes averaged before the GNSS jump check judges (one second of 5 Hz GPS).
+const GNSS_CHECK_MIN_SAMPLES: u32 = 5;
+/// Weight of one consistent fix in the averaged offset (a 2 s time constant at 5 Hz).
+const GNSS_CHECK_ALPHA: f64 = 0.1;
 
 /// The point dead reckoning started from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -274,7 +292,56 @@ impl Navigator {
             filter: DrFilter::new(filter_cfg),
             drag: DragFit::new(drag_cfg),
             drag_block: None,
+            gnss_check: None,
         }
+    }
+
+    /// Our own horizontal position at `t_us` (north, east), m: the filter (or the EKF) while
+    /// tracking, the dead-reckoned estimate otherwise.
+    fn own_position_ne(&self, t_us: u64) -> Option<[f64; 2]> {
+        if self.mode == NavMode::Tracking {
+            self.filter
+                .position_ne_m(t_us)
+                .or_else(|| self.ekf_track.last().map(|(_, p)| [p[0], p[1]]))
+        } else {
+            self.estimate_at(t_us).map(|p| [p[0], p[1]])
+        }
+    }
+
+    /// Check one good-quality fix against our own estimate: true when it is more than
+    /// `gate_m` (or 3 σ of our estimate, if more) away from where the steady GNSS-to-ours
+    /// offset puts it. Consistent fixes update that offset while tracking.
+    pub fn gnss_jumped(&mut self, t_us: u64, fix: &GnssFix, gate_m: f64) -> bool {
+        if !(gate_m > 0.0) || !fix.lat_deg.is_finite() || !fix.lon_deg.is_finite() {
+            return false;
+        }
+        let Some(own) = self.own_position_ne(t_us) else {
+            return false;
+        };
+        let c = self.gnss_check.get_or_insert(GnssCheck {
+            ref_fix: *fix,
+            offset_ne_m: [-own[0], -own[1]],
+            samples: 0,
+        });
+        let g = ne_offset_m(&c.ref_fix, fix);
+        let o = [g[0] - own[0], g[1] - own[1]];
+        let dev_m = (o[0] - c.offset_ne_m[0]).hypot(o[1] - c.offset_ne_m[1]);
+        let sigma_m = self.sigma_h_m(t_us);
+        let Some(c) = self.gnss_check.as_mut() else {
+            return false;
+        };
+        let jumped = c.samples >= GNSS_CHECK_MIN_SAMPLES && dev_m > gate_m.max(3.0 * sigma_m);
+        if !jumped && self.mode == NavMode::Tracking {
+            let a = if c.samples == 0 {
+                1.0
+            } else {
+                GNSS_CHECK_ALPHA
+            };
+            c.offset_ne_m[0] += a * (o[0] - c.offset_ne_m[0]);
+            c.offset_ne_m[1] += a * (o[1] - c.offset_ne_m[1]);
+            c.samples = c.samples.saturating_add(1);
+        }
+        jumped
     }
 
     /// The rotor-drag fit (for telemetry and tests).
@@ -413,14 +480,16 @@ impl Navigator {
             w.reset();
         }
         self.ekf_track.clear();
-        self.last_lpn = None;
         self.attitudes.clear();
-        self.filter.reset();
         self.drag_block = None;
-        if self.mode != NavMode::Tracking {
-            // the EKF frame is new: continue from its first position with a reset
-            self.anchor = None;
+        if self.mode == NavMode::Tracking {
+            self.last_lpn = None;
+            self.filter.reset();
+            self.gnss_check = None;
         }
+        // dead reckoning goes on in the old frame: the rebooted EKF has no position of its
+        // own without GNSS, and takes ours when it is put on ExtNav again (the last EKF
+        // height stays in use until the new EKF reports one)
     }
 
     /// The EKF's position.
@@ -586,8 +655,9 @@ impl Navigator {
 
     /// Blend finished (or skipped): back to tracking the EKF, with a reset.
     pub fn finish_recovery(&mut self) {
-        // the EKF moves to the GNSS frame on purpose now
+        // the EKF moves to the GNSS frame on purpose now (and the GNSS-to-ours offset with it)
         self.filter.follow_next_ekf();
+        self.gnss_check = None;
         self.mode = NavMode::Tracking;
         self.anchor = None;
         self.blend_offset_m = [0.0; 2];

@@ -136,6 +136,8 @@ pub struct EkfStatus {
 }
 
 impl EkfStatus {
+    /// EKF_ATTITUDE: the filter is running (an autopilot that just booted reports 0 first).
+    pub const ATTITUDE: u16 = 1;
     /// EKF_POS_HORIZ_ABS.
     pub const POS_HORIZ_ABS: u16 = 16;
     /// EKF_GPS_GLITCHING.
