@@ -825,7 +825,10 @@ fn a_failed_switch_back_to_gps_is_retried_until_confirmed() {
         .iter()
         .filter(|(_, s)| *s == 1.0)
         .count();
-    assert!(set1 >= 5, "first attempt (up to 4 sends) and retries: {set1}");
+    assert!(
+        set1 >= 5,
+        "first attempt (up to 4 sends) and retries: {set1}"
+    );
 }
 
 /// On the ground, disarmed, the EKF's "GPS glitch" flag is not a GNSS loss: after landing in
