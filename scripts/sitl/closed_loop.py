@@ -623,10 +623,11 @@ def check(r, case, speedup):
     if not r.get("stayed_guided"):
         bad.append(f"left GUIDED: {r.get('modes')}")
     # the daemon's own timers run on the host clock: at speed-up N they last N times longer
-    # in FC time (loss: confirmation 0.3 s; switch budget 1.9 s; GNSS hold 3 s)
+    # in FC time (loss: confirmation 0.3 s; switch budget 1.9 s; back on GPS: the 3 s hold,
+    # a blend of at most 4 s, the 1.9 s switch budget)
     for k, lim in [("t_loss_declared", 1.0 + 0.5 * speedup),
                    ("t_extnav_confirmed", 1.0 + 2.5 * speedup),
-                   ("t_set1_confirmed", 5.0 + 4.0 * speedup)]:
+                   ("t_set1_confirmed", 1.0 + 9.0 * speedup)]:
         if r.get(k) is None or r[k] > lim:
             bad.append(f"{k} = {r.get(k)} (limit {lim} s)")
     if r.get("switch_failed"):
