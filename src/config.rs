@@ -542,6 +542,15 @@ fn check_link_address(a: &str) -> Result<(), String> {
     }
 }
 
+/// MAV_COMP_ID_AUTOPILOT1: the autopilot's component id, which ours must differ from.
+pub const AUTOPILOT_COMPONENT_ID: u8 = 1;
+/// Longest duration any `*_ms` key may hold: one day.
+pub const MAX_DURATION_MS: u64 = 86_400_000;
+/// Latest `gnss.deny_after_s` / `deny_until_s`: 30 days (s → µs stays far from overflow).
+pub const MAX_DENY_S: f64 = 30.0 * 86_400.0;
+/// Longest `vision.max_imu_gap_ms`: longer gaps are not bridged by interpolation anyway.
+pub const MAX_IMU_GAP_MS: u64 = 10_000;
+
 /// Where the system-wide configuration lives.
 pub const SYSTEM_CONFIG: &str = "/etc/quadposnet/config.toml";
 /// Environment variable naming a configuration file.
@@ -612,8 +621,24 @@ impl Config {
         if self.mavlink.vehicle_system_id == 0 {
             return bad("mavlink.vehicle_system_id", "0 is the broadcast id".into());
         }
-        if self.mavlink.system_id == 0 || self.mavlink.component_id == 0 {
+        if self.mavlink.system_id == 0 {
+            return bad("mavlink.system_id", "0 is the broadcast id".into());
+        }
+        if self.mavlink.component_id == 0 {
             return bad("mavlink.component_id", "0 is the broadcast id".into());
+        }
+        if self.mavlink.system_id == self.mavlink.vehicle_system_id
+            && self.mavlink.component_id == AUTOPILOT_COMPONENT_ID
+        {
+            // every frame from the autopilot would read as our own echo and be ignored
+            return bad(
+                "mavlink.component_id",
+                format!(
+                    "{AUTOPILOT_COMPONENT_ID} is the autopilot's own id on system {}; use 197 \
+                     (VISUAL_INERTIAL_ODOMETRY) or 191 (ONBOARD_COMPUTER)",
+                    self.mavlink.system_id
+                ),
+            );
         }
         let rates = [
             ("rates.imu_hz", self.rates.imu_hz, 10.0, 1000.0),
@@ -637,6 +662,49 @@ impl Config {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return bad(key, format!("{v} is outside {lo}..={hi} Hz"));
             }
+        }
+        // every duration in ms becomes µs (× 1000) and an Instant offset: bounded, so neither
+        // overflows, and each with a floor below which the feature cannot work
+        let imu_period_ms = (1000.0 / self.rates.imu_hz).ceil() as u64;
+        for (key, v, lo) in [
+            ("link.reconnect_min_ms", self.link.reconnect_min_ms, 1),
+            ("link.reconnect_max_ms", self.link.reconnect_max_ms, 1),
+            ("link.silence_timeout_ms", self.link.silence_timeout_ms, 100),
+            ("rates.ack_timeout_ms", self.rates.ack_timeout_ms, 50),
+            ("gnss.timeout_ms", self.gnss.timeout_ms, 200),
+            ("gnss.confirm_ms", self.gnss.confirm_ms, 0),
+            ("gnss.ekf_confirm_ms", self.gnss.ekf_confirm_ms, 0),
+            ("gnss.recover_hold_ms", self.gnss.recover_hold_ms, 0),
+            ("switching.ack_timeout_ms", self.switching.ack_timeout_ms, 1),
+            (
+                "switching.confirm_timeout_ms",
+                self.switching.confirm_timeout_ms,
+                1,
+            ),
+            ("switching.budget_ms", self.switching.budget_ms, 1),
+            // a gap shorter than one IMU period restarts the windows on every sample
+            (
+                "vision.max_imu_gap_ms",
+                self.vision.max_imu_gap_ms,
+                imu_period_ms.max(5),
+            ),
+        ] {
+            if !(lo..=MAX_DURATION_MS).contains(&v) {
+                return bad(
+                    key,
+                    format!("{v} ms is outside {lo}..={MAX_DURATION_MS} ms"),
+                );
+            }
+        }
+        if self.vision.max_imu_gap_ms > MAX_IMU_GAP_MS {
+            return bad(
+                "vision.max_imu_gap_ms",
+                format!(
+                    "{} ms is above {MAX_IMU_GAP_MS} ms (windows are not interpolated across \
+                     longer gaps)",
+                    self.vision.max_imu_gap_ms
+                ),
+            );
         }
         if self.rates.ack_timeout_ms < 50 {
             return bad("rates.ack_timeout_ms", "must be at least 50".into());
@@ -717,6 +785,33 @@ impl Config {
                 format!("{} is outside 10..=50 Hz", tr.setpoint_rate_hz),
             );
         }
+        for (key, v) in [
+            ("trajectory.amplitude_m", tr.amplitude_m),
+            ("trajectory.heading_deg", tr.heading_deg),
+            ("trajectory.min_rel_alt_m", tr.min_rel_alt_m),
+            ("trajectory.max_rel_alt_m", tr.max_rel_alt_m),
+            ("trajectory.margin_m", tr.margin_m),
+            ("gnss.deny_until_s", self.gnss.deny_until_s),
+        ] {
+            if !v.is_finite() {
+                return bad(key, format!("{v} must be a finite number"));
+            }
+        }
+        if tr.amplitude_m < 0.0 {
+            return bad(
+                "trajectory.amplitude_m",
+                format!("{} must be >= 0", tr.amplitude_m),
+            );
+        }
+        if !(tr.margin_m >= 0.0 && tr.margin_m < tr.box_half_size_m) {
+            return bad(
+                "trajectory.margin_m",
+                format!(
+                    "{} m must be >= 0 and below trajectory.box_half_size_m ({} m)",
+                    tr.margin_m, tr.box_half_size_m
+                ),
+            );
+        }
         if tr.min_rel_alt_m >= tr.max_rel_alt_m {
             return bad(
                 "trajectory.min_rel_alt_m",
@@ -750,8 +845,19 @@ impl Config {
         if self.gnss.timeout_ms < 200 {
             return bad("gnss.timeout_ms", "must be at least 200".into());
         }
-        if self.gnss.deny_after_s < 0.0 || !self.gnss.deny_after_s.is_finite() {
-            return bad("gnss.deny_after_s", "must be >= 0".into());
+        if !(self.gnss.deny_after_s.is_finite()
+            && (0.0..=MAX_DENY_S).contains(&self.gnss.deny_after_s))
+        {
+            return bad(
+                "gnss.deny_after_s",
+                format!("must be within 0..={MAX_DENY_S} s"),
+            );
+        }
+        if !(0.0..=MAX_DENY_S).contains(&self.gnss.deny_until_s) {
+            return bad(
+                "gnss.deny_until_s",
+                format!("must be within 0..={MAX_DENY_S} s"),
+            );
         }
         if self.gnss.deny_until_s != 0.0 && self.gnss.deny_until_s <= self.gnss.deny_after_s {
             return bad(
@@ -775,7 +881,8 @@ impl Config {
     pub fn engine_config(&self) -> crate::engine::EngineConfig {
         use crate::engine::{dr::ErrorModel, gnss::GnssConfig, nav, rates::RatePlan};
         use crate::engine::{switching::SwitchConfig, DenySchedule, EngineConfig, RecoveryPolicy};
-        let ms = |v: u64| v * 1000;
+        // validate() bounds every ms value; saturate anyway (an unvalidated Config never wraps)
+        let ms = |v: u64| v.saturating_mul(1000);
         let g = &self.gnss;
         EngineConfig {
             rates: RatePlan {
@@ -919,6 +1026,74 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("component_id"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_key_and_never_wrap() {
+        let cases = [
+            // 18446744073709552 ms × 1000 wrapped to 384 µs
+            (
+                "[gnss]\nrecover_hold_ms = 18446744073709552\n",
+                "gnss.recover_hold_ms",
+            ),
+            ("[gnss]\nconfirm_ms = 86400001\n", "gnss.confirm_ms"),
+            ("[vision]\nmax_imu_gap_ms = 0\n", "vision.max_imu_gap_ms"),
+            // one period at 200 Hz is 5 ms; at 20 Hz, 50 ms
+            (
+                "[rates]\nimu_hz = 20\n[vision]\nmax_imu_gap_ms = 30\n",
+                "vision.max_imu_gap_ms",
+            ),
+            (
+                "[vision]\nmax_imu_gap_ms = 60000\n",
+                "vision.max_imu_gap_ms",
+            ),
+            ("[trajectory]\nmargin_m = -1000\n", "trajectory.margin_m"),
+            ("[trajectory]\nmargin_m = 1e9\n", "trajectory.margin_m"),
+            ("[trajectory]\nmargin_m = nan\n", "trajectory.margin_m"),
+            (
+                "[trajectory]\nheading_deg = inf\n",
+                "trajectory.heading_deg",
+            ),
+            (
+                "[trajectory]\nmax_rel_alt_m = nan\n",
+                "trajectory.max_rel_alt_m",
+            ),
+            ("[mavlink]\ncomponent_id = 1\n", "mavlink.component_id"),
+            ("[mavlink]\nsystem_id = 0\n", "mavlink.system_id"),
+            (
+                "[link]\nsilence_timeout_ms = 18446744073709551615\n",
+                "link.silence_timeout_ms",
+            ),
+            (
+                "[link]\nreconnect_max_ms = 18446744073709551615\n",
+                "link.reconnect_max_ms",
+            ),
+            ("[switching]\nbudget_ms = 0\n", "switching.budget_ms"),
+            ("[gnss]\ndeny_after_s = 1e300\n", "gnss.deny_after_s"),
+        ];
+        for (text, key) in cases {
+            let e = Config::from_toml(text, Path::new("f.toml"))
+                .expect_err(text)
+                .to_string();
+            assert!(e.contains(key) && e.starts_with("f.toml"), "{text:?} → {e}");
+        }
+        // the autopilot's component id is fine for a daemon on another system id
+        let cfg = Config::from_toml(
+            "[mavlink]\nsystem_id = 2\ncomponent_id = 1\n",
+            Path::new("f.toml"),
+        )
+        .unwrap();
+        assert_eq!(cfg.mavlink.component_id, 1);
+        // the largest accepted duration converts without wrapping
+        let cfg = Config::from_toml(
+            &format!("[gnss]\nrecover_hold_ms = {MAX_DURATION_MS}\n"),
+            Path::new("f.toml"),
+        )
+        .unwrap();
+        assert_eq!(
+            cfg.engine_config().gnss.recover_hold_us,
+            MAX_DURATION_MS * 1000
+        );
     }
 
     #[test]

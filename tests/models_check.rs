@@ -117,3 +117,26 @@ fn regressor_rejects_bad_windows() {
     let p = r.predict(&nan).unwrap();
     assert!(p.dp_m.iter().all(|v| v.is_finite()));
 }
+
+#[test]
+fn non_finite_or_absurd_sidecar_values_are_rejected_naming_the_field_and_file() {
+    // rate_hz = inf passed `model check` ("window 100 @ inf Hz") and hung `run`
+    for (field, edit) in [
+        (
+            "rate_hz",
+            (|m: &mut ModelMeta| m.rate_hz = f64::INFINITY) as fn(&mut ModelMeta),
+        ),
+        ("rate_hz", |m| m.rate_hz = 1e12),
+        ("window", |m| m.window = 10_000_000_000),
+        ("stride", |m| m.stride = m.window + 1),
+    ] {
+        let (_d, f) = copy("d2-sh-s0.onnx");
+        let mut m = ModelMeta::load_for(&f).unwrap();
+        edit(&mut m);
+        m.save_for(&f).unwrap();
+        let e = model_check(&f).unwrap_err().to_string();
+        assert!(e.contains(field), "{field}: {e}");
+        assert!(e.contains("d2-sh-s0.toml"), "{field}: {e}");
+        assert!(TractRegressor::load(&f).is_err(), "{field}");
+    }
+}

@@ -57,7 +57,7 @@ impl ClockMap {
     /// Observe a sample stamped `sensor_us` that arrived at engine time `t_us`.
     pub fn observe(&mut self, t_us: u64, sensor_us: u64) {
         let jumped = sensor_us.abs_diff(self.last_sensor_us) > 1_000_000_000
-            || sensor_us + 1_000_000 < self.last_sensor_us;
+            || sensor_us.saturating_add(1_000_000) < self.last_sensor_us;
         if jumped || self.first.is_none() {
             self.first = Some((t_us, sensor_us));
             self.rate = 1.0;
@@ -65,7 +65,7 @@ impl ClockMap {
             self.offset_us = None;
         }
         if let (false, Some((t0, s0))) = (self.rate_measured, self.first) {
-            if sensor_us >= s0 + RATE_BASELINE_US {
+            if sensor_us >= s0.saturating_add(RATE_BASELINE_US) {
                 self.rate_measured = true;
                 let r = t_us.saturating_sub(t0) as f64 / (sensor_us - s0) as f64;
                 if r > 0.0 && (r - 1.0).abs() > 0.02 {

@@ -257,7 +257,7 @@ impl DrFilter {
         while self
             .vel_history
             .front()
-            .is_some_and(|f| f.0 + HISTORY_US < t_us)
+            .is_some_and(|f| f.0.saturating_add(HISTORY_US) < t_us)
         {
             self.vel_history.pop_front();
         }

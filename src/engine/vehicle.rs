@@ -112,7 +112,7 @@ impl VehicleTracker {
 
     fn boot_time(&mut self, boot_us: u64, ev: &mut Vec<VehicleEvent>) {
         if let Some(last) = self.last_boot_us {
-            if boot_us + REBOOT_BACKSTEP_US < last {
+            if boot_us.saturating_add(REBOOT_BACKSTEP_US) < last {
                 self.reboots += 1;
                 ev.push(VehicleEvent::Rebooted);
             }

@@ -9,6 +9,12 @@
 //! RAW_IMU and SCALED_IMU2 are never mixed. A gap longer than `max_gap_us`, or sensor time
 //! going backwards, empties the buffer; non-finite samples are dropped and counted. A window is
 //! emitted every `stride` grid samples once `len` are buffered.
+//!
+//! Bounded work: one sample never produces more than `len + 1` grid points. A gap that would
+//! need more (a whole window interpolated across one gap, or a grid step that no longer
+//! advances, as with a non-finite `rate_hz`) empties the buffer like any other gap, and sensor
+//! times above [`MAX_SENSOR_T_US`] (2^53 µs, where an f64 grid stops resolving 1 µs) are dropped
+//! and counted, so no input makes `push` loop for long.
 
 use crate::engine::regressor::{ImuWindow, WindowSpec};
 use crate::engine::types::{ImuSample, ImuSource};
@@ -42,7 +48,13 @@ pub struct WindowStats {
     pub time_reversals: u64,
     /// Samples from a second IMU source, ignored.
     pub other_source: u64,
+    /// Samples with a sensor time above [`MAX_SENSOR_T_US`], dropped.
+    pub bad_time: u64,
 }
+
+/// Latest sensor time a sample may carry, µs (2^53, about 285 years: beyond it the f64 grid
+/// cannot step by one sample any more). RAW_IMU `time_usec` is boot or UNIX time, far below.
+pub const MAX_SENSOR_T_US: u64 = 1 << 53;
 
 /// Streaming resampler + windower.
 #[derive(Debug, Clone)]
@@ -73,7 +85,8 @@ impl Windower {
             last_source_us: 0,
             prev: None,
             next_grid_us: 0.0,
-            buf: VecDeque::with_capacity(spec.len + 1),
+            // the sidecar bounds `len`; never reserve more than a modest buffer up front
+            buf: VecDeque::with_capacity(spec.len.saturating_add(1).min(1 << 16)),
             since_emit: 0,
             stats: WindowStats::default(),
         }
@@ -107,6 +120,10 @@ impl Windower {
             self.stats.non_finite += 1;
             return None;
         }
+        if s.sensor_t_us > MAX_SENSOR_T_US {
+            self.stats.bad_time += 1;
+            return None;
+        }
         match self.source {
             Some(src) if src != s.source => {
                 if s.sensor_t_us.saturating_sub(self.last_source_us) < SOURCE_SWITCH_US
@@ -137,7 +154,12 @@ impl Windower {
             }
             return None; // duplicate stamp: nothing new
         }
-        if s.sensor_t_us - prev.sensor_t_us > self.max_gap_us {
+        // grid points due in (prev, s]: at most len + 1 are produced per sample; more (or a
+        // grid that does not advance) is handled as a gap
+        let due = ((s.sensor_t_us as f64 - self.next_grid_us) / self.dt_us).floor() + 1.0;
+        let max_due = self.spec.len as f64 + 1.0;
+        let too_many = due.is_nan() || due > max_due;
+        if s.sensor_t_us - prev.sensor_t_us > self.max_gap_us || too_many {
             self.stats.gaps += 1;
             self.reset();
             self.prev = Some(*s);
@@ -146,7 +168,9 @@ impl Windower {
         }
         self.prev = Some(*s);
         let mut out = None;
-        while self.next_grid_us <= s.sensor_t_us as f64 {
+        let mut budget = self.spec.len.saturating_add(1);
+        while self.next_grid_us <= s.sensor_t_us as f64 && budget > 0 {
+            budget -= 1;
             let g = self.next_grid_us;
             if let Some(w) = self.emit_grid_point_at(g, &prev, s) {
                 out = Some(w); // at most one per stride; keep the latest
@@ -265,10 +289,69 @@ mod tests {
         other.source = ImuSource::ScaledImu(2);
         w.push(&other);
         assert_eq!(w.stats().other_source, 1);
+        w.push(&sample(MAX_SENSOR_T_US + 1, 0.0));
+        assert_eq!(w.stats().bad_time, 1);
         // a window still comes after enough good samples
         let wins: Vec<_> = (1..=300u64)
             .filter_map(|k| w.push(&sample(1_300_000 + k * 5_000, 0.0)))
             .collect();
         assert!(!wins.is_empty());
+    }
+
+    /// Grid points produced by one `push`: never more than `len + 1`.
+    fn grid_points_of(w: &mut Windower, s: &ImuSample) -> u64 {
+        let before = w.stats().grid_samples;
+        w.push(s);
+        w.stats().grid_samples - before
+    }
+
+    #[test]
+    fn an_infinite_rate_never_loops() {
+        // rate_hz = inf: the grid step is 0 µs; before, the first two samples spun for ever
+        let spec = WindowSpec {
+            rate_hz: f64::INFINITY,
+            ..SPEC
+        };
+        let mut w = Windower::new(spec, 100_000);
+        for k in 0..50u64 {
+            let n = grid_points_of(&mut w, &sample(1_000_000 + k * 5_000, 0.0));
+            assert!(n <= SPEC.len as u64 + 1, "sample {k}: {n} grid points");
+        }
+        assert_eq!(w.stats().windows, 0);
+    }
+
+    #[test]
+    fn huge_sensor_times_on_a_1khz_model_never_loop() {
+        // at 2^63 µs an f64 grid cannot step 1000 µs: before, this spun for ever
+        let spec = WindowSpec {
+            len: 1000,
+            stride: 500,
+            rate_hz: 1000.0,
+        };
+        let mut w = Windower::new(spec, 100_000);
+        for k in 0..20u64 {
+            let t_us = (1u64 << 63) + k * 1_000;
+            let n = grid_points_of(&mut w, &sample(t_us, 0.0));
+            assert_eq!(n, 0, "sample {k}");
+        }
+        assert_eq!(w.stats().bad_time, 20);
+        // and just below the limit the grid still advances, one point per ms
+        let base = MAX_SENSOR_T_US - 1_000_000;
+        grid_points_of(&mut w, &sample(base, 0.0));
+        for k in 1..20u64 {
+            let n = grid_points_of(&mut w, &sample(base + k * 1_000, 0.0));
+            assert!(n <= 2, "sample {k}: {n} grid points");
+        }
+    }
+
+    #[test]
+    fn a_gap_longer_than_a_window_restarts_instead_of_interpolating_across() {
+        // max gap 10 s, window 1 s: one 5 s gap would have been 600 interpolated points
+        let mut w = Windower::new(SPEC, 10_000_000);
+        grid_points_of(&mut w, &sample(1_000_000, 0.0));
+        grid_points_of(&mut w, &sample(1_005_000, 0.0));
+        let n = grid_points_of(&mut w, &sample(6_005_000, 0.0));
+        assert_eq!(n, 1, "the sample after the gap starts a new grid");
+        assert_eq!(w.stats().gaps, 1);
     }
 }

@@ -15,6 +15,12 @@ use crate::engine::regressor::{OutputFrame, WindowSpec};
 
 /// Metadata format tag; bumped on incompatible changes.
 pub const FORMAT: &str = "quadposnet-model/1";
+/// Lowest model sample rate a sidecar may declare, Hz.
+pub const MIN_RATE_HZ: f64 = 1.0;
+/// Highest model sample rate a sidecar may declare, Hz (autopilots stream IMU at ≤ 1 kHz).
+pub const MAX_RATE_HZ: f64 = 10_000.0;
+/// Longest window a sidecar may declare, samples (6 channels × 100 000 × f32 = 2.4 MB).
+pub const MAX_WINDOW: usize = 100_000;
 
 /// What the single ONNX output means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -237,8 +243,23 @@ impl ModelMeta {
         if self.format != FORMAT {
             return Err(format!("format {:?}, expected {FORMAT:?}", self.format));
         }
-        if self.window == 0 || self.stride == 0 || self.rate_hz.is_nan() || self.rate_hz <= 0.0 {
-            return Err("window, stride and rate_hz must be positive".into());
+        if !(self.rate_hz.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&self.rate_hz)) {
+            return Err(format!(
+                "rate_hz: {} is outside {MIN_RATE_HZ}..={MAX_RATE_HZ} Hz",
+                self.rate_hz
+            ));
+        }
+        if !(1..=MAX_WINDOW).contains(&self.window) {
+            return Err(format!(
+                "window: {} samples is outside 1..={MAX_WINDOW}",
+                self.window
+            ));
+        }
+        if !(1..=self.window).contains(&self.stride) {
+            return Err(format!(
+                "stride: {} samples is outside 1..=window ({})",
+                self.stride, self.window
+            ));
         }
         if self.input_frame != "body_frd" {
             return Err(format!(
