@@ -167,6 +167,62 @@ async fn udpin_silence_reconnects_and_replies_go_to_the_last_sender() {
 }
 
 #[tokio::test]
+async fn udpin_replies_stay_with_the_sender_of_valid_frames() {
+    // before: the peer followed the last sender of anything, garbage included
+    let mut link = start_link("udpin:127.0.0.1:0", test_settings(3000));
+    let local = match wait_for(&mut link.events, RESUME_BOUND, "opened", |e| {
+        matches!(e, LinkRx::Opened { .. })
+    })
+    .await
+    {
+        LinkRx::Opened { local } => local.expect("udp local addr"),
+        _ => unreachable!(),
+    };
+    let fc = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let intruder = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    // garbage first, from the intruder: no peer yet, our send is dropped
+    intruder.send_to(&[0xFE; 600], local).await.unwrap();
+    fc.send_to(&fc_heartbeat(0), local).await.unwrap();
+    wait_for(&mut link.events, RESUME_BOUND, "up", |e| {
+        matches!(e, LinkRx::Up)
+    })
+    .await;
+    // then garbage, a frame with a bad CRC and an unknown id from the intruder
+    let mut bad_crc = fc_heartbeat(1);
+    let last = bad_crc.len() - 1;
+    bad_crc[last] ^= 0xFF;
+    let unknown = [0xFD, 1, 0, 0, 7, 1, 1, 0xFE, 0xFF, 0x00, 0x42, 0xAA, 0xBB];
+    for d in [&[0xFEu8; 600][..], &bad_crc, &unknown] {
+        intruder.send_to(d, local).await.unwrap();
+    }
+    // the link has seen them once the unknown frame comes up
+    wait_for(&mut link.events, RESUME_BOUND, "unknown frame", |e| {
+        matches!(
+            e,
+            LinkRx::Frame {
+                event: FrameEvent::Unknown(_),
+                ..
+            }
+        )
+    })
+    .await;
+    link.send.send(our_heartbeat(1)).await.unwrap();
+    let mut buf = [0u8; 512];
+    let (n, _) = tokio::time::timeout(RESUME_BOUND, fc.recv_from(&mut buf))
+        .await
+        .expect("reply did not reach the autopilot")
+        .unwrap();
+    assert_eq!(&buf[..n], our_heartbeat(1).as_slice());
+    let mut ibuf = [0u8; 512];
+    assert!(
+        intruder.try_recv_from(&mut ibuf).is_err(),
+        "a reply went to the intruder"
+    );
+    link.cancel.cancel();
+    link.task.await.unwrap();
+}
+
+#[tokio::test]
 async fn udpout_sends_first_and_recovers_after_silence() {
     let fc = UdpSocket::bind("127.0.0.1:0").await.unwrap();
     let port = fc.local_addr().unwrap().port();

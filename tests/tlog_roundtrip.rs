@@ -4,8 +4,11 @@
 
 use quadposnet::io::tlog::{
     decode_all, TlogDecoder, TlogErrorKind, TlogEvent, TlogReader, TlogWriter, TruncatedTail,
+    CHECK_CREDIT_MAX,
 };
-use quadposnet::mav::frame::{encode_v1, encode_v2, FrameDecoder, MAX_FRAME_LEN};
+use quadposnet::mav::frame::{
+    encode_v1, encode_v2, FrameDecoder, CRC_CREDIT_MAX, CRC_CREDIT_PER_BYTE, MAX_FRAME_LEN,
+};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
@@ -267,9 +270,18 @@ fn mutated_fixtures_never_panic_nor_invent_records() {
             let at = r.offset as usize;
             assert_eq!(&m[at + 8..at + 8 + r.frame.bytes.len()], &r.frame.bytes[..]);
         }
+        // bounded work per byte (see io::tlog and mav::frame)
+        assert!(
+            dec.stats().check_bytes <= 26 * m.len() as u64 + CHECK_CREDIT_MAX,
+            "round {round}"
+        );
         let mut frames = FrameDecoder::new();
         frames.push(&m);
         while frames.next_event().is_some() {}
+        assert!(
+            frames.stats().crc_bytes <= (CRC_CREDIT_PER_BYTE + 1) * m.len() as u64 + CRC_CREDIT_MAX,
+            "round {round}"
+        );
         for ev in &got {
             let r = ev.record();
             if let TlogEvent::Record(_) = ev {

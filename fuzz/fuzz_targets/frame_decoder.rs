@@ -2,7 +2,9 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use quadposnet::mav::frame::{FrameDecoder, FrameEvent, MAX_FRAME_LEN};
+use quadposnet::mav::frame::{
+    FrameDecoder, FrameEvent, CRC_CREDIT_MAX, CRC_CREDIT_PER_BYTE, MAX_FRAME_LEN,
+};
 
 fuzz_target!(|data: &[u8]| {
     let Some((&chunk, rest)) = data.split_first() else {
@@ -32,4 +34,6 @@ fuzz_target!(|data: &[u8]| {
         frame_bytes + s.skipped_bytes + dec.pending() as u64,
         rest.len() as u64
     );
+    // bounded work per input byte, whatever the bytes (see mav::frame's module docs)
+    assert!(s.crc_bytes <= (CRC_CREDIT_PER_BYTE + 1) * rest.len() as u64 + CRC_CREDIT_MAX);
 });

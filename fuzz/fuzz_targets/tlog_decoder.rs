@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use quadposnet::io::tlog::{TlogDecoder, TlogEvent};
+use quadposnet::io::tlog::{TlogDecoder, TlogEvent, CHECK_CREDIT_MAX};
 use quadposnet::mav::decode::{decode, Addressing};
 use quadposnet::mav::frame::MAX_FRAME_LEN;
 
@@ -52,4 +52,6 @@ fuzz_target!(|data: &[u8]| {
     let tail_len = tail.map(|t| t.len).unwrap_or(0);
     assert_eq!(record_bytes + s.skipped_bytes + tail_len, rest.len() as u64);
     assert_eq!(dec.pending(), 0);
+    // bounded work per input byte (see io::tlog's module docs)
+    assert!(s.check_bytes <= 26 * rest.len() as u64 + CHECK_CREDIT_MAX);
 });

@@ -7,9 +7,12 @@
 //! every frame is available raw for recording and garbage is counted. This module decides
 //! nothing about MAVLink content and never touches the engine.
 //!
-//! UDP semantics follow mavlink-router / rust-mavlink: on `udpin` replies go to the last
-//! sender and a send before any peer is known is reported as [`SendOutcome::NoPeer`] (the
-//! caller counts it as dropped), not as an error. UDP sockets are left unconnected so an
+//! UDP semantics follow mavlink-router / rust-mavlink, with one restriction: on `udpin`
+//! replies go to the sender of the latest datagram that held a valid (CRC-checked) frame — the
+//! link loop confirms it with [`Connection::accept_last_sender`] — so garbage, unknown ids or a
+//! bad CRC from anyone else never redirect our replies (unsigned MAVLink cannot tell a forged
+//! valid frame from a real one). A send before any peer is known is reported as
+//! [`SendOutcome::NoPeer`] (the caller counts it as dropped), not as an error. UDP sockets are left unconnected so an
 //! ICMP "port unreachable" from an absent peer never surfaces as a link error.
 //!
 //! Manual serial check on hardware: run `quadposnet run --link serial:/dev/ttyACM0:921600`,
@@ -302,10 +305,12 @@ pub enum Connection {
     Udp {
         /// The bound socket.
         socket: UdpSocket,
-        /// Destination: fixed for udpout, the last sender for udpin.
+        /// Destination: fixed for udpout; for udpin the last sender of a valid frame.
         peer: Option<SocketAddr>,
-        /// True for udpin (the peer follows the last sender).
+        /// True for udpin (the peer follows the sender of valid frames).
         follow_sender: bool,
+        /// udpin: the sender of the latest datagram, until the link loop accepts it as peer.
+        last_from: Option<SocketAddr>,
     },
 }
 
@@ -370,6 +375,7 @@ impl Connection {
                     socket,
                     peer: None,
                     follow_sender: true,
+                    last_from: None,
                 })
             }
             LinkAddress::UdpOut { host, port } => {
@@ -393,6 +399,7 @@ impl Connection {
                     socket,
                     peer: Some(remote),
                     follow_sender: false,
+                    last_from: None,
                 })
             }
         }
@@ -420,13 +427,14 @@ impl Connection {
             },
             Connection::Udp {
                 socket,
-                peer,
                 follow_sender,
+                last_from,
+                ..
             } => loop {
                 match socket.recv_from(buf).await {
                     Ok((n, from)) => {
                         if *follow_sender {
-                            *peer = Some(from);
+                            *last_from = Some(from);
                         }
                         return Ok(ReadOutcome::Datagram(n));
                     }
@@ -436,6 +444,20 @@ impl Connection {
                     Err(e) => return Err(e),
                 }
             },
+        }
+    }
+
+    /// `udpin`: the latest datagram held a valid frame, so its sender becomes the peer replies
+    /// go to. No effect on other links.
+    pub fn accept_last_sender(&mut self) {
+        if let Connection::Udp {
+            peer,
+            follow_sender: true,
+            last_from: Some(from),
+            ..
+        } = self
+        {
+            *peer = Some(*from);
         }
     }
 
@@ -584,6 +606,9 @@ mod tests {
         peer.send_to(b"hello", local).await.unwrap();
         let mut buf = [0u8; 64];
         assert_eq!(conn.read(&mut buf).await.unwrap(), ReadOutcome::Datagram(5));
+        // not a peer until the link loop found a valid frame in what it sent
+        assert_eq!(conn.send(b"x").await.unwrap(), SendOutcome::NoPeer);
+        conn.accept_last_sender();
         assert_eq!(conn.send(b"back").await.unwrap(), SendOutcome::Sent);
         let (n, _) = peer.recv_from(&mut buf).await.unwrap();
         assert_eq!(&buf[..n], b"back");

@@ -441,8 +441,10 @@ async fn serve(
                 } else {
                     dec.push(&buf[..n]);
                 }
+                let mut valid = false;
                 while let Some(event) = dec.next_event() {
                     if let FrameEvent::Frame(_) = &event {
+                        valid = true;
                         deadline = Instant::now() + silence;
                         if !*up {
                             *up = true;
@@ -466,6 +468,10 @@ async fn serve(
                 if datagram {
                     // a datagram carries whole frames; a partial tail is garbage
                     dec.discard_pending();
+                    // udpin replies go where valid frames come from, not to any sender
+                    if valid {
+                        conn.accept_last_sender();
+                    }
                 }
                 w.counters.add_decoder_delta(dec.stats(), before);
             }

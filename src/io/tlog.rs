@@ -15,6 +15,15 @@
 //! timestamp that happens to contain `0xFD`/`0xFE`, a raw frame stream without timestamps or
 //! a run of garbage never produces phantom records. A truncated last record is reported with its byte offset by
 //! [`TlogDecoder::finish`]. No byte sequence makes it panic.
+//!
+//! Bounded work: checking a candidate copies and CRCs up to 280 bytes, and every byte followed
+//! 8 bytes later by a start byte is a candidate (a file of `0xFE` was 262 bytes of work per
+//! byte). Each byte pushed earns [`CHECK_CREDIT_PER_BYTE`] bytes of checking (banked up to
+//! [`CHECK_CREDIT_MAX`]); once that is spent, a rejected candidate is skipped whole instead of
+//! one byte (counted in [`TlogStats::budget_skips`]), so its check is paid by the bytes it
+//! consumes; a valid record waiting for its witness keeps its check until the witness's bytes
+//! arrive. [`TlogStats::check_bytes`] counts the work: at most 26 bytes per input byte
+//! (a 16-byte record whose 280-byte witness is checked too), about 1 for an ordinary file.
 
 use crate::mav::frame::{FrameDecoder, FrameEvent, MavVersion, RawFrame, STX_V1, STX_V2};
 use std::collections::BTreeMap;
@@ -34,6 +43,10 @@ pub const EPOCH_MAX_US: u64 = 4_102_444_800 * 1_000_000;
 pub const SNIFF_LEN: u64 = 64 * 1024;
 /// MAVLink 2 incompatibility flag for a signed frame.
 const IFLAG_SIGNED: u8 = 0x01;
+/// Bytes of candidate checking (copy + CRC) each input byte earns.
+pub const CHECK_CREDIT_PER_BYTE: u64 = 8;
+/// Most checking credit banked, bytes.
+pub const CHECK_CREDIT_MAX: u64 = 64 * 1024;
 
 /// One record: receive time, the frame, and where it started in the stream.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -103,6 +116,10 @@ pub struct TlogStats {
     pub first_skip_offset: Option<u64>,
     /// A truncated last record, once [`TlogDecoder::finish`] found one.
     pub truncated_tail: Option<TruncatedTail>,
+    /// Bytes copied and CRC-checked while validating candidates (the decoder's work).
+    pub check_bytes: u64,
+    /// Rejected candidates skipped whole because the checking credit was spent.
+    pub budget_skips: u64,
 }
 
 /// Streaming tlog decoder (sans-IO). Feed bytes with [`TlogDecoder::push`], take events with
@@ -124,6 +141,13 @@ pub struct TlogDecoder {
     released: std::collections::VecDeque<TlogEvent>,
     /// Validates one candidate frame at a time.
     probe: FrameDecoder,
+    /// Checking work still affordable, bytes.
+    check_credit: u64,
+    /// The current candidate was checked without credit: skip it whole if rejected.
+    unpaid: bool,
+    /// A valid candidate waiting for its successor's bytes: its offset, check and `unpaid`,
+    /// so it is not checked again on every push.
+    waiting: Option<(u64, Check, bool)>,
     stats: TlogStats,
 }
 
@@ -133,6 +157,7 @@ enum Candidate {
     Accept(TlogEvent, usize),
 }
 
+#[derive(Debug)]
 enum Check {
     NeedMore,
     Invalid,
@@ -185,6 +210,10 @@ impl TlogDecoder {
             self.pos = 0;
         }
         self.buf.extend_from_slice(bytes);
+        self.check_credit = self
+            .check_credit
+            .saturating_add((bytes.len() as u64).saturating_mul(CHECK_CREDIT_PER_BYTE))
+            .min(CHECK_CREDIT_MAX);
     }
 
     /// Counters so far.
@@ -219,6 +248,26 @@ impl TlogDecoder {
         self.pos += 1;
     }
 
+    /// Reject the candidate at the current position: one byte, or (checked without credit)
+    /// the whole candidate record.
+    fn reject(&mut self) {
+        let span = if self.unpaid {
+            let b = &self.buf[self.pos..];
+            match b.get(TIMESTAMP_LEN..).and_then(frame_len) {
+                Some(Ok(n)) => (TIMESTAMP_LEN + n).min(b.len()),
+                _ => 1,
+            }
+        } else {
+            1
+        };
+        if span > 1 {
+            self.stats.budget_skips += 1;
+        }
+        for _ in 0..span {
+            self.skip_one();
+        }
+    }
+
     /// The next record in the buffered bytes, or `None` when more bytes are needed.
     pub fn next_event(&mut self) -> Option<TlogEvent> {
         match self.released.pop_front() {
@@ -229,9 +278,10 @@ impl TlogDecoder {
 
     fn scan(&mut self) -> Option<TlogEvent> {
         loop {
+            self.unpaid = false;
             match self.candidate() {
                 Candidate::NeedMore => return None,
-                Candidate::Reject => self.skip_one(),
+                Candidate::Reject => self.reject(),
                 Candidate::Accept(ev, len) => {
                     self.skipping = false;
                     self.pos += len;
@@ -293,6 +343,14 @@ impl TlogDecoder {
         let mut ts = [0u8; TIMESTAMP_LEN];
         ts.copy_from_slice(&b[..TIMESTAMP_LEN]);
         let t_us = u64::from_be_bytes(ts);
+        let work = total as u64;
+        self.stats.check_bytes += work;
+        if self.check_credit >= work {
+            self.check_credit -= work;
+        } else {
+            self.check_credit = 0;
+            self.unpaid = true;
+        }
         // CRC (and structure) through the frame decoder, on exactly this frame's bytes.
         self.probe.discard_pending();
         let before = self.probe.stats();
@@ -327,7 +385,14 @@ impl TlogDecoder {
     /// clock jump, must also be followed by a valid record within a day of it (or by the end
     /// of the stream): two chained records are needed to anchor.
     fn candidate(&mut self) -> Candidate {
-        let (t_us, frame, known) = match self.check_at(self.pos) {
+        let own = match self.waiting.take() {
+            Some((at, check, unpaid)) if at == self.offset() => {
+                self.unpaid |= unpaid;
+                check
+            }
+            _ => self.check_at(self.pos),
+        };
+        let (t_us, frame, known) = match own {
             Check::NeedMore => return Candidate::NeedMore,
             Check::Invalid => return Candidate::Reject,
             Check::BadFrame { bad_crc } => {
@@ -359,7 +424,11 @@ impl TlogDecoder {
             if !strong_start && (next_at < self.buf.len() || !self.eof) {
                 match self.check_at(next_at) {
                     Check::NeedMore if self.eof => {}
-                    Check::NeedMore => return Candidate::NeedMore,
+                    Check::NeedMore => {
+                        let own = Check::Valid { t_us, frame, known };
+                        self.waiting = Some((offset, own, self.unpaid));
+                        return Candidate::NeedMore;
+                    }
                     Check::Valid { t_us: t2, .. } if t2.abs_diff(t_us) <= MAX_NEIGHBOUR_JUMP_US => {
                     }
                     _ => {
@@ -991,5 +1060,83 @@ mod tests {
         w.flush().await.unwrap();
         assert_eq!(count, n);
         assert_eq!(w.inner, bytes);
+    }
+
+    fn decode_stats(input: &[u8], chunk: usize) -> (usize, TlogStats) {
+        let mut dec = TlogDecoder::new();
+        let mut n = 0;
+        for c in input.chunks(chunk) {
+            dec.push(c);
+            while dec.next_event().is_some() {
+                n += 1;
+            }
+        }
+        dec.finish();
+        while dec.next_event().is_some() {
+            n += 1;
+        }
+        (n, dec.stats().clone())
+    }
+
+    #[test]
+    fn checking_work_per_input_byte_is_bounded() {
+        // before: every byte of a 0xFE file opened a 262-byte candidate (copy + CRC)
+        let n = 1 << 20;
+        let bound = |len: usize| 26 * len as u64 + CHECK_CREDIT_MAX;
+        for fill in [STX_V1, STX_V2] {
+            let (records, st) = decode_stats(&vec![fill; n], 64 * 1024);
+            assert_eq!(records, 0);
+            assert!(
+                st.check_bytes <= bound(n),
+                "fill {fill:#x}: {} bytes checked for {n}",
+                st.check_bytes
+            );
+            // 0xFD: the incompatibility flags byte (0xFD) rules every candidate out unchecked
+            assert_eq!(st.budget_skips > 0, fill == STX_V1, "{st:?}");
+        }
+        // real records after the flood are found, but for those a skipped candidate at the
+        // flood's end covers (at most one candidate's 280 bytes)
+        let (good, want) = sample();
+        let mut input = vec![STX_V1; 200_000];
+        input.extend_from_slice(&good);
+        let (records, st) = decode_stats(&input, 64 * 1024);
+        assert!(
+            records + 10 >= want && records <= want,
+            "{records} of {want}"
+        );
+        assert!(st.check_bytes <= bound(input.len()));
+        // pushed one byte at a time (a socket), a record that waits for its witness (here
+        // every other one: the clock jumps by two days between pairs) is checked once, not
+        // again on every push
+        let mut jumpy = Vec::new();
+        for k in 0..200u64 {
+            let t = T0 + (k / 2) * 2 * MAX_NEIGHBOUR_JUMP_US + (k % 2) * 1_000;
+            let hb = encode_v2(
+                1,
+                1,
+                k as u8,
+                &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+            );
+            encode_record(t, &hb, &mut jumpy);
+        }
+        let (records, st) = decode_stats(&jumpy, 1);
+        assert_eq!(records, 200);
+        assert_eq!(st.time_jumps, 99);
+        assert!(
+            st.check_bytes <= 2 * jumpy.len() as u64,
+            "{}",
+            st.check_bytes
+        );
+        let (_, st) = decode_stats(&vec![STX_V1; 100_000], 1);
+        assert!(st.check_bytes <= bound(100_000), "{}", st.check_bytes);
+        // and an ordinary file costs about one check per byte, no skips
+        let (records, st) = decode_stats(&good, 4096);
+        assert_eq!(records, want);
+        assert_eq!(st.budget_skips, 0);
+        assert!(
+            st.check_bytes <= 2 * good.len() as u64,
+            "{}",
+            st.check_bytes
+        );
     }
 }

@@ -5,6 +5,17 @@
 //! byte, a bad CRC or an over-long length. Frames whose message id is not in the dialect cannot
 //! have their CRC checked; they are returned as [`FrameEvent::Unknown`] so a caller can count
 //! them without trusting them.
+//!
+//! Bounded work per input byte: MAVLink has no header checksum, so every start byte opens a
+//! candidate whose CRC covers up to 263 bytes, and a stream of `0xFE` bytes used to cost a
+//! 260-byte CRC per byte. Each byte pushed now earns [`CRC_CREDIT_PER_BYTE`] bytes of CRC work
+//! (banked up to [`CRC_CREDIT_MAX`]); a failed CRC is paid from that credit and the search
+//! resumes one byte later, as before. Once the credit is spent, a failed candidate is skipped
+//! whole (counted in [`FrameStats::budget_skips`]): its CRC work is then paid by the bytes it
+//! consumes. So the CRC work is at most `(CRC_CREDIT_PER_BYTE + 1)` × bytes in, plus
+//! `CRC_CREDIT_MAX`, whatever the bytes ([`FrameStats::crc_bytes`] counts it). Ordinary line
+//! noise never comes near the limit; a flood of false starts may cost a real frame that
+//! begins inside a skipped candidate.
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{MavlinkVersion, Message};
@@ -24,6 +35,11 @@ const IFLAG_SIGNED: u8 = 0x01;
 const SIGNATURE_LEN: usize = 13;
 /// Longest possible frame: v2 header + 255 payload + CRC + signature.
 pub const MAX_FRAME_LEN: usize = 1 + V2_HEADER + 255 + 2 + SIGNATURE_LEN;
+
+/// Bytes of CRC work each input byte earns for checking candidates that then fail.
+pub const CRC_CREDIT_PER_BYTE: u64 = 8;
+/// Most CRC credit banked (absorbs a burst of false starts on a noisy line).
+pub const CRC_CREDIT_MAX: u64 = 64 * 1024;
 
 /// The MAVLink checksum (CRC-16/MCRF4XX, X.25 reflected polynomial 0x8408, initial 0xFFFF)
 /// over `data` followed by the message's `extra_crc` byte: the same value as
@@ -151,6 +167,10 @@ pub struct FrameStats {
     pub bad_crc: u64,
     /// Bytes skipped while hunting for a start byte (including those of rejected frames).
     pub skipped_bytes: u64,
+    /// Bytes run through the CRC (the decoder's work; see the module docs for its bound).
+    pub crc_bytes: u64,
+    /// Failed candidates skipped whole because the CRC credit was spent.
+    pub budget_skips: u64,
 }
 
 /// Streaming MAVLink frame decoder (sans-IO). Feed bytes with [`FrameDecoder::push`], take
@@ -162,6 +182,8 @@ pub struct FrameDecoder {
     pos: usize,
     /// Index in `buf` where a unit (datagram, record) ends, if the caller said so.
     boundary: Option<usize>,
+    /// CRC work still affordable for candidates that fail, bytes.
+    crc_credit: u64,
     stats: FrameStats,
 }
 
@@ -185,7 +207,8 @@ pub fn is_known_message(message_id: u32) -> bool {
 /// Outcome of looking for a frame at the current position.
 enum Probe {
     NeedMore,
-    Skip,
+    /// Not a frame here; resume `n` bytes later.
+    Skip(usize),
     Got(FrameEvent, usize),
 }
 
@@ -203,6 +226,10 @@ impl FrameDecoder {
             self.pos = 0;
         }
         self.buf.extend_from_slice(bytes);
+        self.crc_credit = self
+            .crc_credit
+            .saturating_add((bytes.len() as u64).saturating_mul(CRC_CREDIT_PER_BYTE))
+            .min(CRC_CREDIT_MAX);
     }
 
     /// Append bytes that form a complete unit (a UDP datagram, a tlog record's frame): a frame
@@ -251,9 +278,9 @@ impl FrameDecoder {
             }
             match self.probe() {
                 Probe::NeedMore => return None,
-                Probe::Skip => {
-                    self.stats.skipped_bytes += 1;
-                    self.pos += 1;
+                Probe::Skip(n) => {
+                    self.stats.skipped_bytes += n as u64;
+                    self.pos += n;
                 }
                 Probe::Got(ev, len) => {
                     self.pos += len;
@@ -283,7 +310,7 @@ impl FrameDecoder {
                 let incompat = b[2];
                 if incompat & !IFLAG_SIGNED != 0 {
                     // unknown incompatibility flag: we must not parse this frame
-                    return Probe::Skip;
+                    return Probe::Skip(1);
                 }
                 let sig = if incompat & IFLAG_SIGNED != 0 {
                     SIGNATURE_LEN
@@ -298,7 +325,9 @@ impl FrameDecoder {
         if b.len() < total {
             return Probe::NeedMore;
         }
-        let frame = RawFrame {
+        // the frame bytes are copied only once the frame is accepted: a copy per candidate
+        // would cost as much as the CRC
+        let frame = |b: &[u8]| RawFrame {
             version,
             system_id: sys,
             component_id: comp,
@@ -310,20 +339,31 @@ impl FrameDecoder {
             let end = self.pos + total;
             let next = self.buf.get(end).copied();
             return match next {
-                Some(STX_V1 | STX_V2) => Probe::Got(FrameEvent::Unknown(frame), total),
-                None if self.boundary == Some(end) => Probe::Got(FrameEvent::Unknown(frame), total),
+                Some(STX_V1 | STX_V2) => Probe::Got(FrameEvent::Unknown(frame(b)), total),
+                None if self.boundary == Some(end) => {
+                    Probe::Got(FrameEvent::Unknown(frame(b)), total)
+                }
                 None => Probe::NeedMore,
-                Some(_) => Probe::Skip,
+                Some(_) => Probe::Skip(1),
             };
         }
         let crc_end = 1 + hdr + payload_len;
         let crc = u16::from_le_bytes([b[crc_end], b[crc_end + 1]]);
         let extra = MavMessage::extra_crc(msgid);
+        let work = (crc_end - 1) as u64;
+        self.stats.crc_bytes += work;
         if mavlink_crc(&b[1..crc_end], extra) != crc {
             self.stats.bad_crc += 1;
-            return Probe::Skip;
+            if self.crc_credit >= work {
+                self.crc_credit -= work;
+                return Probe::Skip(1);
+            }
+            // out of credit: the bytes of this candidate pay for its CRC
+            self.crc_credit = 0;
+            self.stats.budget_skips += 1;
+            return Probe::Skip(total);
         }
-        Probe::Got(FrameEvent::Frame(frame), total)
+        Probe::Got(FrameEvent::Frame(frame(b)), total)
     }
 }
 
@@ -527,5 +567,82 @@ mod tests {
             }
         }
         assert!(dec.pending() <= MAX_FRAME_LEN);
+    }
+
+    /// CRC work for `input` pushed in `chunk`-byte pieces (datagrams when `bounded`).
+    fn crc_work(input: &[u8], chunk: usize, bounded: bool) -> FrameStats {
+        let mut dec = FrameDecoder::new();
+        for c in input.chunks(chunk) {
+            if bounded {
+                dec.push_bounded(c);
+            } else {
+                dec.push(c);
+            }
+            while dec.next_event().is_some() {}
+            if bounded {
+                dec.discard_pending();
+            }
+        }
+        dec.stats()
+    }
+
+    fn work_bound(input_len: usize) -> u64 {
+        (CRC_CREDIT_PER_BYTE + 1) * input_len as u64 + CRC_CREDIT_MAX
+    }
+
+    #[test]
+    fn crc_work_per_input_byte_is_bounded_for_a_flood_of_start_bytes() {
+        // before: each 0xFE opened a 254-byte DEBUG candidate whose 259-byte CRC failed, then
+        // the search moved one byte: 1 MB of 0xFE cost 259 MB of CRC
+        let n = 1 << 20;
+        for fill in [STX_V1, STX_V2] {
+            let flood = vec![fill; n];
+            for (chunk, bounded) in [(65_507, true), (4096, false), (1, false)] {
+                let st = crc_work(&flood, chunk, bounded);
+                assert!(
+                    st.crc_bytes <= work_bound(n),
+                    "fill {fill:#x} chunk {chunk}: {} CRC bytes for {n} input bytes",
+                    st.crc_bytes
+                );
+            }
+        }
+        // a crafted period-2 pattern: every other byte starts a v1 FILE_TRANSFER_PROTOCOL
+        // (id 110, up to 254 bytes) candidate of length 0x6E
+        let pattern: Vec<u8> = (0..n)
+            .map(|i| if i % 2 == 0 { STX_V1 } else { 110 })
+            .collect();
+        let st = crc_work(&pattern, 4096, false);
+        assert!(st.bad_crc > 0);
+        assert!(st.crc_bytes <= work_bound(n), "{} CRC bytes", st.crc_bytes);
+    }
+
+    #[test]
+    fn real_frames_after_a_flood_still_decode_and_noise_is_resynced_byte_by_byte() {
+        let (stream, n) = sample_stream();
+        // a datagram-sized flood, then the real frames in later pushes: all of them decode
+        let mut dec = FrameDecoder::new();
+        dec.push(&vec![STX_V1; 65_000]);
+        while dec.next_event().is_some() {}
+        dec.discard_pending();
+        assert!(dec.stats().budget_skips > 0);
+        dec.push(&stream);
+        let got = decode_all(&mut dec);
+        assert_eq!(got.len(), n);
+        // light noise never touches the budget: the resync is byte by byte as before, so a
+        // false start in front of every frame costs none of them
+        let mut noisy = Vec::new();
+        for ev in &got {
+            let FrameEvent::Frame(f) = ev else {
+                panic!("{ev:?}")
+            };
+            noisy.extend_from_slice(&[STX_V1, 9, 0, 0]);
+            noisy.extend_from_slice(&f.bytes);
+        }
+        let mut dec = FrameDecoder::new();
+        dec.push(&noisy);
+        let again = decode_all(&mut dec);
+        assert_eq!(dec.stats().budget_skips, 0);
+        assert!(dec.stats().bad_crc > 0);
+        assert_eq!(again, got);
     }
 }
