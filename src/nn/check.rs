@@ -63,6 +63,10 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
             path: onnx.to_path_buf(),
             msg: format!("{e:#}"),
         })?;
+    super::guard::check_declared_sizes(&proto).map_err(|msg| ModelError::TooLarge {
+        path: onnx.to_path_buf(),
+        msg,
+    })?;
     let params: usize = proto
         .graph
         .as_ref()

@@ -3,6 +3,7 @@
 
 pub mod check;
 pub mod cli;
+pub mod guard;
 pub mod meta;
 pub mod tract;
 
@@ -28,6 +29,9 @@ pub enum ModelError {
     /// The ONNX file's inputs or outputs do not match the metadata (the contract).
     #[error("{path}: model does not match its metadata: {msg}")]
     Mismatch { path: PathBuf, msg: String },
+    /// The graph declares a tensor too large to load (an "ONNX bomb"); refused before tract.
+    #[error("{path}: refused before loading: {msg}")]
+    TooLarge { path: PathBuf, msg: String },
     /// tract could not load, optimise or run the model.
     #[error("{path}: tract: {msg}")]
     Tract { path: PathBuf, msg: String },

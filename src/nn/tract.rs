@@ -288,6 +288,10 @@ impl TractRegressor {
         let mut proto = onnx_fw
             .proto_model_for_read(&mut bytes.as_slice())
             .map_err(|e| tract_err(&path, e))?;
+        super::guard::check_declared_sizes(&proto).map_err(|msg| ModelError::TooLarge {
+            path: path.clone(),
+            msg,
+        })?;
         fuse_leaky_relu(&mut proto);
         check_io_against_meta(&proto, &meta).map_err(|msg| ModelError::Mismatch {
             path: path.clone(),
@@ -303,8 +307,17 @@ impl TractRegressor {
         }
         let knobs = tract_onnx::tract_core::knobs::KnobScope::new(PLAN_KNOBS.iter().copied())
             .map_err(|e| tract_err(&path, e))?;
+        // type analysis, then a bound on every tensor it sized, then the plan (the same steps
+        // as `InferenceModel::into_optimized`)
         let typed = knobs
-            .enter(|| model.into_optimized())
+            .enter(|| model.into_typed())
+            .map_err(|e| tract_err(&path, e))?;
+        super::guard::check_typed_facts(&typed).map_err(|msg| ModelError::TooLarge {
+            path: path.clone(),
+            msg,
+        })?;
+        let typed = knobs
+            .enter(|| typed.into_optimized())
             .map_err(|e| tract_err(&path, e))?;
         let out_fact = typed.output_fact(0).map_err(|e| tract_err(&path, e))?;
         let want = &meta.outputs[0].shape;
