@@ -11,7 +11,9 @@
 
 use crate::engine::types::{ImuSource, Input, Output};
 use crate::engine::Engine;
-use crate::io::tlog::{TlogError, TlogEvent, TlogReader, TlogStats, TruncatedTail};
+use crate::io::tlog::{
+    TlogError, TlogEvent, TlogReader, TlogStats, TruncatedTail, MAX_LISTED_UNKNOWN_IDS,
+};
 use crate::mav::decode::{decode, Addressing, Ignored};
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::Message;
@@ -179,8 +181,14 @@ pub struct FixInterval {
 pub struct BadFrames {
     /// Candidate records rejected for a bad CRC.
     pub bad_crc: u64,
-    /// Records with message ids the dialect does not know, by id.
+    /// Records with message ids the dialect does not know, by id (the first 64 ids seen).
     pub unknown_by_id: BTreeMap<u32, u64>,
+    /// Distinct unknown ids not listed in `unknown_by_id`.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub unknown_ids_unlisted: u64,
+    /// Records with those ids.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub unknown_records_unlisted: u64,
     /// Bytes skipped while resyncing.
     pub skipped_bytes: u64,
     /// Number of resyncs.
@@ -289,12 +297,23 @@ pub fn message_name(message_id: u32) -> Option<&'static str> {
         .copied()
 }
 
-/// The summary's name of a message id (unknown ids as `UNKNOWN_<id>`).
+/// The summary's name of a message id (unknown ids as `UNKNOWN_<id>`, those beyond the listed
+/// ones as `UNKNOWN_OTHER`).
 fn type_key(message_id: u32) -> String {
     match message_name(message_id) {
         Some(n) => n.to_string(),
+        None if message_id == OTHER_UNKNOWN_ID => "UNKNOWN_OTHER".to_string(),
         None => format!("UNKNOWN_{message_id}"),
     }
+}
+
+/// Stands for every unknown id beyond the first [`MAX_LISTED_UNKNOWN_IDS`] (not a 24-bit id).
+const OTHER_UNKNOWN_ID: u32 = u32::MAX;
+/// Most (system, component) sources counted one by one; the rest are summed as `other`.
+pub const MAX_LISTED_SOURCES: usize = 256;
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 fn fix_number(f: crate::engine::types::FixType) -> u8 {
@@ -641,6 +660,10 @@ pub struct Replayer<'e> {
     // maps are built from them once, in `finish`.
     by_id: BTreeMap<u32, u64>,
     by_source: BTreeMap<(u8, u8), SourceCounts>,
+    /// Sources beyond the first [`MAX_LISTED_SOURCES`], together.
+    other_sources: SourceCounts,
+    /// Unknown ids counted one by one in `by_id` so far.
+    listed_unknown: usize,
     decode_errors_by_id: BTreeMap<u32, u64>,
     unused_by_id: BTreeMap<u32, u64>,
     inputs: BTreeMap<&'static str, u64>,
@@ -715,6 +738,8 @@ impl<'e> Replayer<'e> {
             },
             by_id: BTreeMap::new(),
             by_source: BTreeMap::new(),
+            other_sources: SourceCounts::default(),
+            listed_unknown: 0,
             decode_errors_by_id: BTreeMap::new(),
             unused_by_id: BTreeMap::new(),
             inputs: BTreeMap::new(),
@@ -779,13 +804,26 @@ impl<'e> Replayer<'e> {
         self.summary.records += 1;
         self.summary.last_t_us = t_us;
         let id = frame.message_id;
-        bump(&mut self.by_id, id);
-        let src = self
-            .by_source
-            .entry((frame.system_id, frame.component_id))
-            .or_default();
+        // bounded: at most MAX_LISTED_UNKNOWN_IDS unknown ids and MAX_LISTED_SOURCES sources
+        // are keyed one by one (a file may hold millions of distinct ones)
+        let mut key = id;
+        if matches!(ev, TlogEvent::Unknown(_)) && !self.by_id.contains_key(&id) {
+            if self.listed_unknown < MAX_LISTED_UNKNOWN_IDS {
+                self.listed_unknown += 1;
+            } else {
+                key = OTHER_UNKNOWN_ID;
+            }
+        }
+        bump(&mut self.by_id, key);
+        let source = (frame.system_id, frame.component_id);
+        let src =
+            if self.by_source.len() < MAX_LISTED_SOURCES || self.by_source.contains_key(&source) {
+                self.by_source.entry(source).or_default()
+            } else {
+                &mut self.other_sources
+            };
         src.frames += 1;
-        bump(&mut src.by_id, id);
+        bump(&mut src.by_id, key);
 
         if self.addressing.is_some() {
             self.ticks_until(t_us, on_output);
@@ -876,6 +914,15 @@ impl<'e> Replayer<'e> {
                 (format!("{sys}/{comp}"), src)
             })
             .collect();
+        if self.other_sources.frames > 0 {
+            s.by_source.insert(
+                "other".to_string(),
+                SourceSummary {
+                    frames: self.other_sources.frames,
+                    by_type: named(&self.other_sources.by_id),
+                },
+            );
+        }
         s.bad.decode_errors_by_type = named(&self.decode_errors_by_id);
         s.engine.unused = named(&self.unused_by_id);
         let owned = |m: &BTreeMap<&'static str, u64>| -> BTreeMap<String, u64> {
@@ -889,6 +936,8 @@ impl<'e> Replayer<'e> {
         s.duration_s = (s.last_t_us.saturating_sub(s.first_t_us)) as f64 * 1e-6;
         s.bad.bad_crc = stats.bad_crc;
         s.bad.unknown_by_id = stats.unknown_by_id.clone();
+        s.bad.unknown_ids_unlisted = stats.unknown_ids_unlisted;
+        s.bad.unknown_records_unlisted = stats.unknown_records_unlisted;
         s.bad.skipped_bytes = stats.skipped_bytes;
         s.bad.resyncs = stats.resyncs;
         s.bad.first_skip_offset = stats.first_skip_offset;
@@ -1120,7 +1169,15 @@ impl ReplaySummary {
                 .iter()
                 .map(|(id, n)| format!("{id}×{n}"))
                 .collect();
-            let _ = writeln!(o, "  unknown ids: {}", ids.join(", "));
+            let more = if b.unknown_ids_unlisted > 0 {
+                format!(
+                    " … and {} more ids ({} records)",
+                    b.unknown_ids_unlisted, b.unknown_records_unlisted
+                )
+            } else {
+                String::new()
+            };
+            let _ = writeln!(o, "  unknown ids: {}{more}", ids.join(", "));
         }
         if let Some(t) = b.truncated_tail {
             let _ = writeln!(

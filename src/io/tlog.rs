@@ -43,6 +43,9 @@ pub const EPOCH_MAX_US: u64 = 4_102_444_800 * 1_000_000;
 pub const SNIFF_LEN: u64 = 64 * 1024;
 /// MAVLink 2 incompatibility flag for a signed frame.
 const IFLAG_SIGNED: u8 = 0x01;
+/// Most distinct unknown message ids counted one by one (a file can hold 2^24 of them); the
+/// rest are counted together.
+pub const MAX_LISTED_UNKNOWN_IDS: usize = 64;
 /// Bytes of candidate checking (copy + CRC) each input byte earns.
 pub const CHECK_CREDIT_PER_BYTE: u64 = 8;
 /// Most checking credit banked, bytes.
@@ -94,8 +97,12 @@ pub struct TlogStats {
     pub records: u64,
     /// Records with an unknown message id.
     pub unknown: u64,
-    /// Unknown-id records by message id.
+    /// Unknown-id records by message id: the first [`MAX_LISTED_UNKNOWN_IDS`] ids seen.
     pub unknown_by_id: BTreeMap<u32, u64>,
+    /// Distinct unknown ids beyond those listed in `unknown_by_id`.
+    pub unknown_ids_unlisted: u64,
+    /// Records with those ids.
+    pub unknown_records_unlisted: u64,
     /// MAVLink 1 frames accepted (both kinds of record).
     pub v1_frames: u64,
     /// MAVLink 2 frames accepted.
@@ -148,6 +155,9 @@ pub struct TlogDecoder {
     /// A valid candidate waiting for its successor's bytes: its offset, check and `unpaid`,
     /// so it is not checked again on every push.
     waiting: Option<(u64, Check, bool)>,
+    /// Unknown ids seen beyond the listed ones, one bit per 24-bit id (2 MiB, allocated
+    /// only when the list overflows).
+    unlisted_seen: Vec<u64>,
     stats: TlogStats,
 }
 
@@ -309,11 +319,23 @@ impl TlogDecoder {
                         TlogEvent::Record(_) => self.stats.records += 1,
                         TlogEvent::Unknown(r) => {
                             self.stats.unknown += 1;
-                            *self
-                                .stats
-                                .unknown_by_id
-                                .entry(r.frame.message_id)
-                                .or_insert(0) += 1;
+                            let id = r.frame.message_id;
+                            let listed = &mut self.stats.unknown_by_id;
+                            if let Some(n) = listed.get_mut(&id) {
+                                *n += 1;
+                            } else if listed.len() < MAX_LISTED_UNKNOWN_IDS {
+                                listed.insert(id, 1);
+                            } else {
+                                self.stats.unknown_records_unlisted += 1;
+                                if self.unlisted_seen.is_empty() {
+                                    self.unlisted_seen = vec![0; (1 << 24) / 64];
+                                }
+                                let (w, b) = ((id as usize & 0xFF_FFFF) / 64, id % 64);
+                                if self.unlisted_seen[w] & (1 << b) == 0 {
+                                    self.unlisted_seen[w] |= 1 << b;
+                                    self.stats.unknown_ids_unlisted += 1;
+                                }
+                            }
                         }
                     }
                     return Some(ev);
