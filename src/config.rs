@@ -460,11 +460,11 @@ impl Default for RatesConfig {
 pub struct RecordConfig {
     /// Record sessions at all.
     pub enabled: bool,
-    /// Directory for `quadposnet-YYYYmmdd-HHMMSS.tlog` files (created if missing).
+    /// Directory for `quadposnet-NNNNNN-YYYYmmdd-HHMMSS.tlog` files (created if missing).
     pub dir: PathBuf,
     /// Start a new file after this many bytes.
     pub max_file_bytes: u64,
-    /// Keep at most this many files in `dir` (oldest deleted first); 0 = keep all.
+    /// Keep at most this many files in `dir` (lowest sequence numbers deleted first); 0 = keep all.
     pub keep_files: u32,
 }
 

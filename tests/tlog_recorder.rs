@@ -90,10 +90,10 @@ async fn records_everything_and_rotates_by_size() {
         }
     }
     assert_eq!(i, 500);
-    // names from the first record's UTC time; later files carry later times
+    // names: a sequence number from 1, then the first record's UTC time
     assert_eq!(
         files[0].file_name().unwrap().to_str().unwrap(),
-        "quadposnet-20261212-071651.tlog"
+        "quadposnet-000001-20261212-071651.tlog"
     );
 }
 
@@ -116,7 +116,7 @@ async fn keeps_only_the_newest_files() {
 }
 
 #[tokio::test]
-async fn same_second_rotation_gets_sequence_suffixes() {
+async fn same_second_rotation_gets_consecutive_sequence_numbers() {
     let dir = tempfile::tempdir().unwrap();
     let stats = record_n(settings(dir.path(), 300, 0), 40, 10).await;
     let names: Vec<String> = session_files(dir.path())
@@ -124,8 +124,59 @@ async fn same_second_rotation_gets_sequence_suffixes() {
         .map(|p| p.file_name().unwrap().to_string_lossy().to_string())
         .collect();
     assert!(names.len() >= 3, "{names:?}");
-    assert!(names.contains(&"quadposnet-20261212-071651-1.tlog".to_string()));
+    for (k, n) in names.iter().enumerate() {
+        assert_eq!(*n, format!("quadposnet-{:06}-20261212-071651.tlog", k + 1));
+    }
     assert_eq!(stats.frames_written, 40);
+}
+
+#[tokio::test]
+async fn a_stale_clock_never_prunes_the_current_session() {
+    // Files of earlier boots, named with later times than this boot's stale clock (a Pi
+    // without an RTC): an older version's names and numbered ones.
+    let dir = tempfile::tempdir().unwrap();
+    let old = [
+        "quadposnet-20261212-071651.tlog",
+        "quadposnet-20261212-081651-1.tlog",
+        "quadposnet-000041-20271212-071651.tlog",
+        "quadposnet-000042-20281212-071651.tlog",
+    ];
+    for n in old {
+        std::fs::write(dir.path().join(n), b"").unwrap();
+    }
+    // this boot's clock says 2001; the session rotates through 6 files, keep 3
+    const STALE: u64 = 1_000_000_000_000_000; // 2001-09-09
+    let s = settings(dir.path(), 500, 3);
+    let (h, task) = spawn_dir_recorder(s);
+    for i in 0..80u32 {
+        assert!(h.record(Direction::Rx, STALE + i as u64 * 1_000_000, &frame(i)));
+    }
+    drop(h);
+    let stats = task.await.unwrap();
+    assert!(stats.files_opened >= 4, "{stats:?}");
+    let names: Vec<String> = session_files(dir.path())
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().to_string())
+        .collect();
+    // the survivors are this session's newest three, numbered after the earlier boots'
+    assert_eq!(names.len(), 3, "{names:?}");
+    let last = 42 + stats.files_opened;
+    for (k, n) in names.iter().enumerate() {
+        let seq = last - 2 + k as u64;
+        assert!(
+            n.starts_with(&format!("quadposnet-{seq:06}-2001")),
+            "{names:?}"
+        );
+    }
+    for n in old {
+        assert!(!dir.path().join(n).exists(), "{n} survived");
+    }
+    // the last frame is in the newest file
+    let newest = TlogReader::open(dir.path().join(names.last().unwrap()))
+        .unwrap()
+        .map(|e| e.unwrap().record().t_us)
+        .last();
+    assert_eq!(newest, Some(STALE + 79 * 1_000_000));
 }
 
 #[tokio::test]

@@ -3,10 +3,14 @@
 //!
 //! Callers hand frames to a [`RecorderHandle`], which only `try_send`s into a bounded channel:
 //! when the queue is full the frame is dropped and counted. A blocking task
-//! ([`spawn_recorder`]) owns the files: it writes `<dir>/quadposnet-YYYYmmdd-HHMMSS.tlog`
-//! (UTC, from the first record's time; `-1`, `-2`… when a name is taken), starts a new file
-//! when the next record would pass `max_file_bytes`, and deletes the oldest of its own files
-//! beyond `keep_files`. A failing disk (full, read-only, unplugged) costs only the frames that
+//! ([`spawn_recorder`]) owns the files: it writes `<dir>/quadposnet-NNNNNN-YYYYmmdd-HHMMSS.tlog`
+//! (a sequence number one above the highest already in `dir`, then the UTC time of the first
+//! record), starts a new file when the next record would pass `max_file_bytes`, and deletes the
+//! oldest of its own files beyond `keep_files`. "Oldest" is by sequence number, never by the
+//! time in the name: a Pi without a real-time clock can boot with a stale clock, and a
+//! time-ordered prune then deleted the current session's files instead of the old ones. The
+//! sequence only grows, the file being written is never deleted, and names of older versions
+//! (`quadposnet-YYYYmmdd-HHMMSS[-n].tlog`, no sequence) count as older than any numbered one. A failing disk (full, read-only, unplugged) costs only the frames that
 //! could not be written: errors are counted, logged once per failure spell, and the task
 //! retries with a fresh file after [`RETRY_AFTER`]. Storage goes through the [`TlogStore`]
 //! trait so tests can inject failures.
@@ -284,32 +288,40 @@ pub fn spawn_dir_recorder(
     spawn_recorder(settings, store)
 }
 
-/// `quadposnet-YYYYmmdd-HHMMSS.tlog` (UTC) for a UNIX µs time, with `-n` when `n > 0`.
-pub fn session_file_name(t_us: u64, n: u32) -> String {
+/// `quadposnet-NNNNNN-YYYYmmdd-HHMMSS.tlog`: sequence number `seq` (at least 6 digits), then
+/// the UTC time of a UNIX µs time.
+pub fn session_file_name(seq: u64, t_us: u64) -> String {
     let (y, mo, d, h, mi, s) = civil_utc(t_us / 1_000_000);
-    let suffix = if n > 0 {
-        format!("-{n}")
-    } else {
-        String::new()
-    };
-    format!("{FILE_PREFIX}{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}{suffix}.tlog")
+    format!("{FILE_PREFIX}{seq:06}-{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}.tlog")
 }
 
-/// Sort key of one of our file names: (date-time, sequence). Other names give `None`.
-fn session_key(name: &str) -> Option<(String, u32)> {
+/// `YYYYmmdd-HHMMSS`?
+fn is_stamp(s: &str) -> bool {
+    s.len() == 15
+        && s.as_bytes()[8] == b'-'
+        && s.bytes()
+            .enumerate()
+            .all(|(i, c)| i == 8 || c.is_ascii_digit())
+}
+
+/// Sort key of one of our file names: (sequence, date-time, legacy suffix). Names without a
+/// sequence (older versions) get sequence 0. Other names give `None`.
+fn session_key(name: &str) -> Option<(u64, String, u32)> {
     let stem = name.strip_prefix(FILE_PREFIX)?.strip_suffix(".tlog")?;
+    if let Some((seq, stamp)) = stem.split_once('-') {
+        if seq.len() >= 6 && seq.len() <= 19 && seq.bytes().all(|c| c.is_ascii_digit()) {
+            if let (Ok(seq @ 1..), true) = (seq.parse::<u64>(), is_stamp(stamp)) {
+                return Some((seq, stamp.to_string(), 0));
+            }
+        }
+    }
+    // legacy: quadposnet-YYYYmmdd-HHMMSS[-n].tlog
     let (stamp, n) = match stem.get(15..) {
         Some("") => (stem, 0),
         Some(rest) => (stem.get(..15)?, rest.strip_prefix('-')?.parse().ok()?),
         None => return None,
     };
-    let ok = stamp.len() == 15
-        && stamp.as_bytes()[8] == b'-'
-        && stamp
-            .bytes()
-            .enumerate()
-            .all(|(i, c)| i == 8 || c.is_ascii_digit());
-    ok.then(|| (stamp.to_string(), n))
+    is_stamp(stamp).then(|| (0, stamp.to_string(), n))
 }
 
 /// The file-owning half, synchronous (the recorder task runs it).
@@ -323,6 +335,8 @@ struct SessionWriter {
     pending_frames: u64,
     retry_at: Option<Instant>,
     failing: bool,
+    /// Sequence number of the next file (found from the directory at the first open).
+    next_seq: Option<u64>,
 }
 
 impl SessionWriter {
@@ -337,7 +351,20 @@ impl SessionWriter {
             pending_frames: 0,
             retry_at: None,
             failing: false,
+            next_seq: None,
         }
+    }
+
+    /// One above the highest sequence number in the store (1 in an empty or missing one).
+    fn first_free_seq(&mut self) -> u64 {
+        let names = self.store.list().unwrap_or_default();
+        names
+            .iter()
+            .filter_map(|n| session_key(n))
+            .map(|k| k.0)
+            .max()
+            .unwrap_or(0)
+            .saturating_add(1)
     }
 
     fn fail(&mut self, what: &str, e: std::io::Error) {
@@ -362,8 +389,13 @@ impl SessionWriter {
             return false;
         }
         self.retry_at = None;
-        for n in 0..1000 {
-            let name = session_file_name(t_us, n);
+        let first = match self.next_seq {
+            Some(seq) => seq,
+            None => self.first_free_seq(),
+        };
+        for seq in first..first.saturating_add(1000) {
+            let name = session_file_name(seq, t_us);
+            self.next_seq = Some(seq.saturating_add(1));
             match self.store.create(&name) {
                 Ok(w) => {
                     Counters::add(&self.counters.files_opened, 1);
@@ -389,19 +421,20 @@ impl SessionWriter {
         }
         self.fail(
             "create",
-            std::io::Error::other("1000 file names for one second are taken"),
+            std::io::Error::other("1000 consecutive sequence numbers are taken"),
         );
         self.retry_at = Some(Instant::now() + RETRY_AFTER);
         false
     }
 
-    /// Delete our oldest files beyond `keep_files` (the current one is the newest).
+    /// Delete our oldest files (lowest sequence numbers) beyond `keep_files`; never the one
+    /// being written.
     fn prune(&mut self) {
         let keep = self.settings.keep_files as usize;
         if keep == 0 {
             return;
         }
-        let mut ours: Vec<((String, u32), String)> = match self.store.list() {
+        let mut ours: Vec<((u64, String, u32), String)> = match self.store.list() {
             Ok(names) => names
                 .into_iter()
                 .filter_map(|n| session_key(&n).map(|k| (k, n)))
@@ -503,20 +536,46 @@ mod tests {
     use super::*;
 
     #[test]
-    fn file_names_sort_by_time_then_sequence() {
+    fn file_names_sort_by_sequence_never_by_time() {
         let t = 1_765_540_245_000_000; // 2025-12-12T11:50:45Z
-        assert_eq!(session_file_name(t, 0), "quadposnet-20251212-115045.tlog");
-        assert_eq!(session_file_name(t, 2), "quadposnet-20251212-115045-2.tlog");
+        assert_eq!(
+            session_file_name(7, t),
+            "quadposnet-000007-20251212-115045.tlog"
+        );
+        assert_eq!(
+            session_file_name(1_234_567, t),
+            "quadposnet-1234567-20251212-115045.tlog"
+        );
+        assert_eq!(
+            session_key("quadposnet-000007-20251212-115045.tlog"),
+            Some((7, "20251212-115045".to_string(), 0))
+        );
+        // a later sequence with an earlier (stale-clock) time is still newer
+        assert!(
+            session_key("quadposnet-000007-20261212-115045.tlog")
+                < session_key("quadposnet-000008-19700101-000012.tlog")
+        );
+        assert!(
+            session_key("quadposnet-000009-20251212-115045.tlog")
+                < session_key("quadposnet-1000000-19700101-000000.tlog")
+        );
+        // older versions' names: before every numbered one, by time then suffix
         assert_eq!(
             session_key("quadposnet-20251212-115045-2.tlog"),
-            Some(("20251212-115045".to_string(), 2))
+            Some((0, "20251212-115045".to_string(), 2))
         );
         assert!(
             session_key("quadposnet-20251212-115045.tlog")
                 < session_key("quadposnet-20251212-115045-1.tlog")
         );
+        assert!(
+            session_key("quadposnet-20991212-115045.tlog")
+                < session_key("quadposnet-000001-19700101-000000.tlog")
+        );
         assert_eq!(session_key("other.tlog"), None);
         assert_eq!(session_key("quadposnet-2025121x-115045.tlog"), None);
         assert_eq!(session_key("quadposnet-20251212-115045-x.tlog"), None);
+        assert_eq!(session_key("quadposnet-000000-20251212-115045.tlog"), None);
+        assert_eq!(session_key("quadposnet-000001-2025121-115045.tlog"), None);
     }
 }
