@@ -92,6 +92,13 @@ fn unit_runs_the_daemon_as_a_dialout_user_and_restarts_it() {
     assert!(words(&u, "Service", "SupplementaryGroups").contains(&"dialout".to_string()));
     assert_eq!(one(&u, "Service", "Restart"), "on-failure");
     let rs = span_s(one(&u, "Service", "RestartSec"));
+    // a hung daemon is restarted: it notifies readiness and feeds a watchdog (io::sdnotify)
+    assert_eq!(one(&u, "Service", "Type"), "notify");
+    assert_eq!(one(&u, "Service", "NotifyAccess"), "main");
+    let wd = span_s(one(&u, "Service", "WatchdogSec"));
+    // detected and restarted within ArduPilot's ~7 s EKF failsafe; above the idle tick spacing
+    assert!((1.0..=5.0).contains(&wd), "WatchdogSec {wd} s");
+    assert!(wd + rs <= 6.0, "WatchdogSec {wd} s + RestartSec {rs} s");
     // Fast enough to come back before ArduPilot's ~7 s EKF failsafe, slow enough not to spin.
     assert!((0.5..=3.0).contains(&rs), "RestartSec {rs} s");
     // Enough start attempts that a crash loop in flight keeps being restarted for a while.

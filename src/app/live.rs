@@ -362,6 +362,14 @@ pub async fn run_live(
         opts.taps.clone(),
         token.clone(),
     ));
+    // under systemd: READY=1, then WATCHDOG=1 only while the engine steps (io::sdnotify)
+    let watchdog_task = crate::io::sdnotify::spawn_from_env(
+        {
+            let shell = shell.clone();
+            move || shell.engine_inputs.load(Ordering::Relaxed)
+        },
+        token.clone(),
+    );
     let stats_task = tokio::spawn(stats_task(
         opts.stats_interval_ms,
         link_counters.clone(),
@@ -390,6 +398,9 @@ pub async fn run_live(
     // even after an engine panic: let stats and the recorder finish (the tlog is evidence)
     token.cancel();
     let _ = stats_task.await;
+    if let Some(t) = watchdog_task {
+        let _ = t.await;
+    }
     // every handle is gone now (the link's with its task): the writer flushes and ends
     drop(recorder_handle);
     let recorder = match recorder_task {

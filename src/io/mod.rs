@@ -3,4 +3,5 @@
 pub mod link;
 pub mod reconnect;
 pub mod recorder;
+pub mod sdnotify;
 pub mod tlog;
