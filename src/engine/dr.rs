@@ -74,11 +74,15 @@ impl ClockMap {
                 }
             }
         }
-        let sample = t_us as i64 - self.scaled(sensor_us);
+        // saturating: sensor and engine times come from the wire and may be anything
+        let sample = (t_us as i64).saturating_sub(self.scaled(sensor_us));
         self.offset_us = Some(match self.offset_us {
             Some(off) => {
-                let dt = self.scaled(sensor_us) - self.scaled(self.last_sensor_us);
-                (off + dt.max(0) * DRIFT_PPM / 1_000_000).min(sample)
+                let dt = self
+                    .scaled(sensor_us)
+                    .saturating_sub(self.scaled(self.last_sensor_us));
+                off.saturating_add(dt.max(0).saturating_mul(DRIFT_PPM) / 1_000_000)
+                    .min(sample)
             }
             None => sample,
         });
@@ -87,7 +91,7 @@ impl ClockMap {
     /// Engine time of sensor time `sensor_us`, once an offset is known.
     pub fn to_engine(&self, sensor_us: u64) -> Option<u64> {
         self.offset_us
-            .map(|off| (self.scaled(sensor_us) + off).max(0) as u64)
+            .map(|off| self.scaled(sensor_us).saturating_add(off).max(0) as u64)
     }
     /// Engine µs per sensor µs (1 unless the log was sped up).
     pub fn rate(&self) -> f64 {

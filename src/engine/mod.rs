@@ -300,7 +300,11 @@ impl Engine {
         if self.vision.due(t_us, self.cfg.vision_period_us)
             && !(self.untrusted && self.cfg.stop_when_untrusted)
         {
-            if let Some(v) = self.nav.vision_estimate(t_us) {
+            // never a non-finite estimate on the wire, whatever the inputs were
+            let finite = |v: &types::VisionEstimate| {
+                (v.pos_ned_m.iter().chain(&v.rpy_rad).chain(&v.covariance)).all(|x| x.is_finite())
+            };
+            if let Some(v) = self.nav.vision_estimate(t_us).filter(finite) {
                 self.last_vpe_pos = Some(v.pos_ned_m.map(|x| x as f64));
                 out.push(Output::Vision(v));
             }

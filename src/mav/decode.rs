@@ -4,7 +4,9 @@
 //! are SCALED_IMU/2/3. HIGHRES_IMU is SI already and is used only when its `fields_updated`
 //! has all accel and gyro bits (0x3F). MAVLink body axes are FRD, the engine's too, so no axis
 //! flips happen here. Telemetry is taken only from the configured vehicle system id; commands
-//! and acknowledgements only when addressed to us.
+//! and acknowledgements only when addressed to us. ATTITUDE and LOCAL_POSITION_NED with a
+//! non-finite or absurd float (beyond [`MAX_ANGLE_RAD`], [`MAX_RATE_RPS`], [`MAX_LOCAL_POS_M`],
+//! [`MAX_SPEED_MPS`]) are [`Ignored::Invalid`]: they would otherwise reach the VPE.
 
 use crate::engine::types::{
     Attitude, AutopilotKind, CommandAck, CommandIn, EkfStatus, EstimatorStatus, FixType, GnssFix,
@@ -46,6 +48,20 @@ pub enum Ignored {
     Invalid,
     /// Our own frame (echoed by a router, or our transmit side in a session recording).
     Own,
+}
+
+/// Largest |angle| accepted in ATTITUDE, rad (autopilots send ±π; some yaw in 0..2π).
+pub const MAX_ANGLE_RAD: f32 = 4.0 * std::f32::consts::PI;
+/// Largest |angular rate| accepted in ATTITUDE, rad/s.
+pub const MAX_RATE_RPS: f32 = 100.0;
+/// Largest |coordinate| accepted in LOCAL_POSITION_NED, m (1000 km from the EKF origin).
+pub const MAX_LOCAL_POS_M: f32 = 1.0e6;
+/// Largest |velocity| component accepted in LOCAL_POSITION_NED, m/s.
+pub const MAX_SPEED_MPS: f32 = 1000.0;
+
+/// Finite and within ±`max`: a NaN, ∞ or absurd float from the wire is invalid content.
+fn plausible(v: &[f32], max: f32) -> bool {
+    v.iter().all(|x| x.is_finite() && x.abs() <= max)
 }
 
 fn mg(v: i16) -> f64 {
@@ -188,6 +204,12 @@ pub fn decode(
             }))
         }
         MavMessage::GPS_RAW_INT(d) => Ok(Input::Gnss(gnss(d))),
+        MavMessage::ATTITUDE(d)
+            if !plausible(&[d.roll, d.pitch, d.yaw], MAX_ANGLE_RAD)
+                || !plausible(&[d.rollspeed, d.pitchspeed, d.yawspeed], MAX_RATE_RPS) =>
+        {
+            Err(Ignored::Invalid)
+        }
         MavMessage::ATTITUDE(d) => Ok(Input::Attitude(Attitude {
             boot_t_us: d.time_boot_ms as u64 * 1000,
             roll_rad: d.roll as f64,
@@ -195,6 +217,12 @@ pub fn decode(
             yaw_rad: d.yaw as f64,
             rate_frd_rps: [d.rollspeed as f64, d.pitchspeed as f64, d.yawspeed as f64],
         })),
+        MavMessage::LOCAL_POSITION_NED(d)
+            if !plausible(&[d.x, d.y, d.z], MAX_LOCAL_POS_M)
+                || !plausible(&[d.vx, d.vy, d.vz], MAX_SPEED_MPS) =>
+        {
+            Err(Ignored::Invalid)
+        }
         MavMessage::LOCAL_POSITION_NED(d) => Ok(Input::LocalPosition(LocalPosition {
             boot_t_us: d.time_boot_ms as u64 * 1000,
             pos_ned_m: [d.x as f64, d.y as f64, d.z as f64],
@@ -298,6 +326,42 @@ mod tests {
         match input {
             Input::Imu(s) => s,
             other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn non_finite_or_absurd_attitude_and_position_are_invalid() {
+        let lp = |x: f32, vz: f32| {
+            MavMessage::LOCAL_POSITION_NED(apm::LOCAL_POSITION_NED_DATA {
+                x,
+                vz,
+                ..Default::default()
+            })
+        };
+        assert!(decode(&A, 1, 1, &lp(12.5, -0.5)).is_ok());
+        for (x, vz) in [
+            (f32::NAN, 0.0),
+            (f32::INFINITY, 0.0),
+            (2e6, 0.0),
+            (0.0, 1e4),
+        ] {
+            assert_eq!(
+                decode(&A, 1, 1, &lp(x, vz)),
+                Err(Ignored::Invalid),
+                "{x} {vz}"
+            );
+        }
+        let att = |yaw: f32, rate: f32| {
+            MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                yaw,
+                yawspeed: rate,
+                ..Default::default()
+            })
+        };
+        assert!(decode(&A, 1, 1, &att(-3.1, 0.2)).is_ok());
+        assert!(decode(&A, 1, 1, &att(6.2, 0.2)).is_ok());
+        for (yaw, rate) in [(f32::NAN, 0.0), (1e9, 0.0), (0.0, f32::NEG_INFINITY)] {
+            assert_eq!(decode(&A, 1, 1, &att(yaw, rate)), Err(Ignored::Invalid));
         }
     }
 
