@@ -57,7 +57,7 @@ impl ClockMap {
     /// Observe a sample stamped `sensor_us` that arrived at engine time `t_us`.
     pub fn observe(&mut self, t_us: u64, sensor_us: u64) {
         let jumped = sensor_us.abs_diff(self.last_sensor_us) > 1_000_000_000
-            || sensor_us + 1_000_000 < self.last_sensor_us;
+            || sensor_us.saturating_add(1_000_000) < self.last_sensor_us;
         if jumped || self.first.is_none() {
             self.first = Some((t_us, sensor_us));
             self.rate = 1.0;
@@ -65,7 +65,7 @@ impl ClockMap {
             self.offset_us = None;
         }
         if let (false, Some((t0, s0))) = (self.rate_measured, self.first) {
-            if sensor_us >= s0 + RATE_BASELINE_US {
+            if sensor_us >= s0.saturating_add(RATE_BASELINE_US) {
                 self.rate_measured = true;
                 let r = t_us.saturating_sub(t0) as f64 / (sensor_us - s0) as f64;
                 if r > 0.0 && (r - 1.0).abs() > 0.02 {
@@ -74,11 +74,15 @@ impl ClockMap {
                 }
             }
         }
-        let sample = t_us as i64 - self.scaled(sensor_us);
+        // saturating: sensor and engine times come from the wire and may be anything
+        let sample = (t_us as i64).saturating_sub(self.scaled(sensor_us));
         self.offset_us = Some(match self.offset_us {
             Some(off) => {
-                let dt = self.scaled(sensor_us) - self.scaled(self.last_sensor_us);
-                (off + dt.max(0) * DRIFT_PPM / 1_000_000).min(sample)
+                let dt = self
+                    .scaled(sensor_us)
+                    .saturating_sub(self.scaled(self.last_sensor_us));
+                off.saturating_add(dt.max(0).saturating_mul(DRIFT_PPM) / 1_000_000)
+                    .min(sample)
             }
             None => sample,
         });
@@ -87,7 +91,7 @@ impl ClockMap {
     /// Engine time of sensor time `sensor_us`, once an offset is known.
     pub fn to_engine(&self, sensor_us: u64) -> Option<u64> {
         self.offset_us
-            .map(|off| (self.scaled(sensor_us) + off).max(0) as u64)
+            .map(|off| self.scaled(sensor_us).saturating_add(off).max(0) as u64)
     }
     /// Engine µs per sensor µs (1 unless the log was sped up).
     pub fn rate(&self) -> f64 {
