@@ -46,6 +46,9 @@ CASES = {
                      outage_s=40, speedup=4),
     "long-outage": dict(doc="120 s outage: sigma may cross the abort (10 m) and untrusted (15 m) limits",
                         outage_s=120, after_s=20),
+    "sigma-limit": dict(doc="300 s outage: sigma crosses the trajectory's abort (10 m), then the "
+                        "untrusted limit (15 m): hold, then hand back to the failsafe",
+                        outage_s=300, after_s=20, check_end_m=1e9, variants=["daemon"]),
 }
 
 

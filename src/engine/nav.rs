@@ -312,7 +312,8 @@ impl Navigator {
     /// `gate_m` (or 3 σ of our estimate, if more) away from where the steady GNSS-to-ours
     /// offset puts it. Consistent fixes update that offset while tracking.
     pub fn gnss_jumped(&mut self, t_us: u64, fix: &GnssFix, gate_m: f64) -> bool {
-        if !(gate_m > 0.0) || !fix.lat_deg.is_finite() || !fix.lon_deg.is_finite() {
+        if gate_m.is_nan() || gate_m <= 0.0 || !fix.lat_deg.is_finite() || !fix.lon_deg.is_finite()
+        {
             return false;
         }
         let Some(own) = self.own_position_ne(t_us) else {
