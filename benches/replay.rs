@@ -127,9 +127,9 @@ fn bench(c: &mut Criterion) {
             b.iter_custom(|iters| {
                 let (mut wall, mut cpu_ns) = (Duration::ZERO, 0u64);
                 for _ in 0..iters {
-                    let mut e = engine.take().unwrap_or_else(fresh);
+                    let e = engine.take().unwrap_or_else(fresh);
                     let (t0, c0) = (Instant::now(), thread_cpu_ns());
-                    black_box(levels::replay(path, &mut e));
+                    black_box(levels::replay(path, e));
                     wall += t0.elapsed();
                     cpu_ns += thread_cpu_ns() - c0;
                     engine = Some(fresh());

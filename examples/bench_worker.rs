@@ -77,8 +77,8 @@ impl Worker {
                 self.infer(Path::new(model), iters)
             }
             ["replay", tlog, model] => {
-                let mut engine = levels::engine(Path::new(model));
-                let (wall, cpu, n) = timed(|| levels::replay(Path::new(tlog), &mut engine));
+                let engine = levels::engine(Path::new(model));
+                let (wall, cpu, n) = timed(|| levels::replay(Path::new(tlog), engine));
                 Ok(format!(
                     "{{\"wall_ns\": {wall}, \"cpu_ns\": {cpu}, \"outputs\": {n}}}"
                 ))

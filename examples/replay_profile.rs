@@ -105,9 +105,9 @@ fn main() {
         t[1].push((thread_cpu_ns() - c0) as f64 * 1e-6);
         std::hint::black_box(decoded);
 
-        let mut e = Engine::new(cfg.engine_config(), None);
+        let e = Engine::new(cfg.engine_config(), None);
         let c0 = thread_cpu_ns();
-        let mut rp = Replayer::new(&mut e, None, &opts).unwrap();
+        let mut rp = Replayer::new(e, None, &opts).unwrap();
         let mut reader = TlogReader::open(&path).unwrap();
         for ev in reader.by_ref() {
             rp.feed(&ev.unwrap(), &mut |_, _| {}).unwrap();
@@ -115,9 +115,9 @@ fn main() {
         std::hint::black_box(rp.finish(reader.stats()).unwrap());
         t[2].push((thread_cpu_ns() - c0) as f64 * 1e-6);
 
-        let mut e = Engine::new(cfg.engine_config(), None);
+        let e = Engine::new(cfg.engine_config(), None);
         let c0 = thread_cpu_ns();
-        std::hint::black_box(replay_file(&path, &opts, &mut e, &mut |_, _| {}).unwrap());
+        std::hint::black_box(replay_file(&path, &opts, e, &mut |_, _| {}).unwrap());
         t[3].push((thread_cpu_ns() - c0) as f64 * 1e-6);
 
         let calls = Arc::new((AtomicU64::new(0), AtomicU64::new(0)));
@@ -125,11 +125,11 @@ fn main() {
             inner: TractRegressor::load(&model).expect("load model"),
             calls: calls.clone(),
         };
-        let mut e = Engine::new(cfg.engine_config(), Some(Box::new(reg)));
+        let e = Engine::new(cfg.engine_config(), Some(Box::new(reg)));
         let c0 = thread_cpu_ns();
         outputs = 0;
         std::hint::black_box(
-            replay_file(&path, &opts, &mut e, &mut |_, o| {
+            replay_file(&path, &opts, e, &mut |_, o| {
                 outputs += 1;
                 std::hint::black_box(o);
             })

@@ -2,12 +2,14 @@
 //!
 //! # Layout
 //! - [`engine`]: the pure, synchronous core (no tokio, sockets, files or clocks). One entry
-//!   point, [`engine::Engine::step`], driven by timestamped inputs; live mode and replay call
-//!   it identically.
+//!   point, [`engine::Engine::step`], driven by timestamped inputs.
+//! - [`feed`]: the one feeder around the engine (sans-IO): frames, link events and time in,
+//!   outputs out; one decode-and-classify, one addressing from `[mavlink]`, one tick rule, the
+//!   counters. Live mode, replay, the simulator's lock-step and the scorer all use it.
 //! - [`mav`]: MAVLink framing and the translation MAVLink ⇄ engine types. Units and frames are
 //!   converted here, once.
 //! - [`io`]: the async shell: links, tlog files, recording. Moves bytes, decides nothing.
-//! - [`app`]: run modes (live, replay) wiring engine and I/O together.
+//! - [`app`]: run modes (live, replay, sim, demo, fly) wiring the feeder and I/O together.
 //! - [`sim`]: the simulated flight controller (`quadposnet sim`, `quadposnet demo`): a pure,
 //!   seeded core and a thin MAVLink server.
 //! - [`config`], [`cli`], [`logging`], [`error`]: configuration, command line, tracing, errors.
@@ -21,6 +23,7 @@ pub mod dataset;
 pub mod engine;
 pub mod error;
 pub mod eval;
+pub mod feed;
 pub mod io;
 pub mod logging;
 pub mod mav;

@@ -1,14 +1,14 @@
-//! Live mode and replay give identical VPE: a bundled SITL tlog is played over UDP loopback
+//! Live mode and replay give identical outputs: a bundled SITL tlog is played over UDP loopback
 //! into the running daemon (recording the session), with GNSS denied part-way by a ground
-//! station command so the model dead-reckons; replaying the session recording through the engine must reproduce the live
-//! VISION_POSITION_ESTIMATE stream exactly.
+//! station command so the model dead-reckons; replaying the session recording must reproduce
+//! every live output exactly, in order, at the same engine times.
 
 mod common;
 
 use common::ConstantVelocity;
 use quadposnet::app::live::{run_live, LiveOptions, LiveTaps};
 use quadposnet::app::replay::{replay_file, ReplayOptions};
-use quadposnet::engine::types::{Output, VisionEstimate};
+use quadposnet::engine::types::{Input, LinkEvent, Output};
 use quadposnet::engine::{Engine, EngineConfig};
 use quadposnet::io::link::LinkAddress;
 use quadposnet::io::reconnect::LinkSettings;
@@ -62,6 +62,7 @@ async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
     drop(probe);
     let dir = tempfile::tempdir().unwrap();
     let (out_tx, mut out_rx) = tokio::sync::mpsc::unbounded_channel();
+    let (in_tx, mut in_rx) = tokio::sync::mpsc::unbounded_channel();
     let opts = LiveOptions {
         address: LinkAddress::parse(&format!("udpin:127.0.0.1:{port}")).unwrap(),
         link: LinkSettings {
@@ -83,7 +84,7 @@ async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
         }),
         recorder: None,
         taps: LiveTaps {
-            inputs: None,
+            inputs: Some(in_tx),
             outputs: Some(out_tx),
             opened: None,
         },
@@ -104,11 +105,13 @@ async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
     tokio::time::sleep(Duration::from_millis(300)).await;
     token.cancel();
     run.await.unwrap().unwrap();
-    let mut live: Vec<VisionEstimate> = Vec::new();
+    let mut live: Vec<(u64, Output)> = Vec::new();
     while let Ok(o) = out_rx.try_recv() {
-        if let Output::Vision(v) = o {
-            live.push(v);
-        }
+        live.push(o);
+    }
+    let mut live_inputs: Vec<(u64, Input)> = Vec::new();
+    while let Ok(i) = in_rx.try_recv() {
+        live_inputs.push(i);
     }
     // replay what was recorded
     let recorded: Vec<_> = std::fs::read_dir(dir.path())
@@ -117,46 +120,84 @@ async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
         .filter(|p| p.extension().is_some_and(|x| x == "tlog"))
         .collect();
     assert_eq!(recorded.len(), 1, "{recorded:?}");
-    let mut engine = Engine::new(engine_config(), Some(model()));
-    let mut replayed = Vec::new();
+    let last_record_us = TlogReader::open(&recorded[0])
+        .unwrap()
+        .map(|e| e.unwrap().record().t_us)
+        .max()
+        .unwrap();
+    let engine = Engine::new(engine_config(), Some(model()));
+    let mut replayed: Vec<(u64, Output)> = Vec::new();
     replay_file(
         &recorded[0],
         &ReplayOptions {
             vehicle_system_id: Some(1),
             ..ReplayOptions::default()
         },
-        &mut engine,
-        &mut |_, o| {
-            if let Output::Vision(v) = o {
-                replayed.push(*v);
-            }
-        },
+        engine,
+        &mut |t, o| replayed.push((t, o.clone())),
     )
     .unwrap();
-    assert!(live.len() > 100, "live sent only {} VPE", live.len());
-    // dead reckoning did happen: the anchor bumped reset_counter
-    assert!(live
+
+    // Live mode has inputs a tlog cannot hold: ticks before the vehicle's first frame, and
+    // link events (up at the first frame's stamp; down, if ever, at the end). Their outputs
+    // are HEARTBEATs while Uninit and, at the first frame's time, the cadence slots they took.
+    // After the first frame every output must match, up to the last record of the recording
+    // (live kept ticking until it was stopped; replay has no time after its last record).
+    let first_frame_us = live_inputs
         .iter()
-        .any(|v| v.reset_counter != live[0].reset_counter));
-    // The engine is deterministic: every live VPE must be reproduced bit for bit by replay at
-    // the same engine time. A VPE is emitted by the first input that crosses its 30 Hz
-    // deadline, and a Tick (sent only after 100 ms without input) can be that input; on a
-    // loaded machine the live shell's tick can land a few ms from replay's, which moves a
-    // single emission. So: identical values wherever both emitted at the same time, and
-    // nearly all emissions at the same times.
-    let by_time: std::collections::BTreeMap<u64, &VisionEstimate> =
-        replayed.iter().map(|v| (v.usec, v)).collect();
-    let mut same_time = 0usize;
-    for (i, a) in live.iter().enumerate() {
-        if let Some(b) = by_time.get(&a.usec) {
-            assert_eq!(&a, b, "VPE #{i} at the same time differs");
-            same_time += 1;
-        }
+        .find(|(_, i)| !matches!(i, Input::Tick | Input::Link(_)))
+        .map(|(t, _)| *t)
+        .expect("no frame reached the engine");
+    let down_us = live_inputs
+        .iter()
+        .find(|(_, i)| *i == Input::Link(LinkEvent::Down))
+        .map_or(u64::MAX, |(t, _)| *t);
+    let end_us = last_record_us.min(down_us);
+    for (t, o) in live.iter().filter(|(t, _)| *t < first_frame_us) {
+        assert!(
+            matches!(o, Output::Heartbeat(_)),
+            "before the first frame, at {t}: {o:?}"
+        );
     }
+    let window = |v: &[(u64, Output)]| -> Vec<(u64, Output)> {
+        v.iter()
+            .filter(|(t, _)| *t > first_frame_us && *t < end_us)
+            .cloned()
+            .collect()
+    };
+    let (live_w, replay_w) = (window(&live), window(&replayed));
+    let vpe = |v: &[(u64, Output)]| -> Vec<quadposnet::engine::types::VisionEstimate> {
+        v.iter()
+            .filter_map(|(_, o)| match o {
+                Output::Vision(v) => Some(*v),
+                _ => None,
+            })
+            .collect()
+    };
+    let live_vpe = vpe(&live_w);
     assert!(
-        same_time * 100 >= live.len() * 95,
-        "only {same_time} of {} live VPE found in replay at the same time",
-        live.len()
+        live_vpe.len() > 100,
+        "live sent only {} VPE",
+        live_vpe.len()
     );
-    assert!(replayed.len() + 3 >= live.len() && replayed.len() <= live.len() + 3);
+    // dead reckoning did happen: the anchor bumped reset_counter
+    assert!(live_vpe
+        .iter()
+        .any(|v| v.reset_counter != live_vpe[0].reset_counter));
+    // the ground station's command was answered in both
+    assert!(live_w.iter().any(|(_, o)| matches!(o, Output::Ack { .. })));
+    if let Some(i) = (0..live_w.len().min(replay_w.len())).find(|&i| live_w[i] != replay_w[i]) {
+        panic!(
+            "output #{i} differs (of {} live, {} replayed):\n live   {:?}\n replay {:?}",
+            live_w.len(),
+            replay_w.len(),
+            live_w[i],
+            replay_w[i]
+        );
+    }
+    assert_eq!(
+        live_w.len(),
+        replay_w.len(),
+        "same outputs, but not as many"
+    );
 }

@@ -149,9 +149,9 @@ async fn live_session_is_recorded_and_replays_to_the_same_engine_inputs() {
     );
 
     // and the replay subcommand's path takes it without complaint
-    let mut engine = Engine::new(EngineConfig::default(), None);
+    let engine = Engine::new(EngineConfig::default(), None);
     let summary =
-        replay_file(path, &ReplayOptions::default(), &mut engine, &mut |_, _| {}).expect("replay");
+        replay_file(path, &ReplayOptions::default(), engine, &mut |_, _| {}).expect("replay");
     assert_eq!(summary.records, records);
     assert_eq!(summary.vehicle_system_id, Some(1));
 }

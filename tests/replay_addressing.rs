@@ -44,9 +44,9 @@ fn write(path: &Path, recs: &[(u64, u8, u8, MavMessage, bool)]) {
 }
 
 fn replay(path: &Path, opts: &ReplayOptions) -> (ReplaySummary, Vec<u64>) {
-    let mut engine = Engine::new(Config::default().engine_config(), None);
+    let engine = Engine::new(Config::default().engine_config(), None);
     let mut times = Vec::new();
-    let s = replay_file(path, opts, &mut engine, &mut |t, _| times.push(t)).unwrap();
+    let s = replay_file(path, opts, engine, &mut |t, _| times.push(t)).unwrap();
     (s, times)
 }
 

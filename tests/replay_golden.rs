@@ -46,12 +46,12 @@ fn check(expected_path: &Path, actual: &str) {
 #[test]
 fn fixtures_replay_to_golden_summary_and_outputs() {
     for name in FIXTURES {
-        let mut engine = Engine::new(Config::default().engine_config(), None);
+        let engine = Engine::new(Config::default().engine_config(), None);
         let mut lines = String::new();
         let mut summary = replay_file(
             &data(&format!("{name}.tlog")),
             &ReplayOptions::default(),
-            &mut engine,
+            engine,
             &mut |t_us, o| {
                 lines.push_str(&output_jsonl(t_us, o));
                 lines.push('\n');
@@ -69,11 +69,11 @@ fn fixtures_replay_to_golden_summary_and_outputs() {
 
 #[test]
 fn outage_onset_fixture_shows_the_outage() {
-    let mut engine = Engine::new(Config::default().engine_config(), None);
+    let engine = Engine::new(Config::default().engine_config(), None);
     let s = replay_file(
         &data("sitl_gnss_outage_onset.tlog"),
         &ReplayOptions::default(),
-        &mut engine,
+        engine,
         &mut |_, _| {},
     )
     .unwrap();
@@ -91,11 +91,11 @@ fn outage_onset_fixture_shows_the_outage() {
 
 #[test]
 fn v1_fixture_is_all_v1() {
-    let mut engine = Engine::new(Config::default().engine_config(), None);
+    let engine = Engine::new(Config::default().engine_config(), None);
     let s = replay_file(
         &data("plane_vtol_v1.tlog"),
         &ReplayOptions::default(),
-        &mut engine,
+        engine,
         &mut |_, _| {},
     )
     .unwrap();

@@ -64,8 +64,8 @@ fn pymavlink_available() -> bool {
 }
 
 fn replay(path: &Path, opts: &ReplayOptions) -> ReplaySummary {
-    let mut engine = Engine::new(EngineConfig::default(), None);
-    replay_file(path, opts, &mut engine, &mut |_, _| {})
+    let engine = Engine::new(EngineConfig::default(), None);
+    replay_file(path, opts, engine, &mut |_, _| {})
         .unwrap_or_else(|e| panic!("replay {}: {e}", path.display()))
 }
 

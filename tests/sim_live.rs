@@ -99,7 +99,7 @@ async fn daemon_and_simulator_over_udp_switch_to_extnav_and_back() {
     assert_eq!(sim.report.mode, mode::GUIDED);
     assert_eq!(sim.counters.decode_errors, 0);
     let mut outputs = Vec::new();
-    while let Ok(o) = out_rx.try_recv() {
+    while let Ok((_, o)) = out_rx.try_recv() {
         outputs.push(o);
     }
     assert!(outputs.iter().any(|o| matches!(o, Output::Vision(_))));
@@ -147,7 +147,7 @@ async fn the_live_daemon_flies_the_trajectory_and_stops_when_the_pilot_takes_ove
     token.cancel();
     daemon.await.unwrap().unwrap();
     let mut texts = Vec::new();
-    while let Ok(o) = out_rx.try_recv() {
+    while let Ok((_, o)) = out_rx.try_recv() {
         if let Output::StatusText { text, .. } = o {
             texts.push(text);
         }

@@ -5,6 +5,7 @@ mod common;
 use common::ConstantVelocity;
 use quadposnet::engine::types::{Output, Severity};
 use quadposnet::engine::{Engine, EngineConfig};
+use quadposnet::feed::{FeedConfig, Feeder, TICK_PERIOD_US};
 use quadposnet::mav::decode::Addressing;
 use quadposnet::sim::autopilot::{mode, ApEvent, AutopilotConfig, Interval};
 use quadposnet::sim::lockstep::{Lockstep, ENGINE_EPOCH_US};
@@ -236,9 +237,15 @@ fn a_perfect_model_dead_reckons_a_3_mps_flight_to_within_half_a_metre() {
         },
         true,
     );
-    ls.engine = Engine::new(
-        EngineConfig::default(),
-        Some(Box::new(ConstantVelocity::new(v))),
+    ls.feeder = Feeder::new(
+        Engine::new(
+            EngineConfig::default(),
+            Some(Box::new(ConstantVelocity::new(v))),
+        ),
+        FeedConfig {
+            ids: IDS,
+            tick_period_us: TICK_PERIOD_US,
+        },
     );
     let sp = MavMessage::SET_POSITION_TARGET_LOCAL_NED(apm::SET_POSITION_TARGET_LOCAL_NED_DATA {
         vx: v[0] as f32,
@@ -311,7 +318,7 @@ fn against_the_px4_flavour_the_daemon_gets_highres_imu_and_sends_no_source_switc
     // dead reckoning still feeds VPE, which EKF2 fuses without a switch: no failsafe
     assert!(ls.sim.report().vpe.count > 300);
     assert_eq!(ls.sim.autopilot().mode(), mode::GUIDED);
-    assert!(ls.engine.status().windows > 10);
+    assert!(ls.engine().status().windows > 10);
 }
 
 #[test]

@@ -40,7 +40,7 @@ pub fn engine(model: &Path) -> Engine {
 }
 
 /// One replay of `path` through `engine` (as `quadposnet replay` runs it): engine outputs.
-pub fn replay(path: &Path, engine: &mut Engine) -> usize {
+pub fn replay(path: &Path, engine: Engine) -> usize {
     let mut outputs = 0usize;
     let s = replay_file(path, &ReplayOptions::default(), engine, &mut |_, o| {
         outputs += 1;

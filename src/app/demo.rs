@@ -12,7 +12,6 @@
 use crate::config::Config;
 use crate::engine::regressor::Regressor;
 use crate::engine::Engine;
-use crate::mav::decode::Addressing;
 use crate::report::svg::{Plot, Series};
 use crate::sim::autopilot::{mode, ApEvent, AutopilotConfig, Interval};
 use crate::sim::dataset::Dataset;
@@ -393,11 +392,7 @@ fn run_lockstep(
     duration_s: f64,
     show: &mut dyn FnMut(&Progress),
 ) -> (SimReport, Vec<ApEvent>) {
-    let ids = Addressing {
-        vehicle_system_id: cfg.mavlink.vehicle_system_id,
-        our_system_id: cfg.mavlink.system_id,
-        our_component_id: cfg.mavlink.component_id,
-    };
+    let ids = crate::feed::addressing(cfg);
     let engine = Engine::new(cfg.engine_config(), Some(regressor));
     let mut ls = Lockstep::new(sim, engine, ids);
     ls.keep_outputs = false;

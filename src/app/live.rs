@@ -2,31 +2,34 @@
 //!
 //! ```text
 //!  link (io::reconnect) ─LinkRx─► engine task ──────────────────────────────────────► link
-//!        │ raw frames + rx stamp   mpsc(256)   decode (mav), Ticks, Engine::step,   frames, mpsc(256),
+//!        │ raw frames + rx stamp   mpsc(256)   feed::Feeder (decode, ticks, step),  frames, mpsc(256),
 //!        │                         awaits      encode (mav), seq                    try_send
 //!        └──► recorder (io::recorder, try_send; a failing disk never blocks)
 //! ```
 //!
 //! Each received frame is stamped once by the link with wall-clock UNIX µs; that stamp goes to
-//! the recorder and, as `t_us`, to [`Engine::step`], so a replay of the recorded tlog feeds the
-//! engine the same times. The engine is stepped inside the task that receives from the link,
-//! and its outputs are encoded and queued to the link there too: an input reaches the wire
-//! without crossing a thread (one wake-up per datagram; the daemon's runtime is single
-//! threaded). A window's inference (a fraction of a millisecond every half second) delays the
-//! next reads by as much; the kernel buffers the frames meanwhile and nothing is lost.
-//! Ingress is bounded and the link waits when it is full (the engine queue's high-water mark is
-//! counted); egress uses `try_send` so a stuck link can never block the engine (drops counted).
+//! the recorder and, as `rx_t_us`, to [`Feeder::on_frame`], so a replay of the recorded tlog
+//! hands the feeder the same frames at the same times. The feeder is stepped inside the task
+//! that receives from the link, and its outputs are encoded and queued to the link there
+//! too: an input reaches the wire without crossing a thread (one wake-up per datagram; the
+//! daemon's runtime is single threaded). A window's inference (a fraction of a millisecond
+//! every half second) delays the next reads by as much; the kernel buffers the frames
+//! meanwhile and nothing is lost. Ingress is bounded and the link waits when it is full (the
+//! engine queue's high-water mark is counted); egress uses `try_send` so a stuck link can
+//! never block the engine (drops counted).
 //!
-//! `Input::Tick` follows the replay rule, so a replay of the recorded tlog sees the same ticks:
-//! when a full tick period (100 ms) has passed since the last input with nothing else arriving,
-//! a Tick stamped `last + period` is sent. It is issued only [`TICK_GRACE_US`] after its
-//! deadline and after draining frames already received, so a frame stamped before the
-//! deadline is never overtaken by the tick. (Link up/down events are inputs live mode has and
-//! a tlog does not; across a reconnect live and replay can differ.)
+//! Ticks follow the feeder's one rule ([`crate::feed`]); this shell only tells it the time:
+//! [`TICK_GRACE_US`] after a tick's deadline, after draining the frames already received, it
+//! calls [`Feeder::idle`] with `now − grace`, so a frame stamped before the deadline is never
+//! overtaken by the tick (unless it took longer than the grace from stamp to engine). Live
+//! mode also has inputs a tlog cannot hold: ticks before the vehicle's first frame (our
+//! HEARTBEAT goes out meanwhile) and link up/down events; across those live and replay can
+//! differ.
 //!
 //! Shutdown: the [`CancellationToken`] stops the link and engine tasks (the engine task also
 //! fires it when it ends on its own, e.g. after a panic, so the session ends with it). This
-//! module decides nothing: all decisions are the engine's, all unit conversions `mav`'s.
+//! module decides nothing: all decisions are the engine's and the feeder's, all unit
+//! conversions `mav`'s.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -41,12 +44,13 @@ use crate::config::Config;
 use crate::engine::regressor::Regressor;
 use crate::engine::types::{Input, LinkEvent, Output, Severity};
 use crate::engine::{Engine, EngineConfig};
+use crate::feed::{FeedConfig, FeedCounters, Feeder, TICK_PERIOD_US};
 use crate::io::link::{unix_time_us, AddressError, LinkAddress};
 use crate::io::reconnect::{
     run_link, FrameSink, LinkCounters, LinkCountersSnapshot, LinkRx, LinkSettings, LinkWiring,
 };
 use crate::io::recorder::{spawn_dir_recorder, RecorderHandle, RecorderSettings, RecorderStats};
-use crate::mav::decode::{decode, Addressing, Ignored};
+use crate::mav::decode::Addressing;
 use crate::mav::encode::encode;
 use crate::mav::frame::{encode_v2, FrameEvent};
 
@@ -62,8 +66,8 @@ pub const TICK_GRACE_US: u64 = 20_000;
 pub struct LiveTaps {
     /// Every `(t_us, input)` handed to the engine.
     pub inputs: Option<mpsc::UnboundedSender<(u64, Input)>>,
-    /// Every output the engine produced.
-    pub outputs: Option<mpsc::UnboundedSender<Output>>,
+    /// Every output the engine produced, with the time of the step that made it.
+    pub outputs: Option<mpsc::UnboundedSender<(u64, Output)>>,
     /// The local socket address of every link connection opened (UDP/TCP; `None` for serial).
     pub opened: Option<mpsc::UnboundedSender<Option<std::net::SocketAddr>>>,
 }
@@ -80,7 +84,7 @@ pub struct LiveOptions {
     pub engine: EngineConfig,
     /// The dead-reckoning network; without one the engine tracks and reports only.
     pub regressor: Option<Box<dyn Regressor>>,
-    /// `Tick` period, ms: a Tick after this long without any input (100, as replay).
+    /// `Tick` period, ms: a Tick after this long without any input (the feeder's 100 ms).
     pub tick_period_ms: u64,
     /// Period of the INFO stats line, ms (0 = never).
     pub stats_interval_ms: u64,
@@ -131,18 +135,14 @@ impl LiveOptions {
             silence_timeout_ms: cfg.link.silence_timeout_ms,
             ..LinkSettings::default()
         };
-        let ids = Addressing {
-            vehicle_system_id: cfg.mavlink.vehicle_system_id,
-            our_system_id: cfg.mavlink.system_id,
-            our_component_id: cfg.mavlink.component_id,
-        };
+        let ids = crate::feed::addressing(cfg);
         Ok(Self {
             address,
             link,
             ids,
             engine: cfg.engine_config(),
             regressor: None,
-            tick_period_ms: 100,
+            tick_period_ms: TICK_PERIOD_US / 1000,
             stats_interval_ms: 10_000,
             record: cfg
                 .record
@@ -235,6 +235,21 @@ impl ShellCounters {
             outputs_unencodable: g(&self.outputs_unencodable),
             frames_encoded: g(&self.frames_encoded),
         }
+    }
+}
+
+impl ShellCounters {
+    /// Copy the feeder's counters (the feeder is the one place that counts them).
+    fn sync(&self, c: &FeedCounters) {
+        let set = |a: &AtomicU64, v: u64| a.store(v, Ordering::Relaxed);
+        set(&self.engine_inputs, c.inputs_total());
+        set(&self.ticks, c.ticks());
+        set(&self.other_system, c.other_system);
+        set(&self.not_for_us, c.not_for_us);
+        set(&self.unused, c.unused);
+        set(&self.invalid, c.invalid);
+        set(&self.decode_errors, c.decode_errors);
+        set(&self.outputs, c.outputs_total());
     }
 }
 
@@ -426,10 +441,10 @@ struct EngineSpec {
     tick_period_us: u64,
 }
 
-/// The engine and what goes around each step: taps, counters, event logging, encoding.
+/// The feeder and what goes around each call: taps, counters, event logging, encoding.
 struct Stepper {
-    engine: Engine,
-    out: Vec<Output>,
+    feeder: Feeder,
+    fed: Vec<(u64, Output)>,
     frames_tx: mpsc::Sender<Vec<u8>>,
     ids: Addressing,
     shell: Arc<ShellCounters>,
@@ -437,27 +452,70 @@ struct Stepper {
     started: Instant,
     sequence: u8,
     warned_full: bool,
+    /// The link came up: stepped at the receive stamp of the frame that brought it up (the
+    /// link sends `Up` just before that frame), so that frame's time is not clamped to ours.
+    up_pending: bool,
 }
 
 impl Stepper {
-    /// Step the engine with one input and queue what it produced to the link.
-    fn step(&mut self, t_us: u64, input: Input) {
-        if let Some(tap) = &self.taps.inputs {
-            let _ = tap.send((t_us, input.clone()));
+    /// Hand one link event to the feeder and queue what the engine produced to the link.
+    fn handle(&mut self, ev: LinkRx) {
+        match ev {
+            LinkRx::Opened { local } => {
+                debug!(?local, "link opened");
+                if let Some(t) = &self.taps.opened {
+                    let _ = t.send(local);
+                }
+                return;
+            }
+            LinkRx::Up => {
+                self.up_pending = true;
+                return;
+            }
+            LinkRx::Down(_) => {
+                self.up_pending = false;
+                self.feeder
+                    .on_link(unix_time_us(), LinkEvent::Down, &mut self.fed);
+            }
+            LinkRx::Frame { rx_t_us, event } => {
+                if std::mem::take(&mut self.up_pending) {
+                    self.feeder.on_link(rx_t_us, LinkEvent::Up, &mut self.fed);
+                }
+                match event {
+                    // unknown message ids are counted by the link; they still show time passed
+                    FrameEvent::Unknown(_) => self.feeder.idle(rx_t_us, &mut self.fed),
+                    FrameEvent::Frame(frame) => {
+                        self.feeder.on_frame(rx_t_us, &frame, &mut self.fed);
+                    }
+                }
+            }
         }
-        bump(&self.shell.engine_inputs);
-        self.engine.step(t_us, &input, &mut self.out);
-        let mut out = std::mem::take(&mut self.out);
-        for o in out.drain(..) {
-            self.emit(o);
-        }
-        self.out = out;
+        self.flush();
     }
 
-    fn emit(&mut self, o: Output) {
-        bump(&self.shell.outputs);
+    /// Nothing stamped before `now_us` is still to come: the ticks due go out.
+    fn idle(&mut self, now_us: u64) {
+        self.feeder.idle(now_us, &mut self.fed);
+        self.flush();
+    }
+
+    fn flush(&mut self) {
+        self.shell.sync(self.feeder.counters());
+        if let Some(tap) = &self.taps.inputs {
+            for i in self.feeder.take_inputs() {
+                let _ = tap.send(i);
+            }
+        }
+        let mut fed = std::mem::take(&mut self.fed);
+        for (t_us, o) in fed.drain(..) {
+            self.emit(t_us, o);
+        }
+        self.fed = fed;
+    }
+
+    fn emit(&mut self, t_us: u64, o: Output) {
         if let Some(tap) = &self.taps.outputs {
-            let _ = tap.send(o.clone());
+            let _ = tap.send((t_us, o.clone()));
         }
         if let Output::Event(text) = &o {
             // the engine never logs; its events are logged here
@@ -503,55 +561,9 @@ impl Stepper {
     }
 }
 
-/// One link event turned into an engine input, or `None` when it is not one (counted).
-fn to_input(
-    ev: LinkRx,
-    ids: &Addressing,
-    shell: &ShellCounters,
-    taps: &LiveTaps,
-) -> Option<(u64, Input)> {
-    match ev {
-        LinkRx::Opened { local } => {
-            debug!(?local, "link opened");
-            if let Some(t) = &taps.opened {
-                let _ = t.send(local);
-            }
-            None
-        }
-        LinkRx::Up => Some((unix_time_us(), Input::Link(LinkEvent::Up))),
-        LinkRx::Down(_) => Some((unix_time_us(), Input::Link(LinkEvent::Down))),
-        // unknown message ids are counted by the link
-        LinkRx::Frame {
-            event: FrameEvent::Unknown(_),
-            ..
-        } => None,
-        LinkRx::Frame {
-            rx_t_us,
-            event: FrameEvent::Frame(frame),
-        } => {
-            let Ok(msg) = frame.decode() else {
-                bump(&shell.decode_errors);
-                return None;
-            };
-            match decode(ids, frame.system_id, frame.component_id, &msg) {
-                Ok(input) => Some((rx_t_us, input)),
-                Err(why) => {
-                    bump(match why {
-                        Ignored::OtherSystem => &shell.other_system,
-                        Ignored::NotForUs | Ignored::Own => &shell.not_for_us,
-                        Ignored::Unused => &shell.unused,
-                        Ignored::Invalid => &shell.invalid,
-                    });
-                    None
-                }
-            }
-        }
-    }
-}
-
-/// The engine task: the only owner of [`Engine`]. Turns link events into inputs (and Ticks),
-/// steps the engine, and queues its outputs to the link. Cancels `cancel` when it ends, so an
-/// engine panic ends the whole session.
+/// The engine task: the only owner of the [`Feeder`] (and so of the [`Engine`]). Hands it
+/// link events and the passing of time, and queues the outputs to the link. Cancels `cancel`
+/// when it ends, so an engine panic ends the whole session.
 async fn engine_task(
     mut link_rx: mpsc::Receiver<LinkRx>,
     frames_tx: mpsc::Sender<Vec<u8>>,
@@ -561,9 +573,19 @@ async fn engine_task(
     cancel: CancellationToken,
 ) {
     let _end_session = cancel.clone().drop_guard();
+    let mut feeder = Feeder::new(
+        Engine::new(spec.cfg, spec.regressor),
+        FeedConfig {
+            ids: spec.ids,
+            tick_period_us: spec.tick_period_us,
+        },
+    );
+    feeder.keep_inputs(taps.inputs.is_some());
+    // our HEARTBEAT goes out before the vehicle is heard: ticks count from now
+    feeder.start(unix_time_us());
     let mut st = Stepper {
-        engine: Engine::new(spec.cfg, spec.regressor),
-        out: Vec::with_capacity(16),
+        feeder,
+        fed: Vec::with_capacity(16),
         frames_tx,
         ids: spec.ids,
         shell,
@@ -571,16 +593,16 @@ async fn engine_task(
         started: Instant::now(),
         sequence: 0,
         warned_full: false,
+        up_pending: false,
     };
-    // time of the last input handed to the engine (ticks included), UNIX µs
-    let mut last_t_us = unix_time_us();
-    let tick_deadline = |last_t_us: u64| {
-        let due = last_t_us.saturating_add(spec.tick_period_us) + TICK_GRACE_US;
+    // the timer fires TICK_GRACE_US after the feeder's next tick deadline
+    let tick_deadline = |feeder: &Feeder| {
+        let due = feeder.next_tick_us().unwrap_or(0) + TICK_GRACE_US;
         Instant::now() + Duration::from_micros(due.saturating_sub(unix_time_us()))
     };
     // One timer, re-armed only when it fires early (inputs moved the deadline meanwhile), not
     // on every input: the timer wheel is touched about once per tick period.
-    let timer = tokio::time::sleep_until(tick_deadline(last_t_us));
+    let timer = tokio::time::sleep_until(tick_deadline(&st.feeder));
     tokio::pin!(timer);
     // one cancellation future for the whole loop (a fresh one per input costs a lock twice)
     let cancelled = cancel.cancelled();
@@ -602,33 +624,23 @@ async fn engine_task(
                 st.shell
                     .engine_queue_high_water
                     .fetch_max(depth, Ordering::Relaxed);
-                if let Some((t_us, input)) = to_input(ev, &st.ids, &st.shell, &st.taps) {
-                    last_t_us = last_t_us.max(t_us);
-                    st.step(t_us, input);
-                }
+                st.handle(ev);
             }
             None => {
-                let tick_due_us = last_t_us.saturating_add(spec.tick_period_us);
-                if unix_time_us() < tick_due_us + TICK_GRACE_US {
+                let now_us = unix_time_us();
+                let due_us = st.feeder.next_tick_us().unwrap_or(0);
+                if now_us < due_us + TICK_GRACE_US {
                     // inputs came since the timer was set: not due yet
-                    timer.as_mut().reset(tick_deadline(last_t_us));
+                    timer.as_mut().reset(tick_deadline(&st.feeder));
                     continue;
                 }
-                // the tick is due: first take whatever the link already delivered
-                let mut any = false;
+                // a tick is due: first take whatever the link already delivered (stamped
+                // before now), then tell the feeder how far time has surely passed
                 while let Ok(ev) = link_rx.try_recv() {
-                    if let Some((t_us, input)) = to_input(ev, &st.ids, &st.shell, &st.taps) {
-                        any = true;
-                        last_t_us = last_t_us.max(t_us);
-                        st.step(t_us, input);
-                    }
+                    st.handle(ev);
                 }
-                if !any {
-                    bump(&st.shell.ticks);
-                    last_t_us = last_t_us.max(tick_due_us);
-                    st.step(tick_due_us, Input::Tick);
-                }
-                timer.as_mut().reset(tick_deadline(last_t_us));
+                st.idle(now_us - TICK_GRACE_US);
+                timer.as_mut().reset(tick_deadline(&st.feeder));
             }
         }
     }

@@ -1,18 +1,20 @@
 //! Replay: a tlog through `mav::decode` into `Engine::step`, exactly as live mode does it,
 //! with a summary of what the file holds and an optional CSV export of the decoded streams.
 //!
-//! Every record's time is the engine time (the tlog record time is the receive stamp the live
-//! recorder wrote). `Input::Tick` is synthesised whenever record time advances by the tick
-//! period (100 ms, as the live shell's 10 Hz tick) without an input. The vehicle's system id
-//! comes from the options or is detected: the system id of the first HEARTBEAT whose autopilot
-//! is not `MAV_AUTOPILOT_INVALID` (ground stations, radios and companions announce INVALID).
+//! Every record goes to the same [`Feeder`] live mode uses, with its record time as receive
+//! time (the tlog record time is the receive stamp the live recorder wrote), so decoding,
+//! addressing and ticks are live mode's. Our own ids come from `[mavlink]` (as in live mode);
+//! the vehicle's system id comes from the options or is detected: the system id of the first
+//! HEARTBEAT whose autopilot is not `MAV_AUTOPILOT_INVALID` (ground stations, radios and
+//! companions announce INVALID).
 //! Replay runs as fast as possible unless a speed factor paces it by record time; pacing never
 //! changes results.
 
 use crate::engine::types::{ImuSource, Input, Output};
 use crate::engine::Engine;
+use crate::feed::{Fed, FeedConfig, Feeder, INPUT_KINDS, OUTPUT_KINDS};
 use crate::io::tlog::{TlogError, TlogEvent, TlogReader, TlogStats, TruncatedTail};
-use crate::mav::decode::{decode, Addressing, Ignored};
+use crate::mav::decode::{Addressing, Ignored};
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::Message;
 use serde::Serialize;
@@ -22,10 +24,6 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-/// Default period of synthesised ticks, µs (the live shell ticks at 10 Hz).
-pub const TICK_PERIOD_US: u64 = 100_000;
-/// Longest silence filled with ticks, µs; beyond it ticks resume at the next record.
-pub const MAX_TICK_FILL_US: u64 = 60_000_000;
 /// Largest gaps kept per stream in the summary.
 pub const GAPS_KEPT: usize = 3;
 
@@ -34,9 +32,9 @@ pub const GAPS_KEPT: usize = 3;
 pub struct ReplayOptions {
     /// The vehicle's system id; `None` detects it from the first autopilot HEARTBEAT.
     pub vehicle_system_id: Option<u8>,
-    /// Our system id; `None` uses the vehicle's.
-    pub our_system_id: Option<u8>,
-    /// Our component id (197 by default).
+    /// Our system id (`[mavlink] system_id`; 1 by default).
+    pub our_system_id: u8,
+    /// Our component id (`[mavlink] component_id`; 197 by default).
     pub our_component_id: u8,
     /// Pacing factor by record time: 0 = as fast as possible, 1 = real time.
     pub speed: f64,
@@ -50,11 +48,22 @@ impl Default for ReplayOptions {
     fn default() -> Self {
         Self {
             vehicle_system_id: None,
-            our_system_id: None,
+            our_system_id: 1,
             our_component_id: 197,
             speed: 0.0,
-            tick_period_us: TICK_PERIOD_US,
+            tick_period_us: crate::feed::TICK_PERIOD_US,
             csv_dir: None,
+        }
+    }
+}
+
+impl ReplayOptions {
+    /// Our ids from `[mavlink]`, exactly as live mode takes them; the vehicle detected.
+    pub fn from_config(cfg: &crate::config::Config) -> Self {
+        Self {
+            our_system_id: cfg.mavlink.system_id,
+            our_component_id: cfg.mavlink.component_id,
+            ..Self::default()
         }
     }
 }
@@ -318,43 +327,6 @@ fn imu_source_name(s: ImuSource) -> String {
         ImuSource::ScaledImu(1) => "SCALED_IMU".to_string(),
         ImuSource::ScaledImu(n) => format!("SCALED_IMU{n}"),
         ImuSource::HighresImu => "HIGHRES_IMU".to_string(),
-    }
-}
-
-/// The variant name of an output, as its `Debug` rendering starts (`Heartbeat(Standby)` →
-/// `"Heartbeat"`), without rendering it.
-fn output_kind(output: &Output) -> &'static str {
-    match output {
-        Output::Heartbeat(_) => "Heartbeat",
-        Output::Command(_) => "Command",
-        Output::Vision(_) => "Vision",
-        Output::Setpoint(_) => "Setpoint",
-        Output::StatusText { .. } => "StatusText",
-        Output::NamedValue { .. } => "NamedValue",
-        Output::Timesync(_) => "Timesync",
-        Output::Ack { .. } => "Ack",
-        Output::Event(_) => "Event",
-    }
-}
-
-fn input_kind(input: &Input) -> &'static str {
-    match input {
-        Input::Imu(_) => "Imu",
-        Input::Gnss(_) => "Gnss",
-        Input::Attitude(_) => "Attitude",
-        Input::LocalPosition(_) => "LocalPosition",
-        Input::EkfStatus(_) => "EkfStatus",
-        Input::EstimatorStatus(_) => "EstimatorStatus",
-        Input::Heartbeat(_) => "Heartbeat",
-        Input::CommandAck(_) => "CommandAck",
-        Input::Command(_) => "Command",
-        Input::SysStatus(_) => "SysStatus",
-        Input::MessageInterval(_) => "MessageInterval",
-        Input::Timesync(_) => "Timesync",
-        Input::SimTruth(_) => "SimTruth",
-        Input::Link(_) => "Link",
-        Input::RcOverride => "RcOverride",
-        Input::Tick => "Tick",
     }
 }
 
@@ -630,12 +602,11 @@ impl SensorTrack {
 }
 
 /// Drives one replay; exposed so callers can feed records themselves (e.g. from a socket).
-pub struct Replayer<'e> {
-    engine: &'e mut Engine,
-    addressing: Option<Addressing>,
-    tick_period_us: u64,
-    last_step_t_us: Option<u64>,
-    out: Vec<Output>,
+pub struct Replayer {
+    /// The feeder, when the vehicle is known (else only the summary is built).
+    feeder: Option<Feeder>,
+    vehicle_system_id: Option<u8>,
+    fed: Vec<(u64, Output)>,
     summary: ReplaySummary,
     // Per-record counters are keyed by ids and static names; the summary's String-keyed
     // maps are built from them once, in `finish`.
@@ -643,8 +614,6 @@ pub struct Replayer<'e> {
     by_source: BTreeMap<(u8, u8), SourceCounts>,
     decode_errors_by_id: BTreeMap<u32, u64>,
     unused_by_id: BTreeMap<u32, u64>,
-    inputs: BTreeMap<&'static str, u64>,
-    outputs: BTreeMap<&'static str, u64>,
     streams: BTreeMap<u32, StreamTrack>,
     sensor: Vec<(SensorKey, SensorTrack)>,
     csv: Option<CsvExport>,
@@ -683,32 +652,39 @@ fn named(by_id: &BTreeMap<u32, u64>) -> BTreeMap<String, u64> {
     by_id.iter().map(|(&id, &n)| (type_key(id), n)).collect()
 }
 
-impl<'e> Replayer<'e> {
+impl Replayer {
     /// A replayer feeding `engine`, taking telemetry from `vehicle_system_id` (None: nothing
     /// reaches the engine, only the summary is built).
     pub fn new(
-        engine: &'e mut Engine,
+        engine: Engine,
         vehicle_system_id: Option<u8>,
         opts: &ReplayOptions,
     ) -> Result<Self, ReplayError> {
         if opts.tick_period_us == 0 {
             return Err(ReplayError::Option("tick period must be > 0".to_string()));
         }
-        let addressing = vehicle_system_id.map(|v| Addressing {
-            vehicle_system_id: v,
-            our_system_id: opts.our_system_id.unwrap_or(v),
-            our_component_id: opts.our_component_id,
+        let feeder = vehicle_system_id.map(|v| {
+            let ids = Addressing {
+                vehicle_system_id: v,
+                our_system_id: opts.our_system_id,
+                our_component_id: opts.our_component_id,
+            };
+            Feeder::new(
+                engine,
+                FeedConfig {
+                    ids,
+                    tick_period_us: opts.tick_period_us,
+                },
+            )
         });
         let csv = match &opts.csv_dir {
             Some(d) => Some(CsvExport::create(d)?),
             None => None,
         };
         Ok(Self {
-            engine,
-            addressing,
-            tick_period_us: opts.tick_period_us,
-            last_step_t_us: None,
-            out: Vec::new(),
+            feeder,
+            vehicle_system_id,
+            fed: Vec::new(),
             summary: ReplaySummary {
                 vehicle_system_id,
                 ..Default::default()
@@ -717,22 +693,15 @@ impl<'e> Replayer<'e> {
             by_source: BTreeMap::new(),
             decode_errors_by_id: BTreeMap::new(),
             unused_by_id: BTreeMap::new(),
-            inputs: BTreeMap::new(),
-            outputs: BTreeMap::new(),
             streams: BTreeMap::new(),
             sensor: Vec::new(),
             csv,
         })
     }
 
-    fn step(&mut self, t_us: u64, input: &Input, on_output: &mut dyn FnMut(u64, &Output)) {
-        bump(&mut self.inputs, input_kind(input));
-        self.engine.step(t_us, input, &mut self.out);
-        self.last_step_t_us = Some(t_us);
-        for o in self.out.drain(..) {
-            bump(&mut self.outputs, output_kind(&o));
-            on_output(t_us, &o);
-        }
+    /// The feeder (None when no vehicle was found).
+    pub fn feeder(&self) -> Option<&Feeder> {
+        self.feeder.as_ref()
     }
 
     fn see_sensor(&mut self, key: SensorKey, sensor_us: u64) {
@@ -746,25 +715,7 @@ impl<'e> Replayer<'e> {
         self.sensor[i].1.see(sensor_us);
     }
 
-    /// Ticks for the silence before record time `t_us`.
-    fn ticks_until(&mut self, t_us: u64, on_output: &mut dyn FnMut(u64, &Output)) {
-        let Some(mut last) = self.last_step_t_us else {
-            return;
-        };
-        let fill_end = last.saturating_add(MAX_TICK_FILL_US);
-        // a tick is due once a full period passed with nothing stepped; a record arriving
-        // exactly at the deadline wins over the tick
-        while t_us > last.saturating_add(self.tick_period_us) {
-            last += self.tick_period_us;
-            if last > fill_end {
-                // a silence longer than the fill: resume ticking from the next record
-                break;
-            }
-            self.step(last, &Input::Tick, on_output);
-        }
-    }
-
-    /// Feed one tlog event (record time is engine time).
+    /// Feed one tlog event (record time is receive time).
     pub fn feed(
         &mut self,
         ev: &TlogEvent,
@@ -787,31 +738,38 @@ impl<'e> Replayer<'e> {
         src.frames += 1;
         bump(&mut src.by_id, id);
 
-        if self.addressing.is_some() {
-            self.ticks_until(t_us, on_output);
-        }
-        let TlogEvent::Record(rec) = ev else {
-            return Ok(());
-        };
-        let msg = match rec.frame.decode() {
-            Ok(m) => m,
-            Err(_) => {
-                self.summary.bad.decode_errors += 1;
-                bump(&mut self.decode_errors_by_id, id);
-                return Ok(());
+        let fed = match (self.feeder.as_mut(), ev) {
+            // an unknown message id is no input, but time passed
+            (Some(f), TlogEvent::Unknown(_)) => {
+                f.idle(t_us, &mut self.fed);
+                None
             }
+            (Some(f), TlogEvent::Record(rec)) => Some(f.on_frame(t_us, &rec.frame, &mut self.fed)),
+            (None, TlogEvent::Unknown(_)) => None,
+            (None, TlogEvent::Record(rec)) => match rec.frame.decode() {
+                Ok(_) => None,
+                Err(_) => Some(Fed::Undecodable),
+            },
         };
-        let Some(a) = self.addressing else {
+        for (t, o) in self.fed.drain(..) {
+            on_output(t, &o);
+        }
+        let Some(fed) = fed else {
             return Ok(());
         };
-        if frame.system_id == a.vehicle_system_id {
+        if fed == Fed::Undecodable {
+            self.summary.bad.decode_errors += 1;
+            bump(&mut self.decode_errors_by_id, id);
+            return Ok(());
+        }
+        if Some(frame.system_id) == self.vehicle_system_id {
             self.streams
                 .entry(id)
                 .or_insert_with(|| StreamTrack::new(id))
                 .see(t_us);
         }
-        match decode(&a, frame.system_id, frame.component_id, &msg) {
-            Ok(input) => {
+        match fed {
+            Fed::Input(input) => {
                 match &input {
                     Input::Imu(i) => self.see_sensor(SensorKey::Imu(i.source), i.sensor_t_us),
                     Input::Gnss(g) => {
@@ -823,12 +781,9 @@ impl<'e> Replayer<'e> {
                 if let Some(csv) = self.csv.as_mut() {
                     csv.row(t_us, &input)?;
                 }
-                self.step(t_us, &input, on_output);
             }
-            Err(Ignored::OtherSystem) => self.summary.engine.other_system += 1,
-            Err(Ignored::NotForUs | Ignored::Own) => self.summary.engine.not_for_us += 1,
-            Err(Ignored::Invalid) => self.summary.engine.invalid += 1,
-            Err(Ignored::Unused) => bump(&mut self.unused_by_id, id),
+            Fed::Ignored(Ignored::Unused) => bump(&mut self.unused_by_id, id),
+            Fed::Ignored(_) | Fed::Undecodable => {}
         }
         Ok(())
     }
@@ -878,11 +833,22 @@ impl<'e> Replayer<'e> {
             .collect();
         s.bad.decode_errors_by_type = named(&self.decode_errors_by_id);
         s.engine.unused = named(&self.unused_by_id);
-        let owned = |m: &BTreeMap<&'static str, u64>| -> BTreeMap<String, u64> {
-            m.iter().map(|(&k, &n)| (k.to_string(), n)).collect()
-        };
-        s.engine.inputs = owned(&self.inputs);
-        s.engine.outputs = owned(&self.outputs);
+        if let Some(c) = self.feeder.as_ref().map(Feeder::counters) {
+            // kinds seen, by name
+            let by_kind = |names: &[&str], n: &[u64]| -> BTreeMap<String, u64> {
+                names
+                    .iter()
+                    .zip(n)
+                    .filter(|(_, &n)| n > 0)
+                    .map(|(k, &n)| (k.to_string(), n))
+                    .collect()
+            };
+            s.engine.inputs = by_kind(&INPUT_KINDS, &c.inputs);
+            s.engine.outputs = by_kind(&OUTPUT_KINDS, &c.outputs);
+            s.engine.other_system = c.other_system;
+            s.engine.not_for_us = c.not_for_us;
+            s.engine.invalid = c.invalid;
+        }
         s.v1_frames = stats.v1_frames;
         s.v2_frames = stats.v2_frames;
         s.signed_frames = stats.signed_frames;
@@ -958,7 +924,7 @@ impl<'e> Replayer<'e> {
 pub fn replay_file(
     path: &Path,
     opts: &ReplayOptions,
-    engine: &mut Engine,
+    engine: Engine,
     on_output: &mut dyn FnMut(u64, &Output),
 ) -> Result<ReplaySummary, ReplayError> {
     if !(opts.speed >= 0.0 && opts.speed.is_finite()) {
@@ -1153,37 +1119,6 @@ impl ReplaySummary {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn output_kinds_are_the_debug_variant_names() {
-        use crate::engine::types::{DaemonState, Severity};
-        let outputs = [
-            Output::Heartbeat(DaemonState::Standby),
-            Output::StatusText {
-                severity: Severity::Info,
-                text: "x".into(),
-            },
-            Output::NamedValue {
-                name: "QPN_SIG".into(),
-                value: 1.0,
-            },
-            Output::Ack {
-                to_system: 255,
-                to_component: 190,
-                command: 31010,
-                result: 0,
-            },
-            Output::Event("e".into()),
-        ];
-        for o in &outputs {
-            let debug = format!("{o:?}");
-            let variant = debug
-                .split(|c: char| !c.is_alphanumeric() && c != '_')
-                .next()
-                .unwrap();
-            assert_eq!(output_kind(o), variant);
-        }
-    }
 
     #[test]
     fn largest_gaps_match_a_full_sort() {

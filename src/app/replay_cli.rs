@@ -45,14 +45,16 @@ pub struct ReplayArgs {
 }
 
 impl ReplayArgs {
-    /// The replay options these flags ask for (component id: ours, from the configuration).
-    pub fn options(&self, our_component_id: u8) -> ReplayOptions {
+    /// The replay options these flags ask for, our ids from `[mavlink]` as live mode takes
+    /// them (`--vehicle-sysid`, as `run --vehicle-sysid`, sets our system id too).
+    pub fn options(&self, cfg: &crate::config::Config) -> ReplayOptions {
+        let base = ReplayOptions::from_config(cfg);
         ReplayOptions {
             vehicle_system_id: self.vehicle_sysid,
-            our_component_id,
+            our_system_id: self.vehicle_sysid.unwrap_or(base.our_system_id),
             speed: self.speed,
             csv_dir: self.csv_dir.clone(),
-            ..ReplayOptions::default()
+            ..base
         }
     }
 }
@@ -61,12 +63,12 @@ impl ReplayArgs {
 /// mode builds it): outputs to `--outputs` (if given), the summary to `out` (text or JSON).
 pub fn run(
     args: &ReplayArgs,
-    engine: &mut Engine,
-    our_component_id: u8,
+    cfg: &crate::config::Config,
+    engine: Engine,
     out: &mut dyn Write,
     observer: &mut dyn FnMut(u64, &crate::engine::types::Output),
 ) -> Result<ReplaySummary, ReplayError> {
-    let opts = args.options(our_component_id);
+    let opts = args.options(cfg);
     let mut jsonl = match &args.outputs {
         Some(p) => {
             let f = std::fs::File::create(p).map_err(|source| ReplayError::Write {

@@ -294,19 +294,16 @@ pub struct Reference {
     pub gnss: Vec<(u64, bool)>,
 }
 
-/// Read truth, EKF positions and GNSS states from a tlog (record time is engine time).
+/// Read truth, EKF positions and GNSS states from a tlog (record time is engine time),
+/// frames classified by the feeder's [`crate::feed::classify`] with the replay's addressing.
 pub fn collect_reference(
     path: &std::path::Path,
-    vehicle_system_id: u8,
+    ids: &crate::mav::decode::Addressing,
 ) -> Result<Reference, crate::io::tlog::TlogError> {
     use crate::engine::types::Input;
+    use crate::feed::{classify, Classified};
     use crate::io::tlog::{TlogEvent, TlogReader};
-    use crate::mav::decode::{decode, Addressing};
-    let a = Addressing {
-        vehicle_system_id,
-        our_system_id: vehicle_system_id,
-        our_component_id: 197,
-    };
+    let vehicle_system_id = ids.vehicle_system_id;
     let mut r = Reference::default();
     let mut gps_truth = Vec::new();
     let mut global: Vec<PosSample> = Vec::new();
@@ -318,7 +315,7 @@ pub fn collect_reference(
         };
         let t = rec.t_us.max(last_t); // the engine clamps time the same way
         last_t = t;
-        let Ok(msg) = rec.frame.decode() else {
+        let Some(Classified { msg, input }) = classify(ids, &rec.frame) else {
             continue;
         };
         if let mavlink::dialects::ardupilotmega::MavMessage::GLOBAL_POSITION_INT(g) = &msg {
@@ -336,7 +333,7 @@ pub fn collect_reference(
             }
             continue;
         }
-        match decode(&a, rec.frame.system_id, rec.frame.component_id, &msg) {
+        match input {
             Ok(Input::SimTruth(s)) => r.truth.push((t, s.lat_deg, s.lon_deg, s.alt_m)),
             Ok(Input::LocalPosition(p)) => r.ekf.push((t, p.pos_ned_m)),
             Ok(Input::Gnss(g)) => {
@@ -404,19 +401,13 @@ pub fn replay_scored(
     } else {
         "ours (no model)"
     };
-    let mut engine = crate::engine::Engine::new(cfg.engine_config(), regressor);
+    let engine = crate::engine::Engine::new(cfg.engine_config(), regressor);
     let mut vpe: Vec<PosSample> = Vec::new();
-    let summary = crate::app::replay_cli::run(
-        args,
-        &mut engine,
-        cfg.mavlink.component_id,
-        out,
-        &mut |t, o| {
-            if let Output::Vision(v) = o {
-                vpe.push((t, v.pos_ned_m.map(|x| x as f64)));
-            }
-        },
-    )
+    let summary = crate::app::replay_cli::run(args, &cfg, engine, out, &mut |t, o| {
+        if let Output::Vision(v) = o {
+            vpe.push((t, v.pos_ned_m.map(|x| x as f64)));
+        }
+    })
     .map_err(|e| crate::error::Error::Io(e.to_string()))?;
     if args.no_score {
         return Ok(None);
@@ -424,8 +415,11 @@ pub fn replay_scored(
     let Some(vehicle) = summary.vehicle_system_id else {
         return Ok(None);
     };
-    let reference = collect_reference(&args.file, vehicle)
-        .map_err(|e| crate::error::Error::Io(e.to_string()))?;
+    let mut ids = crate::feed::addressing(&cfg);
+    ids.vehicle_system_id = vehicle;
+    ids.our_system_id = args.vehicle_sysid.unwrap_or(ids.our_system_id);
+    let reference =
+        collect_reference(&args.file, &ids).map_err(|e| crate::error::Error::Io(e.to_string()))?;
     let first = summary.first_t_us;
     let interval = match args.deny_gnss_from {
         Some(from) => Some((

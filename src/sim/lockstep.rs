@@ -1,37 +1,35 @@
 //! The daemon's engine and the simulator in one process on one virtual clock, every message crossing as MAVLink bytes both ways: deterministic and much faster than real time.
 //!
 //! Each physics step the simulator advances, its messages are encoded, framed and decoded
-//! exactly as a link would ([`crate::mav::frame`], [`crate::mav::decode`]) and handed to
-//! [`Engine::step`] with the simulated time as receive time; the engine's outputs go back
-//! through [`crate::mav::encode`] and the framer to [`Sim::handle`]. A `Tick` reaches the
-//! engine every 100 ms, as the live shell's tick task does. Used by `quadposnet demo --fast`
+//! exactly as a link would ([`crate::mav::frame`]) and handed to the same [`Feeder`] live
+//! mode uses, with the simulated time as receive time (the feeder decodes, addresses and
+//! ticks, by its one rule, after every simulated step); the engine's outputs go back through
+//! [`crate::mav::encode`] and the framer to [`Sim::handle`]. Used by `quadposnet demo --fast`
 //! and the lock-step integration tests.
 
 use super::Sim;
-use crate::engine::types::{Input, Output};
+use crate::engine::types::Output;
 use crate::engine::Engine;
-use crate::mav::decode::{decode, Addressing};
+use crate::feed::{Fed, FeedConfig, Feeder, TICK_PERIOD_US};
+use crate::mav::decode::Addressing;
 use crate::mav::encode::encode;
 use crate::mav::frame::{encode_v2, FrameDecoder, FrameEvent};
 
 /// Engine clock offset: engine time = sim time + this (so it never starts at zero), µs.
 pub const ENGINE_EPOCH_US: u64 = 1_000_000;
-/// Tick period, µs (the live shell's 10 Hz).
-pub const TICK_US: u64 = 100_000;
 
 /// Simulator + engine on one clock.
 pub struct Lockstep {
     /// The simulator.
     pub sim: Sim,
-    /// The daemon's engine.
-    pub engine: Engine,
+    /// The daemon's engine, behind its feeder.
+    pub feeder: Feeder,
     ids: Addressing,
     to_engine: FrameDecoder,
     to_sim: FrameDecoder,
     seq_sim: u8,
     seq_eng: u8,
-    next_tick_us: u64,
-    pending_engine_out: Vec<Output>,
+    pending_engine_out: Vec<(u64, Output)>,
     /// Every engine output with its engine time (when `keep_outputs`).
     pub outputs: Vec<(u64, Output)>,
     /// Keep engine outputs in [`Lockstep::outputs`].
@@ -45,15 +43,21 @@ pub struct Lockstep {
 impl Lockstep {
     /// Wire `sim` and `engine`; `ids` are the daemon's addressing (vehicle sysid = the sim's).
     pub fn new(sim: Sim, engine: Engine, ids: Addressing) -> Self {
+        let feeder = Feeder::new(
+            engine,
+            FeedConfig {
+                ids,
+                tick_period_us: TICK_PERIOD_US,
+            },
+        );
         Self {
             sim,
-            engine,
+            feeder,
             ids,
             to_engine: FrameDecoder::new(),
             to_sim: FrameDecoder::new(),
             seq_sim: 0,
             seq_eng: 0,
-            next_tick_us: 0,
             pending_engine_out: Vec::new(),
             outputs: Vec::new(),
             keep_outputs: true,
@@ -75,15 +79,16 @@ impl Lockstep {
         let bytes = encode_v2(from_system, from_component, 0, msg);
         let mut dec = FrameDecoder::new();
         dec.push(&bytes);
-        let mut outs = Vec::new();
         while let Some(FrameEvent::Frame(f)) = dec.next_event() {
-            if let Ok(m) = f.decode() {
-                if let Ok(input) = decode(&self.ids, f.system_id, f.component_id, &m) {
-                    self.engine.step(te, &input, &mut outs);
-                }
+            if self.feeder.on_frame(te, &f, &mut self.pending_engine_out) == Fed::Undecodable {
+                self.decode_errors += 1;
             }
         }
-        self.pending_engine_out.extend(outs);
+    }
+
+    /// The daemon's engine.
+    pub fn engine(&self) -> &Engine {
+        self.feeder.engine()
     }
 
     /// Run until sim time `until_us`, calling `each_s` about once per simulated second.
@@ -110,23 +115,16 @@ impl Lockstep {
                 self.to_engine.push(&bytes);
                 while let Some(ev) = self.to_engine.next_event() {
                     let FrameEvent::Frame(f) = ev else { continue };
-                    match f.decode() {
-                        Ok(msg) => {
-                            if let Ok(input) = decode(&self.ids, f.system_id, f.component_id, &msg)
-                            {
-                                self.engine.step(te, &input, &mut eng_out);
-                            }
-                        }
-                        Err(_) => self.decode_errors += 1,
+                    if self.feeder.on_frame(te, &f, &mut eng_out) == Fed::Undecodable {
+                        self.decode_errors += 1;
                     }
                 }
             }
-            if t >= self.next_tick_us {
-                self.next_tick_us = t + TICK_US;
-                self.engine.step(te, &Input::Tick, &mut eng_out);
-            }
+            // this simulated step is over: the ticks due before it go out
+            self.feeder.idle(te, &mut eng_out);
             let mut replies = Vec::new();
-            for o in eng_out.drain(..) {
+            // outputs cross at this step's time (those of an injection made just before, too)
+            for (_, o) in eng_out.drain(..) {
                 let m = if quiet {
                     None
                 } else {
@@ -160,7 +158,7 @@ impl Lockstep {
             sim_out.extend(replies);
             if t >= next_report {
                 next_report += 1_000_000;
-                each_s(&self.sim, &self.engine);
+                each_s(&self.sim, self.feeder.engine());
             }
         }
     }
