@@ -435,6 +435,43 @@ mod tests {
     }
 
     #[test]
+    fn kind_names_are_the_variant_names() {
+        use crate::engine::types::{DaemonState, Severity};
+        let outputs = [
+            Output::Heartbeat(DaemonState::Standby),
+            Output::StatusText {
+                severity: Severity::Info,
+                text: "x".into(),
+            },
+            Output::NamedValue {
+                name: "QPN_SIG".into(),
+                value: 1.0,
+            },
+            Output::Ack {
+                to_system: 255,
+                to_component: 190,
+                command: 31010,
+                result: 0,
+            },
+            Output::Event(crate::engine::event::Event::NoImu),
+        ];
+        for o in &outputs {
+            let debug = format!("{o:?}");
+            let variant = debug
+                .split(|c: char| !c.is_alphanumeric() && c != '_')
+                .next()
+                .unwrap();
+            assert_eq!(OUTPUT_KINDS[output_kind(o)], variant);
+            // and the `output` tag of its JSON
+            assert_eq!(serde_json::to_value(o).unwrap()["output"], variant);
+        }
+        for i in [Input::Tick, Input::RcOverride, Input::Link(LinkEvent::Up)] {
+            let debug = format!("{i:?}");
+            assert!(debug.starts_with(INPUT_KINDS[input_kind(&i)]), "{debug}");
+        }
+    }
+
+    #[test]
     fn frames_are_classified_once_for_everyone() {
         let mut out = Vec::new();
         let mut f = feeder(TICK_PERIOD_US);

@@ -3,6 +3,7 @@
 mod common;
 
 use common::ConstantVelocity;
+use quadposnet::engine::event::Event;
 use quadposnet::engine::types::{Output, Severity};
 use quadposnet::engine::{Engine, EngineConfig};
 use quadposnet::feed::{FeedConfig, Feeder, TICK_PERIOD_US};
@@ -154,14 +155,16 @@ fn without_extnav_buffers_the_switch_is_acked_but_never_confirmed_and_the_copter
         .iter()
         .filter_map(|(_, o)| match o {
             Output::StatusText { text, .. } => Some(text.clone()),
-            Output::Event(e) if e.starts_with("switch") => Some(e.clone()),
+            Output::Event(e @ (Event::SourceFailed { .. } | Event::SourceRefused { .. })) => {
+                Some(e.to_string())
+            }
             _ => None,
         })
         .collect();
     assert!(
         texts
             .iter()
-            .any(|t| t.contains("EKF not on set 2") || t.contains("Failed(ExtNav)")),
+            .any(|t| t.contains("EKF not on set 2") || t.contains("not on source set 2")),
         "{texts:?}"
     );
     // said (CRITICAL) within 2 s of the first 42007, and before the EKF failsafe lands it

@@ -38,11 +38,11 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::{Instant, MissedTickBehavior};
 use tokio_util::sync::CancellationToken;
-use tracing::{debug, error, info, warn};
+use tracing::{debug, info, warn};
 
 use crate::config::Config;
 use crate::engine::regressor::Regressor;
-use crate::engine::types::{Input, LinkEvent, Output, Severity};
+use crate::engine::types::{Input, LinkEvent, Output};
 use crate::engine::{Engine, EngineConfig};
 use crate::feed::{FeedConfig, FeedCounters, Feeder, TICK_PERIOD_US};
 use crate::io::link::{unix_time_us, AddressError, LinkAddress};
@@ -517,20 +517,10 @@ impl Stepper {
         if let Some(tap) = &self.taps.outputs {
             let _ = tap.send((t_us, o.clone()));
         }
-        if let Output::Event(text) = &o {
-            // the engine never logs; its events are logged here
-            info!(target: "quadposnet::engine", "{text}");
+        // the engine never logs: its events (and what the ground station hears) are logged here
+        crate::app::journal::log_output(&o);
+        if let Output::Event(_) = &o {
             return;
-        }
-        if let Output::StatusText { severity, text } = &o {
-            // what the ground station hears goes to the journal at the same severity
-            match severity {
-                Severity::Emergency | Severity::Alert | Severity::Critical | Severity::Error => {
-                    error!(target: "quadposnet::statustext", "{text}")
-                }
-                Severity::Warning => warn!(target: "quadposnet::statustext", "{text}"),
-                _ => info!(target: "quadposnet::statustext", "{text}"),
-            }
         }
         let boot_t_ms = self.started.elapsed().as_millis() as u32;
         let Some(msg) = encode(&o, &self.ids, boot_t_ms) else {

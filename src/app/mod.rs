@@ -2,6 +2,7 @@
 
 pub mod demo;
 pub mod fly;
+pub mod journal;
 pub mod live;
 pub mod replay;
 pub mod replay_cli;

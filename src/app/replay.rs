@@ -330,12 +330,18 @@ fn imu_source_name(s: ImuSource) -> String {
     }
 }
 
-/// One JSON line for an engine output: `{"t_us":…,"output":"<Debug rendering>"}`.
-/// The Debug rendering of floats is the shortest round-trip form, so lines are exact and stable.
+/// One JSON line for an engine output: `{"t_us":…,"output":"<variant>","value":<typed fields>}`
+/// (events: `"value":{"event":"<name>",…}`). Floats are written in their shortest round-trip
+/// form, so lines are exact and stable.
 pub fn output_jsonl(t_us: u64, output: &Output) -> String {
-    let text = format!("{output:?}");
-    let quoted = serde_json::to_string(&text).unwrap_or_else(|_| "\"?\"".to_string());
-    format!("{{\"t_us\":{t_us},\"output\":{quoted}}}")
+    #[derive(Serialize)]
+    struct Line<'a> {
+        t_us: u64,
+        #[serde(flatten)]
+        output: &'a Output,
+    }
+    serde_json::to_string(&Line { t_us, output })
+        .unwrap_or_else(|e| format!("{{\"t_us\":{t_us},\"error\":{:?}}}", e.to_string()))
 }
 
 /// Find the vehicle: the system id of the first HEARTBEAT whose autopilot is not INVALID.
@@ -1142,10 +1148,35 @@ mod tests {
     }
 
     #[test]
-    fn output_lines_are_json() {
-        let line = output_jsonl(5, &Output::Event("a \"quoted\" word".to_string()));
+    fn output_lines_are_json_objects_with_typed_fields() {
+        use crate::engine::event::Event;
+        use crate::engine::types::{DaemonState, VisionEstimate};
+        let line = output_jsonl(
+            5,
+            &Output::Event(Event::TrajectoryRefused {
+                reason: "a \"quoted\" word".into(),
+            }),
+        );
         let v: serde_json::Value = serde_json::from_str(&line).unwrap();
         assert_eq!(v["t_us"], 5);
-        assert!(v["output"].as_str().unwrap().starts_with("Event("));
+        assert_eq!(v["output"], "Event");
+        assert_eq!(v["value"]["event"], "trajectory_refused");
+        assert_eq!(v["value"]["reason"], "a \"quoted\" word");
+        let vpe = VisionEstimate {
+            usec: 7,
+            pos_ned_m: [1.5, -2.25, 0.1],
+            rpy_rad: [0.0; 3],
+            covariance: [0.0; 21],
+            reset_counter: 3,
+        };
+        let v: serde_json::Value =
+            serde_json::from_str(&output_jsonl(9, &Output::Vision(vpe))).unwrap();
+        assert_eq!(v["output"], "Vision");
+        assert_eq!(v["value"]["pos_ned_m"][1], -2.25);
+        assert_eq!(v["value"]["reset_counter"], 3);
+        // f32 written in its shortest form: 0.1, not 0.10000000149011612
+        assert!(output_jsonl(9, &Output::Vision(vpe)).contains("[1.5,-2.25,0.1]"));
+        let hb = output_jsonl(1, &Output::Heartbeat(DaemonState::Standby));
+        assert_eq!(hb, r#"{"t_us":1,"output":"Heartbeat","value":"Standby"}"#);
     }
 }

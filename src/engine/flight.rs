@@ -109,7 +109,7 @@ impl std::fmt::Display for Refusal {
 }
 
 /// Why a flight stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum StopReason {
     /// The trajectory is complete.
     Finished,

@@ -50,7 +50,7 @@ impl Default for GnssConfig {
 }
 
 /// Where GNSS stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
 pub enum GnssState {
     /// No GPS report yet.
     Waiting,
@@ -65,7 +65,7 @@ pub enum GnssState {
 }
 
 /// Why a report or a moment is bad.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
 pub enum LossReason {
     /// Fix type below 3D.
     NoFix,

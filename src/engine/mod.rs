@@ -4,8 +4,8 @@
 //! [`Engine::step`] is the single entry point, identical in live mode and replay: it takes the
 //! receive time `t_us` (µs, from the I/O shell's clock or the tlog record) and one [`Input`],
 //! and appends what must be sent to `out`. Given the same sequence of `(t_us, input)` it
-//! produces the same outputs, bit for bit. The engine never logs: it reports
-//! [`Output::Event`]s and the shell logs them.
+//! produces the same outputs, bit for bit. The engine never logs: it reports typed
+//! [`event::Event`]s in [`Output::Event`] and the shell logs them at their level.
 //!
 //! Ground-station commands the engine answers (COMMAND_LONG to our system/component):
 //! - `31010` (MAV_CMD_USER_1) param1 = 1: deny GNSS to the daemon (field trial: dead reckoning
@@ -18,6 +18,7 @@
 pub mod dr;
 pub mod dr_filter;
 pub mod drag;
+pub mod event;
 pub mod flight;
 pub mod gnss;
 pub mod nav;
@@ -30,6 +31,7 @@ pub mod types;
 pub mod vehicle;
 pub mod window;
 
+use event::{Event, UntrustReason};
 use flight::{FlightConfig, FlightContext, FlightOutput, FlightRunner, StopReason};
 use gnss::{GnssConfig, GnssMonitor, GnssState, GnssTransition};
 use nav::{NavConfig, NavMode, Navigator};
@@ -261,7 +263,9 @@ impl Engine {
             Input::Attitude(a) => self.nav.on_attitude(t_us, a),
             Input::Imu(s) => {
                 if let Some(Err(e)) = self.nav.on_imu(t_us, s) {
-                    out.push(Output::Event(format!("model: window dropped: {e}")));
+                    out.push(Output::Event(Event::WindowDropped {
+                        error: e.to_string(),
+                    }));
                 }
             }
             Input::Timesync(ts) if ts.tc1_ns == 0 => {
@@ -324,7 +328,7 @@ impl Engine {
 
     fn step_vehicle(&mut self, t_us: u64, input: &Input, out: &mut Vec<Output>) {
         for ev in self.vehicle.step(t_us, input) {
-            out.push(Output::Event(ev.describe()));
+            out.push(Output::Event(ev.into()));
             match ev {
                 VehicleEvent::Connected(ap) => {
                     if self.state == DaemonState::Uninit {
@@ -357,7 +361,7 @@ impl Engine {
         self.rates.step(t_us, input, &mut cmds, &mut rate_events);
         out.extend(cmds.into_iter().map(Output::Command));
         for ev in rate_events {
-            out.push(Output::Event(format!("rates: {ev:?}")));
+            out.push(Output::Event(Event::from(&ev)));
             if let RateEvent::NoImu = ev {
                 self.say(Severity::Critical, "QPN: autopilot sends no IMU".into());
             }
@@ -441,10 +445,7 @@ impl Engine {
     }
 
     fn on_gnss_transition(&mut self, t_us: u64, tr: GnssTransition, out: &mut Vec<Output>) {
-        out.push(Output::Event(format!(
-            "gnss: {:?} -> {:?} ({:?})",
-            tr.from, tr.to, tr.reason
-        )));
+        out.push(Output::Event(Event::from(&tr)));
         match tr.to {
             GnssState::Lost => {
                 let why = tr.reason.map(|r| format!("{r:?}")).unwrap_or_default();
@@ -574,18 +575,20 @@ impl Engine {
             self.sigma_over_since_us = None;
             u64::MAX
         };
-        let why = if t_us.saturating_sub(since) >= 1_000_000 && since != u64::MAX {
-            format!("sigma {sigma:.0}m")
+        let (reason, why) = if t_us.saturating_sub(since) >= 1_000_000 && since != u64::MAX {
+            (UntrustReason::SigmaOverLimit, format!("sigma {sigma:.0}m"))
         } else if run >= self.cfg.untrusted_windows {
-            "model vs IMU".to_string()
+            (UntrustReason::ModelVsImu, "model vs IMU".to_string())
         } else {
             return;
         };
         self.untrusted = true;
         self.state = DaemonState::Critical;
-        out.push(Output::Event(format!(
-            "dead reckoning untrusted: {why} (σ {sigma:.1} m, {run} disagreeing windows)"
-        )));
+        out.push(Output::Event(Event::DeadReckoningUntrusted {
+            reason,
+            sigma_h_m: sigma,
+            disagreeing_windows: run,
+        }));
         let action = if self.cfg.stop_when_untrusted {
             "VPE stopped"
         } else {
@@ -613,12 +616,12 @@ impl Engine {
     fn request_source(&mut self, t_us: u64, set: SourceSet, out: &mut Vec<Output>) {
         if let Some((cmd, ev)) = self.switcher.request(t_us, set) {
             out.push(Output::Command(cmd));
-            out.push(Output::Event(format!("switch: {ev:?}")));
+            out.push(Output::Event(ev.into()));
         }
     }
 
     fn on_switch_event(&mut self, ev: SwitchEvent, out: &mut Vec<Output>) {
-        out.push(Output::Event(format!("switch: {ev:?}")));
+        out.push(Output::Event(ev.into()));
         match ev {
             SwitchEvent::Confirmed(SourceSet::ExtNav) => {
                 self.say(Severity::Info, "QPN: EKF on ExtNav (set 2)".into())
@@ -681,7 +684,7 @@ impl Engine {
             match o {
                 FlightOutput::Setpoint(s) => out.push(Output::Setpoint(s)),
                 FlightOutput::Started(d) => {
-                    out.push(Output::Event(format!("trajectory: started ({d:.0} s)")));
+                    out.push(Output::Event(Event::TrajectoryStarted { duration_s: d }));
                     self.say(
                         Severity::Notice,
                         if d > 0.0 {
@@ -692,11 +695,13 @@ impl Engine {
                     );
                 }
                 FlightOutput::Refused(r) => {
-                    out.push(Output::Event(format!("trajectory: refused: {r}")));
+                    out.push(Output::Event(Event::TrajectoryRefused {
+                        reason: r.to_string(),
+                    }));
                     self.say(Severity::Warning, format!("QPN: traj refused: {r}"));
                 }
                 FlightOutput::Stopped(r) => {
-                    out.push(Output::Event(format!("trajectory: stopped: {r:?}")));
+                    out.push(Output::Event(Event::TrajectoryStopped { reason: r }));
                     let sev = if r == StopReason::Finished {
                         Severity::Notice
                     } else {

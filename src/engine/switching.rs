@@ -14,7 +14,7 @@ use crate::engine::types::{CommandOut, Input};
 pub const CMD_SET_EKF_SOURCE_SET: u16 = 42007;
 
 /// EKF source sets as configured in EK3_SRCn_*.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum SourceSet {
     /// Set 1: GPS.
     Gps = 1,

@@ -161,7 +161,7 @@ impl EstimatorStatus {
 }
 
 /// Which autopilot firmware a heartbeat says it is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum AutopilotKind {
     /// MAV_AUTOPILOT_ARDUPILOTMEGA (3).
     ArduPilot,
@@ -251,7 +251,7 @@ pub struct MessageInterval {
 }
 
 /// A TIMESYNC message (nanoseconds).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct Timesync {
     /// tc1, ns (0 in a request).
     pub tc1_ns: i64,
@@ -306,7 +306,7 @@ pub enum Input {
 }
 
 /// A command we send to the autopilot (COMMAND_LONG).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct CommandOut {
     /// MAV_CMD number.
     pub command: u16,
@@ -317,7 +317,7 @@ pub struct CommandOut {
 }
 
 /// A VISION_POSITION_ESTIMATE to send.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct VisionEstimate {
     /// Capture time, µs, in our steady clock (never goes back).
     pub usec: u64,
@@ -332,7 +332,7 @@ pub struct VisionEstimate {
 }
 
 /// A position/velocity/acceleration setpoint (SET_POSITION_TARGET_LOCAL_NED, LOCAL_NED frame).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Setpoint {
     /// POSITION_TARGET_TYPEMASK (bit set = ignore); 2048 = position+velocity+accel+yaw.
     pub type_mask: u16,
@@ -349,7 +349,7 @@ pub struct Setpoint {
 }
 
 /// STATUSTEXT severity.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
 pub enum Severity {
     /// 0.
     Emergency,
@@ -370,7 +370,7 @@ pub enum Severity {
 }
 
 /// Our own state as the HEARTBEAT `system_status` says it (MAV_STATE).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum DaemonState {
     /// 0: starting, no vehicle yet.
     Uninit,
@@ -382,8 +382,9 @@ pub enum DaemonState {
     Critical,
 }
 
-/// One engine output.
-#[derive(Debug, Clone, PartialEq)]
+/// One engine output. As JSON: `{"output": "<variant>", "value": <its fields>}`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[serde(tag = "output", content = "value")]
 pub enum Output {
     /// Send our HEARTBEAT with this state.
     Heartbeat(DaemonState),
@@ -420,6 +421,6 @@ pub enum Output {
         /// MAV_RESULT number.
         result: u8,
     },
-    /// Something the shell should log (the engine itself never logs).
-    Event(String),
+    /// Something the shell should log at its level (the engine itself never logs).
+    Event(crate::engine::event::Event),
 }

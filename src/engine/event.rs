@@ -1,0 +1,438 @@
+//! Typed engine events for the journal: what happened, with its fields and the level to log it at.
+//!
+//! The engine never logs: it reports an [`Event`] in [`crate::engine::types::Output::Event`]
+//! and the shell logs it at [`Event::level`] ([`std::fmt::Display`] is the one-line text;
+//! `serde` gives the typed fields for JSON). An event's level matches what the ground station
+//! hears about the same thing: a STATUSTEXT sent as CRITICAL goes with an `Error` event.
+
+use crate::engine::flight::StopReason;
+use crate::engine::gnss::{GnssState, GnssTransition, LossReason};
+use crate::engine::rates::{msg_id, RateEvent};
+use crate::engine::switching::{SourceSet, SwitchEvent};
+use crate::engine::types::AutopilotKind;
+use crate::engine::vehicle::VehicleEvent;
+use serde::Serialize;
+
+/// How loud an event is in the journal (the shell maps it onto its logger's levels).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventLevel {
+    /// Routine detail.
+    Debug,
+    /// Normal operation.
+    Info,
+    /// Degraded, or worth an operator's look.
+    Warn,
+    /// Something failed (the ground station hears it as CRITICAL).
+    Error,
+}
+
+/// A MAVLink message id, shown and serialised by its name when the engine knows it
+/// (`RAW_IMU`, not 27).
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+pub struct MessageId(pub u32);
+
+impl MessageId {
+    /// The message name, for the messages the engine requests.
+    pub fn name(self) -> Option<&'static str> {
+        Some(match self.0 {
+            msg_id::SYS_STATUS => "SYS_STATUS",
+            msg_id::GPS_RAW_INT => "GPS_RAW_INT",
+            msg_id::SCALED_IMU => "SCALED_IMU",
+            msg_id::RAW_IMU => "RAW_IMU",
+            msg_id::ATTITUDE => "ATTITUDE",
+            msg_id::LOCAL_POSITION_NED => "LOCAL_POSITION_NED",
+            msg_id::HIGHRES_IMU => "HIGHRES_IMU",
+            msg_id::EKF_STATUS_REPORT => "EKF_STATUS_REPORT",
+            msg_id::ESTIMATOR_STATUS => "ESTIMATOR_STATUS",
+            _ => return None,
+        })
+    }
+}
+
+impl std::fmt::Display for MessageId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.name() {
+            Some(n) => f.write_str(n),
+            None => write!(f, "message {}", self.0),
+        }
+    }
+}
+
+impl std::fmt::Debug for MessageId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Display::fmt(self, f)
+    }
+}
+
+impl Serialize for MessageId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self.name() {
+            Some(n) => s.serialize_str(n),
+            None => s.serialize_u32(self.0),
+        }
+    }
+}
+
+/// Why dead reckoning was judged untrusted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UntrustReason {
+    /// σ stayed over the limit for a second.
+    SigmaOverLimit,
+    /// The network disagreed with the IMU window after window.
+    ModelVsImu,
+}
+
+/// Something the shell should log.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    /// First vehicle heartbeat, or heartbeat regained after a loss.
+    VehicleConnected {
+        /// Its firmware family.
+        autopilot: AutopilotKind,
+    },
+    /// No vehicle heartbeat for the timeout, or the link went down.
+    VehicleLost,
+    /// The autopilot's boot clock went backwards.
+    VehicleRebooted,
+    /// Flight mode (custom_mode) changed.
+    VehicleModeChanged {
+        /// Previous custom mode.
+        from: u32,
+        /// New custom mode.
+        to: u32,
+    },
+    /// Armed state changed.
+    VehicleArmed {
+        /// Armed now.
+        armed: bool,
+    },
+    /// A requested stream arrives.
+    StreamConfirmed {
+        /// The message.
+        message: MessageId,
+    },
+    /// A stream request failed.
+    StreamFailed {
+        /// The message.
+        message: MessageId,
+        /// MAV_RESULT, when refused (None: no answer).
+        result: Option<u8>,
+    },
+    /// The IMU request moved to the next message in the chain.
+    ImuFallback {
+        /// Given up.
+        from: MessageId,
+        /// Tried next.
+        to: MessageId,
+    },
+    /// No IMU message could be had at all.
+    NoImu,
+    /// A stream was accepted but nothing arrived yet: asked again.
+    StreamSilent {
+        /// The message.
+        message: MessageId,
+    },
+    /// The GNSS monitor changed state.
+    GnssChanged {
+        /// Previous state.
+        from: GnssState,
+        /// New state.
+        to: GnssState,
+        /// The reason, when the new state is Degraded or Lost.
+        reason: Option<LossReason>,
+    },
+    /// The model failed on a window; the window was dropped.
+    WindowDropped {
+        /// The model's error.
+        error: String,
+    },
+    /// Dead reckoning is no longer trusted.
+    DeadReckoningUntrusted {
+        /// Why.
+        reason: UntrustReason,
+        /// Horizontal 1σ, m.
+        sigma_h_m: f64,
+        /// Consecutive windows disagreeing with the IMU.
+        disagreeing_windows: u32,
+    },
+    /// An EKF source-set switch was requested.
+    SourceRequested {
+        /// The set.
+        set: SourceSet,
+        /// Attempt number from 1.
+        attempt: u8,
+    },
+    /// The autopilot refused the source-set switch.
+    SourceRefused {
+        /// The set.
+        set: SourceSet,
+        /// MAV_RESULT.
+        result: u8,
+    },
+    /// Telemetry confirms the source set is in use.
+    SourceConfirmed {
+        /// The set.
+        set: SourceSet,
+    },
+    /// No confirmation of the source set after all retries.
+    SourceFailed {
+        /// The set.
+        set: SourceSet,
+    },
+    /// The periodic trajectory started (0 s: primed, waiting for OFFBOARD).
+    TrajectoryStarted {
+        /// Its duration, s.
+        duration_s: f64,
+    },
+    /// The periodic trajectory was refused.
+    TrajectoryRefused {
+        /// Why, as the operator reads it.
+        reason: String,
+    },
+    /// The periodic trajectory stopped.
+    TrajectoryStopped {
+        /// Why.
+        reason: StopReason,
+    },
+}
+
+impl Event {
+    /// The journal level (an `Error` is what the ground station hears as CRITICAL).
+    pub fn level(&self) -> EventLevel {
+        use EventLevel::*;
+        match self {
+            Event::VehicleConnected { .. }
+            | Event::VehicleModeChanged { .. }
+            | Event::VehicleArmed { .. }
+            | Event::StreamConfirmed { .. }
+            | Event::StreamSilent { .. }
+            | Event::SourceConfirmed { .. }
+            | Event::TrajectoryStarted { .. } => Info,
+            Event::SourceRequested { .. } => Debug,
+            Event::VehicleLost
+            | Event::VehicleRebooted
+            | Event::StreamFailed { .. }
+            | Event::ImuFallback { .. }
+            | Event::WindowDropped { .. }
+            | Event::TrajectoryRefused { .. } => Warn,
+            Event::GnssChanged { to, .. } => match to {
+                GnssState::Lost => Warn,
+                _ => Info,
+            },
+            Event::TrajectoryStopped { reason } => match reason {
+                StopReason::Finished | StopReason::Operator => Info,
+                _ => Warn,
+            },
+            Event::NoImu
+            | Event::DeadReckoningUntrusted { .. }
+            | Event::SourceRefused { .. }
+            | Event::SourceFailed { .. } => Error,
+        }
+    }
+
+    /// The event's name (its `event` tag in JSON).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Event::VehicleConnected { .. } => "vehicle_connected",
+            Event::VehicleLost => "vehicle_lost",
+            Event::VehicleRebooted => "vehicle_rebooted",
+            Event::VehicleModeChanged { .. } => "vehicle_mode_changed",
+            Event::VehicleArmed { .. } => "vehicle_armed",
+            Event::StreamConfirmed { .. } => "stream_confirmed",
+            Event::StreamFailed { .. } => "stream_failed",
+            Event::ImuFallback { .. } => "imu_fallback",
+            Event::NoImu => "no_imu",
+            Event::StreamSilent { .. } => "stream_silent",
+            Event::GnssChanged { .. } => "gnss_changed",
+            Event::WindowDropped { .. } => "window_dropped",
+            Event::DeadReckoningUntrusted { .. } => "dead_reckoning_untrusted",
+            Event::SourceRequested { .. } => "source_requested",
+            Event::SourceRefused { .. } => "source_refused",
+            Event::SourceConfirmed { .. } => "source_confirmed",
+            Event::SourceFailed { .. } => "source_failed",
+            Event::TrajectoryStarted { .. } => "trajectory_started",
+            Event::TrajectoryRefused { .. } => "trajectory_refused",
+            Event::TrajectoryStopped { .. } => "trajectory_stopped",
+        }
+    }
+}
+
+impl std::fmt::Display for Event {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Event::VehicleConnected { autopilot } => write!(f, "vehicle connected: {autopilot:?}"),
+            Event::VehicleLost => write!(f, "vehicle heartbeat lost"),
+            Event::VehicleRebooted => write!(f, "vehicle rebooted (boot time went back)"),
+            Event::VehicleModeChanged { from, to } => write!(f, "vehicle mode {from} -> {to}"),
+            Event::VehicleArmed { armed } => {
+                write!(f, "vehicle {}", if *armed { "armed" } else { "disarmed" })
+            }
+            Event::StreamConfirmed { message } => write!(f, "rates: {message} streaming"),
+            Event::StreamFailed {
+                message,
+                result: Some(r),
+            } => write!(f, "rates: {message} refused (MAV_RESULT {r})"),
+            Event::StreamFailed {
+                message,
+                result: None,
+            } => write!(f, "rates: {message} request failed (no answer)"),
+            Event::ImuFallback { from, to } => {
+                write!(f, "rates: no {from}, falling back to {to}")
+            }
+            Event::NoImu => write!(f, "rates: the autopilot sends no IMU message"),
+            Event::StreamSilent { message } => {
+                write!(f, "rates: {message} accepted but silent, asked again")
+            }
+            Event::GnssChanged { from, to, reason } => match reason {
+                Some(r) => write!(f, "gnss: {from:?} -> {to:?} ({r:?})"),
+                None => write!(f, "gnss: {from:?} -> {to:?}"),
+            },
+            Event::WindowDropped { error } => write!(f, "model: window dropped: {error}"),
+            Event::DeadReckoningUntrusted {
+                reason,
+                sigma_h_m,
+                disagreeing_windows,
+            } => {
+                let why = match reason {
+                    UntrustReason::SigmaOverLimit => "sigma over the limit",
+                    UntrustReason::ModelVsImu => "model vs IMU",
+                };
+                write!(
+                    f,
+                    "dead reckoning untrusted: {why} (σ {sigma_h_m:.1} m, \
+                     {disagreeing_windows} disagreeing windows)"
+                )
+            }
+            Event::SourceRequested { set, attempt } => {
+                write!(
+                    f,
+                    "switch: EKF source set {} requested ({set:?}, attempt {attempt})",
+                    *set as u8
+                )
+            }
+            Event::SourceRefused { set, result } => write!(
+                f,
+                "switch: EKF source set {} ({set:?}) refused (MAV_RESULT {result})",
+                *set as u8
+            ),
+            Event::SourceConfirmed { set } => {
+                write!(f, "switch: EKF on source set {} ({set:?})", *set as u8)
+            }
+            Event::SourceFailed { set } => write!(
+                f,
+                "switch: EKF not on source set {} ({set:?}) after all retries",
+                *set as u8
+            ),
+            Event::TrajectoryStarted { duration_s } => {
+                write!(f, "trajectory: started ({duration_s:.0} s)")
+            }
+            Event::TrajectoryRefused { reason } => write!(f, "trajectory: refused: {reason}"),
+            Event::TrajectoryStopped { reason } => write!(f, "trajectory: stopped: {reason:?}"),
+        }
+    }
+}
+
+impl From<VehicleEvent> for Event {
+    fn from(ev: VehicleEvent) -> Self {
+        match ev {
+            VehicleEvent::Connected(autopilot) => Event::VehicleConnected { autopilot },
+            VehicleEvent::Lost => Event::VehicleLost,
+            VehicleEvent::Rebooted => Event::VehicleRebooted,
+            VehicleEvent::ModeChanged { from, to } => Event::VehicleModeChanged { from, to },
+            VehicleEvent::ArmedChanged(armed) => Event::VehicleArmed { armed },
+        }
+    }
+}
+
+impl From<&RateEvent> for Event {
+    fn from(ev: &RateEvent) -> Self {
+        match *ev {
+            RateEvent::Streaming(id) => Event::StreamConfirmed {
+                message: MessageId(id),
+            },
+            RateEvent::Failed(id, result) => Event::StreamFailed {
+                message: MessageId(id),
+                result,
+            },
+            RateEvent::ImuFallback { from, to } => Event::ImuFallback {
+                from: MessageId(from),
+                to: MessageId(to),
+            },
+            RateEvent::NoImu => Event::NoImu,
+            RateEvent::StillSilent(id) => Event::StreamSilent {
+                message: MessageId(id),
+            },
+        }
+    }
+}
+
+impl From<SwitchEvent> for Event {
+    fn from(ev: SwitchEvent) -> Self {
+        match ev {
+            SwitchEvent::Sent(set, attempt) => Event::SourceRequested { set, attempt },
+            SwitchEvent::Refused(set, result) => Event::SourceRefused { set, result },
+            SwitchEvent::Confirmed(set) => Event::SourceConfirmed { set },
+            SwitchEvent::Failed(set) => Event::SourceFailed { set },
+        }
+    }
+}
+
+impl From<&GnssTransition> for Event {
+    fn from(tr: &GnssTransition) -> Self {
+        Event::GnssChanged {
+            from: tr.from,
+            to: tr.to,
+            reason: tr.reason,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streams_are_named_not_numbered() {
+        let ev = Event::from(&RateEvent::Streaming(msg_id::RAW_IMU));
+        assert_eq!(ev.to_string(), "rates: RAW_IMU streaming");
+        assert_eq!(format!("{ev:?}"), "StreamConfirmed { message: RAW_IMU }");
+        let json = serde_json::to_value(&ev).unwrap();
+        assert_eq!(
+            json,
+            serde_json::json!({"event": "stream_confirmed", "message": "RAW_IMU"})
+        );
+        assert_eq!(json["event"], ev.name());
+        // an id the engine does not know stays a number
+        let other = serde_json::to_value(Event::StreamSilent {
+            message: MessageId(9999),
+        })
+        .unwrap();
+        assert_eq!(other["message"], 9999);
+    }
+
+    #[test]
+    fn what_the_ground_station_hears_as_critical_is_an_error() {
+        assert_eq!(Event::NoImu.level(), EventLevel::Error);
+        assert_eq!(
+            Event::from(SwitchEvent::Failed(SourceSet::ExtNav)).level(),
+            EventLevel::Error
+        );
+        assert_eq!(
+            Event::from(SwitchEvent::Confirmed(SourceSet::Gps)).level(),
+            EventLevel::Info
+        );
+        let lost = Event::GnssChanged {
+            from: GnssState::Healthy,
+            to: GnssState::Lost,
+            reason: Some(LossReason::ManualDenial),
+        };
+        assert_eq!(lost.level(), EventLevel::Warn);
+        assert_eq!(lost.to_string(), "gnss: Healthy -> Lost (ManualDenial)");
+        let json = serde_json::to_value(&lost).unwrap();
+        assert_eq!(json["reason"], "ManualDenial");
+        assert_eq!(json["to"], "Lost");
+    }
+}
