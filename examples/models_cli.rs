@@ -16,9 +16,9 @@ enum Cmd {
     #[cfg(feature = "train")]
     Train(quadposnet::train::cli::TrainCli),
     /// Evaluate committed models and write the table and plots.
-    Eval(quadposnet::nn::cli::EvalCli),
+    Eval(quadposnet::cli::model::EvalCli),
     /// Validate an ONNX model against the contract in models/README.md.
-    ModelCheck(quadposnet::nn::cli::ModelCheckCli),
+    ModelCheck(quadposnet::cli::model::ModelCheckCli),
 }
 
 fn main() -> std::process::ExitCode {

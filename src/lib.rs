@@ -1,27 +1,35 @@
 //! quadposnet: GNSS-denied neural dead reckoning for quadrotors, as a MAVLink companion daemon.
 //!
 //! # Layout
-//! - [`engine`]: the pure, synchronous core (no tokio, sockets, files or clocks). One entry
-//!   point, [`engine::Engine::step`], driven by timestamped inputs.
+//! Imports point down this list, never up (except `cli`, the top, which only `main.rs` uses).
+//! - [`cli`]: the command line (clap): parses flags, applies them to the configuration and
+//!   converts them to the clap-free [`app::Request`]; `cli/replay.rs`, `cli/model.rs` per
+//!   subcommand.
+//! - [`app`]: run modes wiring the feeder and I/O together: `live.rs` (links), `replay.rs`
+//!   (tlog files; `replay_run.rs` the subcommand's driver), `score.rs`, `sim.rs`, `demo.rs`,
+//!   `fly.rs`; `journal.rs` logs engine events and STATUSTEXTs at their level; `error.rs` is
+//!   the subcommands' typed error.
+//! - [`sim`]: the simulated flight controller (`quadposnet sim`, `quadposnet demo`): a pure,
+//!   seeded core and a thin MAVLink server.
+//! - [`io`]: the async shell: links, tlog files, recording. Moves bytes, decides nothing.
 //! - [`feed`]: the one feeder around the engine (sans-IO): frames, link events and time in,
 //!   outputs out; one decode-and-classify, one addressing from `[mavlink]`, one tick rule, the
 //!   counters. Live mode, replay, the simulator's lock-step and the scorer all use it.
 //! - [`mav`]: MAVLink framing and the translation MAVLink ⇄ engine types. Units and frames are
 //!   converted here, once.
-//! - [`io`]: the async shell: links, tlog files, recording. Moves bytes, decides nothing.
-//! - [`app`]: run modes (live, replay, sim, demo, fly) wiring the feeder and I/O together.
-//! - [`sim`]: the simulated flight controller (`quadposnet sim`, `quadposnet demo`): a pure,
-//!   seeded core and a thin MAVLink server.
-//! - [`config`], [`cli`], [`logging`], [`error`]: configuration, command line, tracing, errors.
-//! - [`dataset`], [`nn`], [`eval`], `train` (feature `train`): flight datasets, tract
-//!   inference behind the engine's regressor seam, evaluation, burn training and ONNX export.
+//! - [`engine`]: the pure, synchronous core (no tokio, sockets, files or clocks). One entry
+//!   point, [`engine::Engine::step`], driven by timestamped inputs; it reports typed
+//!   [`engine::event::Event`]s (`engine/event.rs`) and never logs.
+//! - [`config`], [`logging`]: configuration, tracing.
+//! - `train` (feature `train`), [`eval`], [`nn`], [`dataset`], [`report`]: burn training and
+//!   ONNX export, evaluation, tract inference behind the engine's regressor seam (and
+//!   `raw_to_ned`, what a window's output means), flight datasets, SVG plots.
 
 pub mod app;
 pub mod cli;
 pub mod config;
 pub mod dataset;
 pub mod engine;
-pub mod error;
 pub mod eval;
 pub mod feed;
 pub mod io;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = quadposnet::cli::Cli::parse();
-    match quadposnet::app::main(cli) {
+    match quadposnet::cli::run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e}");

@@ -8,8 +8,8 @@
 //! sidecar lists them; the scored flight is not among them).
 
 use clap::Parser;
-use quadposnet::app::replay_cli::ReplayArgs;
 use quadposnet::app::score::replay_scored;
+use quadposnet::cli::replay::ReplayArgs;
 use quadposnet::config::{Config, EstimatorName};
 use quadposnet::nn::tract::TractRegressor;
 use std::path::{Path, PathBuf};
@@ -57,7 +57,7 @@ fn score(
     cfg.vision.estimator = estimator;
     let model = TractRegressor::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(MODEL)).unwrap();
     let mut out = Vec::new();
-    let s = replay_scored(&w.args, &cfg, Some(Box::new(model)), &mut out)
+    let s = replay_scored(&w.args.to_request(), &cfg, Some(Box::new(model)), &mut out)
         .unwrap()
         .expect("the log's own outage is scored");
     eprintln!("{}", String::from_utf8_lossy(&out));

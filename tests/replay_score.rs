@@ -4,8 +4,8 @@ mod common;
 
 use clap::Parser;
 use common::ConstantVelocity;
-use quadposnet::app::replay_cli::ReplayArgs;
 use quadposnet::app::score::replay_scored;
+use quadposnet::cli::replay::ReplayArgs;
 use quadposnet::config::Config;
 use std::path::Path;
 
@@ -36,7 +36,7 @@ fn denied_interval_is_scored_against_sim_state_with_the_ekf_beside() {
     ]);
     let mut out = Vec::new();
     let s = replay_scored(
-        &w.args,
+        &w.args.to_request(),
         &Config::default(),
         Some(Box::new(ConstantVelocity::new([0.0; 3]))),
         &mut out,
@@ -66,7 +66,7 @@ fn denied_interval_is_scored_against_sim_state_with_the_ekf_beside() {
 fn a_log_without_an_outage_says_how_to_score_it() {
     let w = Wrap::parse_from(["x", &fixture(), "--score-dir", "/nonexistent/never-written"]);
     let mut out = Vec::new();
-    let s = replay_scored(&w.args, &Config::default(), None, &mut out).unwrap();
+    let s = replay_scored(&w.args.to_request(), &Config::default(), None, &mut out).unwrap();
     assert!(s.is_none());
     let text = String::from_utf8(out).unwrap();
     assert!(text.contains("--deny-gnss-from"), "{text}");

@@ -78,12 +78,6 @@ pub enum DemoError {
     Failed(String),
 }
 
-impl From<DemoError> for crate::error::Error {
-    fn from(e: DemoError) -> Self {
-        crate::error::Error::Io(e.to_string())
-    }
-}
-
 /// Error figures of one estimate over the outage.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ErrorStats {

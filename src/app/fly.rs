@@ -1,9 +1,9 @@
 //! `quadposnet fly --dry-run`: plan the configured periodic trajectory, check it against the
 //! envelope, and write it as CSV and an SVG plot without sending anything.
 
+use crate::app::Error;
 use crate::config::Config;
 use crate::engine::trajectory::{Shape, Trajectory, TrajectoryParams};
-use crate::error::Error;
 use crate::report::svg::{Plot, Series};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -30,23 +30,16 @@ pub struct DryRunReport {
 pub fn dry_run(cfg: &Config, preset: Option<&str>, out_dir: &Path) -> Result<DryRunReport, Error> {
     let mut params = cfg.trajectory.params();
     if let Some(name) = preset {
-        let p = TrajectoryParams::preset(name).ok_or_else(|| {
-            Error::Io(format!(
-                "unknown preset `{name}` (d4, d5, outdoor-horizontal, outdoor-vertical)"
-            ))
-        })?;
+        let p =
+            TrajectoryParams::preset(name).ok_or_else(|| Error::UnknownPreset(name.to_string()))?;
         params = TrajectoryParams {
             heading_rad: params.heading_rad,
             ..p
         };
     }
-    let traj = Trajectory::plan(params, cfg.trajectory.envelope(), [0.0; 3]).map_err(|e| {
-        Error::Io(format!(
-            "refused: the trajectory {e} (see [trajectory] limits)"
-        ))
-    })?;
-    std::fs::create_dir_all(out_dir)
-        .map_err(|e| Error::Io(format!("{}: {e}", out_dir.display())))?;
+    let traj = Trajectory::plan(params, cfg.trajectory.envelope(), [0.0; 3])
+        .map_err(Error::TrajectoryRefused)?;
+    std::fs::create_dir_all(out_dir).map_err(Error::write(out_dir))?;
     let dt = 1.0 / cfg.trajectory.setpoint_rate_hz;
     let n = (traj.duration_s() / dt).ceil() as usize;
     let mut csv = String::from(
@@ -111,10 +104,8 @@ pub fn dry_run(cfg: &Config, preset: Option<&str>, out_dir: &Path) -> Result<Dry
     };
     let csv_path = out_dir.join("trajectory.csv");
     let svg_path = out_dir.join("trajectory.svg");
-    std::fs::write(&csv_path, csv)
-        .map_err(|e| Error::Io(format!("{}: {e}", csv_path.display())))?;
-    std::fs::write(&svg_path, plot.to_svg())
-        .map_err(|e| Error::Io(format!("{}: {e}", svg_path.display())))?;
+    std::fs::write(&csv_path, csv).map_err(Error::write(&csv_path))?;
+    std::fs::write(&svg_path, plot.to_svg()).map_err(Error::write(&svg_path))?;
     Ok(DryRunReport {
         duration_s: traj.duration_s(),
         setpoints: n + 1,

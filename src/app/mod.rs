@@ -1,16 +1,18 @@
-//! Run modes wiring the engine to its edges: live (links) and replay (tlog files).
+//! Run modes wiring the feeder to its edges (live: links; replay: tlog files; sim, demo, fly), and
+//! the clap-free [`Request`] each subcommand is.
 
 pub mod demo;
+pub mod error;
 pub mod fly;
 pub mod journal;
 pub mod live;
 pub mod replay;
-pub mod replay_cli;
+pub mod replay_run;
 pub mod score;
 pub mod sim;
 
-use crate::cli::{Cli, Command};
-use crate::error::Error;
+use crate::config::Config;
+pub use error::Error;
 use std::process::ExitCode;
 
 /// The configured model, or None when `[model] path` is empty.
@@ -20,13 +22,16 @@ pub fn load_model(
     if cfg.model.path.as_os_str().is_empty() {
         return Ok(None);
     }
-    let r = crate::nn::TractRegressor::load(&cfg.model.path)
-        .map_err(|e| Error::Io(format!("[model] path: {e}")))?;
+    let r =
+        crate::nn::TractRegressor::load(&cfg.model.path).map_err(|source| Error::ModelLoad {
+            path: cfg.model.path.clone(),
+            source,
+        })?;
     Ok(Some(Box::new(r)))
 }
 
 /// `quadposnet run`: live mode with the configured model until ctrl-c or SIGTERM.
-fn run_live_mode(cfg: &crate::config::Config, fly: bool) -> Result<ExitCode, Error> {
+pub fn run_live_mode(cfg: &Config, fly: bool) -> Result<ExitCode, Error> {
     crate::logging::init(&cfg.log);
     let regressor = load_model(cfg)?;
     let mut opts = live::LiveOptions::from_config(cfg)?;
@@ -37,7 +42,7 @@ fn run_live_mode(cfg: &crate::config::Config, fly: bool) -> Result<ExitCode, Err
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
-        .map_err(|e| Error::Io(format!("cannot start the async runtime: {e}")))?;
+        .map_err(Error::Runtime)?;
     let summary = rt.block_on(async {
         let token = live::shutdown_on_signals();
         live::run_live(opts, token).await
@@ -46,34 +51,70 @@ fn run_live_mode(cfg: &crate::config::Config, fly: bool) -> Result<ExitCode, Err
     Ok(ExitCode::SUCCESS)
 }
 
-/// Run the subcommand the command line asks for.
-pub fn main(cli: Cli) -> Result<ExitCode, Error> {
-    let mut cfg = cli.load_config()?;
-    match &cli.command {
-        Command::Run(o) => {
-            o.apply(&mut cfg)?;
-            run_live_mode(&cfg, o.fly)
-        }
-        Command::CheckConfig(o) => {
-            o.apply(&mut cfg)?;
+/// A subcommand, clap-free: the command line (`quadposnet::cli`) converts to it, after applying
+/// its flags to the configuration.
+#[derive(Debug)]
+pub enum Request {
+    /// The daemon (`run`; `fly` without `--dry-run` is `run --fly`).
+    Run {
+        /// Fly the configured trajectory once armed and in GUIDED/OFFBOARD.
+        fly: bool,
+    },
+    /// Print the merged configuration.
+    CheckConfig,
+    /// Replay (and score) a tlog.
+    Replay(replay_run::ReplayRequest),
+    /// Plan the trajectory and write it; send nothing.
+    FlyDryRun {
+        /// A preset instead of `[trajectory]`.
+        preset: Option<String>,
+        /// Output directory.
+        out: std::path::PathBuf,
+    },
+    /// The simulated flight controller.
+    Sim(sim::SimArgs),
+    /// The whole system with no hardware.
+    Demo(demo::DemoArgs),
+    /// Validate an ONNX model.
+    ModelCheck {
+        /// The model file.
+        file: std::path::PathBuf,
+    },
+    /// Evaluate committed models.
+    Eval(crate::eval::EvalArgs),
+    /// Train one model.
+    #[cfg(feature = "train")]
+    Train(crate::train::cli::TrainCli),
+}
+
+/// `model check FILE`: print the report; an error on any contract violation.
+pub fn model_check(file: &std::path::Path) -> Result<(), Error> {
+    let r = crate::nn::model_check(file)?;
+    for l in &r.lines {
+        println!("{l}");
+    }
+    println!("OK: {} satisfies the model contract", file.display());
+    Ok(())
+}
+
+/// Run one subcommand with the merged configuration.
+pub fn main(mut cfg: Config, request: Request) -> Result<ExitCode, Error> {
+    match request {
+        Request::Run { fly } => run_live_mode(&cfg, fly),
+        Request::CheckConfig => {
             print!("{}", cfg.to_toml());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Sim(args) => {
-            sim::run_sim(args)?;
+        Request::Sim(args) => {
+            sim::run_sim(&args)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Demo(args) => {
-            demo::run_demo(args)?;
+        Request::Demo(args) => {
+            demo::run_demo(&args)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Fly(args) => {
-            args.overrides.apply(&mut cfg)?;
-            if !args.dry_run {
-                // the same as `run --fly`: the daemon, flying once armed and in GUIDED/OFFBOARD
-                return run_live_mode(&cfg, true);
-            }
-            let r = fly::dry_run(&cfg, args.preset.as_deref(), &args.out)?;
+        Request::FlyDryRun { preset, out } => {
+            let r = fly::dry_run(&cfg, preset.as_deref(), &out)?;
             println!(
                 "planned {:.1} s, {} setpoints, peak {:.2} m/s, {:.2} m/s^2; nothing sent",
                 r.duration_s, r.setpoints, r.max_speed_mps, r.max_accel_mps2
@@ -81,13 +122,12 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
             println!("wrote {} and {}", r.csv.display(), r.svg.display());
             Ok(ExitCode::SUCCESS)
         }
-        Command::Model(crate::cli::ModelCommand::Check(m)) => {
-            m.run().map_err(|e| Error::Io(e.to_string()))?;
+        Request::ModelCheck { file } => {
+            model_check(&file)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Eval(e) => {
-            let a = e.to_args().map_err(Error::Io)?;
-            let r = crate::eval::eval(&a).map_err(|e| Error::Io(e.to_string()))?;
+        Request::Eval(a) => {
+            let r = crate::eval::eval(&a)?;
             println!("{}", r.markdown);
             for f in &r.files {
                 eprintln!("wrote {}", f.display());
@@ -95,18 +135,18 @@ pub fn main(cli: Cli) -> Result<ExitCode, Error> {
             Ok(ExitCode::SUCCESS)
         }
         #[cfg(feature = "train")]
-        Command::Train(t) => {
-            let r = t.run().map_err(Error::Io)?;
+        Request::Train(t) => {
+            let r = t.run().map_err(Error::Train)?;
             println!("{r:?}");
             Ok(ExitCode::SUCCESS)
         }
-        Command::Replay(args) => {
+        Request::Replay(args) => {
             if let Some(m) = &args.model {
                 cfg.model.path = m.clone();
             }
             let regressor = load_model(&cfg)?;
             let stdout = std::io::stdout();
-            score::replay_scored(args, &cfg, regressor, &mut stdout.lock())?;
+            score::replay_scored(&args, &cfg, regressor, &mut stdout.lock())?;
             Ok(ExitCode::SUCCESS)
         }
     }

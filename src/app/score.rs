@@ -384,11 +384,12 @@ pub fn detect_outage(gnss: &[(u64, bool)], min_us: u64) -> Option<(u64, u64)> {
 /// The replay subcommand with scoring: run the engine over the log (with GNSS denied when
 /// asked), then score its VPE and the autopilot's EKF against the log's truth.
 pub fn replay_scored(
-    args: &crate::app::replay_cli::ReplayArgs,
+    args: &crate::app::replay_run::ReplayRequest,
     cfg: &crate::config::Config,
     regressor: Option<Box<dyn crate::engine::regressor::Regressor>>,
     out: &mut dyn std::io::Write,
-) -> Result<Option<Score>, crate::error::Error> {
+) -> Result<Option<Score>, crate::app::Error> {
+    use crate::app::Error;
     use crate::engine::types::Output;
     let mut cfg = cfg.clone();
     if let Some(from) = args.deny_gnss_from {
@@ -403,23 +404,25 @@ pub fn replay_scored(
     };
     let engine = crate::engine::Engine::new(cfg.engine_config(), regressor);
     let mut vpe: Vec<PosSample> = Vec::new();
-    let summary = crate::app::replay_cli::run(args, &cfg, engine, out, &mut |t, o| {
+    let summary = crate::app::replay_run::run(args, &cfg, engine, out, &mut |t, o| {
         if let Output::Vision(v) = o {
             vpe.push((t, v.pos_ned_m.map(|x| x as f64)));
         }
-    })
-    .map_err(|e| crate::error::Error::Io(e.to_string()))?;
+    })?;
     if args.no_score {
         return Ok(None);
     }
     let Some(vehicle) = summary.vehicle_system_id else {
         return Ok(None);
     };
-    let mut ids = crate::feed::addressing(&cfg);
-    ids.vehicle_system_id = vehicle;
-    ids.our_system_id = args.vehicle_sysid.unwrap_or(ids.our_system_id);
-    let reference =
-        collect_reference(&args.file, &ids).map_err(|e| crate::error::Error::Io(e.to_string()))?;
+    // the replay's own addressing, the vehicle as it found it
+    let opts = args.options(&cfg);
+    let ids = crate::mav::decode::Addressing {
+        vehicle_system_id: vehicle,
+        our_system_id: opts.our_system_id,
+        our_component_id: opts.our_component_id,
+    };
+    let reference = collect_reference(&args.file, &ids).map_err(Error::Reference)?;
     let first = summary.first_t_us;
     let interval = match args.deny_gnss_from {
         Some(from) => Some((
@@ -433,13 +436,13 @@ pub fn replay_scored(
     // with --json, stdout holds exactly one JSON document: the score text goes to stderr
     let mut stderr = std::io::stderr();
     let out: &mut dyn std::io::Write = if args.json { &mut stderr } else { out };
-    let w = |e: std::io::Error| crate::error::Error::Io(format!("<stdout>: {e}"));
+    let w = Error::write("<stdout>");
     let Some((from_us, until_us)) = interval else {
         writeln!(
             out,
             "score: no GNSS outage in the log; use --deny-gnss-from T to make one"
         )
-        .map_err(w)?;
+        .map_err(&w)?;
         return Ok(None);
     };
     if reference.truth_source == Some(TruthSource::Gps) && args.deny_gnss_from.is_none() {
@@ -447,7 +450,7 @@ pub fn replay_scored(
             out,
             "score: no SIM_STATE truth, and GPS is what was lost: cannot score"
         )
-        .map_err(w)?;
+        .map_err(&w)?;
         return Ok(None);
     }
     if vpe.is_empty() {
@@ -455,11 +458,11 @@ pub fn replay_scored(
             out,
             "score: the engine sent no VPE (no LOCAL_POSITION_NED or ATTITUDE?)"
         )
-        .map_err(w)?;
+        .map_err(&w)?;
         return Ok(None);
     }
     let Some(s) = score(&reference.truth, &vpe, &reference.ekf, from_us, until_us) else {
-        writeln!(out, "score: no truth inside the interval").map_err(w)?;
+        writeln!(out, "score: no truth inside the interval").map_err(&w)?;
         return Ok(None);
     };
     writeln!(
@@ -474,7 +477,7 @@ pub fn replay_scored(
             ", the log's own outage"
         }
     )
-    .map_err(w)?;
+    .map_err(&w)?;
     let table = s.table(label);
     if label.contains("no model") {
         // without a model the VPE only echoes the EKF: show the baseline alone
@@ -482,21 +485,18 @@ pub fn replay_scored(
             .lines()
             .filter(|l| !l.starts_with(&format!("| {label}")))
         {
-            writeln!(out, "{line}").map_err(w)?;
+            writeln!(out, "{line}").map_err(&w)?;
         }
         writeln!(
             out,
             "(no model loaded, so no estimate of ours to score; pass --model models/<name>.onnx)"
         )
-        .map_err(w)?;
+        .map_err(&w)?;
     } else {
-        write!(out, "{table}").map_err(w)?;
+        write!(out, "{table}").map_err(&w)?;
     }
     let dir = &args.score_dir;
-    let io = |p: &std::path::Path, e: std::io::Error| {
-        crate::error::Error::Io(format!("{}: {e}", p.display()))
-    };
-    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(Error::write(dir))?;
     let (err_svg, map_svg) = s.plots(label);
     for (name, body) in [
         ("score.csv", s.csv()),
@@ -504,14 +504,14 @@ pub fn replay_scored(
         ("tracks.svg", map_svg),
     ] {
         let p = dir.join(name);
-        std::fs::write(&p, body).map_err(|e| io(&p, e))?;
+        std::fs::write(&p, body).map_err(Error::write(&p))?;
     }
     writeln!(
         out,
         "wrote {}/{{score.csv,error.svg,tracks.svg}}",
         dir.display()
     )
-    .map_err(w)?;
+    .map_err(&w)?;
     Ok(Some(s))
 }
 

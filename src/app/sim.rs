@@ -29,12 +29,6 @@ pub enum SimRunError {
     Io(String),
 }
 
-impl From<SimRunError> for crate::error::Error {
-    fn from(e: SimRunError) -> Self {
-        crate::error::Error::Io(e.to_string())
-    }
-}
-
 /// Parse `START..END` (seconds; END may be empty for "until the end").
 pub fn parse_interval(s: &str) -> Result<Interval, String> {
     let (a, b) = s

@@ -9,10 +9,9 @@ use std::path::{Path, PathBuf};
 
 use crate::dataset::ansfl::ImuIndex;
 use crate::dataset::split::{load_trajectories, SplitFile};
-use crate::dataset::window::heading_to_ned;
 use crate::dataset::{make_windows, DatasetError, DatasetId, Trajectory};
 use crate::engine::regressor::RegressorError;
-use crate::nn::meta::OutputKind;
+use crate::nn::raw_to_ned;
 use crate::nn::{ModelError, TractRegressor};
 
 /// Network architectures.
@@ -150,15 +149,6 @@ pub fn rmse_3d(gt: &[[f64; 3]], pred: &[[f64; 3]]) -> f64 {
         .map(|k| (0..3).map(|c| (gt[k][c] - pred[k][c]).powi(2)).sum::<f64>())
         .sum();
     (s / (n - 1) as f64).sqrt()
-}
-
-/// NED change of position from a model's raw output and the heading at the window start.
-pub fn raw_to_ned(kind: OutputKind, raw: &[f32], yaw0_rad: f64) -> [f64; 3] {
-    let p = TractRegressor::to_prediction(kind, raw).dp_m;
-    match kind {
-        OutputKind::DpNed => p,
-        OutputKind::DpHeading | OutputKind::DistDown => heading_to_ned(p, yaw0_rad),
-    }
 }
 
 /// Runs a model over each trajectory in non-overlapping windows and integrates its output.

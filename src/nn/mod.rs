@@ -2,13 +2,25 @@
 //! the engine's [`Regressor`](crate::engine::regressor::Regressor) seam, and `model check`.
 
 pub mod check;
-pub mod cli;
 pub mod meta;
 pub mod tract;
 
 pub use check::{model_check, CheckReport};
 pub use meta::{ModelMeta, OutputKind, TensorSpec};
 pub use tract::TractRegressor;
+
+/// NED change of position from a model's raw output and the heading at the window start
+/// (what a window's output means, for evaluation and training; the engine's regressor seam
+/// does the same through [`TractRegressor::to_prediction`]).
+pub fn raw_to_ned(kind: OutputKind, raw: &[f32], yaw0_rad: f64) -> [f64; 3] {
+    let p = TractRegressor::to_prediction(kind, raw).dp_m;
+    match kind {
+        OutputKind::DpNed => p,
+        OutputKind::DpHeading | OutputKind::DistDown => {
+            crate::dataset::window::heading_to_ned(p, yaw0_rad)
+        }
+    }
+}
 
 use std::path::PathBuf;
 

@@ -11,7 +11,7 @@
 
 use crate::dataset::window::make_windows;
 use crate::dataset::Trajectory;
-use crate::eval::raw_to_ned;
+use crate::nn::raw_to_ned;
 use crate::nn::tract::TractRegressor;
 
 /// The constant wind (north, east m/s) of one trajectory as seen by a model.

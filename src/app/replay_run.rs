@@ -1,50 +1,39 @@
-//! The `replay` subcommand: clap arguments and the driver that prints the summary.
+//! The `replay` subcommand's driver, clap-free: a [`ReplayRequest`] in, outputs to `--outputs`
+//! and the summary (text or JSON) out. The flags are parsed in `quadposnet::cli::replay`.
 
 use crate::app::replay::{output_jsonl, replay_file, ReplayError, ReplayOptions, ReplaySummary};
 use crate::engine::Engine;
-use clap::Args;
 use std::io::Write;
 use std::path::PathBuf;
 
-/// `quadposnet replay FILE.tlog`: feed a tlog through the engine and summarise it.
-#[derive(Debug, Clone, Args)]
-pub struct ReplayArgs {
-    /// The tlog to replay (ours, MAVProxy's, Mission Planner's, mavlink-router's, QGC's).
-    #[arg(value_name = "FILE.tlog")]
+/// What `quadposnet replay` was asked to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayRequest {
+    /// The tlog to replay.
     pub file: PathBuf,
-    /// The vehicle's system id (default: the first HEARTBEAT whose autopilot is not INVALID).
-    #[arg(long, value_name = "ID")]
+    /// The vehicle's system id (None: the first HEARTBEAT whose autopilot is not INVALID).
     pub vehicle_sysid: Option<u8>,
-    /// Pace by record time: 0 = as fast as possible, 1 = real time, 2 = twice as fast.
-    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    /// Pacing by record time: 0 = as fast as possible, 1 = real time.
     pub speed: f64,
-    /// Export decoded IMU / GPS / attitude / local-position (and SIM_STATE) CSV files here.
-    #[arg(long, value_name = "DIR")]
+    /// Export decoded streams as CSV files here.
     pub csv_dir: Option<PathBuf>,
-    /// Print the summary as JSON instead of text.
-    #[arg(long)]
+    /// The summary as JSON instead of text.
     pub json: bool,
-    /// Write every engine output as one JSON line to this file.
-    #[arg(long, value_name = "FILE.jsonl")]
+    /// Every engine output as one JSON line to this file.
     pub outputs: Option<PathBuf>,
-    /// Hide GNSS from the engine from this many seconds after the log's start (scored then).
-    #[arg(long, value_name = "SECONDS", value_parser = crate::cli::parse_duration_s)]
+    /// Hide GNSS from the engine from this many seconds after the log's start.
     pub deny_gnss_from: Option<f64>,
-    /// ... until this many seconds after the start (default: the end of the log).
-    #[arg(long, value_name = "SECONDS", value_parser = crate::cli::parse_duration_s)]
+    /// ... until this many seconds after the start (None: the end of the log).
     pub until: Option<f64>,
     /// Where the score (CSV + SVG plots) goes.
-    #[arg(long, value_name = "DIR", default_value = "out/replay")]
     pub score_dir: PathBuf,
-    /// Do not score (no truth pass, no files).
-    #[arg(long)]
+    /// Do not score.
     pub no_score: bool,
     /// ONNX model to run (overrides `[model] path`).
-    #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
 }
 
-impl ReplayArgs {
+impl ReplayRequest {
     /// The replay options these flags ask for, our ids from `[mavlink]` as live mode takes
     /// them (`--vehicle-sysid`, as `run --vehicle-sysid`, sets our system id too).
     pub fn options(&self, cfg: &crate::config::Config) -> ReplayOptions {
@@ -62,7 +51,7 @@ impl ReplayArgs {
 /// Run `replay` into `engine` (built by the caller from the configuration, exactly as live
 /// mode builds it): outputs to `--outputs` (if given), the summary to `out` (text or JSON).
 pub fn run(
-    args: &ReplayArgs,
+    args: &ReplayRequest,
     cfg: &crate::config::Config,
     engine: Engine,
     out: &mut dyn Write,

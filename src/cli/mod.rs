@@ -1,8 +1,14 @@
-//! Command-line interface: clap subcommands and the flags that override the configuration.
+//! Command-line interface: clap subcommands and the flags that override the configuration,
+//! converted to the clap-free [`Request`] of [`crate::app`] (nothing below imports this module).
 
+pub mod model;
+pub mod replay;
+
+use crate::app::{Error, Request};
 use crate::config::{Config, ConfigError, LogFormat};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 /// quadposnet: neural dead reckoning for quadrotors when GNSS is gone.
 #[derive(Debug, Parser)]
@@ -30,7 +36,7 @@ pub enum Command {
     /// Print the merged configuration (file + flags) as TOML and exit.
     CheckConfig(Overrides),
     /// Replay a tlog through the engine and print a summary (frames, rates, gaps, GNSS fix).
-    Replay(crate::app::replay_cli::ReplayArgs),
+    Replay(replay::ReplayArgs),
     /// Plan the periodic trajectory; with --dry-run write it as CSV + SVG and send nothing.
     Fly(FlyArgs),
     /// Simulated flight controller (ArduCopter-like or PX4-like) on UDP/TCP, simulating a
@@ -43,7 +49,7 @@ pub enum Command {
     #[command(subcommand)]
     Model(ModelCommand),
     /// Evaluate committed models on the test trajectories: the paper's table and plots.
-    Eval(crate::nn::cli::EvalCli),
+    Eval(model::EvalCli),
     /// Train one model (built with `--features train`).
     #[cfg(feature = "train")]
     Train(crate::train::cli::TrainCli),
@@ -54,7 +60,7 @@ pub enum Command {
 pub enum ModelCommand {
     /// Validate an ONNX model (ours or e.g. a PyTorch export) against the contract in
     /// models/README.md.
-    Check(crate::nn::cli::ModelCheckCli),
+    Check(model::ModelCheckCli),
 }
 
 /// `fly` arguments.
@@ -134,7 +140,49 @@ pub fn parse_duration_s(s: &str) -> Result<f64, String> {
     Ok(v * scale)
 }
 
+/// Parse nothing more: load the configuration, apply the flags, run the subcommand.
+pub fn run(cli: Cli) -> Result<ExitCode, Error> {
+    let mut cfg = cli.load_config()?;
+    let request = cli.request(&mut cfg)?;
+    crate::app::main(cfg, request)
+}
+
 impl Cli {
+    /// The clap-free request, with this command's flags applied to `cfg`.
+    pub fn request(&self, cfg: &mut Config) -> Result<Request, Error> {
+        Ok(match &self.command {
+            Command::Run(o) => {
+                o.apply(cfg)?;
+                Request::Run { fly: o.fly }
+            }
+            Command::CheckConfig(o) => {
+                o.apply(cfg)?;
+                Request::CheckConfig
+            }
+            Command::Replay(args) => Request::Replay(args.to_request()),
+            Command::Fly(args) => {
+                args.overrides.apply(cfg)?;
+                if args.dry_run {
+                    Request::FlyDryRun {
+                        preset: args.preset.clone(),
+                        out: args.out.clone(),
+                    }
+                } else {
+                    // the same as `run --fly`: the daemon, flying once armed and in GUIDED/OFFBOARD
+                    Request::Run { fly: true }
+                }
+            }
+            Command::Sim(args) => Request::Sim(args.clone()),
+            Command::Demo(args) => Request::Demo(args.clone()),
+            Command::Model(ModelCommand::Check(m)) => Request::ModelCheck {
+                file: m.file.clone(),
+            },
+            Command::Eval(e) => Request::Eval(e.to_args().map_err(Error::Usage)?),
+            #[cfg(feature = "train")]
+            Command::Train(t) => Request::Train(t.clone()),
+        })
+    }
+
     /// Load the configuration file and apply the global flags.
     pub fn load_config(&self) -> Result<Config, ConfigError> {
         let (mut cfg, _) = Config::load(self.config.as_deref())?;

@@ -1,5 +1,5 @@
-//! clap argument structs for the model subcommands (`model check`, `eval`), to be plugged into
-//! the daemon's CLI; each converts to the clap-free argument struct of its library function.
+//! `quadposnet model check` and `eval` flags (clap); each converts to the clap-free argument
+//! struct of its library function.
 
 use std::path::PathBuf;
 
@@ -14,13 +14,8 @@ pub struct ModelCheckCli {
 
 impl ModelCheckCli {
     /// Runs the check and prints the report; returns an error on any contract violation.
-    pub fn run(&self) -> Result<(), super::ModelError> {
-        let r = super::model_check(&self.file)?;
-        for l in &r.lines {
-            println!("{l}");
-        }
-        println!("OK: {} satisfies the model contract", self.file.display());
-        Ok(())
+    pub fn run(&self) -> Result<(), crate::app::Error> {
+        crate::app::model_check(&self.file)
     }
 }
 

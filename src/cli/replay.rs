@@ -1,0 +1,62 @@
+//! `quadposnet replay` flags (clap), converted to the clap-free [`ReplayRequest`].
+
+use crate::app::replay_run::ReplayRequest;
+use clap::Args;
+use std::path::PathBuf;
+
+/// `quadposnet replay FILE.tlog`: feed a tlog through the engine and summarise it.
+#[derive(Debug, Clone, Args)]
+pub struct ReplayArgs {
+    /// The tlog to replay (ours, MAVProxy's, Mission Planner's, mavlink-router's, QGC's).
+    #[arg(value_name = "FILE.tlog")]
+    pub file: PathBuf,
+    /// The vehicle's system id (default: the first HEARTBEAT whose autopilot is not INVALID).
+    #[arg(long, value_name = "ID")]
+    pub vehicle_sysid: Option<u8>,
+    /// Pace by record time: 0 = as fast as possible, 1 = real time, 2 = twice as fast.
+    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    pub speed: f64,
+    /// Export decoded IMU / GPS / attitude / local-position (and SIM_STATE) CSV files here.
+    #[arg(long, value_name = "DIR")]
+    pub csv_dir: Option<PathBuf>,
+    /// Print the summary as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every engine output as one JSON line to this file.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub outputs: Option<PathBuf>,
+    /// Hide GNSS from the engine from this many seconds after the log's start (scored then).
+    #[arg(long, value_name = "SECONDS", value_parser = super::parse_duration_s)]
+    pub deny_gnss_from: Option<f64>,
+    /// ... until this many seconds after the start (default: the end of the log).
+    #[arg(long, value_name = "SECONDS", value_parser = super::parse_duration_s)]
+    pub until: Option<f64>,
+    /// Where the score (CSV + SVG plots) goes.
+    #[arg(long, value_name = "DIR", default_value = "out/replay")]
+    pub score_dir: PathBuf,
+    /// Do not score (no truth pass, no files).
+    #[arg(long)]
+    pub no_score: bool,
+    /// ONNX model to run (overrides `[model] path`).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+}
+
+impl ReplayArgs {
+    /// The clap-free request.
+    pub fn to_request(&self) -> ReplayRequest {
+        ReplayRequest {
+            file: self.file.clone(),
+            vehicle_sysid: self.vehicle_sysid,
+            speed: self.speed,
+            csv_dir: self.csv_dir.clone(),
+            json: self.json,
+            outputs: self.outputs.clone(),
+            deny_gnss_from: self.deny_gnss_from,
+            until: self.until,
+            score_dir: self.score_dir.clone(),
+            no_score: self.no_score,
+            model: self.model.clone(),
+        }
+    }
+}
