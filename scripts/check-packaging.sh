@@ -11,7 +11,7 @@
 #   2. systemd-analyze verify of packaging/quadposnet.service (ExecStart pointed at the built
 #      binary, since /usr/bin/quadposnet does not exist here)
 #   3. systemd-analyze security --offline: exposure score must stay <= 2.5
-#   4. cargo test --test packaging: unit keys, Pi config, TOML snippets in docs/, and a staging
+#   4. cargo test --test io packaging:: unit keys, Pi config, TOML snippets in docs/, and a staging
 #      install-pi.sh --prefix run (tree, modes, idempotence, config kept, uninstall, purge)
 #   5. a staging install driven from here, the installed config checked by the installed binary
 #   6. strace of the native binary (check-config, replay of tests/data/*.tlog, and `run` for 3 s on
@@ -100,8 +100,8 @@ else
 fi
 
 # ---------------------------------------------------------------------------- 4. cargo test
-say "cargo test --test packaging"
-cargo test --locked --quiet --test packaging
+say "cargo test --test io packaging::"
+cargo test --locked --quiet --test io packaging::
 
 # ---------------------------------------------------------------------------- 5. staging install
 say "staging install (install-pi.sh --prefix)"

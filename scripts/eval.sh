@@ -14,4 +14,4 @@ if command -v rsvg-convert >/dev/null; then
 else
   echo "rsvg-convert not found (apt-get install librsvg2-bin): SVG plots only"
 fi
-cargo test --release --test models_shared -- --include-ignored
+cargo test --release --test models models_shared:: -- --include-ignored

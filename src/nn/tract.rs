@@ -9,7 +9,7 @@
 //! (tract's `TRACT_LAZY_IM2COL_MIN_KERNEL` knob, scoped to this load): the patches are read
 //! straight from the layer input by the matmul's packer instead of first being copied into an
 //! im2col buffer. The products run the same kernels over the same operands in the same order,
-//! so the outputs are bit-identical to the eager plan (`tests/nn_plan.rs`); the copy it saves
+//! so the outputs are bit-identical to the eager plan (`tests/models/nn_plan.rs`); the copy it saves
 //! was a tenth of the time per window (`examples/tract_profile.rs`).
 
 use std::path::{Path, PathBuf};

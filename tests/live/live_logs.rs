@@ -2,7 +2,7 @@
 //! the periodic INFO `stats` line with rx/tx counts, garbage, other-system frames and the
 //! engine queue high-water mark.
 
-mod link_support;
+use crate::link_support;
 
 use std::io::Write;
 use std::sync::{Arc, Mutex};

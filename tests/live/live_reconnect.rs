@@ -2,8 +2,8 @@
 //! (udpin) before any FC talks, and an FC that dies and comes back (the daemon notices the
 //! silence, reconnects and asks for its streams again without a restart).
 
-mod live_support;
-mod py_support;
+use crate::live_support;
+use crate::py_support;
 
 use std::time::Duration;
 

@@ -1,6 +1,6 @@
 //! The daemon's engine against the simulated flight controller on one virtual clock, every message as MAVLink bytes: rate requests, GNSS loss → 42007 set 2 within 1 s, VPE fused, failsafe avoided, switch back.
 
-mod common;
+use crate::common;
 
 use common::ConstantVelocity;
 use quadposnet::engine::event::Event;

@@ -1,6 +1,6 @@
 //! `quadposnet demo` end to end in-process: bundled trajectory, simulated autopilot, engine, scoring, files; with a test double for the network (the committed model is exercised when present).
 
-mod common;
+use crate::common;
 
 use common::ConstantVelocity;
 use quadposnet::app::demo::{run_demo_with, summary, DemoArgs};

@@ -1,6 +1,6 @@
 //! Replay scoring end to end on a bundled SITL excerpt: denial, DR with a regressor, score files.
 
-mod common;
+use crate::common;
 
 use clap::Parser;
 use common::ConstantVelocity;

@@ -2,8 +2,8 @@
 //! tlog holds every frame both ways, pymavlink reads it, and replaying it feeds the engine the
 //! very `(t_us, input)` sequence live mode fed it (same receive stamps, same decoding).
 
-mod live_support;
-mod py_support;
+use crate::live_support;
+use crate::py_support;
 
 use std::path::PathBuf;
 use std::process::Command;

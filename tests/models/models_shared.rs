@@ -4,7 +4,7 @@
 //! `<repo>/../shared/data`. Without it the tests print SKIPPED and pass.
 //! The fast test (default `cargo test`) evaluates the seed-0 models on the first test
 //! trajectory of each dataset; the full check is `#[ignore]`d (run it with
-//! `scripts/eval.sh`, or `cargo test --release --test models_shared -- --ignored`).
+//! `scripts/eval.sh`, or `cargo test --release --test models models_shared:: -- --ignored`).
 //! Tolerance: inference is deterministic, so recorded and recomputed RMSE must agree to
 //! 1e-3 m (they normally agree to ~1e-9).
 

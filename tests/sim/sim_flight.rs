@@ -1,6 +1,6 @@
 //! The periodic-trajectory generator flown by the engine against the simulated copter in lock-step: the vehicle follows the setpoints (mask 2048, fixed yaw), and the flight aborts on a mode change, an RC override, link silence and a failing estimate.
 
-mod common;
+use crate::common;
 
 use common::ConstantVelocity;
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};

@@ -2,7 +2,7 @@
 //!
 //! Needs `../shared/data/mavlink-logs` (or `$QUADPOSNET_SHARED/data/mavlink-logs`) and
 //! python3 with pymavlink (`scripts/setup-test-deps.sh`). Without them the test prints what
-//! it needs and returns: fresh clones use `tests/tlog_*.rs` / `tests/replay_golden.rs` instead.
+//! it needs and returns: fresh clones use `tests/io/tlog_*.rs` / `tests/replay/replay_golden.rs` instead.
 //!
 //! Per-type message counts must equal pymavlink's exactly. Known, explained difference in
 //! *decoding* (not counting): ArduPilot acknowledges SET_MODE (message 11) with a COMMAND_ACK

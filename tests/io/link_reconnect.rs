@@ -1,7 +1,7 @@
 //! TCP and UDP links over real loopback sockets: drop and reconnect, silence and reconnect,
 //! udpin reply-to-last-sender, garbage counted and skipped, MAVLink 1 and 2 received.
 
-mod link_support;
+use crate::link_support;
 
 use std::time::Duration;
 

@@ -6,8 +6,8 @@
 //! pymavlink (CRC and CRC_EXTRA checked) and prints JSON. Float fields are compared as f32,
 //! exactly.
 
-mod link_support;
-mod py_support;
+use crate::link_support;
+use crate::py_support;
 
 use std::io::BufRead;
 use std::time::Duration;

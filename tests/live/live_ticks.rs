@@ -1,7 +1,7 @@
 //! Live mode's Tick rule is replay's rule: a Tick stamped `last input + 100 ms` only when a full
 //! period passed without any input, so a recorded session replays with the same ticks.
 
-mod link_support;
+use crate::link_support;
 
 use std::time::Duration;
 

@@ -3,8 +3,8 @@
 //! decode what the FC streams with the right units. pymavlink is the independent judge of
 //! what we send; the fake FC's own constants are the judge of what we decode.
 
-mod live_support;
-mod py_support;
+use crate::live_support;
+use crate::py_support;
 
 use live_support::{
     check_identity, close, collect, finish, interval_requested, start_daemon, wait_record,

@@ -1,6 +1,6 @@
 //! Scripted GNSS-loss scenarios driven through `Engine::step` (no I/O): loss, DR, recovery.
 
-mod common;
+use crate::common;
 
 use common::{straight_flight, ConstantVelocity};
 use quadposnet::engine::gnss::GnssState;

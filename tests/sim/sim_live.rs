@@ -1,6 +1,6 @@
 //! The live daemon (`run_live`, real sockets, wall clock) against `quadposnet sim` over loopback UDP with ephemeral ports: link up, rate requests ACKed and streaming, GNSS loss → 42007 set 2 within 1 s, VPE received and fused, switch back to set 1 after recovery.
 
-mod common;
+use crate::common;
 
 use clap::Parser;
 use common::ConstantVelocity;

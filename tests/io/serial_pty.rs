@@ -5,7 +5,7 @@
 //! and removes the symlink (the device node disappears); replugging creates a new pty and a new
 //! symlink. The link must resume without a restart, within the reconnect bound.
 
-mod link_support;
+use crate::link_support;
 
 use std::path::Path;
 use std::time::Duration;

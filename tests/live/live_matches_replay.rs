@@ -3,7 +3,7 @@
 //! station command so the model dead-reckons; replaying the session recording must reproduce
 //! every live output exactly, in order, at the same engine times.
 
-mod common;
+use crate::common;
 
 use common::ConstantVelocity;
 use quadposnet::app::live::{run_live, LiveOptions, LiveTaps};

@@ -1,0 +1,9 @@
+//! Engine scenarios on scripted inputs, and the dead-reckoning target on the shared SITL outage.
+//!
+//! One test binary for the group (it links once); each former `tests/<name>.rs` is a module.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod dr_target_shared;
+mod engine_scenarios;

@@ -1,0 +1,69 @@
+//! The simulator's models and the feeder stay pure: no clocks, sockets, files, threads or tokio in the vehicle, IMU, autopilot, RNG and lock-step modules or in `src/feed.rs` (time is an input, randomness is seeded).
+
+#[test]
+fn sim_models_use_no_clocks_sockets_or_files() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/sim");
+    let banned = [
+        "std::net",
+        "std::fs",
+        "Instant::",
+        "SystemTime",
+        "std::thread",
+        "tokio",
+        "thread_rng",
+        "rand::",
+    ];
+    for f in [
+        "vehicle.rs",
+        "imu.rs",
+        "autopilot.rs",
+        "rng.rs",
+        "lockstep.rs",
+        "mod.rs",
+    ] {
+        let text = std::fs::read_to_string(root.join(f)).unwrap();
+        for (i, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            for b in banned {
+                assert!(
+                    !code.contains(b),
+                    "src/sim/{f}:{}: `{b}` in a pure model",
+                    i + 1
+                );
+            }
+        }
+    }
+}
+
+/// The feeder every mode goes through is sans-IO: no clocks, sockets, files, threads or tokio
+/// (live mode passes its clock in; replay passes record time).
+#[test]
+fn the_feeder_uses_no_clocks_sockets_or_files() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/feed.rs");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let banned = [
+        "std::net",
+        "std::fs",
+        "std::io",
+        "Instant",
+        "SystemTime",
+        "std::thread",
+        "tokio",
+        "unix_time_us",
+    ];
+    assert!(
+        text.contains("pub struct Feeder"),
+        "{} moved?",
+        path.display()
+    );
+    for (i, line) in text.lines().enumerate() {
+        let code = line.split("//").next().unwrap_or("");
+        for b in banned {
+            assert!(
+                !code.contains(b),
+                "src/feed.rs:{}: `{b}` in the feeder",
+                i + 1
+            );
+        }
+    }
+}
