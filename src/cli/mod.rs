@@ -1,0 +1,271 @@
+//! Command-line interface: clap subcommands and the flags that override the configuration,
+//! converted to the clap-free [`Request`] of [`crate::app`] (nothing below imports this module).
+
+pub mod model;
+pub mod replay;
+
+use crate::app::{Error, Request};
+use crate::config::{Config, ConfigError, LogFormat};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// quadposnet: neural dead reckoning for quadrotors when GNSS is gone.
+#[derive(Debug, Parser)]
+#[command(name = "quadposnet", version, about, long_about = None)]
+pub struct Cli {
+    /// Configuration file (default: $QUADPOSNET_CONFIG, then /etc/quadposnet/config.toml).
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Log level (trace|debug|info|warn|error); RUST_LOG wins when set.
+    #[arg(long, global = true, value_name = "LEVEL")]
+    pub log_level: Option<String>,
+    /// Log format.
+    #[arg(long, global = true, value_enum)]
+    pub log_format: Option<LogFormat>,
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Connect to the flight controller and run the daemon (until ctrl-c / SIGTERM).
+    Run(Overrides),
+    /// Print the merged configuration (file + flags) as TOML and exit.
+    CheckConfig(Overrides),
+    /// Replay a tlog through the engine and print a summary (frames, rates, gaps, GNSS fix).
+    Replay(replay::ReplayArgs),
+    /// Plan the periodic trajectory; with --dry-run write it as CSV + SVG and send nothing.
+    Fly(FlyArgs),
+    /// Simulated flight controller (ArduCopter-like or PX4-like) on UDP/TCP, simulating a
+    /// vehicle or replaying a dataset; see `quadposnet sim --help`.
+    Sim(crate::app::sim::SimArgs),
+    /// The whole system with no hardware: bundled real flight, simulated autopilot, the daemon
+    /// with a committed model, GNSS dropped mid-flight, scored against truth.
+    Demo(crate::app::demo::DemoArgs),
+    /// Model tools.
+    #[command(subcommand)]
+    Model(ModelCommand),
+    /// Evaluate committed models on the test trajectories: the paper's table and plots.
+    Eval(model::EvalCli),
+    /// Train one model (built with `--features train`).
+    #[cfg(feature = "train")]
+    Train(crate::train::cli::TrainCli),
+}
+
+/// `model` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Validate an ONNX model (ours or e.g. a PyTorch export) against the contract in
+    /// models/README.md.
+    Check(model::ModelCheckCli),
+}
+
+/// `fly` arguments.
+#[derive(Debug, Clone, Args)]
+pub struct FlyArgs {
+    /// Only plan and write the path; send nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    /// A preset instead of `[trajectory]`: d4, d5, outdoor-horizontal, outdoor-vertical.
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Output directory for trajectory.csv and trajectory.svg.
+    #[arg(long, default_value = "out/fly")]
+    pub out: PathBuf,
+    /// Configuration overrides.
+    #[command(flatten)]
+    pub overrides: Overrides,
+}
+
+/// Flags that override the configuration file.
+#[derive(Debug, Clone, Default, Args)]
+pub struct Overrides {
+    /// Flight-controller link: serial:PATH:BAUD | udpin:HOST:PORT | udpout:HOST:PORT | tcpout:HOST:PORT.
+    #[arg(long, value_name = "ADDR")]
+    pub link: Option<String>,
+    /// The vehicle's MAVLink system id.
+    #[arg(long, value_name = "ID")]
+    pub vehicle_sysid: Option<u8>,
+    /// Our MAVLink component id.
+    #[arg(long, value_name = "ID")]
+    pub component_id: Option<u8>,
+    /// IMU stream rate to request, Hz.
+    #[arg(long, value_name = "HZ")]
+    pub imu_rate_hz: Option<f64>,
+    /// Directory for session tlogs.
+    #[arg(long, value_name = "DIR")]
+    pub record_dir: Option<PathBuf>,
+    /// Do not record the session.
+    #[arg(long)]
+    pub no_record: bool,
+    /// ONNX model to run (its .toml metadata sidecar beside it).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Field trial: deny GNSS to the daemon this long after start (e.g. 60s, 1.5m, 90).
+    #[arg(long, value_name = "DURATION", value_parser = parse_duration_s)]
+    pub deny_gnss_after: Option<f64>,
+    /// ... and lift the denial this long after start.
+    #[arg(long, value_name = "DURATION", value_parser = parse_duration_s)]
+    pub deny_gnss_until: Option<f64>,
+    /// Fly the configured trajectory as soon as the vehicle is armed and in GUIDED/OFFBOARD
+    /// (needs `[trajectory] enabled = true`).
+    #[arg(long)]
+    pub fly: bool,
+}
+
+/// Parse `90`, `90s`, `1.5m`, `250ms` into seconds.
+pub fn parse_duration_s(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    let (num, scale) = if let Some(n) = t.strip_suffix("ms") {
+        (n, 1e-3)
+    } else if let Some(n) = t.strip_suffix('s') {
+        (n, 1.0)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 60.0)
+    } else if let Some(n) = t.strip_suffix('h') {
+        (n, 3600.0)
+    } else {
+        (t, 1.0)
+    };
+    let v: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a duration (e.g. 60s, 1.5m, 250ms)"))?;
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(format!("`{s}`: a duration must be >= 0"));
+    }
+    Ok(v * scale)
+}
+
+/// Parse nothing more: load the configuration, apply the flags, run the subcommand.
+pub fn run(cli: Cli) -> Result<ExitCode, Error> {
+    let mut cfg = cli.load_config()?;
+    let request = cli.request(&mut cfg)?;
+    crate::app::main(cfg, request)
+}
+
+impl Cli {
+    /// The clap-free request, with this command's flags applied to `cfg`.
+    pub fn request(&self, cfg: &mut Config) -> Result<Request, Error> {
+        Ok(match &self.command {
+            Command::Run(o) => {
+                o.apply(cfg)?;
+                Request::Run { fly: o.fly }
+            }
+            Command::CheckConfig(o) => {
+                o.apply(cfg)?;
+                Request::CheckConfig
+            }
+            Command::Replay(args) => Request::Replay(args.to_request()),
+            Command::Fly(args) => {
+                args.overrides.apply(cfg)?;
+                if args.dry_run {
+                    Request::FlyDryRun {
+                        preset: args.preset.clone(),
+                        out: args.out.clone(),
+                    }
+                } else {
+                    // the same as `run --fly`: the daemon, flying once armed and in GUIDED/OFFBOARD
+                    Request::Run { fly: true }
+                }
+            }
+            Command::Sim(args) => Request::Sim(args.clone()),
+            Command::Demo(args) => Request::Demo(args.clone()),
+            Command::Model(ModelCommand::Check(m)) => Request::ModelCheck {
+                file: m.file.clone(),
+            },
+            Command::Eval(e) => Request::Eval(e.to_args().map_err(Error::Usage)?),
+            #[cfg(feature = "train")]
+            Command::Train(t) => Request::Train(t.clone()),
+        })
+    }
+
+    /// Load the configuration file and apply the global flags.
+    pub fn load_config(&self) -> Result<Config, ConfigError> {
+        let (mut cfg, _) = Config::load(self.config.as_deref())?;
+        if let Some(l) = &self.log_level {
+            cfg.log.level = l.clone();
+        }
+        if let Some(f) = self.log_format {
+            cfg.log.format = f;
+        }
+        cfg.validate("command line")?;
+        Ok(cfg)
+    }
+}
+
+impl Overrides {
+    /// Apply these flags on top of `cfg` and re-validate.
+    pub fn apply(&self, cfg: &mut Config) -> Result<(), ConfigError> {
+        if let Some(a) = &self.link {
+            cfg.link.address = a.clone();
+        }
+        if let Some(id) = self.vehicle_sysid {
+            cfg.mavlink.vehicle_system_id = id;
+            cfg.mavlink.system_id = id;
+        }
+        if let Some(id) = self.component_id {
+            cfg.mavlink.component_id = id;
+        }
+        if let Some(hz) = self.imu_rate_hz {
+            cfg.rates.imu_hz = hz;
+        }
+        if let Some(d) = &self.record_dir {
+            cfg.record.dir = d.clone();
+        }
+        if self.no_record {
+            cfg.record.enabled = false;
+        }
+        if let Some(m) = &self.model {
+            cfg.model.path = m.clone();
+        }
+        if let Some(s) = self.deny_gnss_after {
+            cfg.gnss.deny_after_s = s;
+        }
+        if let Some(s) = self.deny_gnss_until {
+            cfg.gnss.deny_until_s = s;
+        }
+        cfg.validate("command line")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations() {
+        assert_eq!(parse_duration_s("60s"), Ok(60.0));
+        assert_eq!(parse_duration_s("1.5m"), Ok(90.0));
+        assert_eq!(parse_duration_s("250ms"), Ok(0.25));
+        assert_eq!(parse_duration_s("42"), Ok(42.0));
+        assert!(parse_duration_s("soon").is_err());
+        assert!(parse_duration_s("-3s").is_err());
+    }
+
+    #[test]
+    fn flags_override_the_file() {
+        let cli = Cli::parse_from([
+            "quadposnet",
+            "check-config",
+            "--link",
+            "serial:/dev/ttyAMA0:921600",
+            "--deny-gnss-after",
+            "60s",
+            "--imu-rate-hz",
+            "100",
+        ]);
+        let Command::CheckConfig(o) = &cli.command else {
+            panic!("parsed as another subcommand")
+        };
+        let mut cfg = Config::default();
+        o.apply(&mut cfg).unwrap();
+        assert_eq!(cfg.link.address, "serial:/dev/ttyAMA0:921600");
+        assert_eq!(cfg.gnss.deny_after_s, 60.0);
+        assert_eq!(cfg.rates.imu_hz, 100.0);
+        assert_eq!(cfg.engine_config().deny.unwrap().from_us, 60_000_000);
+    }
+}
