@@ -281,29 +281,28 @@ def fly_ground_reboot(gcs, sitl, times):
              "the new boot clock")
     times["rebooted_host_s"] = round(time.monotonic() - host_reboot, 2)
     times["rebooted_new"] = gcs.fc_s()
-    try:
-        gcs.wait(lambda g: any("EKF on ExtNav" in t[3] and t[1] == "1/197"
-                               for t in g.texts[n1:]),
-                 60, "the daemon to put the rebooted EKF on ExtNav again")
-        times["reselected_new"] = gcs.fc_s()
-    except TimeoutError as e:
-        gcs.ev("reselect_timeout", error=str(e))
+    wait_daemon_text(gcs, "EKF on ExtNav", n1, 60, times, "reselected_new")
     gcs.wait_fc(15.0)
     times["restore_new"] = gcs.fc_s()
     gcs.set_param("SIM_GPS_DISABLE", 0)
     gcs.ev("gnss_restore")
-    n2 = len(gcs.texts)
-    try:
-        gcs.wait(lambda g: any("EKF on GPS" in t[3] and t[1] == "1/197" for t in g.texts[n2:]),
-                 120, "the daemon to put the EKF back on GPS")
-        times["back_on_gps_new"] = gcs.fc_s()
-    except TimeoutError as e:
-        gcs.ev("back_on_gps_timeout", error=str(e))
+    wait_daemon_text(gcs, "EKF on GPS", len(gcs.texts), 120, times, "back_on_gps_new")
     gcs.wait_fc(5.0)
     times["end_new"] = gcs.fc_s()
     times["_lpn_before"] = gcs.lpn[n_pre - 1] if n_pre else None
     times["_texts_from"] = n1
     return times
+
+
+def wait_daemon_text(gcs, needle, since, timeout_s, times, key):
+    """Wait for a daemon STATUSTEXT containing `needle` after text `since`; note its FC time
+    in times[key], or the timeout as an event."""
+    try:
+        gcs.wait(lambda g: any(needle in t[3] and t[1] == "1/197" for t in g.texts[since:]),
+                 timeout_s, f"the daemon's '{needle}'")
+        times[key] = gcs.fc_s()
+    except TimeoutError as e:
+        gcs.ev(f"{key}_timeout", error=str(e))
 
 
 def analyse_ground_reboot(gcs, times, variant):

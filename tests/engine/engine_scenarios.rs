@@ -388,15 +388,8 @@ fn autopilot_reboot_mid_dr_keeps_the_frame_and_reselects_extnav_once_the_ekf_run
         Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
         &inputs,
     );
-    let texts: Vec<String> = r
-        .outputs
-        .iter()
-        .filter_map(|(_, o)| match o {
-            Output::StatusText { text, .. } => Some(text.clone()),
-            _ => None,
-        })
-        .collect();
-    assert!(texts.iter().any(|t| t.contains("rebooted")), "{texts:?}");
+    let said = texts(&r);
+    assert!(said.iter().any(|(_, t)| t.contains("rebooted")), "{said:?}");
     let v = vpes(&r);
     let before = v.iter().rev().find(|(t, _)| *t < reboot_us).unwrap().1;
     // no VPE gap through the reboot, and no reset: the EKF takes our frame
