@@ -28,8 +28,9 @@ pub fn python_with_pymavlink(test: &str) -> Option<String> {
         return Some(py);
     }
     let msg = format!(
-        "SKIP {test}: `{py} -c 'import pymavlink'` failed; install the pinned test \
-         dependencies with scripts/setup-test-deps.sh"
+        "SKIP {test}: `{py} -c 'import pymavlink'` failed; run the tests through \
+         scripts/check.sh (it installs the pinned venv), or put the bin/ of the venv that \
+         scripts/setup-test-deps.sh prints first on PATH"
     );
     if std::env::var_os(REQUIRE_ENV).is_some() {
         panic!("{msg} ({REQUIRE_ENV} is set, so this is a failure)");
