@@ -405,6 +405,9 @@ impl Default for LinkConfig {
 pub struct MavlinkConfig {
     /// The vehicle's system id; telemetry from other systems is counted and ignored.
     pub vehicle_system_id: u8,
+    /// The autopilot's component id in that system: telemetry and ACKs from its other
+    /// components (a gimbal, a camera, a second companion) are ignored; 0 = any component.
+    pub vehicle_component_id: u8,
     /// Our system id (normally the vehicle's).
     pub system_id: u8,
     /// Our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY; 191 = ONBOARD_COMPUTER).
@@ -415,6 +418,7 @@ impl Default for MavlinkConfig {
     fn default() -> Self {
         Self {
             vehicle_system_id: 1,
+            vehicle_component_id: 1,
             system_id: 1,
             component_id: 197,
         }

@@ -53,6 +53,7 @@ impl FeedConfig {
 pub fn addressing(cfg: &Config) -> Addressing {
     Addressing {
         vehicle_system_id: cfg.mavlink.vehicle_system_id,
+        vehicle_component_id: cfg.mavlink.vehicle_component_id,
         our_system_id: cfg.mavlink.system_id,
         our_component_id: cfg.mavlink.component_id,
     }
@@ -162,7 +163,8 @@ pub struct FeedCounters {
     pub inputs: [u64; INPUT_KINDS.len()],
     /// Engine outputs, by kind ([`OUTPUT_KINDS`] order).
     pub outputs: [u64; OUTPUT_KINDS.len()],
-    /// Frames from systems other than the vehicle.
+    /// Frames from systems other than the vehicle, or from its components other than the
+    /// autopilot.
     pub other_system: u64,
     /// Commands/acks addressed to someone else, and our own frames.
     pub not_for_us: u64,
@@ -260,7 +262,7 @@ impl Feeder {
             }) => {
                 let c = &mut self.counters;
                 match why {
-                    Ignored::OtherSystem => c.other_system += 1,
+                    Ignored::OtherSystem | Ignored::OtherComponent => c.other_system += 1,
                     Ignored::NotForUs | Ignored::Own => c.not_for_us += 1,
                     Ignored::Unused => c.unused += 1,
                     Ignored::Invalid => c.invalid += 1,
@@ -345,6 +347,7 @@ mod tests {
 
     const IDS: Addressing = Addressing {
         vehicle_system_id: 1,
+        vehicle_component_id: 1,
         our_system_id: 1,
         our_component_id: 197,
     };

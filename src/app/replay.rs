@@ -34,6 +34,8 @@ pub const GAPS_KEPT: usize = 3;
 pub struct ReplayOptions {
     /// The vehicle's system id; `None` detects it from the first autopilot HEARTBEAT.
     pub vehicle_system_id: Option<u8>,
+    /// The autopilot's component id (`[mavlink] vehicle_component_id`; 1; 0 = any).
+    pub vehicle_component_id: u8,
     /// Our system id (`[mavlink] system_id`; 1 by default).
     pub our_system_id: u8,
     /// Our component id (`[mavlink] component_id`; 197 by default).
@@ -50,6 +52,7 @@ impl Default for ReplayOptions {
     fn default() -> Self {
         Self {
             vehicle_system_id: None,
+            vehicle_component_id: 1,
             our_system_id: 1,
             our_component_id: 197,
             speed: 0.0,
@@ -65,6 +68,7 @@ impl ReplayOptions {
         Self {
             our_system_id: cfg.mavlink.system_id,
             our_component_id: cfg.mavlink.component_id,
+            vehicle_component_id: cfg.mavlink.vehicle_component_id,
             ..Self::default()
         }
     }
@@ -695,6 +699,7 @@ impl Replayer {
         let feeder = vehicle_system_id.map(|v| {
             let ids = Addressing {
                 vehicle_system_id: v,
+                vehicle_component_id: opts.vehicle_component_id,
                 our_system_id: opts.our_system_id,
                 our_component_id: opts.our_component_id,
             };

@@ -419,6 +419,7 @@ pub fn replay_scored(
     let opts = args.options(&cfg);
     let ids = crate::mav::decode::Addressing {
         vehicle_system_id: vehicle,
+        vehicle_component_id: opts.vehicle_component_id,
         our_system_id: opts.our_system_id,
         our_component_id: opts.our_component_id,
     };

@@ -89,6 +89,7 @@ pub fn load(path: &Path, opts: &TlogOptions) -> Result<Vec<Trajectory>, DatasetE
     let (events, _stats) = decode_all(&bytes);
     let addr = Addressing {
         vehicle_system_id: opts.system_id,
+        vehicle_component_id: 1,
         our_system_id: opts.system_id,
         our_component_id: 197,
     };

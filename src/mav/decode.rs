@@ -29,10 +29,18 @@ pub const HIGHRES_ACC_GYRO_BITS: u16 = 0x3F;
 pub struct Addressing {
     /// The vehicle's system id; telemetry from any other system is ignored.
     pub vehicle_system_id: u8,
+    /// The autopilot's component id; telemetry from the vehicle's other components is
+    /// ignored (0 = any).
+    pub vehicle_component_id: u8,
     /// Our system id (usually the vehicle's).
     pub our_system_id: u8,
     /// Our component id (197 by default).
     pub our_component_id: u8,
+}
+
+/// True when `component_id` is the autopilot's (or any component is accepted).
+fn from_autopilot(a: &Addressing, component_id: u8) -> bool {
+    a.vehicle_component_id == 0 || component_id == a.vehicle_component_id
 }
 
 /// Why a message did not become an input.
@@ -40,6 +48,8 @@ pub struct Addressing {
 pub enum Ignored {
     /// From a system other than the vehicle.
     OtherSystem,
+    /// From the vehicle's system, but not from its autopilot component.
+    OtherComponent,
     /// Addressed to another component or system.
     NotForUs,
     /// A message type the engine does not use.
@@ -104,6 +114,9 @@ pub fn decode(
             if system_id != a.vehicle_system_id {
                 return Err(Ignored::OtherSystem);
             }
+            if !from_autopilot(a, component_id) {
+                return Err(Ignored::OtherComponent);
+            }
             // target fields are an extension: 0 when the sender left them out
             if !addressed_to_us(a, d.target_system, d.target_component) {
                 return Err(Ignored::NotForUs);
@@ -166,6 +179,9 @@ pub fn decode(
     }
     if system_id != a.vehicle_system_id {
         return Err(Ignored::OtherSystem);
+    }
+    if !from_autopilot(a, component_id) {
+        return Err(Ignored::OtherComponent);
     }
     match msg {
         MavMessage::RAW_IMU(d) => Ok(Input::Imu(ImuSample {
@@ -318,6 +334,7 @@ mod tests {
 
     const A: Addressing = Addressing {
         vehicle_system_id: 1,
+        vehicle_component_id: 1,
         our_system_id: 1,
         our_component_id: 197,
     };
@@ -327,6 +344,33 @@ mod tests {
             Input::Imu(s) => s,
             other => panic!("{other:?}"),
         }
+    }
+
+    /// Issue 14 item 3: good GPS_RAW_INT from component 154 of the vehicle's system held off
+    /// loss detection while the autopilot reported no fix. Telemetry and ACKs count only from
+    /// the autopilot component (`[mavlink] vehicle_component_id`, 0 = any).
+    #[test]
+    fn telemetry_and_acks_only_from_the_autopilot_component() {
+        let gps = MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
+            fix_type: apm::GpsFixType::GPS_FIX_TYPE_3D_FIX,
+            satellites_visible: 12,
+            ..Default::default()
+        });
+        let ack = MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
+            command: apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            target_system: 1,
+            target_component: 197,
+            ..Default::default()
+        });
+        assert!(matches!(decode(&A, 1, 1, &gps), Ok(Input::Gnss(_))));
+        assert_eq!(decode(&A, 1, 154, &gps), Err(Ignored::OtherComponent));
+        assert!(matches!(decode(&A, 1, 1, &ack), Ok(Input::CommandAck(_))));
+        assert_eq!(decode(&A, 1, 154, &ack), Err(Ignored::OtherComponent));
+        let any = Addressing {
+            vehicle_component_id: 0,
+            ..A
+        };
+        assert!(matches!(decode(&any, 1, 154, &gps), Ok(Input::Gnss(_))));
     }
 
     #[test]

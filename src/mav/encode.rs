@@ -162,6 +162,7 @@ mod tests {
 
     const IDS: Addressing = Addressing {
         vehicle_system_id: 1,
+        vehicle_component_id: 1,
         our_system_id: 1,
         our_component_id: 197,
     };

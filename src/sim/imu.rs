@@ -298,6 +298,7 @@ mod tests {
         assert_eq!(raw.zgyro, 1500);
         let a = Addressing {
             vehicle_system_id: 1,
+            vehicle_component_id: 1,
             our_system_id: 1,
             our_component_id: 197,
         };

@@ -118,6 +118,7 @@ fn hostile_valid_frames_never_panic_the_engine_nor_make_it_send_non_finite_value
     assert!(records.len() > 1000, "{}", records.len());
     let a = Addressing {
         vehicle_system_id: 1,
+        vehicle_component_id: 1,
         our_system_id: 1,
         our_component_id: 197,
     };

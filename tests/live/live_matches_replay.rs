@@ -71,6 +71,7 @@ async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
         },
         ids: Addressing {
             vehicle_system_id: 1,
+            vehicle_component_id: 1,
             our_system_id: 1,
             our_component_id: 197,
         },

@@ -90,6 +90,7 @@ async fn live_session_is_recorded_and_replays_to_the_same_engine_inputs() {
     // decode the tlog as replay does: the vehicle's inputs with their record times
     let ids = Addressing {
         vehicle_system_id: 1,
+        vehicle_component_id: 1,
         our_system_id: 1,
         our_component_id: 197,
     };

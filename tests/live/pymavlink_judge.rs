@@ -24,6 +24,7 @@ use serde_json::Value;
 
 const IDS: Addressing = Addressing {
     vehicle_system_id: 1,
+    vehicle_component_id: 1,
     our_system_id: 1,
     our_component_id: 197,
 };

@@ -71,6 +71,7 @@ pub fn start_daemon_full(
         },
         ids: Addressing {
             vehicle_system_id: 1,
+            vehicle_component_id: 1,
             our_system_id: 1,
             our_component_id: 197,
         },

@@ -84,7 +84,9 @@ fn vehicle_is_the_first_autopilot_heartbeat() {
     assert_eq!(s.vehicle_id_source, Some(VehicleIdSource::Detected));
     assert_eq!(s.engine.inputs.get("Imu"), Some(&2));
     assert_eq!(s.engine.inputs.get("Heartbeat"), Some(&1));
-    assert_eq!(s.engine.other_system, 3); // GCS heartbeat + GCS imu + system 9
+    // GCS heartbeat + GCS imu + system 9 + the companion's heartbeat (7/197: the vehicle's
+    // system, not its autopilot component)
+    assert_eq!(s.engine.other_system, 4);
     assert_eq!(
         s.by_source.keys().collect::<Vec<_>>(),
         ["255/190", "7/1", "7/197", "9/1"]

@@ -16,6 +16,7 @@ use quadposnet::sim::{Scenario, Sim, SimConfig};
 
 const IDS: Addressing = Addressing {
     vehicle_system_id: 1,
+    vehicle_component_id: 1,
     our_system_id: 1,
     our_component_id: 197,
 };
