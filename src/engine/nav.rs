@@ -319,6 +319,9 @@ impl Navigator {
         let Some(own) = self.own_position_ne(t_us) else {
             return false;
         };
+        let sigma_m = self.sigma_h_m(t_us);
+        let tracking = self.mode == NavMode::Tracking;
+        // the first fix defines the reference: its offset is the one it has now
         let c = self.gnss_check.get_or_insert(GnssCheck {
             ref_fix: *fix,
             offset_ne_m: [-own[0], -own[1]],
@@ -327,19 +330,10 @@ impl Navigator {
         let g = ne_offset_m(&c.ref_fix, fix);
         let o = [g[0] - own[0], g[1] - own[1]];
         let dev_m = (o[0] - c.offset_ne_m[0]).hypot(o[1] - c.offset_ne_m[1]);
-        let sigma_m = self.sigma_h_m(t_us);
-        let Some(c) = self.gnss_check.as_mut() else {
-            return false;
-        };
         let jumped = c.samples >= GNSS_CHECK_MIN_SAMPLES && dev_m > gate_m.max(3.0 * sigma_m);
-        if !jumped && self.mode == NavMode::Tracking {
-            let a = if c.samples == 0 {
-                1.0
-            } else {
-                GNSS_CHECK_ALPHA
-            };
-            c.offset_ne_m[0] += a * (o[0] - c.offset_ne_m[0]);
-            c.offset_ne_m[1] += a * (o[1] - c.offset_ne_m[1]);
+        if !jumped && tracking {
+            c.offset_ne_m[0] += GNSS_CHECK_ALPHA * (o[0] - c.offset_ne_m[0]);
+            c.offset_ne_m[1] += GNSS_CHECK_ALPHA * (o[1] - c.offset_ne_m[1]);
             c.samples = c.samples.saturating_add(1);
         }
         jumped
