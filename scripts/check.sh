@@ -9,12 +9,30 @@ echo "== test dependencies (pymavlink, matplotlib) in target/pyenv"
 PYENV=$(bash scripts/setup-test-deps.sh | tail -n 1)
 export PATH="$PYENV/bin:$PATH" PYTHON="$PYENV/bin/python" QUADPOSNET_REQUIRE_PYMAVLINK=1
 
+echo "== libfaketime (Debian package faketime) for the wall-clock-step test"
+# the test steps the daemon's wall clock by ±120 s; it must run here exactly as in CI
+if ! ls /usr/lib/*/faketime/libfaketimeMT.so.1 /usr/lib/faketime/libfaketimeMT.so.1 >/dev/null 2>&1; then
+    SUDO=""
+    [ "$(id -u)" = 0 ] || SUDO="sudo -n"
+    export DEBIAN_FRONTEND=noninteractive
+    $SUDO apt-get install -y -q faketime >/dev/null \
+        || { $SUDO apt-get update -q >/dev/null && $SUDO apt-get install -y -q faketime >/dev/null; } \
+        || { echo "cannot install the Debian package faketime (needs root): install it and re-run" >&2; exit 1; }
+fi
+export QUADPOSNET_REQUIRE_FAKETIME=1
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 
 echo "== engine purity (no tokio, sockets, files or clocks in src/engine/)"
 if grep -rnE '^\s*(use|extern crate) .*(tokio|mavlink)|std::net|std::fs|Instant::|SystemTime|std::thread|tokio::' src/engine/ | grep -v '^[^:]*:[0-9]*:\s*//'; then
     echo "src/engine/ must stay pure: the lines above break the rule" >&2
+    exit 1
+fi
+
+echo "== one clock (the wall clock is read only in src/io/clock.rs, once)"
+if grep -rnE 'SystemTime|UNIX_EPOCH|chrono::(Utc|Local)::now' src/ | grep -v '^src/io/clock.rs:' | grep -v '^[^:]*:[0-9]*:\s*//'; then
+    echo "the daemon decides on one monotonic clock (src/io/clock.rs): the lines above read the wall clock" >&2
     exit 1
 fi
 

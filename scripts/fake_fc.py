@@ -13,10 +13,13 @@ It behaves like an autopilot's MAVLink channel, as far as the daemon can tell:
     (the test checks the daemon's unit conversion against them);
   * optionally a second system (--other-system-id) that also streams, which the daemon must
     ignore, and datagrams of garbage (--garbage-hz) the daemon must count and skip;
+  * --gps-lost-after S: from S seconds after start GPS_RAW_INT reports no fix (fix_type 1,
+    no satellites), as a GNSS loss;
   * records everything it receives to --record FILE (JSON, rewritten atomically every 0.2 s
     and at exit): every message type by source, all heartbeats' fields (first 20), all
-    COMMAND_LONGs, the active stream intervals, the MAVLink versions seen, and gaps in each
-    sender's sequence numbers.
+    COMMAND_LONGs, the active stream intervals, the MAVLink versions seen, gaps in each
+    sender's sequence numbers, and the receive times (s since start, monotonic) of every
+    HEARTBEAT and VISION_POSITION_ESTIMATE (first 20000).
 
 Address: --listen HOST:PORT (bind; replies go to the last sender; port 0 picks one) or
 --connect HOST:PORT (send there). The first stdout line is JSON: {"port": N} (the bound port).
@@ -96,6 +99,8 @@ class Fc:
             "sent": {},
             "bad_data": 0,
             "seq_gaps": {},
+            "heartbeat_t_s": [],
+            "vpe_t_s": [],
         }
         self.last_seq = {}
         self.force_v1 = args.mavlink1
@@ -156,7 +161,10 @@ class Fc:
                                                    v["xgyro"], v["ygyro"], v["zgyro"], 0.2, 0.0,
                                                    0.4, 1013.25, 0.0, 488.0, 25.0, 0x1FFF, 0)
         if msg_id == mav.MAVLINK_MSG_ID_GPS_RAW_INT:
-            v = VALUES["gps_raw_int"]
+            v = dict(VALUES["gps_raw_int"])
+            lost = self.args.gps_lost_after
+            if lost is not None and time.monotonic() - self.t0 >= lost:
+                v.update(fix_type=1, satellites_visible=0, eph=9999, h_acc=99_999_000)
             return mav.MAVLink_gps_raw_int_message(t_us, v["fix_type"], v["lat"], v["lon"],
                                                    v["alt"], v["eph"], v["epv"], v["vel"],
                                                    v["cog"], v["satellites_visible"], 0,
@@ -205,6 +213,11 @@ class Fc:
         if last is not None and (last + 1) % 256 != m.get_seq():
             self.rec["seq_gaps"][src] = self.rec["seq_gaps"].get(src, 0) + 1
         self.last_seq[src] = m.get_seq()
+        t_s = time.monotonic() - self.t0
+        if name in ("HEARTBEAT", "VISION_POSITION_ESTIMATE"):
+            times = self.rec["heartbeat_t_s" if name == "HEARTBEAT" else "vpe_t_s"]
+            if len(times) < 20000:
+                times.append(round(t_s, 4))
         if name == "HEARTBEAT":
             self.rec["heartbeat_count"] += 1
             if len(self.rec["heartbeats"]) < 20:
@@ -327,6 +340,8 @@ def main():
     ap.add_argument("--garbage-hz", type=float, default=0.0,
                     help="send a datagram of garbage this often")
     ap.add_argument("--mavlink1", action="store_true", help="send MAVLink 1 frames")
+    ap.add_argument("--gps-lost-after", type=float, default=None, metavar="S",
+                    help="GPS_RAW_INT reports no fix from S seconds after start")
     ap.add_argument("--record", help="JSON file to write what was received")
     ap.add_argument("--max-seconds", type=float, default=60.0)
     args = ap.parse_args()

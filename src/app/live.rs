@@ -45,7 +45,8 @@ use crate::engine::regressor::Regressor;
 use crate::engine::types::{Input, LinkEvent, Output};
 use crate::engine::{Engine, EngineConfig};
 use crate::feed::{FeedConfig, FeedCounters, Feeder, TICK_PERIOD_US};
-use crate::io::link::{unix_time_us, AddressError, LinkAddress};
+use crate::io::clock;
+use crate::io::link::{AddressError, LinkAddress};
 use crate::io::reconnect::{
     run_link, FrameSink, LinkCounters, LinkCountersSnapshot, LinkRx, LinkSettings, LinkWiring,
 };
@@ -486,7 +487,7 @@ impl Stepper {
             LinkRx::Down(_) => {
                 self.up_pending = false;
                 self.feeder
-                    .on_link(unix_time_us(), LinkEvent::Down, &mut self.fed);
+                    .on_link(clock::now_us(), LinkEvent::Down, &mut self.fed);
             }
             LinkRx::Frame { rx_t_us, event } => {
                 if std::mem::take(&mut self.up_pending) {
@@ -583,7 +584,7 @@ async fn engine_task(
     );
     feeder.keep_inputs(taps.inputs.is_some());
     // our HEARTBEAT goes out before the vehicle is heard: ticks count from now
-    feeder.start(unix_time_us());
+    feeder.start(clock::now_us());
     let mut st = Stepper {
         feeder,
         fed: Vec::with_capacity(16),
@@ -598,8 +599,8 @@ async fn engine_task(
     };
     // the timer fires TICK_GRACE_US after the feeder's next tick deadline
     let tick_deadline = |feeder: &Feeder| {
-        let due = feeder.next_tick_us().unwrap_or(0) + TICK_GRACE_US;
-        Instant::now() + Duration::from_micros(due.saturating_sub(unix_time_us()))
+        let due_us = feeder.next_tick_us().unwrap_or(0) + TICK_GRACE_US;
+        Instant::from_std(clock::process_clock().instant_at(due_us))
     };
     // One timer, re-armed only when it fires early (inputs moved the deadline meanwhile), not
     // on every input: the timer wheel is touched about once per tick period.
@@ -628,7 +629,7 @@ async fn engine_task(
                 st.handle(ev);
             }
             None => {
-                let now_us = unix_time_us();
+                let now_us = clock::now_us();
                 let due_us = st.feeder.next_tick_us().unwrap_or(0);
                 if now_us < due_us + TICK_GRACE_US {
                     // inputs came since the timer was set: not due yet

@@ -22,7 +22,7 @@ use std::fmt;
 use std::io;
 use std::net::SocketAddr;
 use std::str::FromStr;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpStream, UdpSocket};
@@ -262,16 +262,6 @@ pub enum LinkError {
         /// The timeout, ms.
         timeout_ms: u64,
     },
-}
-
-/// Wall-clock receive time, µs since the UNIX epoch (the tlog record convention).
-///
-/// Only the I/O shell calls this; the engine gets the value as an input.
-pub fn unix_time_us() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map(|d| d.as_micros() as u64)
-        .unwrap_or(0)
 }
 
 /// What one read produced.

@@ -1,5 +1,6 @@
 //! The async I/O shell: links, tlog files, recording; it moves bytes and decides nothing.
 
+pub mod clock;
 pub mod link;
 pub mod reconnect;
 pub mod recorder;

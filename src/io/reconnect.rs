@@ -22,7 +22,8 @@ use tokio::time::Instant;
 use tokio_util::sync::CancellationToken;
 use tracing::{debug, info, warn};
 
-use crate::io::link::{unix_time_us, Connection, LinkAddress, ReadOutcome, SendOutcome};
+use crate::io::clock;
+use crate::io::link::{Connection, LinkAddress, ReadOutcome, SendOutcome};
 use crate::mav::frame::{FrameDecoder, FrameEvent, FrameStats};
 
 /// Timing of the link loop.
@@ -433,7 +434,7 @@ async fn serve(
                     Ok(ReadOutcome::Bytes(n)) | Ok(ReadOutcome::Datagram(n)) => n,
                 };
                 // one stamp per read: every frame completed by these bytes arrived now
-                let rx_t_us = unix_time_us();
+                let rx_t_us = clock::now_us();
                 w.counters.rx_bytes.fetch_add(n as u64, Ordering::Relaxed);
                 let before = dec.stats();
                 if datagram {
@@ -487,7 +488,7 @@ async fn serve(
                     Ok(Ok(SendOutcome::Sent)) => {
                         bump(&w.counters.tx_frames);
                         if let Some(rec) = &w.recorder {
-                            rec.record(unix_time_us(), Direction::Tx, &frame);
+                            rec.record(clock::now_us(), Direction::Tx, &frame);
                         }
                     }
                 }

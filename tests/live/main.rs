@@ -11,6 +11,7 @@ mod live_support;
 #[path = "../py_support/mod.rs"]
 mod py_support;
 
+mod clock_step;
 mod live_logs;
 mod live_matches_replay;
 mod live_reconnect;
