@@ -112,6 +112,9 @@ pub struct TrajectoryConfig {
     pub margin_m: f64,
     /// On abort: "hold" (one hold setpoint, then silence) or "stop" (silence only).
     pub abort: String,
+    /// May start while the daemon is dead reckoning (GNSS lost or denied). Off: a trial starts
+    /// on GNSS and then loses it; a start command during dead reckoning is refused.
+    pub allow_in_dead_reckoning: bool,
 }
 
 impl Default for TrajectoryConfig {
@@ -140,6 +143,7 @@ impl Default for TrajectoryConfig {
             max_sigma_m: 10.0,
             margin_m: 1.0,
             abort: "hold".into(),
+            allow_in_dead_reckoning: false,
         }
     }
 }
@@ -412,6 +416,15 @@ pub struct MavlinkConfig {
     pub system_id: u8,
     /// Our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY; 191 = ONBOARD_COMPUTER).
     pub component_id: u8,
+    /// Who may command the daemon (31010–31012): `"SYSID:COMPID"`, `*` for any component.
+    pub command_senders: Vec<String>,
+    /// File holding the MAVLink 2 signing key (a passphrase line, or `hex:` + 64 hex digits);
+    /// empty = no signing. Must not be readable by group or others.
+    pub signing_key_file: PathBuf,
+    /// With a key: drop every frame that is not signed with it (not only commands).
+    pub require_signing: bool,
+    /// The link id in our signatures.
+    pub signing_link_id: u8,
 }
 
 impl Default for MavlinkConfig {
@@ -421,6 +434,34 @@ impl Default for MavlinkConfig {
             vehicle_component_id: 1,
             system_id: 1,
             component_id: 197,
+            command_senders: crate::engine::authority::DEFAULT_COMMAND_SENDERS
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            signing_key_file: PathBuf::new(),
+            require_signing: false,
+            signing_link_id: 0,
+        }
+    }
+}
+
+impl MavlinkConfig {
+    /// Whether a signing key is configured.
+    pub fn signing(&self) -> bool {
+        !self.signing_key_file.as_os_str().is_empty()
+    }
+
+    /// The engine's command policy (senders parsed; signed commands whenever a key is set).
+    /// Entries that do not parse are skipped here; `validate` reports them.
+    pub fn command_policy(&self) -> crate::engine::authority::CommandPolicy {
+        use crate::engine::authority::{CommandPolicy, CommandSender};
+        CommandPolicy {
+            senders: self
+                .command_senders
+                .iter()
+                .filter_map(|s| CommandSender::parse(s).ok())
+                .collect(),
+            require_signature: self.signing(),
         }
     }
 }
@@ -634,6 +675,17 @@ impl Config {
         }
         if self.mavlink.component_id == 0 {
             return bad("mavlink.component_id", "0 is the broadcast id".into());
+        }
+        for s in &self.mavlink.command_senders {
+            if let Err(e) = crate::engine::authority::CommandSender::parse(s) {
+                return bad("mavlink.command_senders", e);
+            }
+        }
+        if self.mavlink.require_signing && !self.mavlink.signing() {
+            return bad(
+                "mavlink.require_signing",
+                "needs mavlink.signing_key_file".into(),
+            );
         }
         if self.mavlink.system_id == self.mavlink.vehicle_system_id
             && self.mavlink.component_id == AUTOPILOT_COMPONENT_ID
@@ -978,8 +1030,10 @@ impl Config {
                 },
                 max_sigma_m: self.trajectory.max_sigma_m,
                 margin_m: self.trajectory.margin_m,
+                allow_in_dead_reckoning: self.trajectory.allow_in_dead_reckoning,
                 ..crate::engine::flight::FlightConfig::default()
             },
+            commands: self.mavlink.command_policy(),
             ..EngineConfig::default()
         }
     }

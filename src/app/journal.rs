@@ -107,6 +107,36 @@ pub fn log_event(ev: &Event) {
         Event::TrajectoryStarted { duration_s } => at_level!(level, event, duration_s, "{ev}"),
         Event::TrajectoryRefused { reason } => at_level!(level, event, reason = %reason, "{ev}"),
         Event::TrajectoryStopped { reason } => at_level!(level, event, reason = ?reason, "{ev}"),
+        Event::CommandRefused {
+            command,
+            from_system,
+            from_component,
+            reason,
+        } => at_level!(
+            level,
+            event,
+            command,
+            from_system,
+            from_component,
+            reason = ?reason,
+            "{ev}"
+        ),
+        Event::FramesRefused {
+            from_system,
+            from_component,
+            message,
+            reason,
+            dropped,
+        } => at_level!(
+            level,
+            event,
+            from_system,
+            from_component,
+            message = %message,
+            reason = ?reason,
+            dropped,
+            "{ev}"
+        ),
     }
 }
 

@@ -84,6 +84,32 @@ pub enum UntrustReason {
     ModelVsImu,
 }
 
+/// Why a ground-station command was refused before it was acted on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CommandRefusal {
+    /// The sender is not in `[mavlink] command_senders`.
+    UnknownSender,
+    /// A signing key is set and the command was not signed with it.
+    Unsigned,
+}
+
+/// Why a frame was dropped before decoding, by its MAVLink 2 signature.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SignatureRefusal {
+    /// Unsigned, and `[mavlink] require_signing` is set.
+    Unsigned,
+    /// Signed, but not with our key (or altered).
+    BadSignature,
+    /// Signed, but its timestamp is not after the last of its stream: a replay.
+    Replayed,
+    /// A new stream whose timestamp is over a minute behind ours.
+    TooOld,
+    /// A new stream when too many are known.
+    TooManyStreams,
+}
+
 /// Something the shell should log.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
@@ -197,6 +223,31 @@ pub enum Event {
         /// Why.
         reason: StopReason,
     },
+    /// A command was refused for who sent it or how (answered MAV_RESULT_DENIED).
+    CommandRefused {
+        /// MAV_CMD number.
+        command: u16,
+        /// Sender system id.
+        from_system: u8,
+        /// Sender component id.
+        from_component: u8,
+        /// Why.
+        reason: CommandRefusal,
+    },
+    /// Frames dropped for their signature (the first of a burst; `dropped` counts since the
+    /// last such event).
+    FramesRefused {
+        /// Sender system id of this frame.
+        from_system: u8,
+        /// Sender component id of this frame.
+        from_component: u8,
+        /// Its message.
+        message: MessageId,
+        /// Why.
+        reason: SignatureRefusal,
+        /// Frames dropped for their signature since the last event, this one included.
+        dropped: u64,
+    },
 }
 
 impl Event {
@@ -217,7 +268,9 @@ impl Event {
             | Event::StreamFailed { .. }
             | Event::ImuFallback { .. }
             | Event::WindowDropped { .. }
-            | Event::TrajectoryRefused { .. } => Warn,
+            | Event::TrajectoryRefused { .. }
+            | Event::CommandRefused { .. }
+            | Event::FramesRefused { .. } => Warn,
             Event::GnssChanged { to, .. } => match to {
                 GnssState::Lost => Warn,
                 _ => Info,
@@ -256,6 +309,8 @@ impl Event {
             Event::TrajectoryStarted { .. } => "trajectory_started",
             Event::TrajectoryRefused { .. } => "trajectory_refused",
             Event::TrajectoryStopped { .. } => "trajectory_stopped",
+            Event::CommandRefused { .. } => "command_refused",
+            Event::FramesRefused { .. } => "frames_refused",
         }
     }
 }
@@ -331,6 +386,43 @@ impl std::fmt::Display for Event {
             }
             Event::TrajectoryRefused { reason } => write!(f, "trajectory: refused: {reason}"),
             Event::TrajectoryStopped { reason } => write!(f, "trajectory: stopped: {reason:?}"),
+            Event::CommandRefused {
+                command,
+                from_system,
+                from_component,
+                reason,
+            } => {
+                let why = match reason {
+                    CommandRefusal::UnknownSender => "sender not in [mavlink] command_senders",
+                    CommandRefusal::Unsigned => "not signed with our key",
+                };
+                write!(
+                    f,
+                    "command {command} from {from_system}/{from_component} refused: {why}"
+                )
+            }
+            Event::FramesRefused {
+                from_system,
+                from_component,
+                message,
+                reason,
+                dropped,
+            } => {
+                let why = match reason {
+                    SignatureRefusal::Unsigned => "unsigned (require_signing)",
+                    SignatureRefusal::BadSignature => "bad signature",
+                    SignatureRefusal::Replayed => {
+                        "replayed (timestamp not after its stream's last)"
+                    }
+                    SignatureRefusal::TooOld => "signature timestamp over a minute old",
+                    SignatureRefusal::TooManyStreams => "too many signed streams",
+                };
+                write!(
+                    f,
+                    "signing: {message} from {from_system}/{from_component} dropped: {why} \
+                     ({dropped} dropped since the last report)"
+                )
+            }
         }
     }
 }

@@ -52,6 +52,9 @@ pub struct FlightConfig {
     pub margin_m: f64,
     /// PX4: wait this long for OFFBOARD after a start command, µs.
     pub prime_timeout_us: u64,
+    /// May start while the estimate is dead reckoning (GNSS lost or denied). Off by default:
+    /// a trial starts on GNSS and then loses it.
+    pub allow_in_dead_reckoning: bool,
 }
 
 impl Default for FlightConfig {
@@ -67,6 +70,7 @@ impl Default for FlightConfig {
             max_position_age_us: 500_000,
             margin_m: 1.0,
             prime_timeout_us: 10_000_000,
+            allow_in_dead_reckoning: false,
         }
     }
 }
@@ -87,6 +91,8 @@ pub enum Refusal {
     /// A position, but GNSS is not (yet) trusted and the daemon is not dead reckoning, or σ
     /// is over the limit.
     EstimateNotReady,
+    /// The estimate is dead reckoning and `[trajectory] allow_in_dead_reckoning` is off.
+    DeadReckoning,
     /// Already flying.
     Busy,
     /// The plan leaves the envelope.
@@ -102,6 +108,7 @@ impl std::fmt::Display for Refusal {
             Refusal::NoVehicle => write!(f, "no vehicle"),
             Refusal::NoPosition => write!(f, "no position"),
             Refusal::EstimateNotReady => write!(f, "GNSS not healthy yet"),
+            Refusal::DeadReckoning => write!(f, "dead reckoning (allow_in_dead_reckoning off)"),
             Refusal::Busy => write!(f, "already flying"),
             Refusal::Envelope(e) => write!(f, "plan {e}"),
         }
@@ -148,6 +155,8 @@ pub struct FlightContext {
     pub yaw_rad: Option<f64>,
     /// The navigation solution is usable (GNSS good, or dead reckoning).
     pub estimate_ok: bool,
+    /// The navigation solution is dead reckoning (or blending back), not GNSS.
+    pub dead_reckoning: bool,
     /// Horizontal σ of the navigation solution, m.
     pub sigma_h_m: f64,
     /// The autopilot's seconds per engine second (1 on a vehicle; N for a SITL at speed-up
@@ -291,6 +300,9 @@ impl FlightRunner {
         }
         if !ctx.estimate_ok || ctx.sigma_h_m > self.cfg.max_sigma_m {
             return Err(Refusal::EstimateNotReady);
+        }
+        if ctx.dead_reckoning && !self.cfg.allow_in_dead_reckoning {
+            return Err(Refusal::DeadReckoning);
         }
         let yaw = if self.cfg.heading_from_vehicle {
             ctx.yaw_rad.unwrap_or(self.cfg.params.heading_rad)
@@ -470,6 +482,7 @@ mod tests {
             position: Some((t_us, pos, [0.0; 3])),
             yaw_rad: Some(0.3),
             estimate_ok: true,
+            dead_reckoning: false,
             sigma_h_m: 0.5,
             time_scale: 1.0,
         }
@@ -503,6 +516,24 @@ mod tests {
         c.estimate_ok = false;
         r.command_start(&c, &mut out);
         assert_eq!(out, vec![FlightOutput::Refused(Refusal::EstimateNotReady)]);
+    }
+
+    #[test]
+    fn no_start_while_dead_reckoning_unless_configured() {
+        let g = hb(4, true);
+        let mut c = ctx(0, Some(&g), [0.0, 0.0, -10.0]);
+        c.dead_reckoning = true;
+        let mut out = Vec::new();
+        enabled().command_start(&c, &mut out);
+        assert_eq!(out, vec![FlightOutput::Refused(Refusal::DeadReckoning)]);
+        let mut allowed = FlightRunner::new(FlightConfig {
+            enabled: true,
+            allow_in_dead_reckoning: true,
+            ..FlightConfig::default()
+        });
+        out.clear();
+        allowed.command_start(&c, &mut out);
+        assert!(matches!(out[0], FlightOutput::Started(_)), "{out:?}");
     }
 
     #[test]

@@ -15,6 +15,7 @@
 //! - `31012` (MAV_CMD_USER_3): approve switching back to GNSS when `recovery = "hold"`;
 //!   param1 = 0 switches at once, param1 = 1 blends first.
 
+pub mod authority;
 pub mod dr;
 pub mod dr_filter;
 pub mod drag;
@@ -31,7 +32,7 @@ pub mod types;
 pub mod vehicle;
 pub mod window;
 
-use event::{Event, UntrustReason};
+use event::{CommandRefusal, Event, UntrustReason};
 use flight::{FlightConfig, FlightContext, FlightOutput, FlightRunner, StopReason};
 use gnss::{GnssConfig, GnssMonitor, GnssState, GnssTransition};
 use nav::{NavConfig, NavMode, Navigator};
@@ -106,6 +107,8 @@ pub struct EngineConfig {
     pub untrusted_windows: u32,
     /// Stop the VPE when untrusted (the autopilot's failsafe then acts as without us).
     pub stop_when_untrusted: bool,
+    /// Who may command the daemon.
+    pub commands: authority::CommandPolicy,
 }
 
 impl Default for EngineConfig {
@@ -127,6 +130,7 @@ impl Default for EngineConfig {
             untrusted_sigma_m: 15.0,
             untrusted_windows: 6,
             stop_when_untrusted: true,
+            commands: authority::CommandPolicy::default(),
         }
     }
 }
@@ -459,6 +463,32 @@ impl Engine {
         out: &mut Vec<Output>,
     ) -> Vec<GnssTransition> {
         let mut tr = Vec::new();
+        if let Err(reason) = self.cfg.commands.check(c) {
+            out.push(Output::Event(Event::CommandRefused {
+                command: c.command,
+                from_system: c.from_system,
+                from_component: c.from_component,
+                reason,
+            }));
+            let why = match reason {
+                CommandRefusal::UnknownSender => "unknown sender",
+                CommandRefusal::Unsigned => "unsigned",
+            };
+            self.say(
+                Severity::Warning,
+                format!(
+                    "QPN: cmd {} from {}/{} refused: {why}",
+                    c.command, c.from_system, c.from_component
+                ),
+            );
+            out.push(Output::Ack {
+                to_system: c.from_system,
+                to_component: c.from_component,
+                command: c.command,
+                result: 2, // MAV_RESULT_DENIED
+            });
+            return tr;
+        }
         let result = match c.command {
             CMD_DENY_GNSS => {
                 let deny = c.params[0] >= 0.5;
@@ -767,6 +797,7 @@ impl Engine {
             position: self.nav.ekf_position(),
             yaw_rad: self.nav.yaw_rad(),
             estimate_ok: self.gnss.usable() || dr_ok,
+            dead_reckoning: dr_ok,
             sigma_h_m: self.nav.sigma_h_m(t_us),
             time_scale: 1.0 / self.nav.sensor_clock_rate(),
         }

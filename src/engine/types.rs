@@ -217,6 +217,9 @@ pub struct CommandIn {
     pub command: u16,
     /// param1..param7.
     pub params: [f32; 7],
+    /// It carried a valid MAVLink 2 signature with our key (false when unsigned, or when no
+    /// key is set: the feeder checks signatures, the decoder cannot).
+    pub signed: bool,
 }
 
 /// Simulator truth (ArduPilot SITL SIM_STATE), for scoring replays.

@@ -137,6 +137,7 @@ pub fn decode(
                 params: [
                     d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
                 ],
+                signed: false,
             }));
         }
         MavMessage::COMMAND_INT(d) => {
@@ -150,6 +151,7 @@ pub fn decode(
                 params: [
                     d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
                 ],
+                signed: false,
             }));
         }
         MavMessage::RC_CHANNELS_OVERRIDE(d) => {

@@ -252,6 +252,7 @@ fn gcs_denial_command_starts_dr_and_is_acked() {
                 from_component: 190,
                 command: 31010,
                 params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                signed: false,
             }),
         ),
     );
@@ -276,6 +277,72 @@ fn gcs_denial_command_starts_dr_and_is_acked() {
         "{sets:?}"
     );
     // GNSS stays good, but the denial holds DR until lifted
+    assert_eq!(r.engine.nav().mode(), NavMode::DeadReckoning);
+}
+
+/// #14 item 2: a stranger's 31010 (system 42, component 42) and an unsigned one when a key is
+/// set are refused (MAV_RESULT_DENIED, said), and change nothing.
+#[test]
+fn commands_from_strangers_or_unsigned_with_a_key_are_refused() {
+    use quadposnet::engine::authority::CommandPolicy;
+    use quadposnet::engine::types::CommandIn;
+    let deny_at = T0 + 8_000_000;
+    let with = |from_system: u8, from_component: u8, signed: bool| {
+        let mut inputs = straight_flight(20.0, 2.0, |_| true, true);
+        let pos = inputs.iter().position(|(t, _)| *t >= deny_at).unwrap();
+        inputs.insert(
+            pos,
+            (
+                deny_at,
+                Input::Command(CommandIn {
+                    from_system,
+                    from_component,
+                    command: 31010,
+                    params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    signed,
+                }),
+            ),
+        );
+        inputs
+    };
+    let keyed = EngineConfig {
+        commands: CommandPolicy {
+            require_signature: true,
+            ..CommandPolicy::default()
+        },
+        ..EngineConfig::default()
+    };
+    for (cfg, inputs, who) in [
+        (EngineConfig::default(), with(42, 42, false), "42/42"),
+        (keyed.clone(), with(255, 190, false), "255/190"),
+        (keyed.clone(), with(42, 42, true), "42/42"),
+    ] {
+        let r = run(cfg, Some(ConstantVelocity::new([2.0, 0.0, 0.0])), &inputs);
+        let acks: Vec<(u16, u8)> = r
+            .outputs
+            .iter()
+            .filter_map(|(_, o)| match o {
+                Output::Ack {
+                    command, result, ..
+                } => Some((*command, *result)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(acks, vec![(31010, 2)], "{who}");
+        assert!(source_set_commands(&r).is_empty(), "{who}: a source switch");
+        assert_eq!(r.engine.nav().mode(), NavMode::Tracking, "{who}");
+        assert!(
+            r.outputs.iter().any(|(_, o)| matches!(o,
+                Output::StatusText { text, .. } if text.contains("refused") && text.contains(who))),
+            "{who}: the refusal is said"
+        );
+    }
+    // the same command, signed, from the ground station: acted on
+    let r = run(
+        keyed,
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &with(255, 190, true),
+    );
     assert_eq!(r.engine.nav().mode(), NavMode::DeadReckoning);
 }
 
@@ -433,6 +500,7 @@ fn trajectory_by_gcs_command_streams_and_aborts_on_mode_change() {
             from_component: 190,
             command: 31011,
             params: [p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            signed: false,
         })
     };
     let mut inputs = straight_flight(12.0, 0.0, |_| true, true);
@@ -506,6 +574,7 @@ fn trajectory_refused_when_disabled_with_reason() {
             from_component: 190,
             command: 31011,
             params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            signed: false,
         }),
     ));
     inputs.sort_by_key(|(t, _)| *t);
