@@ -15,6 +15,12 @@ It behaves like an autopilot's MAVLink channel, as far as the daemon can tell:
     ignore, and datagrams of garbage (--garbage-hz) the daemon must count and skip;
   * --gps-lost-after S: from S seconds after start GPS_RAW_INT reports no fix (fix_type 1,
     no satellites), as a GNSS loss;
+  * --signing-passphrase P: MAVLink 2 signing with key SHA-256(P) (as MAVProxy's `signing
+    setup`): everything it sends is signed, and pymavlink checks every signature it receives
+    (counted by message and source in "signed" / "unsigned" / "bad_signature");
+  * --inject AT_S,SYS,COMP,CMD,P1,SIG: at AT_S seconds send COMMAND_LONG CMD (param1 P1) to
+    system 1 / component 197 from SYS/COMP, signed with the key (SIG = good), with another key
+    (bad) or unsigned (none); repeatable. COMMAND_ACKs received are recorded in "acks";
   * records everything it receives to --record FILE (JSON, rewritten atomically every 0.2 s
     and at exit): every message type by source, all heartbeats' fields (first 20), all
     COMMAND_LONGs, the active stream intervals, the MAVLink versions seen, gaps in each
@@ -28,6 +34,7 @@ scripts/setup-test-deps.sh).
 """
 
 import argparse
+import hashlib
 import json
 import os
 import random
@@ -102,9 +109,49 @@ class Fc:
             "heartbeat_t_s": [],
             "vpe_t_s": [],
         }
+        self.rec.update({"signed": {}, "unsigned": {}, "bad_signature": 0, "acks": []})
+        self.key = None
+        if args.signing_passphrase:
+            self.key = hashlib.sha256(args.signing_passphrase.encode()).digest()
+            for link in [self.mav] + ([self.other] if self.other else []):
+                self.sign(link, self.key)
+            # check what we receive; unsigned frames are accepted and counted
+            self.sign(self.parser, self.key)
+            self.parser.signing.sign_outgoing = False
+            self.parser.signing.allow_unsigned_callback = self.unsigned
+        self.injects = sorted(self.parse_inject(i) for i in args.inject)
         self.last_seq = {}
         self.force_v1 = args.mavlink1
         self.last_save = 0.0
+
+    @staticmethod
+    def sign(link, key):
+        link.signing.secret_key = key
+        link.signing.link_id = 1
+        link.signing.timestamp = int((time.time() - 1420070400) * 100000)
+        link.signing.sign_outgoing = True
+
+    def unsigned(self, _mav, msg_id):
+        self.rec["unsigned"][str(msg_id)] = self.rec["unsigned"].get(str(msg_id), 0) + 1
+        return True
+
+    @staticmethod
+    def parse_inject(text):
+        at, sys_id, comp, cmd, p1, sig = text.split(",")
+        assert sig in ("good", "bad", "none"), text
+        return (float(at), int(sys_id), int(comp), int(cmd), float(p1), sig)
+
+    def inject(self, item):
+        _, sys_id, comp, cmd, p1, sig = item
+        link = mav.MAVLink(self, srcSystem=sys_id, srcComponent=comp)
+        if sig == "good":
+            self.sign(link, self.key)
+        elif sig == "bad":
+            self.sign(link, hashlib.sha256(b"not the key").digest())
+        link.send(mav.MAVLink_command_long_message(1, 197, cmd, 0, p1, 0, 0, 0, 0, 0, 0))
+        self.rec.setdefault("injected", []).append(
+            {"t_s": time.monotonic() - self.t0, "from": "%d:%d" % (sys_id, comp),
+             "command": cmd, "sig": sig})
 
     # pymavlink calls write() with the packed frame
     def write(self, buf):
@@ -203,8 +250,13 @@ class Fc:
         name = m.get_type()
         if name == "BAD_DATA":
             self.rec["bad_data"] += 1
+            if "signature" in str(getattr(m, "reason", "")).lower():
+                self.rec["bad_signature"] += 1
             return
         src = "%d:%d" % (m.get_srcSystem(), m.get_srcComponent())
+        if self.key is not None and getattr(m, "_signed", False):
+            k = "%s@%s" % (name, src)
+            self.rec["signed"][k] = self.rec["signed"].get(k, 0) + 1
         key = "%s@%s" % (name, src)
         self.rec["counts"][key] = self.rec["counts"].get(key, 0) + 1
         self.rec["versions"][str(version)] = self.rec["versions"].get(str(version), 0) + 1
@@ -227,6 +279,10 @@ class Fc:
                     "custom_mode": m.custom_mode, "system_status": m.system_status,
                     "mavlink_version": m.mavlink_version, "t_s": time.monotonic() - self.t0,
                 })
+        elif name == "COMMAND_ACK":
+            self.rec["acks"].append({"src": src, "command": m.command, "result": m.result,
+                                     "target": "%d:%d" % (m.target_system, m.target_component),
+                                     "t_s": t_s})
         elif name == "COMMAND_LONG":
             self.rec["commands"].append({
                 "src_system": m.get_srcSystem(), "src_component": m.get_srcComponent(),
@@ -294,6 +350,8 @@ class Fc:
                     msgs = []
                 for m in msgs:
                     self.handle(m, version)
+            while self.injects and now - self.t0 >= self.injects[0][0]:
+                self.inject(self.injects.pop(0))
             if now >= next_hb:
                 self.heartbeat()
                 next_hb += 1.0
@@ -342,6 +400,10 @@ def main():
     ap.add_argument("--mavlink1", action="store_true", help="send MAVLink 1 frames")
     ap.add_argument("--gps-lost-after", type=float, default=None, metavar="S",
                     help="GPS_RAW_INT reports no fix from S seconds after start")
+    ap.add_argument("--signing-passphrase", default=None,
+                    help="sign what we send and check what we receive with SHA-256 of this")
+    ap.add_argument("--inject", action="append", default=[], metavar="AT_S,SYS,COMP,CMD,P1,SIG",
+                    help="send a COMMAND_LONG to 1/197 at AT_S s (SIG: good, bad or none)")
     ap.add_argument("--record", help="JSON file to write what was received")
     ap.add_argument("--max-seconds", type=float, default=60.0)
     args = ap.parse_args()

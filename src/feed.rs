@@ -19,16 +19,20 @@
 //! vehicle is heard).
 
 use crate::config::Config;
+use crate::engine::event::{Event, MessageId, SignatureRefusal};
 use crate::engine::types::{Input, LinkEvent, Output};
 use crate::engine::Engine;
 use crate::mav::decode::{decode, Addressing, Ignored};
 use crate::mav::frame::RawFrame;
+use crate::mav::signing::{Signing, Verdict};
 use mavlink::dialects::ardupilotmega::MavMessage;
 
 /// Tick period, µs: a Tick after this long without any input (10 Hz).
 pub const TICK_PERIOD_US: u64 = 100_000;
 /// Longest silence filled with ticks in one call, µs; beyond it ticks resume from that call.
 pub const MAX_TICK_FILL_US: u64 = 60_000_000;
+/// At most one [`Event::FramesRefused`] per this period, µs (the rest are counted in it).
+pub const SIGNATURE_REPORT_PERIOD_US: u64 = 5_000_000;
 
 /// How the feeder addresses and ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -84,6 +88,8 @@ pub enum Fed {
     Ignored(Ignored),
     /// Its payload would not parse (counted).
     Undecodable,
+    /// Dropped for its signature before decoding (counted).
+    Refused(SignatureRefusal),
 }
 
 /// Input kinds, in the order of [`FeedCounters::inputs`] (the `Input` variant names).
@@ -174,6 +180,10 @@ pub struct FeedCounters {
     pub invalid: u64,
     /// Frames whose payload would not parse.
     pub decode_errors: u64,
+    /// Frames dropped for their signature (bad, replayed, too old; unsigned when required).
+    pub signature_refused: u64,
+    /// Frames with a valid signature.
+    pub signed_valid: u64,
 }
 
 impl FeedCounters {
@@ -202,6 +212,13 @@ pub struct Feeder {
     out: Vec<Output>,
     /// Every `(t_us, input)` stepped, when asked for (live mode's test tap).
     inputs: Option<Vec<(u64, Input)>>,
+    /// MAVLink 2 signing, when a key is set.
+    signing: Option<Signing>,
+    /// Drop unsigned frames too.
+    require_signing: bool,
+    /// Signature refusals since the last report, and when that was.
+    refused_unreported: u64,
+    last_refusal_report_us: Option<u64>,
 }
 
 impl Feeder {
@@ -217,6 +234,74 @@ impl Feeder {
             counters: FeedCounters::default(),
             out: Vec::with_capacity(16),
             inputs: None,
+            signing: None,
+            require_signing: false,
+            refused_unreported: 0,
+            last_refusal_report_us: None,
+        }
+    }
+
+    /// Check MAVLink 2 signatures with `signing` (None: no signing, signatures are not
+    /// checked). With `require_signing`, unsigned frames are dropped too; otherwise they pass,
+    /// but commands from them are unsigned (the engine's command policy decides).
+    pub fn set_signing(&mut self, signing: Option<Signing>, require_signing: bool) {
+        self.require_signing = require_signing && signing.is_some();
+        self.signing = signing;
+    }
+
+    /// Sign an outgoing MAVLink 2 `frame` at `now_us` when a key is set (false otherwise).
+    pub fn sign(&mut self, frame: &mut Vec<u8>, now_us: u64) -> bool {
+        self.signing.as_mut().is_some_and(|s| s.sign(frame, now_us))
+    }
+
+    /// The signature verdict on `frame`: Ok(signed) to go on, Err(why) to drop it.
+    fn check_signature(
+        &mut self,
+        rx_t_us: u64,
+        frame: &RawFrame,
+    ) -> Result<bool, SignatureRefusal> {
+        let Some(s) = self.signing.as_mut() else {
+            return Ok(false);
+        };
+        match s.verify(frame, rx_t_us) {
+            Verdict::Valid => {
+                self.counters.signed_valid += 1;
+                Ok(true)
+            }
+            Verdict::Unsigned if !self.require_signing => Ok(false),
+            Verdict::Unsigned => Err(SignatureRefusal::Unsigned),
+            Verdict::BadSignature => Err(SignatureRefusal::BadSignature),
+            Verdict::Replayed => Err(SignatureRefusal::Replayed),
+            Verdict::TooOld => Err(SignatureRefusal::TooOld),
+            Verdict::TooManyStreams => Err(SignatureRefusal::TooManyStreams),
+        }
+    }
+
+    /// Count a refused frame; report the first of each [`SIGNATURE_REPORT_PERIOD_US`].
+    fn refused(
+        &mut self,
+        rx_t_us: u64,
+        frame: &RawFrame,
+        reason: SignatureRefusal,
+        out: &mut Vec<(u64, Output)>,
+    ) {
+        self.counters.signature_refused += 1;
+        self.refused_unreported += 1;
+        let due = self
+            .last_refusal_report_us
+            .is_none_or(|l| rx_t_us >= l.saturating_add(SIGNATURE_REPORT_PERIOD_US));
+        if due {
+            self.last_refusal_report_us = Some(rx_t_us);
+            out.push((
+                rx_t_us,
+                Output::Event(Event::FramesRefused {
+                    from_system: frame.system_id,
+                    from_component: frame.component_id,
+                    message: MessageId(frame.message_id),
+                    reason,
+                    dropped: std::mem::take(&mut self.refused_unreported),
+                }),
+            ));
         }
     }
 
@@ -246,14 +331,25 @@ impl Feeder {
         out: &mut Vec<(u64, Output)>,
     ) -> Fed {
         self.idle(rx_t_us, out);
+        let signed = match self.check_signature(rx_t_us, frame) {
+            Ok(signed) => signed,
+            Err(reason) => {
+                self.refused(rx_t_us, frame, reason, out);
+                return Fed::Refused(reason);
+            }
+        };
         match classify(&self.cfg.ids, frame) {
             None => {
                 self.counters.decode_errors += 1;
                 Fed::Undecodable
             }
             Some(Classified {
-                input: Ok(input), ..
+                input: Ok(mut input),
+                ..
             }) => {
+                if let Input::Command(c) = &mut input {
+                    c.signed = signed;
+                }
                 self.step(rx_t_us, &input, out);
                 Fed::Input(input)
             }
@@ -488,5 +584,102 @@ mod tests {
             classify(&IDS, &frame(2, 1, &heartbeat())).map(|c| c.input),
             Some(Err(Ignored::OtherSystem))
         );
+    }
+
+    fn signed_frame(key: &str, sys: u8, comp: u8, msg: &MavMessage, t_us: u64) -> RawFrame {
+        use crate::mav::signing::{Signing, SigningKey};
+        let mut bytes = encode_v2(sys, comp, 0, msg);
+        Signing::new(SigningKey::from_passphrase(key), 3).sign(&mut bytes, t_us);
+        let mut dec = FrameDecoder::new();
+        dec.push(&bytes);
+        match dec.next_event() {
+            Some(FrameEvent::Frame(f)) => f,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn deny_command() -> MavMessage {
+        MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+            param1: 1.0,
+            command: apm::MavCmd::MAV_CMD_USER_1,
+            target_system: 1,
+            target_component: 197,
+            ..Default::default()
+        })
+    }
+
+    #[test]
+    fn signatures_mark_commands_drop_bad_frames_and_report_once_per_period() {
+        use crate::mav::signing::{Signing, SigningKey};
+        const T: u64 = 1_765_000_000_000_000;
+        let mut f = feeder(100_000);
+        f.set_signing(
+            Some(Signing::new(SigningKey::from_passphrase("k"), 0)),
+            false,
+        );
+        let mut out = Vec::new();
+        // unsigned telemetry passes; an unsigned command is an unsigned input
+        assert!(matches!(
+            f.on_frame(T, &frame(1, 1, &heartbeat()), &mut out),
+            Fed::Input(_)
+        ));
+        let Fed::Input(Input::Command(c)) =
+            f.on_frame(T + 1, &frame(255, 190, &deny_command()), &mut out)
+        else {
+            panic!("not a command")
+        };
+        assert!(!c.signed);
+        let good = signed_frame("k", 255, 190, &deny_command(), T + 2);
+        let Fed::Input(Input::Command(c)) = f.on_frame(T + 2, &good, &mut out) else {
+            panic!("not a command")
+        };
+        assert!(c.signed);
+        // the same signed frame again is a replay; another key is a bad signature
+        assert_eq!(
+            f.on_frame(T + 3, &good, &mut out),
+            Fed::Refused(SignatureRefusal::Replayed)
+        );
+        let bad = signed_frame("other", 255, 190, &deny_command(), T + 4);
+        for k in 0..10 {
+            assert_eq!(
+                f.on_frame(T + 4 + k, &bad, &mut out),
+                Fed::Refused(SignatureRefusal::BadSignature)
+            );
+        }
+        assert_eq!(f.counters().signature_refused, 11);
+        assert_eq!(f.counters().signed_valid, 1);
+        let reports: Vec<u64> = out
+            .iter()
+            .filter_map(|(_, o)| match o {
+                Output::Event(Event::FramesRefused { dropped, .. }) => Some(*dropped),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(reports, vec![1], "one report in the period");
+        f.on_frame(T + 10_000_000, &bad, &mut out);
+        let last = out.iter().rev().find_map(|(_, o)| match o {
+            Output::Event(Event::FramesRefused { dropped, .. }) => Some(*dropped),
+            _ => None,
+        });
+        assert_eq!(
+            last,
+            Some(11),
+            "the next report counts what was dropped since"
+        );
+        // require_signing: unsigned frames are dropped too
+        f.set_signing(
+            Some(Signing::new(SigningKey::from_passphrase("k"), 0)),
+            true,
+        );
+        assert_eq!(
+            f.on_frame(T + 20_000_000, &frame(1, 1, &heartbeat()), &mut out),
+            Fed::Refused(SignatureRefusal::Unsigned)
+        );
+        // and without a key nothing is checked
+        f.set_signing(None, true);
+        assert!(matches!(
+            f.on_frame(T + 20_000_001, &bad, &mut out),
+            Fed::Input(_)
+        ));
     }
 }

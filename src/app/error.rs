@@ -34,6 +34,9 @@ pub enum Error {
         #[source]
         source: crate::nn::ModelError,
     },
+    /// The MAVLink 2 signing key file cannot be used.
+    #[error(transparent)]
+    SigningKey(#[from] crate::io::keyfile::KeyFileError),
     /// `model check`: the model breaks its contract.
     #[error(transparent)]
     ModelCheck(#[from] crate::nn::ModelError),

@@ -96,6 +96,10 @@ pub struct LiveOptions {
     pub recorder: Option<Arc<dyn FrameSink>>,
     /// Observers.
     pub taps: LiveTaps,
+    /// MAVLink 2 signing (key loaded from `[mavlink] signing_key_file`), if any.
+    pub signing: Option<crate::mav::signing::Signing>,
+    /// With signing: drop unsigned frames too (`[mavlink] require_signing`).
+    pub require_signing: bool,
 }
 
 impl std::fmt::Debug for LiveOptions {
@@ -151,6 +155,8 @@ impl LiveOptions {
                 .then(|| RecorderSettings::from(&cfg.record)),
             recorder: None,
             taps: LiveTaps::default(),
+            signing: None,
+            require_signing: cfg.mavlink.require_signing,
         })
     }
 }
@@ -176,6 +182,10 @@ pub struct ShellCounters {
     pub invalid: AtomicU64,
     /// Frames whose payload would not parse.
     pub decode_errors: AtomicU64,
+    /// Frames dropped for their signature.
+    pub signature_refused: AtomicU64,
+    /// Frames with a valid signature.
+    pub signed_valid: AtomicU64,
     /// Outputs the engine produced.
     pub outputs: AtomicU64,
     /// Outputs dropped because the tx queue was full.
@@ -207,6 +217,10 @@ pub struct ShellCountersSnapshot {
     pub invalid: u64,
     /// Unparseable payloads.
     pub decode_errors: u64,
+    /// Dropped for their signature.
+    pub signature_refused: u64,
+    /// Validly signed.
+    pub signed_valid: u64,
     /// Engine outputs.
     pub outputs: u64,
     /// Outputs dropped (tx queue full).
@@ -231,6 +245,8 @@ impl ShellCounters {
             unused: g(&self.unused),
             invalid: g(&self.invalid),
             decode_errors: g(&self.decode_errors),
+            signature_refused: g(&self.signature_refused),
+            signed_valid: g(&self.signed_valid),
             outputs: g(&self.outputs),
             outputs_dropped: g(&self.outputs_dropped),
             outputs_unencodable: g(&self.outputs_unencodable),
@@ -250,6 +266,8 @@ impl ShellCounters {
         set(&self.unused, c.unused);
         set(&self.invalid, c.invalid);
         set(&self.decode_errors, c.decode_errors);
+        set(&self.signature_refused, c.signature_refused);
+        set(&self.signed_valid, c.signed_valid);
         set(&self.outputs, c.outputs_total());
     }
 }
@@ -373,6 +391,8 @@ pub async fn run_live(
             regressor: opts.regressor,
             ids: opts.ids,
             tick_period_us: opts.tick_period_ms.max(1) * 1000,
+            signing: opts.signing,
+            require_signing: opts.require_signing,
         },
         shell.clone(),
         opts.taps.clone(),
@@ -451,6 +471,8 @@ struct EngineSpec {
     regressor: Option<Box<dyn Regressor>>,
     ids: Addressing,
     tick_period_us: u64,
+    signing: Option<crate::mav::signing::Signing>,
+    require_signing: bool,
 }
 
 /// The feeder and what goes around each call: taps, counters, event logging, encoding.
@@ -539,12 +561,13 @@ impl Stepper {
             bump(&self.shell.outputs_unencodable);
             return;
         };
-        let frame = encode_v2(
+        let mut frame = encode_v2(
             self.ids.our_system_id,
             self.ids.our_component_id,
             self.sequence,
             &msg,
         );
+        self.feeder.sign(&mut frame, clock::now_us());
         match self.frames_tx.try_send(frame) {
             Ok(()) => {
                 self.sequence = self.sequence.wrapping_add(1);
@@ -583,6 +606,7 @@ async fn engine_task(
         },
     );
     feeder.keep_inputs(taps.inputs.is_some());
+    feeder.set_signing(spec.signing, spec.require_signing);
     // our HEARTBEAT goes out before the vehicle is heard: ticks count from now
     feeder.start(clock::now_us());
     let mut st = Stepper {
@@ -677,6 +701,8 @@ async fn stats_task(
             unknown_id = l.rx_unknown,
             other_system = s.other_system,
             not_for_us = s.not_for_us,
+            signature_refused = s.signature_refused,
+            signed_valid = s.signed_valid,
             tx_frames = l.tx_frames,
             tx_dropped_no_peer = l.tx_dropped_no_peer,
             tx_dropped_down = l.tx_dropped_down,

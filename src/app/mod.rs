@@ -30,12 +30,25 @@ pub fn load_model(
     Ok(Some(Box::new(r)))
 }
 
+/// MAVLink 2 signing from `[mavlink]`: None without a key file.
+pub fn load_signing(cfg: &Config) -> Result<Option<crate::mav::signing::Signing>, Error> {
+    if !cfg.mavlink.signing() {
+        return Ok(None);
+    }
+    let key = crate::io::keyfile::load_signing_key(&cfg.mavlink.signing_key_file)?;
+    Ok(Some(crate::mav::signing::Signing::new(
+        key,
+        cfg.mavlink.signing_link_id,
+    )))
+}
+
 /// `quadposnet run`: live mode with the configured model until ctrl-c or SIGTERM.
 pub fn run_live_mode(cfg: &Config, fly: bool) -> Result<ExitCode, Error> {
     crate::logging::init(&cfg.log);
     let regressor = load_model(cfg)?;
     let mut opts = live::LiveOptions::from_config(cfg)?;
     opts.regressor = regressor;
+    opts.signing = load_signing(cfg)?;
     opts.engine.fly_when_ready = fly;
     // One thread does all of live mode's work (link, engine, encoding; see `app::live`):
     // a frame wakes one thread, not a worker pool.

@@ -46,6 +46,13 @@ pub struct ReplayOptions {
     pub tick_period_us: u64,
     /// Write decoded IMU / GPS / attitude / local-position / SIM_STATE CSV files here.
     pub csv_dir: Option<PathBuf>,
+    /// Check MAVLink 2 signatures with this key (`[mavlink] signing_key_file`), as live mode
+    /// does; None: signatures are not checked.
+    pub signing_key: Option<crate::mav::signing::SigningKey>,
+    /// With a key: drop unsigned frames too (`[mavlink] require_signing`).
+    pub require_signing: bool,
+    /// Our signing link id (`[mavlink] signing_link_id`).
+    pub signing_link_id: u8,
 }
 
 impl Default for ReplayOptions {
@@ -58,6 +65,9 @@ impl Default for ReplayOptions {
             speed: 0.0,
             tick_period_us: crate::feed::TICK_PERIOD_US,
             csv_dir: None,
+            signing_key: None,
+            require_signing: false,
+            signing_link_id: 0,
         }
     }
 }
@@ -69,6 +79,8 @@ impl ReplayOptions {
             our_system_id: cfg.mavlink.system_id,
             our_component_id: cfg.mavlink.component_id,
             vehicle_component_id: cfg.mavlink.vehicle_component_id,
+            require_signing: cfg.mavlink.require_signing,
+            signing_link_id: cfg.mavlink.signing_link_id,
             ..Self::default()
         }
     }
@@ -91,6 +103,9 @@ pub enum ReplayError {
     /// A bad option value.
     #[error("invalid option: {0}")]
     Option(String),
+    /// The signing key file cannot be used.
+    #[error(transparent)]
+    SigningKey(#[from] crate::io::keyfile::KeyFileError),
 }
 
 /// How the vehicle system id was chosen.
@@ -703,13 +718,19 @@ impl Replayer {
                 our_system_id: opts.our_system_id,
                 our_component_id: opts.our_component_id,
             };
-            Feeder::new(
+            let mut f = Feeder::new(
                 engine,
                 FeedConfig {
                     ids,
                     tick_period_us: opts.tick_period_us,
                 },
-            )
+            );
+            let signing = opts
+                .signing_key
+                .clone()
+                .map(|k| crate::mav::signing::Signing::new(k, opts.signing_link_id));
+            f.set_signing(signing, opts.require_signing);
+            f
         });
         let csv = match &opts.csv_dir {
             Some(d) => Some(CsvExport::create(d)?),
@@ -832,7 +853,7 @@ impl Replayer {
                 }
             }
             Fed::Ignored(Ignored::Unused) => bump(&mut self.unused_by_id, id),
-            Fed::Ignored(_) | Fed::Undecodable => {}
+            Fed::Ignored(_) | Fed::Undecodable | Fed::Refused(_) => {}
         }
         Ok(())
     }

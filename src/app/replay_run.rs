@@ -57,7 +57,12 @@ pub fn run(
     out: &mut dyn Write,
     observer: &mut dyn FnMut(u64, &crate::engine::types::Output),
 ) -> Result<ReplaySummary, ReplayError> {
-    let opts = args.options(cfg);
+    let mut opts = args.options(cfg);
+    if cfg.mavlink.signing() {
+        opts.signing_key = Some(crate::io::keyfile::load_signing_key(
+            &cfg.mavlink.signing_key_file,
+        )?);
+    }
     let mut jsonl = match &args.outputs {
         Some(p) => {
             let f = std::fs::File::create(p).map_err(|source| ReplayError::Write {

@@ -89,6 +89,8 @@ async fn the_same_tlog_gives_identical_vpe_live_and_in_replay() {
             outputs: Some(out_tx),
             opened: None,
         },
+        signing: None,
+        require_signing: false,
     };
     let token = CancellationToken::new();
     let run = tokio::spawn(run_live(opts, token.clone()));

@@ -21,3 +21,4 @@ mod live_ticks;
 mod pymavlink_fake_fc;
 mod pymavlink_judge;
 mod sd_notify_watchdog;
+mod signing;

@@ -92,6 +92,8 @@ pub fn start_daemon_full(
             outputs: None,
             opened: Some(opened_tx),
         },
+        signing: None,
+        require_signing: false,
     };
     let token = CancellationToken::new();
     let run = tokio::spawn(run_live(opts, token.clone()));
