@@ -58,6 +58,10 @@ case $rc in
     77) echo "(closed loop skipped: see the line above)" ;;
     *) echo "closed loop failed (rc $rc): see target/sitl/ci/" >&2; exit "$rc" ;;
 esac
+if [ "$rc" = 0 ]; then
+    echo "== MAVLink 2 signing against the real SITL (the release daemon, require_signing)"
+    bash scripts/sitl/signing.sh target/release/quadposnet --out target/sitl/signing
+fi
 if [ "$rc" = 0 ] && [ -z "${CI:-}" ]; then
     SKIP_BUILD=1 bash scripts/sitl/closed-loop.sh --case nominal --variants daemon --speedup 4 \
         --check --out target/sitl
