@@ -1034,6 +1034,11 @@ impl Config {
                 ..crate::engine::flight::FlightConfig::default()
             },
             commands: self.mavlink.command_policy(),
+            plausibility: crate::engine::plausibility::PlausibilityConfig {
+                // the dead-reckoned speed may exceed the planned limit by half before it is absurd
+                max_speed_mps: 1.5 * self.trajectory.max_speed_mps,
+                ..Default::default()
+            },
             ..EngineConfig::default()
         }
     }

@@ -82,6 +82,10 @@ pub enum UntrustReason {
     SigmaOverLimit,
     /// The network disagreed with the IMU window after window.
     ModelVsImu,
+    /// The IMU clips (saturated samples): the network's inputs are outside anything real.
+    ImuClipping,
+    /// The dead-reckoned speed stayed beyond the plausible limit.
+    ImplausibleSpeed,
 }
 
 /// Why a ground-station command was refused before it was acted on.
@@ -354,6 +358,8 @@ impl std::fmt::Display for Event {
                 let why = match reason {
                     UntrustReason::SigmaOverLimit => "sigma over the limit",
                     UntrustReason::ModelVsImu => "model vs IMU",
+                    UntrustReason::ImuClipping => "IMU clipping",
+                    UntrustReason::ImplausibleSpeed => "implausible speed",
                 };
                 write!(
                     f,

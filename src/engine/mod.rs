@@ -23,6 +23,7 @@ pub mod event;
 pub mod flight;
 pub mod gnss;
 pub mod nav;
+pub mod plausibility;
 pub mod rates;
 pub mod regressor;
 pub mod switching;
@@ -36,6 +37,7 @@ use event::{CommandRefusal, Event, UntrustReason};
 use flight::{FlightConfig, FlightContext, FlightOutput, FlightRunner, StopReason};
 use gnss::{GnssConfig, GnssMonitor, GnssState, GnssTransition};
 use nav::{NavConfig, NavMode, Navigator};
+use plausibility::{Implausible, Plausibility};
 use rates::{RateEvent, RatePlan, RateRequester};
 use regressor::Regressor;
 use std::collections::VecDeque;
@@ -109,6 +111,8 @@ pub struct EngineConfig {
     pub stop_when_untrusted: bool,
     /// Who may command the daemon.
     pub commands: authority::CommandPolicy,
+    /// IMU clipping and speed limits of a plausible dead reckoning.
+    pub plausibility: plausibility::PlausibilityConfig,
 }
 
 impl Default for EngineConfig {
@@ -131,6 +135,7 @@ impl Default for EngineConfig {
             untrusted_windows: 6,
             stop_when_untrusted: true,
             commands: authority::CommandPolicy::default(),
+            plausibility: plausibility::PlausibilityConfig::default(),
         }
     }
 }
@@ -202,6 +207,8 @@ pub struct Engine {
     awaiting_approval: bool,
     /// Dead reckoning was judged untrusted in this run (latched until back on GNSS).
     untrusted: bool,
+    /// IMU clipping and speed watcher.
+    plausibility: Plausibility,
     /// Since when σ has been over the untrusted limit (it must stay there).
     sigma_over_since_us: Option<u64>,
     last_vpe_pos: Option<[f64; 3]>,
@@ -232,6 +239,7 @@ impl Engine {
     /// A new engine; without a regressor it tracks and reports but cannot dead-reckon.
     pub fn new(cfg: EngineConfig, regressor: Option<Box<dyn Regressor>>) -> Self {
         let mut flight = FlightRunner::new(cfg.flight.clone());
+        let plausibility = cfg.plausibility;
         if cfg.fly_when_ready {
             flight.command_from_cli();
         }
@@ -256,6 +264,7 @@ impl Engine {
             deny_lifted: false,
             awaiting_approval: false,
             untrusted: false,
+            plausibility: Plausibility::new(plausibility),
             sigma_over_since_us: None,
             last_vpe_pos: None,
             last_t_us: 0,
@@ -293,6 +302,7 @@ impl Engine {
             Input::LocalPosition(p) => self.nav.on_local_position(t_us, p),
             Input::Attitude(a) => self.nav.on_attitude(t_us, a),
             Input::Imu(s) => {
+                self.plausibility.on_imu(t_us, s);
                 if let Some(Err(e)) = self.nav.on_imu(t_us, s) {
                     out.push(Output::Event(Event::WindowDropped {
                         error: e.to_string(),
@@ -668,10 +678,27 @@ impl Engine {
             self.sigma_over_since_us = None;
             u64::MAX
         };
+        let speed = self
+            .nav
+            .filter()
+            .velocity_ne_mps()
+            .map(|v| v[0].hypot(v[1]));
+        self.plausibility.on_speed(t_us, speed);
+        let implausible = self.plausibility.verdict(t_us);
         let (reason, why) = if t_us.saturating_sub(since) >= 1_000_000 && since != u64::MAX {
             (UntrustReason::SigmaOverLimit, format!("sigma {sigma:.0}m"))
         } else if run >= self.cfg.untrusted_windows {
             (UntrustReason::ModelVsImu, "model vs IMU".to_string())
+        } else if let Some(Implausible::ImuClipping { share }) = implausible {
+            (
+                UntrustReason::ImuClipping,
+                format!("IMU clipping {:.0}%", share * 100.0),
+            )
+        } else if let Some(Implausible::Speed { speed_mps }) = implausible {
+            (
+                UntrustReason::ImplausibleSpeed,
+                format!("speed {speed_mps:.0}m/s"),
+            )
         } else {
             return;
         };

@@ -927,3 +927,44 @@ fn disarmed_the_ekf_glitch_flag_is_not_a_loss_but_a_lost_fix_is() {
     );
     assert!(source_set_commands(&lost).iter().any(|(_, s)| *s == 2.0));
 }
+
+/// #14 item 5: an accelerometer pinned at ±32 g during dead reckoning (the case that drove the
+/// VPE to about 110 m/s with σ 0.44 m) makes the estimate untrusted within a second: said, and
+/// the VPE stops (the default), instead of feeding the EKF absurd motion.
+#[test]
+fn a_saturated_imu_during_dead_reckoning_is_untrusted_and_the_vpe_stops() {
+    let lost_s = 8.0;
+    let clip_from_s = 12.0;
+    let mut inputs = straight_flight(30.0, 2.0, |t| t < lost_s, false);
+    let t_clip = T0 + (clip_from_s * 1e6) as u64;
+    for (t, input) in inputs.iter_mut() {
+        if let Input::Imu(s) = input {
+            if *t >= t_clip {
+                let sign = if (*t / 5_000) % 2 == 0 { 1.0 } else { -1.0 };
+                s.acc_frd_mps2 = [sign * 32.0 * 9.80665, -sign * 32.0 * 9.80665, -9.8];
+            }
+        }
+    }
+    let r = run(
+        EngineConfig::default(),
+        Some(ConstantVelocity::new([2.0, 0.0, 0.0])),
+        &inputs,
+    );
+    let said = r.outputs.iter().find_map(|(t, o)| match o {
+        Output::StatusText { text, .. } if text.contains("IMU clipping") => Some(*t),
+        _ => None,
+    });
+    let said = said.expect("the clipping is said");
+    assert!(
+        said >= t_clip && said - t_clip < 1_000_000,
+        "said {} s after the clipping began",
+        (said - t_clip) as f64 * 1e-6
+    );
+    let vpe_after = r
+        .outputs
+        .iter()
+        .filter(|(t, o)| *t > said && matches!(o, Output::Vision(_)))
+        .count();
+    assert_eq!(vpe_after, 0, "VPE kept flowing after the untrusted verdict");
+    assert!(r.engine.untrusted());
+}
