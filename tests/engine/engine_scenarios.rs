@@ -955,6 +955,10 @@ fn a_saturated_imu_during_dead_reckoning_is_untrusted_and_the_vpe_stops() {
         _ => None,
     });
     let said = said.expect("the clipping is said");
+    eprintln!(
+        "clipping said {:.2} s after it began",
+        (said - t_clip) as f64 * 1e-6
+    );
     assert!(
         said >= t_clip && said - t_clip < 1_000_000,
         "said {} s after the clipping began",
