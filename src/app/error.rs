@@ -70,7 +70,27 @@ pub enum Error {
     Train(String),
 }
 
+/// Exit status for a configuration the service cannot run with (sysexits.h EX_CONFIG); the unit
+/// stops retrying it (`RestartPreventExitStatus=78`).
+pub const EXIT_CONFIG: u8 = 78;
+/// Exit status for a bad command line or option value (EX_USAGE).
+pub const EXIT_USAGE: u8 = 64;
+
 impl Error {
+    /// The process exit status for this error: [`EXIT_CONFIG`] when restarting cannot help
+    /// (configuration, model file, signing key, link address), [`EXIT_USAGE`] for a bad option,
+    /// 1 otherwise.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Error::Config(_)
+            | Error::ModelLoad { .. }
+            | Error::SigningKey(_)
+            | Error::Live(crate::app::live::LiveError::Address(_)) => EXIT_CONFIG,
+            Error::Usage(_) | Error::UnknownPreset(_) => EXIT_USAGE,
+            _ => 1,
+        }
+    }
+
     /// A write to `path` failed.
     pub fn write(path: impl Into<PathBuf>) -> impl Fn(std::io::Error) -> Self {
         let path = path.into();

@@ -12,7 +12,7 @@ use std::process::ExitCode;
 
 /// quadposnet: neural dead reckoning for quadrotors when GNSS is gone.
 #[derive(Debug, Parser)]
-#[command(name = "quadposnet", version, about, long_about = None)]
+#[command(name = "quadposnet", version = env!("QUADPOSNET_LONG_VERSION"), about, long_about = None)]
 pub struct Cli {
     /// Configuration file (default: $QUADPOSNET_CONFIG, then /etc/quadposnet/config.toml).
     #[arg(long, global = true, value_name = "FILE")]

@@ -91,6 +91,8 @@ fn unit_runs_the_daemon_as_a_dialout_user_and_restarts_it() {
     assert_eq!(one(&u, "Service", "User"), "quadposnet");
     assert!(words(&u, "Service", "SupplementaryGroups").contains(&"dialout".to_string()));
     assert_eq!(one(&u, "Service", "Restart"), "on-failure");
+    // a configuration the daemon cannot run with exits 78 (EX_CONFIG): systemd stops retrying
+    assert_eq!(one(&u, "Service", "RestartPreventExitStatus"), "78");
     let rs = span_s(one(&u, "Service", "RestartSec"));
     // a hung daemon is restarted: it notifies readiness and feeds a watchdog (io::sdnotify)
     assert_eq!(one(&u, "Service", "Type"), "notify");
@@ -374,4 +376,53 @@ fn unit_parser_handles_repeats_and_empty_values() {
     assert_eq!(one(&u, "Service", "B"), "");
     assert_eq!(span_s("500ms"), 0.5);
     assert_eq!(span_s("1min"), 60.0);
+}
+
+/// `--version` names the commit and features; a bad configuration exits 78 (what the unit's
+/// `RestartPreventExitStatus` stops on), a bad option value 64, and both name what is wrong.
+#[test]
+fn version_and_exit_codes_a_service_manager_can_use() {
+    let bin = env!("CARGO_BIN_EXE_quadposnet");
+    let v = std::process::Command::new(bin)
+        .arg("--version")
+        .output()
+        .unwrap();
+    let v = String::from_utf8_lossy(&v.stdout);
+    assert!(v.contains("(git ") && v.contains("features: "), "{v}");
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("bad.toml");
+    std::fs::write(&cfg, "[mavlink]\nsystem_id = 0\n").unwrap();
+    let out = std::process::Command::new(bin)
+        .args(["--config"])
+        .arg(&cfg)
+        .args(["run", "--no-record"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(78), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("mavlink.system_id") && err.contains("bad.toml"),
+        "{err}"
+    );
+    let key = dir.path().join("key");
+    std::fs::write(&key, "pass\n").unwrap();
+    std::fs::write(
+        &cfg,
+        format!("[mavlink]\nsigning_key_file = \"{}\"\n", key.display()),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let out = std::process::Command::new(bin)
+        .args(["--config"])
+        .arg(&cfg)
+        .args(["run", "--no-record", "--link", "udpin:127.0.0.1:0"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(78), "{out:?}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("mode 644") && err.contains("chmod 600"),
+        "{err}"
+    );
 }

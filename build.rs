@@ -1,0 +1,38 @@
+//! Build script: stamps the binary with the git commit and enabled features (for `--version`).
+
+fn main() {
+    let commit = std::env::var("QUADPOSNET_GIT_COMMIT").ok().or_else(|| {
+        std::process::Command::new("git")
+            .args(["rev-parse", "--short=12", "HEAD"])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    });
+    let dirty = std::process::Command::new("git")
+        .args(["status", "--porcelain", "--untracked-files=no"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .is_some_and(|o| !o.stdout.is_empty());
+    let commit = match commit {
+        Some(c) if dirty => format!("{c}-dirty"),
+        Some(c) => c,
+        None => "unknown".into(),
+    };
+    let features = if std::env::var_os("CARGO_FEATURE_TRAIN").is_some() {
+        "train"
+    } else {
+        "none"
+    };
+    println!(
+        "cargo:rustc-env=QUADPOSNET_LONG_VERSION={} (git {commit}, features: {features})",
+        std::env::var("CARGO_PKG_VERSION").unwrap_or_default()
+    );
+    println!("cargo:rerun-if-env-changed=QUADPOSNET_GIT_COMMIT");
+    for p in [".git/HEAD", ".git/index", ".git/refs/heads"] {
+        if std::path::Path::new(p).exists() {
+            println!("cargo:rerun-if-changed={p}");
+        }
+    }
+}
