@@ -200,13 +200,15 @@ class TcpRelay:
 class Gcs:
     """The ground station: pymavlink on SERIAL0 as 255/190, recording everything it receives."""
 
-    def __init__(self, port, tlog_path, events):
+    def __init__(self, port, tlog_path, events, url=None):
+        """`url` replaces the default `tcp:127.0.0.1:PORT` (PX4: `udpin:127.0.0.1:14550`)."""
         self.events = events
         self.m = None
         deadline = time.monotonic() + 30
         while self.m is None:
             try:
-                self.m = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255,
+                self.m = mavutil.mavlink_connection(url or f"tcp:127.0.0.1:{port}",
+                                                    source_system=255,
                                                     source_component=190, autoreconnect=True)
             except OSError:
                 if time.monotonic() > deadline:

@@ -22,6 +22,7 @@ pub mod event;
 pub mod flight;
 pub mod gnss;
 pub mod nav;
+pub mod px4;
 pub mod rates;
 pub mod regressor;
 pub mod switching;
@@ -360,6 +361,7 @@ impl Engine {
         self.check_trust(t_us, out);
         if self.vision.due(t_us, self.cfg.vision_period_us)
             && !(self.untrusted && self.cfg.stop_when_untrusted)
+            && px4::vision_wanted(self.vehicle.autopilot(), self.nav.mode())
         {
             // never a non-finite estimate on the wire, whatever the inputs were
             let finite = |v: &types::VisionEstimate| {
