@@ -376,6 +376,10 @@ struct Ekf {
     lost_reported: bool,
     gps_noise_ned_m: [f64; 3],
     gps_noise_stage_m: [f64; 3],
+    /// PX4: VPEs EKF2 fused beside GNSS (EKF2_EV_CTRL set: it does, whatever they hold).
+    px4_ev_with_gnss: u64,
+    /// PX4: the last EV fusion, µs (a start after a gap resets the position to EV).
+    px4_ev_last_us: Option<u64>,
 }
 
 /// The autopilot model.
@@ -455,6 +459,8 @@ impl Autopilot {
                 lost_reported: false,
                 gps_noise_ned_m: [0.0; 3],
                 gps_noise_stage_m: [0.0; 3],
+                px4_ev_with_gnss: 0,
+                px4_ev_last_us: None,
             },
             vpe: VpeStats::default(),
             events: Vec::new(),
@@ -508,6 +514,11 @@ impl Autopilot {
     /// Everything that happened so far (drained by [`Autopilot::take_events`]).
     pub fn take_events(&mut self) -> Vec<ApEvent> {
         std::mem::take(&mut self.events)
+    }
+    /// PX4: VPEs EKF2 fused while it also had GNSS. While the daemon tracks, its VPE is the
+    /// EKF's own position: each one counted here is the EKF's output fed back as a measurement.
+    pub fn px4_ev_fused_with_gnss(&self) -> u64 {
+        self.ekf.px4_ev_with_gnss
     }
     /// SET_POSITION_TARGET_LOCAL_NED messages taken in GUIDED.
     pub fn setpoints_received(&self) -> u64 {
@@ -728,7 +739,17 @@ impl Autopilot {
         let mut target = self.ekf.offset_ned_m;
         let mut tau_s = 0.03;
         // PX4 EKF2 (EKF2_EV_CTRL set) fuses external vision beside GPS, no source switch:
-        // modelled as GPS while there is a fix, the VPE otherwise
+        // modelled as GPS while there is a fix (the VPE counted as fused beside it), the VPE
+        // otherwise; EV fusion starting after a gap resets the position to the VPE
+        // ("starting vision pos fusion, resetting state", measured in PX4 SITL)
+        let px4_ev_start = self.cfg.flavor == Flavor::Px4
+            && self
+                .ekf
+                .px4_ev_last_us
+                .is_none_or(|l| t_us.saturating_sub(l) > VISODOM_TIMEOUT_US);
+        if self.cfg.flavor == Flavor::Px4 && self.cfg.visodom && gps_ok && vpe.is_some() {
+            self.ekf.px4_ev_with_gnss += 1;
+        }
         let set = match self.cfg.flavor {
             Flavor::Px4 if !gps_ok && self.cfg.visodom => 2,
             Flavor::Px4 => 1,
@@ -746,7 +767,11 @@ impl Autopilot {
                     let reset = self.ekf.last_reset_counter.is_some_and(|l| l != rc);
                     self.ekf.last_reset_counter = Some(rc);
                     let jump = hyp(new_off, self.ekf.offset_ned_m);
-                    if reset || self.ekf.const_pos.is_some() {
+                    if self.cfg.flavor == Flavor::Px4 {
+                        // EKF2 resets to EV at a start and at a reset_counter change
+                        hard = px4_ev_start || reset;
+                        self.ekf.px4_ev_last_us = Some(t_us);
+                    } else if reset || self.ekf.const_pos.is_some() {
                         hard = true;
                         self.ekf.reject_until_us = None;
                     } else if let Some(until) = self.ekf.reject_until_us {

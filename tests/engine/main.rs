@@ -9,3 +9,4 @@ mod config_hostile;
 mod dr_target_shared;
 mod engine_hostile;
 mod engine_scenarios;
+mod px4_ev;

@@ -319,8 +319,10 @@ fn against_the_px4_flavour_the_daemon_gets_highres_imu_and_sends_no_source_switc
     assert!(!events
         .iter()
         .any(|e| matches!(e, ApEvent::Command { command: 42007, .. })));
-    // dead reckoning still feeds VPE, which EKF2 fuses without a switch: no failsafe
-    assert!(ls.sim.report().vpe.count > 300);
+    // dead reckoning feeds VPE (on PX4 only from the loss at 6 s: about 5 s at 30 Hz), which
+    // EKF2 fuses without a switch: no failsafe
+    let n = ls.sim.report().vpe.count;
+    assert!((120..=200).contains(&n), "{n} VPEs");
     assert_eq!(ls.sim.autopilot().mode(), mode::GUIDED);
     assert!(ls.engine().status().windows > 10);
 }
