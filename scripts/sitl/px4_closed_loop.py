@@ -240,10 +240,13 @@ def fly(variant, args, out_dir):
         gcs.command((1, 1), 512, 49)
         gcs.wait(lambda g: "GPS_RAW_INT" in g.last and g.last["GPS_RAW_INT"].fix_type >= 3
                  and "LOCAL_POSITION_NED" in g.last, 60, "a GPS fix and a local position")
+        defaults = {n: gcs.read_param(n) for n in ("EKF2_EV_CTRL", "SYS_FAILURE_EN")}
+        gcs.ev("param_defaults", **defaults)
         gcs.set_param_checked("SYS_FAILURE_EN", 1)
         gcs.set_param_checked("EKF2_EV_CTRL", args.ev_ctrl)
         gcs.set_param_checked("MIS_TAKEOFF_ALT", args.alt)
         params = {n: gcs.read_param(n) for n in READ_BACK}
+        params.update({f"{k} (before the harness set it)": v for k, v in defaults.items()})
         gcs.ev("params", **{k: v for k, v in params.items()})
         poller = Poller(sitl, gcs)
         poller.start()
@@ -366,6 +369,11 @@ def analyse(gcs, poller, times, params, variant, out_dir):
                          "step_at_restore": (restore, restore + 15.0)}.items():
         s = max_step(a, b)
         r[name] = None if s is None else {"m": round(s[1], 2), "t_s": round(s[0] - cut, 2)}
+    # how far the vehicle really moved in the 15 s after the restore (flying back to the held
+    # point after EKF2's position reset, or staying put)
+    t_a, t_b = interp(truth, restore), interp(truth, min(restore + 15.0, end - 0.5))
+    r["truth_moved_after_restore_m"] = (round(math.hypot(t_b[0] - t_a[0], t_b[1] - t_a[1]), 2)
+                                        if t_a and t_b else None)
     # EV fusion from the PX4 shell, by phase
     pol = poller.rows
 
@@ -407,6 +415,7 @@ def table(results):
             ("vpe_err_tracking_max_mean_m", "VPE err while GNSS good max/mean m"),
             ("step_at_cut", "largest EKF step after cut"),
             ("step_at_restore", "largest EKF step after restore"),
+            ("truth_moved_after_restore_m", "vehicle moved in 15 s after restore m"),
             ("cs_ev_pos_tracking", "cs_ev_pos while GNSS good"),
             ("cs_ev_pos_outage", "cs_ev_pos in outage"),
             ("cs_ev_pos_after", "cs_ev_pos 15 s after restore"),
