@@ -44,3 +44,16 @@ if [ "$rc" = 0 ] && [ -z "${CI:-}" ]; then
     SKIP_BUILD=1 bash scripts/sitl/closed-loop.sh --case nominal --variants daemon --speedup 4 \
         --check --out target/sitl
 fi
+
+echo "== PX4 SITL (SIH): the release daemon beside a real PX4 through a GNSS cut (needs ../shared)"
+# EKF2 must fuse no EV while GNSS is good, EV within 2.5 s of the cut, none after the return,
+# and keep AUTO.LOITER (about 1.5 min). Skipped, with the reason, where PX4 SITL is missing.
+set +e
+bash scripts/sitl/px4-closed-loop.sh --variants px4 --check --out target/px4-sitl
+rc=$?
+set -e
+case $rc in
+    0) ;;
+    77) echo "(px4 closed loop skipped: see the line above)" ;;
+    *) echo "px4 closed loop failed (rc $rc): see target/px4-sitl/" >&2; exit "$rc" ;;
+esac

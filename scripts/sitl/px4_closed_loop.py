@@ -13,6 +13,7 @@ Writes per-flight CSV, events, result.json and a table (stdout, table.md).
 """
 
 import argparse
+import bisect
 import json
 import math
 import os
@@ -296,7 +297,6 @@ def fly(variant, args, out_dir):
 
 def interp(series, t):
     """Linear interpolation of [(t, value...)] at t (None outside)."""
-    import bisect
     ts = [s[0] for s in series]
     i = bisect.bisect_left(ts, t)
     if i == 0 or i >= len(series):
@@ -406,6 +406,34 @@ def analyse(gcs, poller, times, params, variant, out_dir):
     return r
 
 
+def check(r):
+    """Pass criteria of a `px4` flight (this tree's daemon); returns a list of failures."""
+    if "error" in r:
+        return [r["error"]]
+
+    def ratio(k):
+        v = r.get(k)
+        n, d = (int(x) for x in v.split("/")) if v else (0, 0)
+        return n, d
+    bad = []
+    n, d = ratio("cs_ev_pos_tracking")
+    if d == 0 or n != 0:
+        bad.append(f"EKF2 fused EV while GNSS was good ({n}/{d} polls)")
+    if r["vpe_on_gcs_link"]["tracking"] != 0:
+        bad.append(f"{r['vpe_on_gcs_link']['tracking']} VPEs while GNSS was good")
+    n, d = ratio("cs_ev_pos_outage")
+    if d == 0 or n < d * 0.8:
+        bad.append(f"EKF2 did not fuse EV in the outage ({n}/{d} polls)")
+    if r.get("cs_ev_pos_first_after_cut_s") is None or r["cs_ev_pos_first_after_cut_s"] > 2.5:
+        bad.append(f"EV fusion started {r.get('cs_ev_pos_first_after_cut_s')} s after the cut")
+    n, d = ratio("cs_ev_pos_after")
+    if n != 0:
+        bad.append(f"EKF2 still fused EV 15 s after the restore ({n}/{d} polls)")
+    if not r.get("stayed_in_hold"):
+        bad.append(f"left AUTO.LOITER: {r.get('modes')}")
+    return bad
+
+
 def table(results):
     keys = [("before_cut_max_mean_m", "EKF2 err before cut max/mean m"),
             ("outage_max_mean_m", "outage max/mean m"), ("at_restore_m", "at restore m"),
@@ -455,6 +483,9 @@ def main():
     ap.add_argument("--cut-at", type=float, default=15.0, help="s of hold before the cut")
     ap.add_argument("--outage", type=float, default=30.0)
     ap.add_argument("--after", type=float, default=30.0, help="s of hold after the restore")
+    ap.add_argument("--check", action="store_true",
+                    help="exit 1 unless the px4 flight passes: no EV while GNSS good, EV in the "
+                    "outage within 2.5 s, none 15 s after the restore, no failsafe")
     args = ap.parse_args()
     args.out = os.path.abspath(args.out)
     sg.check_namespace()
@@ -481,6 +512,12 @@ def main():
     print(md)
     with open(os.path.join(args.out, "table.md"), "w") as f:
         f.write(md + "\n")
+    if args.check:
+        bad = [f"{r['variant']}: {b}" for r in results if r["variant"] == "px4" for b in check(r)]
+        for b in bad:
+            print("FAIL", b)
+        print(f"px4 closed loop: {'FAILED' if bad else 'passed'}")
+        return 1 if bad else 0
     return 0
 
 
