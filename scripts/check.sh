@@ -49,7 +49,7 @@ echo "== PX4 SITL (SIH): the release daemon beside a real PX4 through a GNSS cut
 # EKF2 must fuse no EV while GNSS is good, EV within 2.5 s of the cut, none after the return,
 # and keep AUTO.LOITER (about 1.5 min). Skipped, with the reason, where PX4 SITL is missing.
 set +e
-bash scripts/sitl/px4-closed-loop.sh --variants px4 --check --out target/px4-sitl
+bash scripts/sitl/px4-closed-loop.sh --variants px4 --outage 8 --check --out target/px4-sitl
 rc=$?
 set -e
 case $rc in

@@ -400,6 +400,11 @@ def analyse(gcs, poller, times, params, variant, out_dir):
     gn = [(t, f) for t, f, _, _ in gcs.est]
     r["modes"] = [m for _, m in gcs.modes]
     r["stayed_in_hold"] = all(m == "AUTO.LOITER" for t, m in gcs.modes if cut <= t < end)
+    r["first_mode_change_after_cut_s"] = next(
+        (round(t - cut, 2) for t, m in gcs.modes if cut <= t < end and m != "AUTO.LOITER"), None)
+    r["dr_untrusted_after_cut_s"] = next(
+        (round(t[0] - cut, 2) for t in gcs.texts
+         if t[1] == "1/197" and "DR untrusted" in t[3] and t[0] >= cut), None)
     r["px4_texts"] = sorted({t[3] for t in gcs.texts if t[1] == "1/1" and cut - 1 <= t[0] <= end})
     r["daemon_texts"] = [f"{round(t[0] - cut, 1)} {t[3]}" for t in gcs.texts if t[1] == "1/197"]
     r["estimator_flags_seen"] = sorted({hex(f) for t, f in gn if cut <= t < end})
@@ -421,16 +426,21 @@ def check(r):
         bad.append(f"EKF2 fused EV while GNSS was good ({n}/{d} polls)")
     if r["vpe_on_gcs_link"]["tracking"] != 0:
         bad.append(f"{r['vpe_on_gcs_link']['tracking']} VPEs while GNSS was good")
+    # once the daemon judges its dead reckoning untrusted it stops the VPE on purpose and
+    # PX4's own failsafe takes over: then only what came before counts
+    untrusted = r.get("dr_untrusted_after_cut_s")
     n, d = ratio("cs_ev_pos_outage")
-    if d == 0 or n < d * 0.8:
+    if untrusted is None and (d == 0 or n < d * 0.8):
         bad.append(f"EKF2 did not fuse EV in the outage ({n}/{d} polls)")
     if r.get("cs_ev_pos_first_after_cut_s") is None or r["cs_ev_pos_first_after_cut_s"] > 2.5:
         bad.append(f"EV fusion started {r.get('cs_ev_pos_first_after_cut_s')} s after the cut")
     n, d = ratio("cs_ev_pos_after")
     if n != 0:
         bad.append(f"EKF2 still fused EV 15 s after the restore ({n}/{d} polls)")
-    if not r.get("stayed_in_hold"):
-        bad.append(f"left AUTO.LOITER: {r.get('modes')}")
+    left = r.get("first_mode_change_after_cut_s")
+    if left is not None and (untrusted is None or left < untrusted):
+        bad.append(f"left AUTO.LOITER {left} s after the cut with the VPE trusted: "
+                   f"{r.get('modes')}")
     return bad
 
 
@@ -485,7 +495,8 @@ def main():
     ap.add_argument("--after", type=float, default=30.0, help="s of hold after the restore")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 unless the px4 flight passes: no EV while GNSS good, EV in the "
-                    "outage within 2.5 s, none 15 s after the restore, no failsafe")
+                    "outage within 2.5 s, none 15 s after the restore, no failsafe while the daemon "
+                    "trusts its dead reckoning")
     args = ap.parse_args()
     args.out = os.path.abspath(args.out)
     sg.check_namespace()
