@@ -11,5 +11,4 @@ mod sim_flight;
 mod sim_live;
 mod sim_lockstep;
 mod sim_purity;
-mod sim_px4;
 mod sim_server;
