@@ -220,6 +220,8 @@ address = "udpin:127.0.0.1:14540"
 dir = "{rec_dir}"
 [model]
 path = "{os.path.abspath(args.model)}"
+[switching]
+recovery = "{args.recovery}"
 """)
 
 
@@ -493,6 +495,9 @@ def main():
     ap.add_argument("--cut-at", type=float, default=15.0, help="s of hold before the cut")
     ap.add_argument("--outage", type=float, default=30.0)
     ap.add_argument("--after", type=float, default=30.0, help="s of hold after the restore")
+    ap.add_argument("--recovery", default="blend", choices=["blend", "immediate", "hold"],
+                    help="the daemon's [switching] recovery (hold: VPE until command 31012, "
+                    "which the harness never sends: EKF2 meets GNSS again with EV still on)")
     ap.add_argument("--check", action="store_true",
                     help="exit 1 unless the px4 flight passes: no EV while GNSS good, EV in the "
                     "outage within 2.5 s, none 15 s after the restore, no failsafe while the daemon "
