@@ -5,12 +5,13 @@
 //! own `LOCAL_POSITION_NED` echoed back (tracking mode), so fusing it would feed EKF2 its own
 //! output as an independent measurement. On PX4 the VPE therefore carries dead reckoning only:
 //! - tracking (GNSS good): no VPE; EKF2 runs on GNSS alone;
-//! - GNSS lost: the VPE starts, anchored at the last good EKF position; EKF2 starts EV fusion
-//!   (with GNSS gone it resets its horizontal position to the first EV sample, "starting vision
-//!   pos fusion, resetting state");
-//! - GNSS back: EKF2 restarts GNSS fusion beside EV by itself; the blend (if configured)
-//!   slides the VPE onto the GNSS position, then the VPE stops and EV fusion times out while
-//!   GNSS carries on.
+//! - GNSS lost: the VPE starts, anchored at the last good EKF position; EKF2 takes it within
+//!   about a second, first beside GNSS (through its EV–GNSS offset), and resets its horizontal
+//!   position to EV when it drops GNSS (about 7 s after the fix went, in PX4 SITL);
+//! - GNSS back: the blend slides the VPE onto the GNSS position (offsets up to its bound) and
+//!   EKF2 restarts GNSS beside EV without a step; then the VPE stops and EV times out. Above the
+//!   bound the VPE stops at once and EKF2 resets to GNSS when it restarts it: while a far-off EV
+//!   keeps coming it does not take GNSS back at all (measured, docs/px4.md).
 //!
 //! ArduPilot is unaffected: there the EKF ignores the VPE while GPS is the active source set.
 

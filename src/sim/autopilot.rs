@@ -740,8 +740,8 @@ impl Autopilot {
         let mut tau_s = 0.03;
         // PX4 EKF2 (EKF2_EV_CTRL set) fuses external vision beside GPS, no source switch:
         // modelled as GPS while there is a fix (the VPE counted as fused beside it), the VPE
-        // otherwise; EV fusion starting after a gap resets the position to the VPE
-        // ("starting vision pos fusion, resetting state", measured in PX4 SITL)
+        // otherwise; EV taking over after a gap resets the position to the VPE (PX4 SITL:
+        // EKF2 resets to EV when it drops GNSS, about 7 s after the fix went; here at once)
         let px4_ev_start = self.cfg.flavor == Flavor::Px4
             && self
                 .ekf
