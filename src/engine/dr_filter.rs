@@ -100,6 +100,24 @@ impl Axis {
         np[1][1] += qa * dt;
         np[2][2] += q_b * q_b * dt;
         self.p = np;
+        self.condition();
+    }
+
+    /// Keep P a covariance: symmetric, diagonal positive, every correlation within ±0.999.
+    /// Rounding in the update (and any outside edit of P) can otherwise leave it indefinite,
+    /// and an indefinite P grows without bound (a PX4 SITL replay reached σ 4e66 m).
+    fn condition(&mut self) {
+        for i in 0..3 {
+            self.p[i][i] = self.p[i][i].max(1e-9);
+        }
+        for i in 0..3 {
+            for j in 0..i {
+                let lim = 0.999 * (self.p[i][i] * self.p[j][j]).sqrt();
+                let m = (0.5 * (self.p[i][j] + self.p[j][i])).clamp(-lim, lim);
+                self.p[i][j] = m;
+                self.p[j][i] = m;
+            }
+        }
     }
 
     /// Scalar measurement of state `k` (0 = position, 1 = velocity) with variance `r`;
@@ -131,15 +149,7 @@ impl Axis {
             self.p[2][1] = 0.0;
             self.p[1][2] = 0.0;
         }
-        // keep P symmetric and its diagonal positive
-        for i in 0..3 {
-            for j in 0..i {
-                let m = 0.5 * (self.p[i][j] + self.p[j][i]);
-                self.p[i][j] = m;
-                self.p[j][i] = m;
-            }
-            self.p[i][i] = self.p[i][i].max(1e-9);
-        }
+        self.condition();
         y * y / s
     }
 }
@@ -314,7 +324,11 @@ impl DrFilter {
                 if d > EKF_JUMP_M {
                     for (k, ax) in axes.iter_mut().enumerate() {
                         ax.x[0] = pos_ne_m[k];
-                        ax.p[0][0] = rp;
+                        // a new position: no correlation with the old velocity and bias (a
+                        // smaller variance with the old cross terms is no covariance at all)
+                        ax.p[0] = [rp, 0.0, 0.0];
+                        ax.p[1][0] = 0.0;
+                        ax.p[2][0] = 0.0;
                     }
                 }
                 for (k, ax) in axes.iter_mut().enumerate() {
@@ -662,6 +676,54 @@ mod tests {
         f.follow_next_ekf();
         f.ekf_update(6_100_000, [40.0, 25.0], [0.0, 0.0]);
         assert!((f.position_ne_m(6_100_000).unwrap()[0] - 40.0).abs() < 0.5);
+    }
+
+    /// Each axis' P is a covariance: positive diagonal, correlations within ±1.
+    fn assert_covariance(f: &DrFilter, when: &str) {
+        for ax in f.axes.as_ref().unwrap() {
+            for i in 0..3 {
+                assert!(
+                    ax.p[i][i] > 0.0 && ax.p[i][i].is_finite(),
+                    "{when}: {:?}",
+                    ax.p
+                );
+                for j in 0..i {
+                    let c = ax.p[i][j] / (ax.p[i][i] * ax.p[j][j]).sqrt();
+                    assert!(c.abs() <= 1.0, "{when}: correlation {c} in {:?}", ax.p);
+                }
+            }
+        }
+    }
+
+    /// Found in a PX4 SITL replay: a long outage grows P's position-bias cross term; when the
+    /// EKF's jumped position was later taken over, only the position variance was replaced, P
+    /// stopped being a covariance, and σ grew to 4e66 m on the next outage.
+    #[test]
+    fn taking_over_an_ekf_jump_after_an_outage_keeps_p_a_covariance() {
+        let mut f = DrFilter::new(FilterConfig::default());
+        f.ekf_update(0, [0.0, 0.0], [2.0, 0.0]);
+        let acc = |_| [0.0, 0.0];
+        run(&mut f, 0, 10_000_000, acc, |f, t| {
+            if t % 100_000 == 0 {
+                f.ekf_update(t, [2.0 * t as f64 * 1e-6, 0.0], [2.0, 0.0]);
+            }
+        });
+        // 40 s without any aiding
+        run(&mut f, 10_000_000, 50_000_000, acc, |_, _| {});
+        assert_covariance(&f, "after the outage");
+        // the EKF is back, 90 m from where we are, and stays there: taken over after 3 s
+        run(&mut f, 50_000_000, 56_000_000, acc, |f, t| {
+            if t % 100_000 == 0 {
+                f.ekf_update(t, [190.0 + 2.0 * t as f64 * 1e-6, 0.0], [2.0, 0.0]);
+            }
+        });
+        assert!(!f.ekf_jumped());
+        assert_covariance(&f, "after the takeover");
+        // another 20 s outage: σ grows as an unaided IMU's does, not without bound
+        run(&mut f, 56_000_000, 76_000_000, acc, |_, _| {});
+        assert_covariance(&f, "after the second outage");
+        let sigma = f.position_sigma_m().unwrap();
+        assert!(sigma < 1_000.0, "σ {sigma} m after 20 s");
     }
 
     #[test]
