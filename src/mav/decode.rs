@@ -6,7 +6,10 @@
 //! flips happen here. Telemetry is taken only from the configured vehicle system id; commands
 //! and acknowledgements only when addressed to us. ATTITUDE and LOCAL_POSITION_NED with a
 //! non-finite or absurd float (beyond [`MAX_ANGLE_RAD`], [`MAX_RATE_RPS`], [`MAX_LOCAL_POS_M`],
-//! [`MAX_SPEED_MPS`]) are [`Ignored::Invalid`]: they would otherwise reach the VPE.
+//! [`MAX_SPEED_MPS`]) are [`Ignored::Invalid`]: they would otherwise reach the VPE; so are
+//! HIGHRES_IMU beyond [`MAX_ACC_MPS2`] / [`MAX_RATE_RPS`] or not finite, ESTIMATOR_STATUS with a
+//! non-finite accuracy and SIM_STATE with a non-finite field. Every other field the engine uses
+//! is an integer on the wire.
 
 use crate::engine::types::{
     Attitude, AutopilotKind, CommandAck, CommandIn, EkfStatus, EstimatorStatus, FixType, GnssFix,
@@ -66,6 +69,8 @@ pub const MAX_ANGLE_RAD: f32 = 4.0 * std::f32::consts::PI;
 pub const MAX_RATE_RPS: f32 = 100.0;
 /// Largest |coordinate| accepted in LOCAL_POSITION_NED, m (1000 km from the EKF origin).
 pub const MAX_LOCAL_POS_M: f32 = 1.0e6;
+/// Largest |acceleration| accepted in HIGHRES_IMU, m/s² (200 g: beyond any MEMS range).
+pub const MAX_ACC_MPS2: f32 = 2000.0;
 /// Largest |velocity| component accepted in LOCAL_POSITION_NED, m/s.
 pub const MAX_SPEED_MPS: f32 = 1000.0;
 
@@ -211,7 +216,10 @@ pub fn decode(
             3,
         )),
         MavMessage::HIGHRES_IMU(d) => {
-            if d.fields_updated.bits() & HIGHRES_ACC_GYRO_BITS != HIGHRES_ACC_GYRO_BITS {
+            if d.fields_updated.bits() & HIGHRES_ACC_GYRO_BITS != HIGHRES_ACC_GYRO_BITS
+                || !plausible(&[d.xacc, d.yacc, d.zacc], MAX_ACC_MPS2)
+                || !plausible(&[d.xgyro, d.ygyro, d.zgyro], MAX_RATE_RPS)
+            {
                 return Err(Ignored::Invalid);
             }
             Ok(Input::Imu(ImuSample {
@@ -252,6 +260,9 @@ pub fn decode(
             pos_horiz_variance: d.pos_horiz_variance as f64,
             pos_vert_variance: d.pos_vert_variance as f64,
         })),
+        MavMessage::ESTIMATOR_STATUS(d) if !d.pos_horiz_accuracy.is_finite() => {
+            Err(Ignored::Invalid)
+        }
         MavMessage::ESTIMATOR_STATUS(d) => Ok(Input::EstimatorStatus(EstimatorStatus {
             sensor_t_us: d.time_usec,
             flags: d.flags.bits(),
@@ -284,6 +295,11 @@ pub fn decode(
             tc1_ns: d.tc1,
             ts1_ns: d.ts1,
         })),
+        MavMessage::SIM_STATE(d)
+            if !plausible(&[d.lat, d.lon, d.alt, d.vn, d.ve, d.vd], f32::MAX) =>
+        {
+            Err(Ignored::Invalid)
+        }
         MavMessage::SIM_STATE(d) => Ok(Input::SimTruth(sim_truth(d))),
         _ => Err(Ignored::Unused),
     }
@@ -463,6 +479,43 @@ mod tests {
         let s = imu(decode(&A, 1, 1, &MavMessage::HIGHRES_IMU(d)).unwrap());
         assert!((s.acc_frd_mps2[2] + 9.81).abs() < 1e-6);
         assert!((s.gyro_frd_rps[0] - 0.5).abs() < 1e-7);
+    }
+
+    #[test]
+    fn non_finite_highres_imu_estimator_status_and_truth_are_invalid() {
+        let mut d = HIGHRES_IMU_DATA {
+            xacc: f32::NAN,
+            fields_updated: HighresImuUpdatedFlags::from_bits_truncate(0x3F),
+            ..Default::default()
+        };
+        assert_eq!(
+            decode(&A, 1, 1, &MavMessage::HIGHRES_IMU(d.clone())),
+            Err(Ignored::Invalid)
+        );
+        d.xacc = 0.0;
+        d.zgyro = f32::INFINITY;
+        assert_eq!(
+            decode(&A, 1, 1, &MavMessage::HIGHRES_IMU(d.clone())),
+            Err(Ignored::Invalid)
+        );
+        d.zgyro = 0.0;
+        assert!(decode(&A, 1, 1, &MavMessage::HIGHRES_IMU(d)).is_ok());
+        let e = apm::ESTIMATOR_STATUS_DATA {
+            pos_horiz_accuracy: f32::NAN,
+            ..Default::default()
+        };
+        assert_eq!(
+            decode(&A, 1, 1, &MavMessage::ESTIMATOR_STATUS(e)),
+            Err(Ignored::Invalid)
+        );
+        let t = apm::SIM_STATE_DATA {
+            vn: f32::NAN,
+            ..Default::default()
+        };
+        assert_eq!(
+            decode(&A, 1, 1, &MavMessage::SIM_STATE(t)),
+            Err(Ignored::Invalid)
+        );
     }
 
     #[test]
