@@ -156,8 +156,12 @@ def main():
         except (OSError, ValueError):
             pass
     print(json.dumps(result, indent=1))
+    frames = result.get("sitl_frames_on_serial2", {})
     ok = (len(result.get("daemon_streams_confirmed", [])) >= 3
-          and (result.get("daemon_signed_valid") or 0) > 100)
+          and (result.get("daemon_signed_valid") or 0) > 100
+          and result.get("daemon_signature_refused") == 0
+          and frames.get("signed", 0) > 0 and frames.get("unsigned", 1) == 0
+          and result.get("sitl_acks_to_unsigned_command_after_key") == 0)
     return 0 if ok else 1
 
 
