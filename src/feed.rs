@@ -191,6 +191,13 @@ impl FeedCounters {
     pub fn inputs_total(&self) -> u64 {
         self.inputs.iter().sum()
     }
+    /// Vehicle HEARTBEATs stepped into the engine.
+    pub fn heartbeats(&self) -> u64 {
+        INPUT_KINDS
+            .iter()
+            .position(|k| *k == "Heartbeat")
+            .map_or(0, |i| self.inputs[i])
+    }
     /// Ticks stepped into the engine.
     pub fn ticks(&self) -> u64 {
         self.inputs[input_kind(&Input::Tick)]

@@ -182,6 +182,8 @@ pub struct ShellCounters {
     pub invalid: AtomicU64,
     /// Frames whose payload would not parse.
     pub decode_errors: AtomicU64,
+    /// Vehicle (autopilot) HEARTBEATs handed to the engine.
+    pub vehicle_heartbeats: AtomicU64,
     /// Frames dropped for their signature.
     pub signature_refused: AtomicU64,
     /// Frames with a valid signature.
@@ -217,6 +219,8 @@ pub struct ShellCountersSnapshot {
     pub invalid: u64,
     /// Unparseable payloads.
     pub decode_errors: u64,
+    /// Vehicle HEARTBEATs.
+    pub vehicle_heartbeats: u64,
     /// Dropped for their signature.
     pub signature_refused: u64,
     /// Validly signed.
@@ -245,6 +249,7 @@ impl ShellCounters {
             unused: g(&self.unused),
             invalid: g(&self.invalid),
             decode_errors: g(&self.decode_errors),
+            vehicle_heartbeats: g(&self.vehicle_heartbeats),
             signature_refused: g(&self.signature_refused),
             signed_valid: g(&self.signed_valid),
             outputs: g(&self.outputs),
@@ -267,6 +272,7 @@ impl ShellCounters {
         set(&self.invalid, c.invalid);
         set(&self.decode_errors, c.decode_errors);
         set(&self.signature_refused, c.signature_refused);
+        set(&self.vehicle_heartbeats, c.heartbeats());
         set(&self.signed_valid, c.signed_valid);
         set(&self.outputs, c.outputs_total());
     }
@@ -407,6 +413,7 @@ pub async fn run_live(
         token.clone(),
     );
     let stats_task = tokio::spawn(stats_task(
+        (address.clone(), opts.ids),
         opts.stats_interval_ms,
         link_counters.clone(),
         shell.clone(),
@@ -461,7 +468,21 @@ pub async fn run_live(
         shell: shell.snapshot(),
         recorder,
     };
-    info!(address = %address, ?summary, "live mode stopped");
+    let (l, sh) = (&summary.link, &summary.shell);
+    info!(
+        address = %address,
+        rx_frames = l.rx_frames,
+        tx_frames = l.tx_frames,
+        bad_crc = l.rx_bad_crc,
+        link_downs = l.downs,
+        engine_inputs = sh.engine_inputs,
+        outputs = sh.outputs,
+        outputs_dropped = sh.outputs_dropped,
+        other_system = sh.other_system,
+        signature_refused = sh.signature_refused,
+        recorded_frames = summary.recorder.as_ref().map_or(0, |r| r.frames_written),
+        "live mode stopped"
+    );
     Ok(summary)
 }
 
@@ -673,6 +694,7 @@ async fn engine_task(
 }
 
 async fn stats_task(
+    (address, ids): (String, Addressing),
     interval_ms: u64,
     link: Arc<LinkCounters>,
     shell: Arc<ShellCounters>,
@@ -693,6 +715,18 @@ async fn stats_task(
         }
         let l = link.snapshot();
         let s = shell.snapshot();
+        if s.vehicle_heartbeats == 0 {
+            warn!(
+                address = %address,
+                vehicle_sysid = ids.vehicle_system_id,
+                vehicle_compid = ids.vehicle_component_id,
+                rx_frames = l.rx_frames,
+                "waiting for a HEARTBEAT from the autopilot (system {}, component {}) on {address}: \
+                 check the link and [mavlink] vehicle_system_id / vehicle_component_id",
+                ids.vehicle_system_id,
+                ids.vehicle_component_id
+            );
+        }
         info!(
             rx_frames = l.rx_frames,
             rx_bytes = l.rx_bytes,

@@ -27,6 +27,20 @@ pub fn load_model(
             path: cfg.model.path.clone(),
             source,
         })?;
+    let m = r.meta();
+    // which model, trained on what, from which commit: the first thing to check in a log
+    tracing::info!(
+        path = %cfg.model.path.display(),
+        arch = %m.arch,
+        dataset = %m.dataset,
+        imu = %m.imu,
+        rate_hz = m.rate_hz,
+        window = m.window,
+        seed = m.seed,
+        git_commit = %m.git_commit,
+        onnx_sha256 = %m.onnx_sha256,
+        "model loaded"
+    );
     Ok(Some(Box::new(r)))
 }
 
@@ -56,11 +70,11 @@ pub fn run_live_mode(cfg: &Config, fly: bool) -> Result<ExitCode, Error> {
         .enable_all()
         .build()
         .map_err(Error::Runtime)?;
-    let summary = rt.block_on(async {
+    // live mode logs its own one-line summary when it stops
+    rt.block_on(async {
         let token = live::shutdown_on_signals();
         live::run_live(opts, token).await
     })?;
-    tracing::info!(?summary, "live mode stopped");
     Ok(ExitCode::SUCCESS)
 }
 

@@ -110,3 +110,51 @@ async fn link_transitions_and_stats_are_logged_at_info() {
         assert!(last.contains(field), "{field} missing in {last}");
     }
 }
+
+/// #16 item 3: a link where no autopilot answers says so (WARN, naming the address and the ids
+/// it waits for); once the vehicle's HEARTBEAT arrives it stops saying it; the stop summary is
+/// one line.
+#[tokio::test]
+async fn no_autopilot_heartbeat_is_a_warning_naming_what_we_wait_for() {
+    let buf = Buf::default();
+    let writer = buf.clone();
+    let subscriber = tracing_subscriber::fmt()
+        .with_max_level(tracing::Level::INFO)
+        .with_ansi(false)
+        .with_writer(move || writer.clone())
+        .finish();
+    let _guard = tracing::subscriber::set_default(subscriber);
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let mut cfg = Config::default();
+    cfg.link.address = format!("tcpout:127.0.0.1:{port}");
+    cfg.record.enabled = false;
+    let mut opts = LiveOptions::from_config(&cfg).unwrap();
+    opts.stats_interval_ms = 200;
+    let token = CancellationToken::new();
+    let run = tokio::spawn(run_live(opts, token.clone()));
+    let (mut sock, _) = listener.accept().await.unwrap();
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let waiting = |t: &str| {
+        t.matches("waiting for a HEARTBEAT from the autopilot")
+            .count()
+    };
+    let before = buf.text();
+    assert!(waiting(&before) >= 2, "{before}");
+    assert!(
+        before.contains(&format!("tcpout:127.0.0.1:{port}")),
+        "{before}"
+    );
+    // the vehicle speaks: the warning stops
+    for _ in 0..5 {
+        sock.write_all(&fc_heartbeat(0)).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let n = waiting(&buf.text());
+    tokio::time::sleep(Duration::from_millis(600)).await;
+    assert_eq!(waiting(&buf.text()), n, "still waiting after the heartbeat");
+    token.cancel();
+    run.await.unwrap().unwrap();
+    let text = buf.text();
+    assert_eq!(text.matches("live mode stopped").count(), 1, "{text}");
+}
