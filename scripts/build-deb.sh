@@ -54,8 +54,9 @@ for m in "${models[@]}"; do
     for f in "$m" "${m%.onnx}.toml" "$m.sha256"; do
         [ ! -f "$f" ] || cp "$f" "$STAGE/"
     done
-    [ -n "$default" ] || default=$base
 done
+# by metadata, as install-pi.sh: trained on ArduPilot's RAW_IMU stream (models/DEFAULT names which)
+default=$(bash scripts/default-model.sh models)
 if [ -n "$default" ]; then
     for ext in onnx toml onnx.sha256; do
         [ ! -f "$STAGE/$default.$ext" ] || cp "$STAGE/$default.$ext" "$STAGE/default.$ext"

@@ -12,8 +12,9 @@
 #   --prefix DIR, or DESTDIR=DIR   install root (default /). Anything but / is a staging install.
 #   --bin FILE                     the binary (default: the aarch64 cross build, or the native
 #                                  release build when this machine is aarch64)
-#   --model NAME                   which models/NAME.onnx becomes default.onnx (default: the
-#                                  first one alphabetically)
+#   --model NAME                   which models/NAME.onnx becomes default.onnx (default: chosen by
+#                                  metadata, scripts/default-model.sh: the ArduPilot RAW_IMU model
+#                                  models/DEFAULT names)
 #   --no-start                     enable the unit but do not (re)start it
 #   --uninstall [--purge]          see above
 #
@@ -220,8 +221,9 @@ if [ "${#models[@]}" -gt 0 ]; then
         for extra in "${m%.onnx}.toml" "$m.sha256"; do
             [ ! -f "$extra" ] || install -m 0644 "$extra" "$MODELDIR/"
         done
-        [ -n "$default_model" ] || default_model=$base
     done
+    # by metadata: trained on ArduPilot's RAW_IMU stream (models/DEFAULT names which)
+    default_model=$(bash "$SRC/scripts/default-model.sh" "$SRC/models")
     if [ -n "$MODEL" ]; then
         [ -f "$MODELDIR/$MODEL.onnx" ] || die "--model $MODEL: no models/$MODEL.onnx"
         default_model=$MODEL

@@ -120,7 +120,14 @@ pub fn model_check(file: &std::path::Path) -> Result<(), Error> {
     for l in &r.lines {
         println!("{l}");
     }
-    println!("OK: {} satisfies the model contract", file.display());
+    for w in &r.warnings {
+        println!("WARNING: {w}");
+    }
+    let note = match r.warnings.len() {
+        0 => String::new(),
+        n => format!(" ({n} warning{} above)", if n == 1 { "" } else { "s" }),
+    };
+    println!("OK: {} satisfies the model contract{note}", file.display());
     Ok(())
 }
 

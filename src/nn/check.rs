@@ -23,7 +23,14 @@ pub struct CheckReport {
     pub params: usize,
     /// Output on the hover window.
     pub hover_output: Vec<f32>,
+    /// Horizontal speed the model predicts on the hover window, m/s.
+    pub hover_speed_mps: f64,
+    /// What an operator should know before flying the model (not contract violations).
+    pub warnings: Vec<String>,
 }
+
+/// A hover window predicting more horizontal speed than this is warned about, m/s.
+pub const HOVER_SPEED_WARN_MPS: f64 = 0.5;
 
 /// Validates `onnx` and its sidecar; any contract violation is an error.
 pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
@@ -123,6 +130,8 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
             .collect(),
     };
     let mut outs_v = Vec::new();
+    let mut warnings = Vec::new();
+    let mut hover_speed_mps = 0.0;
     for (label, w) in [("hover", &hover), ("moving", &moving)] {
         let x = super::tract::window_to_channels(w);
         let raw = reg.run_raw(&x).map_err(|e| ModelError::Tract {
@@ -138,14 +147,33 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
             p.dp_m,
             reg.output_frame()
         ));
+        if label == "hover" {
+            let window_s = n as f64 / meta.rate_hz;
+            hover_speed_mps = p.dp_m[0].hypot(p.dp_m[1]) / window_s;
+            lines.push(format!(
+                "hover window: {hover_speed_mps:.2} m/s of horizontal motion predicted \
+                 (a still, level IMU; {window_s:.2} s window)"
+            ));
+            if hover_speed_mps > HOVER_SPEED_WARN_MPS {
+                warnings.push(format!(
+                    "a still, level IMU window predicts {hover_speed_mps:.1} m/s of horizontal \
+                     motion (over {HOVER_SPEED_WARN_MPS} m/s): this model will drift on a \
+                     hovering vehicle unless its IMU has the biases it was trained with \
+                     (dataset {}, IMU {})",
+                    meta.dataset, meta.imu
+                ));
+            }
+        }
         outs_v.push(raw);
     }
     if outs_v[0] == outs_v[1] {
-        lines.push("warning: identical output for hover and moving windows".to_string());
+        warnings.push("identical output for hover and moving windows".to_string());
     }
     Ok(CheckReport {
         lines,
         params,
         hover_output: outs_v.swap_remove(0),
+        hover_speed_mps,
+        warnings,
     })
 }

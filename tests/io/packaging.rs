@@ -338,6 +338,15 @@ fn install_script_stages_a_complete_tree_and_uninstalls() {
             models.join("default.onnx").is_file(),
             "default.onnx resolves"
         );
+        // chosen by metadata (#16 item 2): the ArduPilot RAW_IMU model, never a Crazyflie one
+        let target = std::fs::read_link(models.join("default.onnx")).unwrap();
+        let want = std::fs::read_to_string(repo().join("models/DEFAULT")).unwrap();
+        assert_eq!(target, PathBuf::from(format!("{}.onnx", want.trim())));
+        let side = std::fs::read_to_string(models.join("default.toml")).unwrap();
+        assert!(
+            side.contains("imu = \"RAW_IMU\"") && side.contains("dataset = \"tlog\""),
+            "default.toml: {side}"
+        );
         assert_eq!(
             installed.model.path,
             Path::new("/usr/share/quadposnet/models/default.onnx")

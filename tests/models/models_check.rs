@@ -40,6 +40,24 @@ fn committed_models_pass_model_check() {
     }
 }
 
+/// #16 item 2: a still, level IMU window must predict near-zero motion; the ArduPilot SITL
+/// default does, the ANSFL D2/D3 models (trained on another IMU's biases) do not and are warned.
+#[test]
+fn a_hover_window_predicting_motion_is_warned_about() {
+    let sitl = model_check(&model("sitl-mh-heading-s0.onnx")).unwrap();
+    assert!(sitl.hover_speed_mps < 0.5, "{}", sitl.hover_speed_mps);
+    assert!(sitl.warnings.is_empty(), "{:?}", sitl.warnings);
+    for name in ["d2-mh-s0.onnx", "d3-mh-s0.onnx"] {
+        let r = model_check(&model(name)).unwrap();
+        assert!(r.hover_speed_mps > 0.5, "{name}: {}", r.hover_speed_mps);
+        assert!(
+            r.warnings.iter().any(|w| w.contains("hovering vehicle")),
+            "{name}: {:?}",
+            r.warnings
+        );
+    }
+}
+
 #[test]
 fn renamed_input_in_sidecar_is_a_clear_mismatch() {
     let (_d, f) = copy("d3-mh-s0.onnx");
