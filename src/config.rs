@@ -62,6 +62,50 @@ pub struct Config {
     pub switching: SwitchingConfig,
     /// The periodic-trajectory generator and its safety envelope.
     pub trajectory: TrajectoryConfig,
+    /// Online calibration of the network's velocity while GNSS is good.
+    pub calibration: CalibrationConfig,
+}
+
+/// Which velocity correction dead reckoning applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CalibrationModeName {
+    /// The median residual velocity before the loss (`[vision] velocity_bias_window_s`).
+    Bias,
+    /// Bias, scale and rotation fitted online (`crate::engine::calib`).
+    Online,
+}
+
+/// `[calibration]`: what separates the network's velocity from the EKF's, fitted while GNSS is
+/// good, frozen at the loss and applied while dead reckoning.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// "bias" (the constant velocity bias only) or "online" (bias, scale and rotation).
+    pub mode: CalibrationModeName,
+    /// Online: forgetting window, s of windows before the newest.
+    pub window_s: f64,
+    /// Online: fewest seconds of windows before the fit is applied (identity until then).
+    pub min_s: f64,
+    /// Online: prior σ of the scale about 1 (regularisation toward identity).
+    pub scale_sigma: f64,
+    /// Online: prior σ of the rotation about 0, degrees.
+    pub rotation_sigma_deg: f64,
+    /// Online: prior σ of each bias component about 0, m/s.
+    pub bias_sigma_mps: f64,
+}
+
+impl Default for CalibrationConfig {
+    fn default() -> Self {
+        Self {
+            mode: CalibrationModeName::Bias,
+            window_s: 60.0,
+            min_s: 5.0,
+            scale_sigma: 0.1,
+            rotation_sigma_deg: 5.0,
+            bias_sigma_mps: 5.0,
+        }
+    }
 }
 
 /// `[trajectory]`: the periodic trajectory the daemon can fly, and its envelope.
@@ -762,6 +806,28 @@ impl Config {
         if self.vision.untrusted_windows == 0 {
             return bad("vision.untrusted_windows", "must be at least 1".into());
         }
+        let c = &self.calibration;
+        if !(c.window_s.is_finite() && (5.0..=600.0).contains(&c.window_s)) {
+            return bad(
+                "calibration.window_s",
+                format!("{} must be between 5 and 600 s", c.window_s),
+            );
+        }
+        if !(c.min_s.is_finite() && c.min_s >= 0.0 && c.min_s <= c.window_s) {
+            return bad(
+                "calibration.min_s",
+                format!("{} must be between 0 and window_s", c.min_s),
+            );
+        }
+        for (key, v) in [
+            ("calibration.scale_sigma", c.scale_sigma),
+            ("calibration.rotation_sigma_deg", c.rotation_sigma_deg),
+            ("calibration.bias_sigma_mps", c.bias_sigma_mps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(key, format!("{v} must be a positive number"));
+            }
+        }
         let tr = &self.trajectory;
         if !["vertical", "horizontal"].contains(&tr.shape.as_str()) {
             return bad(
@@ -942,6 +1008,18 @@ impl Config {
                 blend_mps: self.switching.blend_mps,
                 blend_max_m: self.switching.blend_max_m,
                 bias_window_us: (self.vision.velocity_bias_window_s * 1e6) as u64,
+                calib: crate::engine::calib::CalibConfig {
+                    mode: match self.calibration.mode {
+                        CalibrationModeName::Bias => crate::engine::calib::CalibMode::Bias,
+                        CalibrationModeName::Online => crate::engine::calib::CalibMode::Online,
+                    },
+                    window_us: (self.calibration.window_s * 1e6) as u64,
+                    min_us: (self.calibration.min_s * 1e6) as u64,
+                    scale_sigma: self.calibration.scale_sigma,
+                    rotation_sigma_rad: self.calibration.rotation_sigma_deg.to_radians(),
+                    bias_sigma_mps: self.calibration.bias_sigma_mps,
+                    ..Default::default()
+                },
                 ..nav::NavConfig::default()
             },
             untrusted_sigma_m: self.vision.untrusted_sigma_m,

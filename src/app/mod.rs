@@ -6,6 +6,7 @@ pub mod error;
 pub mod fly;
 pub mod journal;
 pub mod live;
+pub mod outages;
 pub mod replay;
 pub mod replay_run;
 pub mod score;
@@ -82,6 +83,8 @@ pub enum Request {
     },
     /// Evaluate committed models.
     Eval(crate::eval::EvalArgs),
+    /// The outage evaluation.
+    EvaluateOutages(outages::OutageEvalRequest),
     /// Train one model.
     #[cfg(feature = "train")]
     Train(crate::train::cli::TrainCli),
@@ -131,6 +134,17 @@ pub fn main(mut cfg: Config, request: Request) -> Result<ExitCode, Error> {
             println!("{}", r.markdown);
             for f in &r.files {
                 eprintln!("wrote {}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Request::EvaluateOutages(req) => {
+            let report = outages::run(&req, &cfg)?;
+            if req.json {
+                let text = serde_json::to_string_pretty(&report)
+                    .map_err(|e| Error::Usage(format!("json: {e}")))?;
+                println!("{text}");
+            } else {
+                print!("{}", report.to_markdown());
             }
             Ok(ExitCode::SUCCESS)
         }

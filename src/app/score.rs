@@ -292,6 +292,12 @@ pub struct Reference {
     pub ekf: Vec<PosSample>,
     /// GPS reports: (time, fix is 3D or better).
     pub gnss: Vec<(u64, bool)>,
+    /// The autopilot's clock: (record time, ATTITUDE `time_boot_ms` in µs).
+    pub fc_clock: Vec<(u64, u64)>,
+    /// The EKF's velocity (LOCAL_POSITION_NED), m/s NED.
+    pub ekf_velocity: Vec<(u64, [f64; 3])>,
+    /// The first record's time (replay's and the engine's time origin).
+    pub first_t_us: Option<u64>,
 }
 
 /// Read truth, EKF positions and GNSS states from a tlog (record time is engine time),
@@ -315,6 +321,7 @@ pub fn collect_reference(
         };
         let t = rec.t_us.max(last_t); // the engine clamps time the same way
         last_t = t;
+        r.first_t_us.get_or_insert(t);
         let Some(Classified { msg, input }) = classify(ids, &rec.frame) else {
             continue;
         };
@@ -335,7 +342,13 @@ pub fn collect_reference(
         }
         match input {
             Ok(Input::SimTruth(s)) => r.truth.push((t, s.lat_deg, s.lon_deg, s.alt_m)),
-            Ok(Input::LocalPosition(p)) => r.ekf.push((t, p.pos_ned_m)),
+            Ok(Input::LocalPosition(p)) => {
+                r.ekf.push((t, p.pos_ned_m));
+                r.ekf_velocity.push((t, p.vel_ned_mps));
+            }
+            Ok(Input::Attitude(a)) if rec.frame.system_id == vehicle_system_id => {
+                r.fc_clock.push((t, a.boot_t_us))
+            }
             Ok(Input::Gnss(g)) => {
                 r.gnss.push((t, g.fix.is_3d()));
                 if g.fix.is_3d() {

@@ -2,6 +2,7 @@
 //! converted to the clap-free [`Request`] of [`crate::app`] (nothing below imports this module).
 
 pub mod model;
+pub mod outages;
 pub mod replay;
 
 use crate::app::{Error, Request};
@@ -50,6 +51,9 @@ pub enum Command {
     Model(ModelCommand),
     /// Evaluate committed models on the test trajectories: the paper's table and plots.
     Eval(model::EvalCli),
+    /// Outage evaluation (issue 12): real and simulated GNSS outages of the given flights (or a
+    /// corpus split) scored against truth, with the baselines; median / p90 / worst per set.
+    EvaluateOutages(outages::OutageCli),
     /// Train one model (built with `--features train`).
     #[cfg(feature = "train")]
     Train(crate::train::cli::TrainCli),
@@ -178,6 +182,9 @@ impl Cli {
                 file: m.file.clone(),
             },
             Command::Eval(e) => Request::Eval(e.to_args().map_err(Error::Usage)?),
+            Command::EvaluateOutages(o) => {
+                Request::EvaluateOutages(o.to_request().map_err(Error::Usage)?)
+            }
             #[cfg(feature = "train")]
             Command::Train(t) => Request::Train(t.clone()),
         })

@@ -15,6 +15,7 @@
 //! - `31012` (MAV_CMD_USER_3): approve switching back to GNSS when `recovery = "hold"`;
 //!   param1 = 0 switches at once, param1 = 1 blends first.
 
+pub mod calib;
 pub mod dr;
 pub mod dr_filter;
 pub mod drag;

@@ -21,7 +21,10 @@
 //! that reads rotor drag from the accelerometer it is mostly the wind (the drag sees the air,
 //! the EKF the ground), for any model also a calibration bias. It is frozen at the anchor and
 //! added to every dead-reckoned window (horizontal only), and sent as `QPN_BIAS` telemetry.
+//! With `NavConfig::calib` in `Online` mode a scale and rotation are fitted with the bias
+//! ([`crate::engine::calib`]), frozen at the anchor the same way, and applied instead.
 
+use crate::engine::calib::{CalibConfig, CalibMode, Calibration, OnlineCalib};
 use crate::engine::dr::{ClockMap, ErrorModel, Residuals, Track};
 use crate::engine::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
 use crate::engine::drag::{level_force_ne, DragConfig, DragFit};
@@ -93,6 +96,8 @@ pub struct NavConfig {
     /// noise of the residual, and in closed loop a slowly drifting VPE makes the vehicle
     /// follow the drift (the simulated hover did).
     pub bias_min_mps: f64,
+    /// Velocity calibration: the constant bias above, or the online fit.
+    pub calib: CalibConfig,
 }
 
 impl Default for NavConfig {
@@ -112,6 +117,7 @@ impl Default for NavConfig {
             bias_window_us: 20_000_000,
             bias_min_us: 5_000_000,
             bias_min_mps: 0.1,
+            calib: CalibConfig::default(),
         }
     }
 }
@@ -185,6 +191,10 @@ pub struct Navigator {
     drag: DragFit,
     drag_block: Option<DragBlock>,
     gnss_check: Option<GnssCheck>,
+    calib: OnlineCalib,
+    /// The model's own (uncalibrated) velocity and engine-time span of the last window.
+    last_model_velocity_mps: [f64; 2],
+    last_span_s: f64,
 }
 
 /// GNSS fixes against the daemon's own estimate: while both are good the offset between the
@@ -263,6 +273,7 @@ impl Navigator {
             .map(|r| Windower::new(r.spec(), cfg.max_imu_gap_us));
         let filter_cfg = cfg.filter;
         let drag_cfg = cfg.drag;
+        let calib_cfg = cfg.calib;
         Self {
             cfg,
             regressor,
@@ -293,6 +304,9 @@ impl Navigator {
             drag: DragFit::new(drag_cfg),
             drag_block: None,
             gnss_check: None,
+            calib: OnlineCalib::new(calib_cfg),
+            last_model_velocity_mps: [0.0; 2],
+            last_span_s: 0.0,
         }
     }
 
@@ -397,10 +411,38 @@ impl Navigator {
     /// The velocity bias (north, east m/s): frozen while dead reckoning, the running
     /// estimate while tracking ([0, 0] until enough residuals, or when disabled).
     pub fn velocity_bias_mps(&self) -> [f64; 2] {
+        if self.cfg.calib.mode == CalibMode::Online {
+            return self
+                .calibration()
+                .map(|c| c.bias_ne_mps)
+                .unwrap_or([0.0; 2]);
+        }
         match self.mode {
             NavMode::Tracking => self.bias_before(u64::MAX),
             _ => self.bias_ned_mps,
         }
+    }
+
+    /// The online calibration in use (`Online` mode): the live fit while tracking, the frozen
+    /// one while dead reckoning (identity until enough windows).
+    pub fn calibration(&self) -> Option<Calibration> {
+        if self.cfg.calib.mode != CalibMode::Online {
+            return None;
+        }
+        let c = match self.mode {
+            NavMode::Tracking => self.calib.latest(),
+            _ => self.calib.frozen(),
+        };
+        Some(c.unwrap_or(Calibration::IDENTITY))
+    }
+
+    /// Per-axis σ of one window's calibrated Δp, m, from the online fit (None in `Bias` mode
+    /// or before it has windows): the residual scatter and, for the model's velocity
+    /// `m_mps`, the parameters' own uncertainty, over `span_s` of engine time.
+    fn calibrated_window_sigma_m(&self, m_mps: [f64; 2], span_s: f64) -> Option<f64> {
+        let c = self.calibration().filter(|c| c.windows > 0)?;
+        let s = c.residual_sigma_mps.hypot(c.parameter_sigma_mps(m_mps));
+        Some(s * span_s)
     }
 
     /// Component-wise median of the velocity residuals of windows ending at or before `t_us`
@@ -512,6 +554,12 @@ impl Navigator {
                         let s = span as f64 * 1e-6;
                         self.bias_samples
                             .push_back((t1, span, [res[0] / s, res[1] / s]));
+                        self.calib.observe(
+                            t1,
+                            span,
+                            [dp[0] / s, dp[1] / s],
+                            [(b[0] - a[0]) / s, (b[1] - a[1]) / s],
+                        );
                         let keep_from = t1.saturating_sub(self.cfg.bias_window_us);
                         while self.bias_samples.front().is_some_and(|f| f.0 <= keep_from) {
                             self.bias_samples.pop_front();
@@ -563,6 +611,7 @@ impl Navigator {
     fn anchor_at(&mut self, t_us: u64, pos: [f64; 3], fix: Option<GnssFix>) {
         // residuals from before the anchor only: after it the EKF itself was coasting
         self.bias_ned_mps = self.bias_before(t_us);
+        self.calib.freeze(t_us);
         self.est_track.truncate_after(t_us);
         self.est_track.push(t_us, pos);
         self.anchor = Some(Anchor {
@@ -652,6 +701,7 @@ impl Navigator {
     pub fn finish_recovery(&mut self) {
         // the EKF moves to the GNSS frame on purpose now (and the GNSS-to-ours offset with it)
         self.filter.follow_next_ekf();
+        self.calib.unfreeze();
         self.gnss_check = None;
         self.mode = NavMode::Tracking;
         self.anchor = None;
@@ -820,15 +870,31 @@ impl Navigator {
             }
         };
         let span_s = (t1.saturating_sub(t0)) as f64 * 1e-6;
-        // the residual compares the model's own Δp; dead reckoning adds the bias to it
-        let bias = self.velocity_bias_mps();
+        // the residual compares the model's own Δp; dead reckoning adds the bias to it (or
+        // applies the online calibration)
         let dp_raw = dp_ned;
-        let dp_ned = [
-            dp_raw[0] + bias[0] * span_s,
-            dp_raw[1] + bias[1] * span_s,
-            dp_raw[2],
-        ];
+        let dp_ned = match self.calibration() {
+            Some(c) if span_s > 0.0 => {
+                let v = c.apply([dp_raw[0] / span_s, dp_raw[1] / span_s]);
+                [v[0] * span_s, v[1] * span_s, dp_raw[2]]
+            }
+            _ => {
+                let bias = self.velocity_bias_mps();
+                [
+                    dp_raw[0] + bias[0] * span_s,
+                    dp_raw[1] + bias[1] * span_s,
+                    dp_raw[2],
+                ]
+            }
+        };
+        let m_mps = if span_s > 0.0 {
+            [dp_raw[0] / span_s, dp_raw[1] / span_s]
+        } else {
+            [0.0; 2]
+        };
         if span_s > 0.0 {
+            self.last_model_velocity_mps = m_mps;
+            self.last_span_s = span_s;
             self.last_velocity_ned_mps = dp_ned.map(|v| v / span_s);
         }
         match self.mode {
@@ -849,7 +915,10 @@ impl Navigator {
                 let span_phys_s =
                     win.end_sensor_us.saturating_sub(win.start_sensor_us) as f64 * 1e-6;
                 if t1 > anchor_t && span_phys_s > 0.0 && self.cfg.estimator == Estimator::Filter {
-                    let sigma = self.window_velocity_sigma_mps(span_phys_s);
+                    let sigma = match self.calibrated_window_sigma_m(m_mps, span_s) {
+                        Some(m) => (m.max(0.05) / span_phys_s.max(0.05)).max(0.1),
+                        None => self.window_velocity_sigma_mps(span_phys_s),
+                    };
                     let v = [dp_ned[0] / span_phys_s, dp_ned[1] / span_phys_s];
                     if self.filter.window_update(t0, t1, v, sigma).is_some() {
                         self.stats.disagreement_run = self.filter.disagreement_run();
@@ -933,6 +1002,10 @@ impl Navigator {
             if let Some(r) = r {
                 // per-axis σ from the 2-D residual magnitude
                 em.window_sigma_m = (r / std::f64::consts::SQRT_2).max(0.05);
+            }
+            let (m, span_s) = (self.last_model_velocity_mps, self.last_span_s);
+            if let Some(s) = self.calibrated_window_sigma_m(m, span_s) {
+                em.window_sigma_m = s.max(0.05);
             }
         }
         match self.mode {

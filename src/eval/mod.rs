@@ -3,6 +3,7 @@
 //! average over test trajectories, then mean ± std over seeds; Markdown table and SVG plots.
 
 pub mod ins;
+pub mod outages;
 pub mod plot;
 
 use std::path::{Path, PathBuf};
