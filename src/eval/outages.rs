@@ -248,7 +248,7 @@ impl OutageResult {
     pub fn class(&self) -> (String, String) {
         let c = match self.kind {
             OutageKind::Real => "real".to_string(),
-            OutageKind::Simulated => format!("simulated {:.0} s", self.duration_s),
+            OutageKind::Simulated => format!("simulated {} s", fmt_duration(self.duration_s)),
         };
         (self.set.clone(), c)
     }
@@ -297,6 +297,15 @@ impl Dist {
             ),
             None => "–".into(),
         }
+    }
+}
+
+/// Whole seconds without decimals, else one.
+fn fmt_duration(d: f64) -> String {
+    if d.fract() == 0.0 {
+        format!("{d:.0}")
+    } else {
+        format!("{d:.1}")
     }
 }
 

@@ -9,5 +9,6 @@ mod replay_addressing;
 mod replay_bounded;
 mod replay_cli;
 mod replay_golden;
+mod replay_outages;
 mod replay_score;
 mod replay_shared;
