@@ -347,7 +347,7 @@ pub struct SetSummary {
 fn ratio(ours: Option<f64>, base: f64) -> f64 {
     match ours {
         Some(o) if base > 0.0 => o / base,
-        Some(o) if o == 0.0 => 1.0,
+        Some(0.0) => 1.0,
         _ => f64::INFINITY,
     }
 }
@@ -504,7 +504,10 @@ mod tests {
     }
 
     /// Airborne (12 m) from FC 60 s to 220 s; GNSS reports every FC 0.8 s.
-    fn flight(outage_fc: Option<(f64, f64)>) -> (Vec<(u64, bool)>, Vec<(u64, f64)>) {
+    /// GNSS reports and heights of a test flight.
+    type Logs = (Vec<(u64, bool)>, Vec<(u64, f64)>);
+
+    fn flight(outage_fc: Option<(f64, f64)>) -> Logs {
         let c = clock8();
         let mut gnss = Vec::new();
         let mut h = Vec::new();
