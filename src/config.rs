@@ -101,8 +101,8 @@ impl Default for CalibrationConfig {
             mode: CalibrationModeName::Bias,
             window_s: 60.0,
             min_s: 5.0,
-            scale_sigma: 0.1,
-            rotation_sigma_deg: 5.0,
+            scale_sigma: 0.01,
+            rotation_sigma_deg: 1.0,
             bias_sigma_mps: 5.0,
         }
     }

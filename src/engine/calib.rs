@@ -61,8 +61,8 @@ impl Default for CalibConfig {
             mode: CalibMode::Bias,
             window_us: 60_000_000,
             min_us: 5_000_000,
-            scale_sigma: 0.1,
-            rotation_sigma_rad: 5f64.to_radians(),
+            scale_sigma: 0.01,
+            rotation_sigma_rad: 1f64.to_radians(),
             bias_sigma_mps: 5.0,
             huber_k: 2.0,
         }
@@ -341,9 +341,12 @@ fn robust_sigma(abs: &mut [f64]) -> f64 {
 mod tests {
     use super::*;
 
+    /// Online, with a weaker prior than the default (scale σ 0.1, rotation σ 0.1 rad).
     fn online() -> CalibConfig {
         CalibConfig {
             mode: CalibMode::Online,
+            scale_sigma: 0.1,
+            rotation_sigma_rad: 0.1,
             ..CalibConfig::default()
         }
     }

@@ -3,6 +3,7 @@
 use crate::common;
 
 use common::{straight_flight, ConstantVelocity};
+use quadposnet::engine::calib::CalibMode;
 use quadposnet::engine::gnss::GnssState;
 use quadposnet::engine::nav::NavMode;
 use quadposnet::engine::types::{CommandAck, Input, Output, VisionEstimate};
@@ -582,6 +583,47 @@ fn a_consistent_model_velocity_bias_is_learned_while_tracking_and_removed_in_dr(
     let raw = run(cfg, model(), &inputs);
     let e = dr_north_error(&raw, speed);
     assert!(e > 15.0, "without the correction the error is only {e} m");
+}
+
+#[test]
+fn the_online_calibration_is_frozen_at_the_loss_and_applied_in_dr() {
+    // the model of the test above (1.8 of 3 m/s north, 0.4 east that is not there); only the
+    // online calibration corrects it (the constant bias is off)
+    let speed = 3.0;
+    let inputs = straight_flight(60.0, speed, |t| !(20.0..40.0).contains(&t), false);
+    let model = || Some(ConstantVelocity::new([1.8, 0.4, 0.0]));
+    let mut cfg = EngineConfig::default();
+    cfg.nav.bias_window_us = 0;
+    cfg.nav.calib.mode = CalibMode::Online;
+    let corrected = run(cfg.clone(), model(), &inputs);
+    let e = dr_north_error(&corrected, speed);
+    assert!(e < 0.5, "with the online calibration the DR error is {e} m");
+    let calib_at = |t_s: f64| {
+        let mut en = Engine::new(cfg.clone(), model().map(|m| Box::new(m) as _));
+        let mut out = Vec::new();
+        let until = T0 + (t_s * 1e6) as u64;
+        for (t, i) in inputs.iter().take_while(|(t, _)| *t < until) {
+            en.step(*t, i, &mut out);
+        }
+        (en.nav().mode(), en.nav().calibration().unwrap())
+    };
+    let (m25, c25) = calib_at(25.0);
+    let (m35, c35) = calib_at(35.0);
+    assert_eq!((m25, m35), (NavMode::DeadReckoning, NavMode::DeadReckoning));
+    assert_eq!(c25, c35, "frozen through the outage");
+    // one constant velocity cannot tell a scale from a bias: the prior keeps the scale at 1
+    assert!((c25.scale() - 1.0).abs() < 0.02, "{c25:?}");
+    assert!(
+        (c25.bias_ne_mps[0] - 1.2).abs() < 0.05 && (c25.bias_ne_mps[1] + 0.4).abs() < 0.05,
+        "{c25:?}"
+    );
+    // while tracking it follows the flight
+    let (m15, c15) = calib_at(15.0);
+    assert_eq!(m15, NavMode::Tracking);
+    assert!(
+        c15.windows > 0 && c15.windows < c25.windows,
+        "{c15:?} {c25:?}"
+    );
 }
 
 fn texts(r: &Run) -> Vec<(u64, String)> {
