@@ -41,9 +41,11 @@ pub enum CalibMode {
 pub struct CalibConfig {
     /// Which correction is applied.
     pub mode: CalibMode,
-    /// Forgetting window: windows ending longer than this before the newest are dropped, µs.
+    /// Forgetting window: windows ending longer than this before the newest are dropped, µs
+    /// of the autopilot's clock (see [`OnlineCalib::set_clock_rate`]).
     pub window_us: u64,
-    /// Fewest µs of window spans before a calibration is applied (identity until then).
+    /// Fewest µs (autopilot clock) of window spans before a calibration is applied (identity
+    /// until then).
     pub min_us: u64,
     /// Prior σ of the scale about 1 (dimensionless).
     pub scale_sigma: f64,
@@ -152,6 +154,8 @@ pub struct OnlineCalib {
     samples: VecDeque<Sample>,
     latest: Option<Calibration>,
     frozen: Option<Calibration>,
+    /// Engine µs per autopilot µs (1 live; 1/N replaying a SITL log sped up N times).
+    clock_rate: f64,
 }
 
 /// Robust σ floor, m/s: below it the Huber weights would reject ordinary noise.
@@ -168,7 +172,25 @@ impl OnlineCalib {
             samples: VecDeque::new(),
             latest: None,
             frozen: None,
+            clock_rate: 1.0,
         }
+    }
+
+    /// Engine µs per autopilot µs, as the navigator measures it: the window and the minimum
+    /// are autopilot time, so a sped-up SITL log is calibrated over the seconds a live flight
+    /// would be.
+    pub fn set_clock_rate(&mut self, rate: f64) {
+        if rate.is_finite() && rate > 0.0 {
+            self.clock_rate = rate;
+        }
+    }
+
+    /// The window and the minimum in engine µs.
+    fn window_engine_us(&self) -> (u64, u64) {
+        (
+            (self.cfg.window_us as f64 * self.clock_rate) as u64,
+            (self.cfg.min_us as f64 * self.clock_rate) as u64,
+        )
     }
 
     /// Its settings.
@@ -195,7 +217,7 @@ impl OnlineCalib {
             m,
             v,
         });
-        let keep_from = t1_us.saturating_sub(self.cfg.window_us);
+        let keep_from = t1_us.saturating_sub(self.window_engine_us().0);
         while self.samples.front().is_some_and(|s| s.t1_us <= keep_from) {
             self.samples.pop_front();
         }
@@ -208,14 +230,15 @@ impl OnlineCalib {
     /// of the newest of them); None with less than `min_us` of them.
     pub fn fit_before(&self, t_us: u64) -> Option<Calibration> {
         let newest = self.samples.iter().rev().find(|s| s.t1_us <= t_us)?.t1_us;
-        let from = newest.saturating_sub(self.cfg.window_us);
+        let (window_us, min_us) = self.window_engine_us();
+        let from = newest.saturating_sub(window_us);
         let used: Vec<&Sample> = self
             .samples
             .iter()
             .filter(|s| s.t1_us > from && s.t1_us <= newest)
             .collect();
         let covered_us: u64 = used.iter().map(|s| s.span_us).sum();
-        if covered_us < self.cfg.min_us {
+        if covered_us < min_us {
             return None;
         }
         Some(self.solve(&used))
@@ -472,6 +495,29 @@ mod tests {
         feed(&mut short, 4, 2.0, 0.5, [1.0, 1.0], periodic);
         short.freeze(u64::MAX);
         assert_eq!(short.frozen(), Some(Calibration::IDENTITY));
+    }
+
+    #[test]
+    fn the_window_is_autopilot_time() {
+        // a log sped up 8 times: 60 s of autopilot time are 7.5 s of engine time
+        let mut cal = OnlineCalib::new(online());
+        cal.set_clock_rate(0.125);
+        for k in 0..200u64 {
+            let m = periodic(k);
+            cal.observe(1_000_000 + k * 62_500, 125_000, m, m);
+        }
+        let c = cal.latest().unwrap();
+        // windows every 62.5 ms over 7.5 s: 120 of them
+        assert!((119..=121).contains(&c.windows), "{}", c.windows);
+        // the minimum (5 s) is autopilot time too: 4 windows of 125 ms are 4 s of it
+        let mut short = OnlineCalib::new(online());
+        short.set_clock_rate(0.125);
+        for k in 0..4u64 {
+            short.observe(1_000_000 + k * 125_000, 125_000, [1.0, 0.0], [1.0, 0.0]);
+        }
+        assert_eq!(short.latest(), None);
+        short.observe(1_500_000, 125_000, [1.0, 0.0], [1.0, 0.0]);
+        assert!(short.latest().is_some());
     }
 
     #[test]

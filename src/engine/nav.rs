@@ -554,6 +554,7 @@ impl Navigator {
                         let s = span as f64 * 1e-6;
                         self.bias_samples
                             .push_back((t1, span, [res[0] / s, res[1] / s]));
+                        self.calib.set_clock_rate(self.sensor_clock_rate());
                         self.calib.observe(
                             t1,
                             span,
