@@ -99,7 +99,7 @@ impl Default for CalibrationConfig {
     fn default() -> Self {
         Self {
             mode: CalibrationModeName::Bias,
-            window_s: 60.0,
+            window_s: 120.0,
             min_s: 5.0,
             scale_sigma: 0.01,
             rotation_sigma_deg: 1.0,

@@ -61,7 +61,7 @@ impl Default for CalibConfig {
     fn default() -> Self {
         Self {
             mode: CalibMode::Bias,
-            window_us: 60_000_000,
+            window_us: 120_000_000,
             min_us: 5_000_000,
             scale_sigma: 0.01,
             rotation_sigma_rad: 1f64.to_radians(),
