@@ -364,10 +364,12 @@ fn robust_sigma(abs: &mut [f64]) -> f64 {
 mod tests {
     use super::*;
 
-    /// Online, with a weaker prior than the default (scale σ 0.1, rotation σ 0.1 rad).
+    /// Online, with a weaker prior than the default (scale σ 0.1, rotation σ 0.1 rad) and a
+    /// 60 s window.
     fn online() -> CalibConfig {
         CalibConfig {
             mode: CalibMode::Online,
+            window_us: 60_000_000,
             scale_sigma: 0.1,
             rotation_sigma_rad: 0.1,
             ..CalibConfig::default()
