@@ -16,6 +16,7 @@
 //!   param1 = 0 switches at once, param1 = 1 blends first.
 
 pub mod authority;
+pub mod calib;
 pub mod dr;
 pub mod dr_filter;
 pub mod drag;
