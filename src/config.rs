@@ -601,38 +601,12 @@ impl Default for LogConfig {
     }
 }
 
-/// Shape check of a link address (the link layer parses it fully when it connects).
+/// A link address is valid when the link layer's one grammar ([`crate::io::link::LinkAddress`])
+/// parses it: the configuration and the link can never disagree.
 fn check_link_address(a: &str) -> Result<(), String> {
-    let mut parts = a.splitn(2, ':');
-    let scheme = parts.next().unwrap_or("");
-    let rest = parts.next().unwrap_or("");
-    match scheme {
-        "serial" => {
-            let (path, baud) = rest.rsplit_once(':').ok_or_else(|| {
-                format!("`{a}`: expected serial:PATH:BAUD, e.g. serial:/dev/ttyAMA0:921600")
-            })?;
-            if path.is_empty() || baud.parse::<u32>().map_or(true, |b| b == 0) {
-                return Err(format!(
-                    "`{a}`: expected serial:PATH:BAUD with a numeric baud"
-                ));
-            }
-            Ok(())
-        }
-        "udpin" | "udpout" | "tcpout" | "udp" | "tcp" => {
-            let (host, port) = rest
-                .rsplit_once(':')
-                .ok_or_else(|| format!("`{a}`: expected {scheme}:HOST:PORT"))?;
-            if host.is_empty() || port.parse::<u16>().is_err() {
-                return Err(format!(
-                    "`{a}`: expected {scheme}:HOST:PORT with a port 0..65535"
-                ));
-            }
-            Ok(())
-        }
-        _ => Err(format!(
-            "`{a}`: unknown scheme `{scheme}` (serial, udpin, udpout, tcpout)"
-        )),
-    }
+    crate::io::link::LinkAddress::parse(a)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 /// MAV_COMP_ID_AUTOPILOT1: the autopilot's component id, which ours must differ from.

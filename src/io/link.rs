@@ -74,7 +74,7 @@ pub struct AddressError {
 /// The accepted forms, for error messages.
 const GRAMMAR: &str =
     "expected serial:PATH:BAUD, udpin:HOST:PORT, udpout:HOST:PORT or tcpout:HOST:PORT \
-     (udp: = udpin, tcp: = tcpout)";
+     (udp: = udpin, tcp: = tcpout; a bare /dev/PATH = serial at 921600 baud)";
 
 fn bad(input: &str, reason: impl Into<String>) -> AddressError {
     AddressError {
@@ -124,10 +124,21 @@ fn host_port(
     Ok((host.to_string(), port))
 }
 
+/// Baud of a serial link given as a bare device path (`/dev/ttyACM0`).
+pub const DEFAULT_SERIAL_BAUD: u32 = 921_600;
+
 impl LinkAddress {
     /// Parse an address string; the error says what is wrong.
     pub fn parse(input: &str) -> Result<Self, AddressError> {
         let s = input.trim();
+        // a bare device path is a serial port at the default baud (the flight controller's
+        // USB port ignores the baud; a UART needs the one its SERIALn_BAUD / SER_TELn_BAUD sets)
+        if s.starts_with("/dev/") && !s.contains(':') {
+            return Ok(LinkAddress::Serial {
+                path: s.to_string(),
+                baud: DEFAULT_SERIAL_BAUD,
+            });
+        }
         let (scheme, rest) = s
             .split_once(':')
             .ok_or_else(|| bad(input, format!("missing scheme; {GRAMMAR}")))?;
@@ -500,6 +511,13 @@ mod tests {
                 },
             ),
             (
+                "/dev/ttyACM0",
+                LinkAddress::Serial {
+                    path: "/dev/ttyACM0".into(),
+                    baud: DEFAULT_SERIAL_BAUD,
+                },
+            ),
+            (
                 "udpin:0.0.0.0:14550",
                 LinkAddress::UdpIn {
                     host: "0.0.0.0".into(),
@@ -565,7 +583,7 @@ mod tests {
     fn errors_say_what_is_wrong() {
         let cases = [
             ("", "missing scheme"),
-            ("/dev/ttyUSB0", "missing scheme"),
+            ("dev/ttyUSB0", "missing scheme"),
             ("serial:/dev/ttyUSB0", "missing ':BAUD'"),
             ("serial:/dev/ttyUSB0:fast", "\"fast\" is not a number"),
             ("serial:/dev/ttyUSB0:0", "above 0"),
