@@ -1,4 +1,5 @@
-//! Build script: stamps the binary with the git commit and enabled features (for `--version`).
+//! Build script: stamps the binary with the git commit and enabled features (`--version`, and the
+//! `git_commit` of a model's sidecar).
 
 fn main() {
     let commit = std::env::var("QUADPOSNET_GIT_COMMIT").ok().or_else(|| {
@@ -25,6 +26,7 @@ fn main() {
     } else {
         "none"
     };
+    println!("cargo:rustc-env=QUADPOSNET_GIT_COMMIT={commit}");
     println!(
         "cargo:rustc-env=QUADPOSNET_LONG_VERSION={} (git {commit}, features: {features})",
         std::env::var("CARGO_PKG_VERSION").unwrap_or_default()

@@ -342,14 +342,9 @@ fn fit<M: PosNet>(
     })
 }
 
+/// The commit this binary was built from (build.rs; `-dirty` with uncommitted changes).
 fn git_commit() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "--short=12", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
+    env!("QUADPOSNET_GIT_COMMIT").to_string()
 }
 
 /// Trains on given trajectories and writes the model to `out` (used by [`train`] and by the

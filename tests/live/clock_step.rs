@@ -10,11 +10,11 @@
 //! pymavlink. Without libfaketime the test prints SKIP, unless `QUADPOSNET_REQUIRE_FAKETIME` is
 //! set (check.sh sets it), which makes that a failure.
 
-use crate::live_support::read_record;
+use crate::live_support::{daemon_binary, read_record};
 use crate::py_support::{python_with_pymavlink, PyProcess};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 const REQUIRE_ENV: &str = "QUADPOSNET_REQUIRE_FAKETIME";
@@ -122,20 +122,11 @@ fn wall_clock_steps_of_120_s_change_nothing_the_daemon_decides() {
     std::fs::write(&offset, "+0\n").unwrap();
     let cfg = dir.path().join("config.toml");
     std::fs::write(&cfg, "").unwrap();
-    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/sitl-mh-heading-s0.onnx");
-    let daemon = Command::new(env!("CARGO_BIN_EXE_quadposnet"))
-        .args(["run", "--no-record", "--link"])
-        .arg(format!("udpout:127.0.0.1:{port}"))
-        .arg("--model")
-        .arg(&model)
-        .env("QUADPOSNET_CONFIG", &cfg)
+    let daemon = daemon_binary(port, &cfg)
         .env("LD_PRELOAD", &lib)
         .env("FAKETIME_TIMESTAMP_FILE", &offset)
         .env("FAKETIME_NO_CACHE", "1")
         .env("FAKETIME_DONT_FAKE_MONOTONIC", "1")
-        .env_remove("NOTIFY_SOCKET")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
         .spawn()
         .unwrap();
     let mut daemon = Child(daemon);

@@ -35,9 +35,9 @@ impl Buf {
     }
 }
 
-// current-thread runtime: every task logs on this thread, under the subscriber set here
-#[tokio::test]
-async fn link_transitions_and_stats_are_logged_at_info() {
+/// INFO and above, plain text, into a buffer, for this thread (current-thread runtime: every
+/// task logs on it).
+fn capture_info() -> (Buf, tracing::subscriber::DefaultGuard) {
     let buf = Buf::default();
     let writer = buf.clone();
     let subscriber = tracing_subscriber::fmt()
@@ -45,7 +45,13 @@ async fn link_transitions_and_stats_are_logged_at_info() {
         .with_ansi(false)
         .with_writer(move || writer.clone())
         .finish();
-    let _guard = tracing::subscriber::set_default(subscriber);
+    (buf, tracing::subscriber::set_default(subscriber))
+}
+
+// current-thread runtime: every task logs on this thread, under the subscriber set here
+#[tokio::test]
+async fn link_transitions_and_stats_are_logged_at_info() {
+    let (buf, _guard) = capture_info();
 
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let port = listener.local_addr().unwrap().port();
@@ -116,14 +122,7 @@ async fn link_transitions_and_stats_are_logged_at_info() {
 /// one line.
 #[tokio::test]
 async fn no_autopilot_heartbeat_is_a_warning_naming_what_we_wait_for() {
-    let buf = Buf::default();
-    let writer = buf.clone();
-    let subscriber = tracing_subscriber::fmt()
-        .with_max_level(tracing::Level::INFO)
-        .with_ansi(false)
-        .with_writer(move || writer.clone())
-        .finish();
-    let _guard = tracing::subscriber::set_default(subscriber);
+    let (buf, _guard) = capture_info();
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let port = listener.local_addr().unwrap().port();
     let mut cfg = Config::default();

@@ -7,12 +7,10 @@
 //! from a stranger (refused), and correctly signed from the ground station (acted on: the EKF
 //! source switch to set 2 follows). Everything the daemon sends must verify in pymavlink.
 
-use crate::live_support::{read_record, wait_record};
+use crate::live_support::{daemon_binary, read_record, wait_record};
 use crate::py_support::{python_with_pymavlink, PyProcess};
 use serde_json::Value;
 use std::os::unix::fs::PermissionsExt;
-use std::path::Path;
-use std::process::{Command, Stdio};
 
 const PASSPHRASE: &str = "quadposnet signing test";
 
@@ -87,18 +85,7 @@ async fn only_signed_commands_from_the_ground_station_act_and_everything_we_send
         format!("[mavlink]\nsigning_key_file = \"{}\"\n", key.display()),
     )
     .unwrap();
-    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/sitl-mh-heading-s0.onnx");
-    let mut daemon = Command::new(env!("CARGO_BIN_EXE_quadposnet"))
-        .args(["run", "--no-record", "--link"])
-        .arg(format!("udpout:127.0.0.1:{port}"))
-        .arg("--model")
-        .arg(&model)
-        .env("QUADPOSNET_CONFIG", &cfg)
-        .env_remove("NOTIFY_SOCKET")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut daemon = daemon_binary(port, &cfg).spawn().unwrap();
     let rec = wait_record(&rec_path, "the signed command acted on", |r| {
         !set2_times(r).is_empty() || r["acks"].as_array().is_some_and(|a| a.len() > 3)
     })

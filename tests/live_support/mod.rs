@@ -233,3 +233,19 @@ pub async fn finish(s: Session, fc: PyProcess) -> (LiveSummary, Arc<MemorySink>)
     fc.terminate();
     (summary, s.sink)
 }
+
+/// The daemon binary, `run` against a fake FC on `udpout:127.0.0.1:PORT` with the SITL model and
+/// the configuration file `cfg`; no recording, no systemd, output discarded. Add env and spawn.
+pub fn daemon_binary(port: u16, cfg: &Path) -> std::process::Command {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/sitl-mh-heading-s0.onnx");
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_quadposnet"));
+    c.args(["run", "--no-record", "--link"])
+        .arg(format!("udpout:127.0.0.1:{port}"))
+        .arg("--model")
+        .arg(model)
+        .env("QUADPOSNET_CONFIG", cfg)
+        .env_remove("NOTIFY_SOCKET")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
+    c
+}
