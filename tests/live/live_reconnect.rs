@@ -44,6 +44,8 @@ async fn udpin_daemon_waits_for_the_fc_then_replies_to_it() {
     let rec_path = dir.path().join("fc.json");
     let rec_arg = rec_path.display().to_string();
     let connect = local.to_string();
+    // our first HEARTBEAT goes out at the first tick (100 ms): let it, before any FC speaks
+    tokio::time::sleep(Duration::from_millis(400)).await;
     let mut fc = PyProcess::spawn(
         &py,
         "fake_fc.py",
