@@ -103,21 +103,16 @@ fn wall_clock_steps_of_120_s_change_nothing_the_daemon_decides() {
     let rec_arg = rec_path.display().to_string();
     // GNSS is good for 16 s; the steps come at about 5 s (back) and 9 s (forward)
     let gps_lost_after_s = 16.0;
-    let mut fc = PyProcess::spawn(
+    let (fc, port) = PyProcess::fake_fc_listening(
         &py,
-        "fake_fc.py",
+        &rec_arg,
         &[
-            "--listen",
-            "127.0.0.1:0",
-            "--record",
-            &rec_arg,
             "--gps-lost-after",
             &gps_lost_after_s.to_string(),
             "--max-seconds",
             "60",
         ],
     );
-    let port = fc.read_port();
     let offset = dir.path().join("faketime");
     std::fs::write(&offset, "+0\n").unwrap();
     let cfg = dir.path().join("config.toml");

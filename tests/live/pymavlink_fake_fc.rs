@@ -24,22 +24,11 @@ async fn ardupilot_v1_raw_imu_in_milli_g_other_system_and_garbage_ignored() {
     let dir = tempfile::tempdir().unwrap();
     let rec_path = dir.path().join("fc.json");
     let rec_arg = rec_path.display().to_string();
-    let mut fc = PyProcess::spawn(
+    let (fc, port) = PyProcess::fake_fc_listening(
         &py,
-        "fake_fc.py",
-        &[
-            "--listen",
-            "127.0.0.1:0",
-            "--record",
-            &rec_arg,
-            "--mavlink1",
-            "--other-system-id",
-            "2",
-            "--garbage-hz",
-            "10",
-        ],
+        &rec_arg,
+        &["--mavlink1", "--other-system-id", "2", "--garbage-hz", "10"],
     );
-    let port = fc.read_port();
     let mut s = start_daemon(&format!("udpout:127.0.0.1:{port}"));
     let seen = collect(&mut s.inputs, ImuSource::RawImu, 50).await;
 
@@ -153,19 +142,7 @@ async fn px4_highres_imu_in_si_units() {
     let dir = tempfile::tempdir().unwrap();
     let rec_path = dir.path().join("fc.json");
     let rec_arg = rec_path.display().to_string();
-    let mut fc = PyProcess::spawn(
-        &py,
-        "fake_fc.py",
-        &[
-            "--listen",
-            "127.0.0.1:0",
-            "--record",
-            &rec_arg,
-            "--autopilot",
-            "px4",
-        ],
-    );
-    let port = fc.read_port();
+    let (fc, port) = PyProcess::fake_fc_listening(&py, &rec_arg, &["--autopilot", "px4"]);
     let mut s = start_daemon(&format!("udpout:127.0.0.1:{port}"));
     let seen = collect(&mut s.inputs, ImuSource::HighresImu, 50).await;
     let (_, imu) = seen
@@ -219,21 +196,8 @@ async fn refused_highres_falls_back_to_scaled_imu() {
     let dir = tempfile::tempdir().unwrap();
     let rec_path = dir.path().join("fc.json");
     let rec_arg = rec_path.display().to_string();
-    let mut fc = PyProcess::spawn(
-        &py,
-        "fake_fc.py",
-        &[
-            "--listen",
-            "127.0.0.1:0",
-            "--record",
-            &rec_arg,
-            "--autopilot",
-            "px4",
-            "--refuse",
-            "105",
-        ],
-    );
-    let port = fc.read_port();
+    let (fc, port) =
+        PyProcess::fake_fc_listening(&py, &rec_arg, &["--autopilot", "px4", "--refuse", "105"]);
     let mut s = start_daemon(&format!("udpout:127.0.0.1:{port}"));
     let seen = collect(&mut s.inputs, ImuSource::ScaledImu(1), 20).await;
     let (_, imu) = seen

@@ -53,14 +53,10 @@ async fn only_signed_commands_from_the_ground_station_act_and_everything_we_send
     let dir = tempfile::tempdir().unwrap();
     let rec_path = dir.path().join("fc.json");
     let rec_arg = rec_path.display().to_string();
-    let mut fc = PyProcess::spawn(
+    let (fc, port) = PyProcess::fake_fc_listening(
         &py,
-        "fake_fc.py",
+        &rec_arg,
         &[
-            "--listen",
-            "127.0.0.1:0",
-            "--record",
-            &rec_arg,
             "--signing-passphrase",
             PASSPHRASE,
             "--inject",
@@ -75,7 +71,6 @@ async fn only_signed_commands_from_the_ground_station_act_and_everything_we_send
             "60",
         ],
     );
-    let port = fc.read_port();
     let key = dir.path().join("signing.key");
     std::fs::write(&key, format!("{PASSPHRASE}\n")).unwrap();
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();

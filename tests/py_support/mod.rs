@@ -59,6 +59,16 @@ impl PyProcess {
         Self { child, stdout }
     }
 
+    /// `scripts/fake_fc.py` listening on 127.0.0.1 (a free port), recording to `record`, with
+    /// `extra` arguments; and the port it bound.
+    pub fn fake_fc_listening(py: &str, record: &str, extra: &[&str]) -> (Self, u16) {
+        let mut args = vec!["--listen", "127.0.0.1:0", "--record", record];
+        args.extend_from_slice(extra);
+        let mut fc = Self::spawn(py, "fake_fc.py", &args);
+        let port = fc.read_port();
+        (fc, port)
+    }
+
     /// The first stdout line, parsed as JSON `{"port": N}`.
     pub fn read_port(&mut self) -> u16 {
         let mut line = String::new();
