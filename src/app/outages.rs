@@ -229,21 +229,22 @@ pub fn evaluate_flight(
                 clock.record_us(o.start_fc_s),
                 clock.record_us(o.start_fc_s + o.duration_s),
             );
-            let s = score(&r.truth, &vpe, &r.ekf, from_us, until_us);
-            let Some(s) = s else {
-                results.push(OutageResult {
-                    set: set.to_string(),
-                    flight: flight.clone(),
-                    kind,
-                    start_fc_s: o.start_fc_s,
-                    duration_s: o.duration_s,
-                    log_s: (log_s(from_us), log_s(until_us)),
-                    final_m: None,
-                    ekf_m: None,
-                    hold_position_m: f64::NAN,
-                    hold_velocity_m: f64::NAN,
-                    truth_path_m: f64::NAN,
-                });
+            // what is known of the interval before it is scored (all of it when it cannot be)
+            let unscored = OutageResult {
+                set: set.to_string(),
+                flight: flight.clone(),
+                kind,
+                start_fc_s: o.start_fc_s,
+                duration_s: o.duration_s,
+                log_s: (log_s(from_us), log_s(until_us)),
+                final_m: None,
+                ekf_m: None,
+                hold_position_m: f64::NAN,
+                hold_velocity_m: f64::NAN,
+                truth_path_m: f64::NAN,
+            };
+            let Some(s) = score(&r.truth, &vpe, &r.ekf, from_us, until_us) else {
+                results.push(unscored);
                 continue;
             };
             let last = s.samples.last();
@@ -263,12 +264,6 @@ pub fn evaluate_flight(
             let dt_fc = clock.fc_s(s.until_us) - clock.fc_s(s.from_us);
             let (hold_position_m, hold_velocity_m) = hold_baselines(disp, v0, dt_fc);
             results.push(OutageResult {
-                set: set.to_string(),
-                flight: flight.clone(),
-                kind,
-                start_fc_s: o.start_fc_s,
-                duration_s: o.duration_s,
-                log_s: (log_s(from_us), log_s(until_us)),
                 final_m: last.and_then(|l| l.1),
                 ekf_m: match kind {
                     OutageKind::Real => last.and_then(|l| l.2),
@@ -277,6 +272,7 @@ pub fn evaluate_flight(
                 hold_position_m,
                 hold_velocity_m,
                 truth_path_m: s.truth_path_m,
+                ..unscored
             });
         }
     }

@@ -56,16 +56,32 @@ pub struct CommandPolicy {
     pub require_signature: bool,
 }
 
-/// The default senders, as `[mavlink] command_senders` writes them.
-pub const DEFAULT_COMMAND_SENDERS: [&str; 2] = ["255:190", "255:0"];
+/// The default senders: 255:190 (Mission Planner, QGroundControl) and 255:0 (MAVProxy).
+pub const DEFAULT_COMMAND_SENDERS: [CommandSender; 2] = [
+    CommandSender {
+        system_id: 255,
+        component_id: Some(190),
+    },
+    CommandSender {
+        system_id: 255,
+        component_id: Some(0),
+    },
+];
+
+impl std::fmt::Display for CommandSender {
+    /// As `[mavlink] command_senders` writes it (what [`CommandSender::parse`] reads).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.component_id {
+            Some(c) => write!(f, "{}:{c}", self.system_id),
+            None => write!(f, "{}:*", self.system_id),
+        }
+    }
+}
 
 impl Default for CommandPolicy {
     fn default() -> Self {
         Self {
-            senders: DEFAULT_COMMAND_SENDERS
-                .iter()
-                .map(|s| CommandSender::parse(s).expect("default senders parse"))
-                .collect(),
+            senders: DEFAULT_COMMAND_SENDERS.to_vec(),
             require_signature: false,
         }
     }
@@ -129,6 +145,13 @@ mod tests {
             signed.check(&cmd(42, 42, true)),
             Err(CommandRefusal::UnknownSender)
         );
+    }
+
+    #[test]
+    fn senders_print_as_they_parse() {
+        for s in ["255:190", "255:0", "7:*"] {
+            assert_eq!(CommandSender::parse(s).unwrap().to_string(), s);
+        }
     }
 
     #[test]
