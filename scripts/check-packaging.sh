@@ -109,7 +109,8 @@ STAGE=$WORK/stage
 before=$(ls -d /usr/bin/quadposnet /etc/quadposnet /etc/systemd/system/quadposnet.service /var/lib/quadposnet 2>/dev/null || true)
 bash scripts/install-pi.sh --prefix "$STAGE" --bin "$BIN" --no-start | sed 's/^/   | /'
 for f in usr/bin/quadposnet etc/quadposnet/config.toml etc/systemd/system/quadposnet.service \
-    usr/share/doc/quadposnet/default.toml var/lib/quadposnet/tlogs; do
+    usr/share/doc/quadposnet/default.toml usr/share/doc/quadposnet/qgc-mavlink-actions.json \
+    var/lib/quadposnet/tlogs; do
     [ -e "$STAGE/$f" ] || fail "staging tree lacks $f"
 done
 "$STAGE/usr/bin/quadposnet" --config "$STAGE/etc/quadposnet/config.toml" check-config >/dev/null ||

@@ -21,6 +21,11 @@ It behaves like an autopilot's MAVLink channel, as far as the daemon can tell:
   * --inject AT_S,SYS,COMP,CMD,P1,SIG: at AT_S seconds send COMMAND_LONG CMD (param1 P1) to
     system 1 / component 197 from SYS/COMP, signed with the key (SIG = good), with another key
     (bad) or unsigned (none); repeatable. COMMAND_ACKs received are recorded in "acks";
+  * --param AT_S,SYS,COMP,TCOMP,OP,SIG: at AT_S seconds act as a ground station (SYS/COMP) on
+    the parameter protocol, to system 1 / component TCOMP (0 = all, as QGroundControl lists):
+    OP = list (PARAM_REQUEST_LIST), read=NAME or read#INDEX (PARAM_REQUEST_READ), set=NAME=VALUE
+    (PARAM_SET, REAL32); SIG as for --inject; repeatable. PARAM_VALUEs received are recorded
+    in "param_values";
   * records everything it receives to --record FILE (JSON, rewritten atomically every 0.2 s
     and at exit): every message type by source, all heartbeats' fields (first 20), all
     COMMAND_LONGs, the active stream intervals, the MAVLink versions seen, gaps in each
@@ -119,7 +124,9 @@ class Fc:
             self.sign(self.parser, self.key)
             self.parser.signing.sign_outgoing = False
             self.parser.signing.allow_unsigned_callback = self.unsigned
-        self.injects = sorted(self.parse_inject(i) for i in args.inject)
+        self.injects = sorted([self.parse_inject(i) for i in args.inject]
+                              + [self.parse_param(p) for p in args.param],
+                              key=lambda item: item[0])
         self.last_seq = {}
         self.force_v1 = args.mavlink1
         self.last_save = 0.0
@@ -141,17 +148,47 @@ class Fc:
         assert sig in ("good", "bad", "none"), text
         return (float(at), int(sys_id), int(comp), int(cmd), float(p1), sig)
 
-    def inject(self, item):
-        _, sys_id, comp, cmd, p1, sig = item
+    @staticmethod
+    def parse_param(text):
+        at, sys_id, comp, tcomp, op, sig = text.split(",")
+        assert sig in ("good", "bad", "none"), text
+        assert op == "list" or op.startswith(("read=", "read#", "set=")), text
+        return (float(at), int(sys_id), int(comp), int(tcomp), op, sig)
+
+    def ground_station(self, sys_id, comp, sig):
         link = mav.MAVLink(self, srcSystem=sys_id, srcComponent=comp)
         if sig == "good":
             self.sign(link, self.key)
         elif sig == "bad":
             self.sign(link, hashlib.sha256(b"not the key").digest())
+        return link
+
+    def inject(self, item):
+        if len(item) == 6 and isinstance(item[4], str):
+            return self.inject_param(item)
+        _, sys_id, comp, cmd, p1, sig = item
+        link = self.ground_station(sys_id, comp, sig)
         link.send(mav.MAVLink_command_long_message(1, 197, cmd, 0, p1, 0, 0, 0, 0, 0, 0))
         self.rec.setdefault("injected", []).append(
             {"t_s": time.monotonic() - self.t0, "from": "%d:%d" % (sys_id, comp),
              "command": cmd, "sig": sig})
+
+    def inject_param(self, item):
+        _, sys_id, comp, tcomp, op, sig = item
+        link = self.ground_station(sys_id, comp, sig)
+        if op == "list":
+            link.send(mav.MAVLink_param_request_list_message(1, tcomp))
+        elif op.startswith("read="):
+            link.send(mav.MAVLink_param_request_read_message(1, tcomp, op[5:].encode(), -1))
+        elif op.startswith("read#"):
+            link.send(mav.MAVLink_param_request_read_message(1, tcomp, b"", int(op[5:])))
+        else:
+            _, name, value = op.split("=")
+            link.send(mav.MAVLink_param_set_message(1, tcomp, name.encode(), float(value),
+                                                    mav.MAV_PARAM_TYPE_REAL32))
+        self.rec.setdefault("injected", []).append(
+            {"t_s": time.monotonic() - self.t0, "from": "%d:%d" % (sys_id, comp),
+             "param": op, "sig": sig})
 
     # pymavlink calls write() with the packed frame
     def write(self, buf):
@@ -279,6 +316,12 @@ class Fc:
                     "custom_mode": m.custom_mode, "system_status": m.system_status,
                     "mavlink_version": m.mavlink_version, "t_s": time.monotonic() - self.t0,
                 })
+        elif name == "PARAM_VALUE":
+            pid = m.param_id.decode() if isinstance(m.param_id, bytes) else m.param_id
+            self.rec.setdefault("param_values", []).append({
+                "src": src, "name": pid.rstrip("\x00"), "value": m.param_value,
+                "type": m.param_type, "index": m.param_index, "count": m.param_count,
+                "t_s": t_s})
         elif name == "COMMAND_ACK":
             self.rec["acks"].append({"src": src, "command": m.command, "result": m.result,
                                      "target": "%d:%d" % (m.target_system, m.target_component),
@@ -404,6 +447,9 @@ def main():
                     help="sign what we send and check what we receive with SHA-256 of this")
     ap.add_argument("--inject", action="append", default=[], metavar="AT_S,SYS,COMP,CMD,P1,SIG",
                     help="send a COMMAND_LONG to 1/197 at AT_S s (SIG: good, bad or none)")
+    ap.add_argument("--param", action="append", default=[],
+                    metavar="AT_S,SYS,COMP,TCOMP,OP,SIG",
+                    help="act as a ground station on the parameter protocol (see above)")
     ap.add_argument("--record", help="JSON file to write what was received")
     ap.add_argument("--max-seconds", type=float, default=60.0)
     args = ap.parse_args()

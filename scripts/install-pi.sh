@@ -22,7 +22,8 @@
 #   usr/bin/quadposnet                          the daemon
 #   usr/share/quadposnet/models/                models/*.onnx, their .toml sidecars and .onnx.sha256;
 #                                               default.onnx (+ .toml, .onnx.sha256) link to one
-#   usr/share/doc/quadposnet/                   guides (docs/*.md), default.toml with every key
+#   usr/share/doc/quadposnet/                   guides (docs/*.md), default.toml with every key,
+#                                               the QGroundControl actions file
 #   etc/quadposnet/config.toml                  from packaging/config.pi.toml, only if absent
 #                                               (otherwise the new one is written as config.toml.new)
 #   etc/systemd/system/quadposnet.service       the unit (packaging/quadposnet.service)
@@ -249,6 +250,7 @@ for d in "$SRC"/docs/*.md "$SRC/README.md"; do
 done
 install -m 0644 "$SRC/config/default.toml" "$DOCDIR/default.toml"
 install -m 0644 "$SRC/packaging/config.pi.toml" "$DOCDIR/config.pi.toml"
+install -m 0644 "$SRC/packaging/ground-station/qgc-mavlink-actions.json" "$DOCDIR/qgc-mavlink-actions.json"
 
 # Config: never overwrite the operator's file.
 install -d -m 0755 "$ETCDIR"

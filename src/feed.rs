@@ -93,7 +93,7 @@ pub enum Fed {
 }
 
 /// Input kinds, in the order of [`FeedCounters::inputs`] (the `Input` variant names).
-pub const INPUT_KINDS: [&str; 16] = [
+pub const INPUT_KINDS: [&str; 17] = [
     "Imu",
     "Gnss",
     "Attitude",
@@ -110,10 +110,11 @@ pub const INPUT_KINDS: [&str; 16] = [
     "Link",
     "RcOverride",
     "Tick",
+    "Param",
 ];
 
 /// Output kinds, in the order of [`FeedCounters::outputs`] (the `Output` variant names).
-pub const OUTPUT_KINDS: [&str; 9] = [
+pub const OUTPUT_KINDS: [&str; 10] = [
     "Heartbeat",
     "Command",
     "Vision",
@@ -123,6 +124,7 @@ pub const OUTPUT_KINDS: [&str; 9] = [
     "Timesync",
     "Ack",
     "Event",
+    "ParamValue",
 ];
 
 /// The index of an input's kind in [`INPUT_KINDS`].
@@ -144,6 +146,7 @@ pub fn input_kind(input: &Input) -> usize {
         Input::Link(_) => 13,
         Input::RcOverride => 14,
         Input::Tick => 15,
+        Input::Param(_) => 16,
     }
 }
 
@@ -159,6 +162,7 @@ pub fn output_kind(output: &Output) -> usize {
         Output::Timesync(_) => 6,
         Output::Ack { .. } => 7,
         Output::Event(_) => 8,
+        Output::ParamValue { .. } => 9,
     }
 }
 
@@ -354,8 +358,10 @@ impl Feeder {
                 input: Ok(mut input),
                 ..
             }) => {
-                if let Input::Command(c) = &mut input {
-                    c.signed = signed;
+                match &mut input {
+                    Input::Command(c) => c.signed = signed,
+                    Input::Param(p) => p.signed = signed,
+                    _ => {}
                 }
                 self.step(rx_t_us, &input, out);
                 Fed::Input(input)

@@ -137,6 +137,36 @@ pub fn log_event(ev: &Event) {
             dropped,
             "{ev}"
         ),
+        Event::ParamSet {
+            name,
+            value,
+            from_system,
+            from_component,
+        } => at_level!(
+            level,
+            event,
+            param = %name,
+            value,
+            from_system,
+            from_component,
+            "{ev}"
+        ),
+        Event::ParamRefused {
+            name,
+            value,
+            from_system,
+            from_component,
+            reason,
+        } => at_level!(
+            level,
+            event,
+            param = %name,
+            value,
+            from_system,
+            from_component,
+            reason = %reason,
+            "{ev}"
+        ),
     }
 }
 

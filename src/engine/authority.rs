@@ -90,14 +90,24 @@ impl Default for CommandPolicy {
 impl CommandPolicy {
     /// Ok when `c` may be acted on; otherwise why not.
     pub fn check(&self, c: &CommandIn) -> Result<(), CommandRefusal> {
+        self.check_sender(c.from_system, c.from_component, c.signed)
+    }
+
+    /// The same for any write from `system_id`/`component_id` (commands, PARAM_SET).
+    pub fn check_sender(
+        &self,
+        system_id: u8,
+        component_id: u8,
+        signed: bool,
+    ) -> Result<(), CommandRefusal> {
         if !self
             .senders
             .iter()
-            .any(|s| s.allows(c.from_system, c.from_component))
+            .any(|s| s.allows(system_id, component_id))
         {
             return Err(CommandRefusal::UnknownSender);
         }
-        if self.require_signature && !c.signed {
+        if self.require_signature && !signed {
             return Err(CommandRefusal::Unsigned);
         }
         Ok(())

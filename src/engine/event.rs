@@ -238,6 +238,30 @@ pub enum Event {
         /// Why.
         reason: CommandRefusal,
     },
+    /// A ground station set one of our parameters.
+    ParamSet {
+        /// Parameter name.
+        name: String,
+        /// The value now in force.
+        value: f32,
+        /// Sender system id.
+        from_system: u8,
+        /// Sender component id.
+        from_component: u8,
+    },
+    /// A parameter write was refused (answered with the unchanged value).
+    ParamRefused {
+        /// Parameter name.
+        name: String,
+        /// The value asked for.
+        value: f32,
+        /// Sender system id.
+        from_system: u8,
+        /// Sender component id.
+        from_component: u8,
+        /// Why.
+        reason: String,
+    },
     /// Frames dropped for their signature (the first of a burst; `dropped` counts since the
     /// last such event).
     FramesRefused {
@@ -260,6 +284,7 @@ impl Event {
         use EventLevel::*;
         match self {
             Event::VehicleConnected { .. }
+            | Event::ParamSet { .. }
             | Event::VehicleModeChanged { .. }
             | Event::VehicleArmed { .. }
             | Event::StreamConfirmed { .. }
@@ -274,6 +299,7 @@ impl Event {
             | Event::WindowDropped { .. }
             | Event::TrajectoryRefused { .. }
             | Event::CommandRefused { .. }
+            | Event::ParamRefused { .. }
             | Event::FramesRefused { .. } => Warn,
             Event::GnssChanged { to, .. } => match to {
                 GnssState::Lost => Warn,
@@ -315,6 +341,8 @@ impl Event {
             Event::TrajectoryStopped { .. } => "trajectory_stopped",
             Event::CommandRefused { .. } => "command_refused",
             Event::FramesRefused { .. } => "frames_refused",
+            Event::ParamSet { .. } => "param_set",
+            Event::ParamRefused { .. } => "param_refused",
         }
     }
 }
@@ -429,6 +457,25 @@ impl std::fmt::Display for Event {
                      ({dropped} dropped since the last report)"
                 )
             }
+            Event::ParamSet {
+                name,
+                value,
+                from_system,
+                from_component,
+            } => write!(
+                f,
+                "parameter {name} = {value} (set by {from_system}/{from_component})"
+            ),
+            Event::ParamRefused {
+                name,
+                value,
+                from_system,
+                from_component,
+                reason,
+            } => write!(
+                f,
+                "parameter {name} = {value} from {from_system}/{from_component} refused: {reason}"
+            ),
         }
     }
 }

@@ -241,6 +241,16 @@ impl FlightRunner {
         }
     }
 
+    /// What it flies and within which limits.
+    pub fn config(&self) -> &FlightConfig {
+        &self.cfg
+    }
+
+    /// Change what it flies next (a ground station's PARAM_SET; the caller checks it is idle).
+    pub fn set_config(&mut self, cfg: FlightConfig) {
+        self.cfg = cfg;
+    }
+
     /// Current state.
     pub fn state(&self) -> &FlightState {
         &self.state

@@ -24,6 +24,7 @@ pub mod event;
 pub mod flight;
 pub mod gnss;
 pub mod nav;
+pub mod params;
 pub mod plausibility;
 pub mod px4;
 pub mod rates;
@@ -318,6 +319,7 @@ impl Engine {
                 }));
             }
             Input::Command(c) => transitions.extend(self.on_command(t_us, c, out)),
+            Input::Param(p) => transitions.extend(self.on_param(t_us, p, out)),
             _ => {}
         }
         // the EKF's flags are about GNSS only while it navigates on GNSS, has settled there
@@ -504,17 +506,7 @@ impl Engine {
         }
         let result = match c.command {
             CMD_DENY_GNSS => {
-                let deny = c.params[0] >= 0.5;
-                tr.extend(self.gnss.set_denied(t_us, deny));
-                self.say(
-                    Severity::Notice,
-                    if deny {
-                        "QPN: GNSS denied by GCS"
-                    } else {
-                        "QPN: GNSS denial lifted"
-                    }
-                    .into(),
-                );
+                tr.extend(self.deny_gnss(t_us, c.params[0] >= 0.5));
                 0
             }
             CMD_APPROVE_SWITCH_BACK if self.awaiting_approval => {
@@ -548,6 +540,20 @@ impl Engine {
             result,
         });
         tr
+    }
+
+    /// Deny GNSS to the daemon (or lift the denial) on the ground station's word.
+    fn deny_gnss(&mut self, t_us: u64, deny: bool) -> Option<GnssTransition> {
+        self.say(
+            Severity::Notice,
+            if deny {
+                "QPN: GNSS denied by GCS"
+            } else {
+                "QPN: GNSS denial lifted"
+            }
+            .into(),
+        );
+        self.gnss.set_denied(t_us, deny)
     }
 
     fn on_gnss_transition(&mut self, t_us: u64, tr: GnssTransition, out: &mut Vec<Output>) {

@@ -392,6 +392,16 @@ impl Navigator {
     pub fn has_model(&self) -> bool {
         self.regressor.is_some()
     }
+    /// Blend speed at GNSS return, m/s.
+    pub fn blend_mps(&self) -> f64 {
+        self.cfg.blend_mps
+    }
+
+    /// Change the blend speed (a ground station's PARAM_SET; checked by the caller).
+    pub fn set_blend_mps(&mut self, blend_mps: f64) {
+        self.cfg.blend_mps = blend_mps;
+    }
+
     /// Current mode.
     pub fn mode(&self) -> NavMode {
         self.mode

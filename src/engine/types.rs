@@ -222,6 +222,39 @@ pub struct CommandIn {
     pub signed: bool,
 }
 
+/// A parameter-protocol message addressed to us (from a ground station): the settings an
+/// operator changes in the field (see [`crate::engine::params`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamIn {
+    /// Sender system id.
+    pub from_system: u8,
+    /// Sender component id.
+    pub from_component: u8,
+    /// What it asks.
+    pub request: ParamRequest,
+    /// It carried a valid MAVLink 2 signature with our key (set by the feeder, as for
+    /// [`CommandIn::signed`]).
+    pub signed: bool,
+}
+
+/// What a parameter-protocol message asks.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamRequest {
+    /// PARAM_REQUEST_LIST: every parameter.
+    List,
+    /// PARAM_REQUEST_READ by name (its `param_index` was -1).
+    ReadName(String),
+    /// PARAM_REQUEST_READ by index.
+    ReadIndex(u16),
+    /// PARAM_SET.
+    Set {
+        /// Parameter name.
+        name: String,
+        /// New value (any `param_type`: every parameter of ours is a REAL32).
+        value: f32,
+    },
+}
+
 /// Simulator truth (ArduPilot SITL SIM_STATE), for scoring replays.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimTruth {
@@ -308,6 +341,8 @@ pub enum Input {
     RcOverride,
     /// Nothing arrived, time passed (the shell sends these at 10 Hz).
     Tick,
+    /// A parameter read or write addressed to us.
+    Param(ParamIn),
 }
 
 /// A command we send to the autopilot (COMMAND_LONG).
@@ -428,4 +463,15 @@ pub enum Output {
     },
     /// Something the shell should log at its level (the engine itself never logs).
     Event(crate::engine::event::Event),
+    /// Send a PARAM_VALUE (our parameters are all MAV_PARAM_TYPE_REAL32).
+    ParamValue {
+        /// Name, at most 16 bytes.
+        name: String,
+        /// Value.
+        value: f32,
+        /// Its index in the list.
+        index: u16,
+        /// How many parameters we have.
+        count: u16,
+    },
 }

@@ -13,8 +13,8 @@
 
 use crate::engine::types::{
     Attitude, AutopilotKind, CommandAck, CommandIn, EkfStatus, EstimatorStatus, FixType, GnssFix,
-    ImuSample, ImuSource, Input, LocalPosition, MessageInterval, SimTruth, SysStatus, Timesync,
-    VehicleHeartbeat,
+    ImuSample, ImuSource, Input, LocalPosition, MessageInterval, ParamIn, ParamRequest, SimTruth,
+    SysStatus, Timesync, VehicleHeartbeat,
 };
 use mavlink::dialects::ardupilotmega::{self as apm, MavAutopilot, MavMessage};
 
@@ -92,6 +92,23 @@ fn addressed_to_us(a: &Addressing, target_system: u8, target_component: u8) -> b
         && (target_component == 0 || target_component == a.our_component_id)
 }
 
+fn param_in(from_system: u8, from_component: u8, request: ParamRequest) -> Input {
+    Input::Param(ParamIn {
+        from_system,
+        from_component,
+        request,
+        signed: false,
+    })
+}
+
+/// A parameter name: up to 16 bytes, NUL-padded when shorter; not UTF-8 is invalid content.
+fn param_name(id: &[u8]) -> Result<String, Ignored> {
+    let end = id.iter().position(|&b| b == 0).unwrap_or(id.len());
+    std::str::from_utf8(&id[..end])
+        .map(str::to_string)
+        .map_err(|_| Ignored::Invalid)
+}
+
 /// The autopilot family from a heartbeat's `autopilot` field.
 pub fn autopilot_kind(a: MavAutopilot) -> AutopilotKind {
     match a {
@@ -158,6 +175,37 @@ pub fn decode(
                 ],
                 signed: false,
             }));
+        }
+        MavMessage::PARAM_REQUEST_LIST(d) => {
+            // to every component (0) of our system, or to us
+            if !addressed_to_us(a, d.target_system, d.target_component) || d.target_system == 0 {
+                return Err(Ignored::NotForUs);
+            }
+            return Ok(param_in(system_id, component_id, ParamRequest::List));
+        }
+        MavMessage::PARAM_REQUEST_READ(d) => {
+            if !addressed_to_us(a, d.target_system, d.target_component) || d.target_system == 0 {
+                return Err(Ignored::NotForUs);
+            }
+            let request = match u16::try_from(d.param_index) {
+                Ok(i) => ParamRequest::ReadIndex(i),
+                Err(_) => ParamRequest::ReadName(param_name(&d.param_id[..])?),
+            };
+            return Ok(param_in(system_id, component_id, request));
+        }
+        MavMessage::PARAM_SET(d) => {
+            if !addressed_to_us(a, d.target_system, d.target_component) || d.target_system == 0 {
+                return Err(Ignored::NotForUs);
+            }
+            let name = param_name(&d.param_id[..])?;
+            return Ok(param_in(
+                system_id,
+                component_id,
+                ParamRequest::Set {
+                    name,
+                    value: d.param_value,
+                },
+            ));
         }
         MavMessage::RC_CHANNELS_OVERRIDE(d) => {
             // from a ground station to the vehicle: a pilot taking over

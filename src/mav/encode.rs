@@ -4,6 +4,7 @@
 //! so this is field mapping plus the few enum and string rules MAVLink imposes (STATUSTEXT
 //! at most 50 bytes, NAMED_VALUE_FLOAT names at most 10).
 
+use crate::engine::params::PARAM_NAME_MAX;
 use crate::engine::types::{DaemonState, Output, Severity};
 use crate::mav::decode::Addressing;
 use mavlink::dialects::ardupilotmega::{
@@ -149,6 +150,18 @@ pub fn encode(out: &Output, ids: &Addressing, boot_t_ms: u32) -> Option<MavMessa
             result_param2: 0,
             target_system: *to_system,
             target_component: *to_component,
+        }),
+        Output::ParamValue {
+            name,
+            value,
+            index,
+            count,
+        } => MavMessage::PARAM_VALUE(apm::PARAM_VALUE_DATA {
+            param_value: *value,
+            param_count: *count,
+            param_index: *index,
+            param_id: truncate_utf8(name, PARAM_NAME_MAX).into(),
+            param_type: apm::MavParamType::MAV_PARAM_TYPE_REAL32,
         }),
         Output::Event(_) => return None,
     })

@@ -8,5 +8,6 @@ mod common;
 mod config_hostile;
 mod dr_target_shared;
 mod engine_hostile;
+mod engine_params;
 mod engine_scenarios;
 mod px4_ev;

@@ -18,6 +18,7 @@ mod live_reconnect;
 mod live_record;
 mod live_shutdown;
 mod live_ticks;
+mod params;
 mod pymavlink_fake_fc;
 mod pymavlink_judge;
 mod sd_notify_watchdog;
