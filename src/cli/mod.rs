@@ -87,7 +87,8 @@ pub struct FlyArgs {
 /// Flags that override the configuration file.
 #[derive(Debug, Clone, Default, Args)]
 pub struct Overrides {
-    /// Flight-controller link: serial:PATH:BAUD | udpin:HOST:PORT | udpout:HOST:PORT | tcpout:HOST:PORT.
+    /// Flight-controller link: serial:PATH:BAUD | /dev/PATH | udpin:HOST:PORT | udpout:HOST:PORT |
+    /// tcpout:HOST:PORT | tcpin:HOST:PORT.
     #[arg(long, value_name = "ADDR")]
     pub link: Option<String>,
     /// The vehicle's MAVLink system id.

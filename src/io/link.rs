@@ -1,8 +1,8 @@
 //! Links to the flight controller: address grammar, opening, and the byte transport.
 //!
 //! A [`LinkAddress`] is parsed from the MAVProxy / rust-mavlink grammar (`serial:PATH:BAUD`,
-//! `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT`, plus MAVProxy's `udp:` = udpin
-//! and `tcp:` = tcpout). [`Connection`] owns the socket or serial port and moves raw bytes;
+//! `udpin:HOST:PORT`, `udpout:HOST:PORT`, `tcpout:HOST:PORT`, `tcpin:HOST:PORT`, plus
+//! MAVProxy's `udp:` = udpin and `tcp:` = tcpout). [`Connection`] owns the socket or serial port and moves raw bytes;
 //! framing is done by [`crate::mav::frame::FrameDecoder`] in [`crate::io::reconnect`], so
 //! every frame is available raw for recording and garbage is counted. This module decides
 //! nothing about MAVLink content and never touches the engine.
@@ -59,6 +59,14 @@ pub enum LinkAddress {
         /// Remote port.
         port: u16,
     },
+    /// `tcpin:HOST:PORT`: listen as a TCP server and serve one client at a time (e.g.
+    /// mavlink-router's TCP client, or a flight controller's network port that connects out).
+    TcpIn {
+        /// Local address to bind (e.g. `0.0.0.0`).
+        host: String,
+        /// Local port.
+        port: u16,
+    },
 }
 
 /// Why an address string is not a valid link address.
@@ -73,8 +81,8 @@ pub struct AddressError {
 
 /// The accepted forms, for error messages.
 const GRAMMAR: &str =
-    "expected serial:PATH:BAUD, udpin:HOST:PORT, udpout:HOST:PORT or tcpout:HOST:PORT \
-     (udp: = udpin, tcp: = tcpout; a bare /dev/PATH = serial at 921600 baud)";
+    "expected serial:PATH:BAUD, udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT or \
+     tcpin:HOST:PORT (udp: = udpin, tcp: = tcpout; a bare /dev/PATH = serial at 921600 baud)";
 
 fn bad(input: &str, reason: impl Into<String>) -> AddressError {
     AddressError {
@@ -119,7 +127,10 @@ fn host_port(
         )
     })?;
     if port == 0 && !allow_port_zero {
-        return Err(bad(input, "port 0 is only valid for udpin"));
+        return Err(bad(
+            input,
+            "port 0 (any free port) is only valid for udpin and tcpin",
+        ));
     }
     Ok((host.to_string(), port))
 }
@@ -173,7 +184,18 @@ impl LinkAddress {
                 let (host, port) = host_port(input, rest, false)?;
                 Ok(LinkAddress::TcpOut { host, port })
             }
-            "tcpin" | "udpbcast" | "file" => Err(bad(
+            "tcpin" => {
+                let (host, port) = host_port(input, rest, true)?;
+                Ok(LinkAddress::TcpIn { host, port })
+            }
+            "file" => Err(bad(
+                input,
+                format!(
+                    "scheme \"file\" is not a link: replay a tlog with `quadposnet replay FILE`; \
+                     {GRAMMAR}"
+                ),
+            )),
+            "udpbcast" => Err(bad(
                 input,
                 format!("scheme {scheme:?} is not supported by this daemon; {GRAMMAR}"),
             )),
@@ -188,6 +210,7 @@ impl LinkAddress {
             LinkAddress::UdpIn { .. } => LinkKind::UdpIn,
             LinkAddress::UdpOut { .. } => LinkKind::UdpOut,
             LinkAddress::TcpOut { .. } => LinkKind::TcpOut,
+            LinkAddress::TcpIn { .. } => LinkKind::TcpIn,
         }
     }
 }
@@ -215,11 +238,12 @@ impl fmt::Display for LinkAddress {
             LinkAddress::UdpIn { host, port } => write!(f, "udpin:{}:{port}", fmt_host(host)),
             LinkAddress::UdpOut { host, port } => write!(f, "udpout:{}:{port}", fmt_host(host)),
             LinkAddress::TcpOut { host, port } => write!(f, "tcpout:{}:{port}", fmt_host(host)),
+            LinkAddress::TcpIn { host, port } => write!(f, "tcpin:{}:{port}", fmt_host(host)),
         }
     }
 }
 
-/// The four link kinds.
+/// The link kinds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum LinkKind {
     /// Serial device.
@@ -230,6 +254,8 @@ pub enum LinkKind {
     UdpOut,
     /// TCP client.
     TcpOut,
+    /// TCP server (one client at a time).
+    TcpIn,
 }
 
 impl LinkKind {
@@ -369,6 +395,10 @@ impl Connection {
                 let _ = stream.set_nodelay(true);
                 Ok(Connection::Tcp(stream))
             }
+            LinkAddress::TcpIn { .. } => Err(open_err(io::Error::new(
+                io::ErrorKind::Unsupported,
+                "tcpin is opened by accepting on its listener (TcpInListener)",
+            ))),
             LinkAddress::UdpIn { host, port } => {
                 let local = resolve(host, *port).await?;
                 let socket = UdpSocket::bind(local).await.map_err(open_err)?;
@@ -486,6 +516,52 @@ impl Connection {
     }
 }
 
+/// The listening socket of a `tcpin` link: bound once and kept across clients, so a client
+/// that reconnects never finds the port closed.
+#[derive(Debug)]
+pub struct TcpInListener {
+    listener: tokio::net::TcpListener,
+}
+
+impl TcpInListener {
+    /// Bind `host:port` (address reuse on, so a restart does not wait out TIME_WAIT).
+    pub async fn bind(addr: &LinkAddress) -> Result<Self, LinkError> {
+        let LinkAddress::TcpIn { host, port } = addr else {
+            return Err(LinkError::Open {
+                address: addr.to_string(),
+                source: io::Error::new(io::ErrorKind::InvalidInput, "not a tcpin address"),
+            });
+        };
+        let open_err = |source: io::Error| LinkError::Open {
+            address: addr.to_string(),
+            source,
+        };
+        let local = resolve(host, *port).await?;
+        let socket = if local.is_ipv6() {
+            tokio::net::TcpSocket::new_v6()
+        } else {
+            tokio::net::TcpSocket::new_v4()
+        }
+        .map_err(open_err)?;
+        socket.set_reuseaddr(true).map_err(open_err)?;
+        socket.bind(local).map_err(open_err)?;
+        let listener = socket.listen(4).map_err(open_err)?;
+        Ok(Self { listener })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        self.listener.local_addr().ok()
+    }
+
+    /// Wait for the next client; it becomes the link.
+    pub async fn accept(&self) -> io::Result<(Connection, SocketAddr)> {
+        let (stream, from) = self.listener.accept().await?;
+        let _ = stream.set_nodelay(true);
+        Ok((Connection::Tcp(stream), from))
+    }
+}
+
 fn is_transient_udp(e: &io::Error) -> bool {
     matches!(
         e.kind(),
@@ -566,6 +642,13 @@ mod tests {
                     baud: 57600,
                 },
             ),
+            (
+                "tcpin:0.0.0.0:5760",
+                LinkAddress::TcpIn {
+                    host: "0.0.0.0".into(),
+                    port: 5760,
+                },
+            ),
         ];
         for (s, want) in cases {
             let got = LinkAddress::parse(s).unwrap_or_else(|e| panic!("{s}: {e}"));
@@ -594,7 +677,8 @@ mod tests {
             ("tcpout::5760", "host is empty"),
             ("udpout:::1:14550", "brackets"),
             ("udpout:[::1:14550", "closing ']'"),
-            ("tcpin:0.0.0.0:5760", "not supported"),
+            ("file:/tmp/flight.tlog", "quadposnet replay"),
+            ("udpbcast:192.168.1.255:14550", "not supported"),
             ("bluetooth:aa:bb", "unknown scheme"),
         ];
         for (s, needle) in cases {

@@ -23,7 +23,9 @@ use tokio_util::sync::CancellationToken;
 use tracing::{debug, info, warn};
 
 use crate::io::clock;
-use crate::io::link::{Connection, LinkAddress, ReadOutcome, SendOutcome};
+use crate::io::link::{
+    Connection, LinkAddress, LinkError, ReadOutcome, SendOutcome, TcpInListener,
+};
 use crate::mav::frame::{FrameDecoder, FrameEvent, FrameStats};
 
 /// Timing of the link loop.
@@ -290,14 +292,23 @@ pub async fn run_link(
     let mut failing_since_warned = false;
     // udpout keeps its local port across reopens (peers reply to the last sender)
     let mut udp_local_port: Option<u16> = None;
+    // tcpin keeps its listening socket across clients
+    let mut tcp_listener: Option<TcpInListener> = None;
     loop {
         if w.cancel.is_cancelled() {
             return LinkOutcome::Cancelled;
         }
-        let opened = tokio::select! {
-            biased;
-            _ = w.cancel.cancelled() => return LinkOutcome::Cancelled,
-            r = Connection::open_with_local(&addr, settings.connect_timeout_ms, udp_local_port) => r,
+        let opened = if let LinkAddress::TcpIn { .. } = &addr {
+            match accept_client(&addr, &mut tcp_listener, &mut w).await {
+                Some(r) => r,
+                None => return LinkOutcome::Cancelled,
+            }
+        } else {
+            tokio::select! {
+                biased;
+                _ = w.cancel.cancelled() => return LinkOutcome::Cancelled,
+                r = Connection::open_with_local(&addr, settings.connect_timeout_ms, udp_local_port) => r,
+            }
         };
         let mut conn = match opened {
             Ok(c) => c,
@@ -370,6 +381,49 @@ pub async fn run_link(
         };
         if !pause(delay_ms, &mut w).await {
             return LinkOutcome::Cancelled;
+        }
+    }
+}
+
+/// `tcpin`: bind the listener if it is not (yet, or any more), then wait for a client,
+/// dropping (and counting) frames offered meanwhile. None if cancelled.
+async fn accept_client(
+    addr: &LinkAddress,
+    listener: &mut Option<TcpInListener>,
+    w: &mut LinkWiring,
+) -> Option<Result<Connection, LinkError>> {
+    if listener.is_none() {
+        match TcpInListener::bind(addr).await {
+            Ok(l) => {
+                info!(address = %addr, local = ?l.local_addr(), "tcpin: listening");
+                *listener = Some(l);
+            }
+            Err(e) => return Some(Err(e)),
+        }
+    }
+    let l = listener.as_ref()?;
+    let mut tx_open = true;
+    loop {
+        tokio::select! {
+            biased;
+            _ = w.cancel.cancelled() => return None,
+            r = l.accept() => {
+                return Some(match r {
+                    Ok((conn, from)) => {
+                        info!(address = %addr, client = %from, "tcpin: client connected");
+                        Ok(conn)
+                    }
+                    Err(source) => {
+                        // a broken listener is bound again on the next attempt
+                        *listener = None;
+                        Err(LinkError::Open { address: addr.to_string(), source })
+                    }
+                });
+            }
+            f = w.from_app.recv(), if tx_open => match f {
+                Some(_) => bump(&w.counters.tx_dropped_down),
+                None => tx_open = false,
+            },
         }
     }
 }

@@ -67,7 +67,10 @@ fn holding_for_approval_a_recovery_parameter_of_blend_switches_back() {
         back_to_gps.first().is_some_and(|t| *t >= at),
         "switched back before the operator's word: {back_to_gps:?}"
     );
-    assert!(!back_to_gps.is_empty(), "the parameter did not release the hold");
+    assert!(
+        !back_to_gps.is_empty(),
+        "the parameter did not release the hold"
+    );
     assert_eq!(value_at(&out, at, "QPN_RECOVERY"), vec![0.0]);
 }
 

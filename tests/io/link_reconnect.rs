@@ -321,3 +321,59 @@ async fn garbage_is_counted_and_v1_and_v2_frames_both_arrive() {
     link.cancel.cancel();
     link.task.await.unwrap();
 }
+
+#[tokio::test]
+async fn tcpin_serves_one_client_then_the_next_on_the_same_port() {
+    // a free port: bind, read it, close (the link binds it with address reuse)
+    let port = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    let mut link = start_link(&format!("tcpin:127.0.0.1:{port}"), test_settings(2000));
+    let connect = || async {
+        let t0 = Instant::now();
+        loop {
+            match tokio::net::TcpStream::connect(("127.0.0.1", port)).await {
+                Ok(s) => return s,
+                Err(_) if t0.elapsed() < RESUME_BOUND => {
+                    tokio::time::sleep(Duration::from_millis(10)).await
+                }
+                Err(e) => panic!("tcpin never listened on {port}: {e}"),
+            }
+        }
+    };
+    let mut c1 = connect().await;
+    for i in 0..5u8 {
+        c1.write_all(&fc_raw_imu(i, i as u64 * 5000)).await.unwrap();
+    }
+    wait_for(&mut link.events, RESUME_BOUND, "up", |e| {
+        matches!(e, LinkRx::Up)
+    })
+    .await;
+    wait_frames(&mut link.events, 5, RESUME_BOUND).await;
+    // replies go back to the client
+    let hb = our_heartbeat(1);
+    link.send.send(hb.clone()).await.unwrap();
+    let mut got = vec![0u8; hb.len()];
+    tokio::time::timeout(RESUME_BOUND, c1.read_exact(&mut got))
+        .await
+        .expect("no heartbeat back over tcpin")
+        .unwrap();
+    assert_eq!(got, hb);
+    // the client leaves; the next one is served on the same port
+    drop(c1);
+    wait_for(&mut link.events, RESUME_BOUND, "down", |e| {
+        matches!(e, LinkRx::Down(DownReason::Eof))
+    })
+    .await;
+    let mut c2 = connect().await;
+    c2.write_all(&fc_heartbeat(1)).await.unwrap();
+    wait_for(&mut link.events, RESUME_BOUND, "up again", |e| {
+        matches!(e, LinkRx::Up)
+    })
+    .await;
+    let c = link.counters.snapshot();
+    assert_eq!((c.ups, c.downs), (2, 1), "{c:?}");
+    link.cancel.cancel();
+    link.task.await.unwrap();
+}

@@ -93,7 +93,10 @@ async fn a_ground_station_lists_reads_and_sets_our_parameters() {
     let mut indices: Vec<u64> = listed.iter().map(|p| p.2).collect();
     indices.sort_unstable();
     assert_eq!(indices, (0..count).collect::<Vec<_>>(), "{listed:?}");
-    assert!(listed.iter().all(|p| p.3 == count && p.4 == 9), "{listed:?}");
+    assert!(
+        listed.iter().all(|p| p.3 == count && p.4 == 9),
+        "{listed:?}"
+    );
     let default_amp = listed
         .iter()
         .find(|p| p.0 == "QPN_TRAJ_AMP_M")
@@ -107,7 +110,10 @@ async fn a_ground_station_lists_reads_and_sets_our_parameters() {
     assert_ne!(default_amp, 1.5, "the test must change the value");
 
     // reads by name and by index answer one value
-    assert_eq!(values_of(&rec, "QPN_TRAJ_AMP_M", 5.0, 5.5), vec![default_amp]);
+    assert_eq!(
+        values_of(&rec, "QPN_TRAJ_AMP_M", 5.0, 5.5),
+        vec![default_amp]
+    );
     let by_index: Vec<_> = all.iter().filter(|p| p.5 >= 5.5 && p.5 < 6.0).collect();
     assert_eq!(by_index.len(), 1, "{by_index:?}");
     assert_eq!(by_index[0].2, 11);
@@ -116,7 +122,10 @@ async fn a_ground_station_lists_reads_and_sets_our_parameters() {
     // and a trajectory that no longer fits its envelope echo the value in force
     assert_eq!(values_of(&rec, "QPN_TRAJ_AMP_M", 6.0, 6.5), vec![1.5]);
     assert_eq!(values_of(&rec, "QPN_TRAJ_AMP_M", 6.5, 7.0), vec![1.5]);
-    assert_eq!(values_of(&rec, "QPN_TRAJ_LEGS", 7.0, 7.25), vec![default_legs]);
+    assert_eq!(
+        values_of(&rec, "QPN_TRAJ_LEGS", 7.0, 7.25),
+        vec![default_legs]
+    );
     assert_eq!(values_of(&rec, "QPN_TRAJ_AMP_M", 7.25, 7.5), vec![1.5]);
     assert_eq!(values_of(&rec, "QPN_TRAJ_AMP_M", 7.5, 8.0), vec![1.5]);
     // an autopilot parameter set on every component: not ours, not answered
