@@ -19,7 +19,7 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     /// The TOML did not parse or did not fit the schema (unknown key, wrong type).
-    #[error("{path}: {message}")]
+    #[error("{path}:\n{message}")]
     Parse {
         /// The file.
         path: PathBuf,
@@ -193,6 +193,31 @@ impl Default for TrajectoryConfig {
 }
 
 impl TrajectoryConfig {
+    /// Take the shape, size, speed and legs of a named preset (d4, d5, outdoor-horizontal,
+    /// outdoor-vertical); heading, envelope and the rest stay as configured. None: no such
+    /// preset.
+    pub fn apply_preset(&mut self, name: &str) -> Option<()> {
+        use crate::engine::trajectory::{Shape, TrajectoryParams};
+        let p = TrajectoryParams::preset(name)?;
+        self.shape = match p.shape {
+            Shape::Vertical => "vertical",
+            Shape::Horizontal => "horizontal",
+        }
+        .into();
+        self.amplitude_m = p.amplitude_m;
+        self.peak_to_peak_m = p.peak_to_peak_m;
+        self.speed_mps = p.speed_mps;
+        self.leg_m = p.leg_m;
+        self.legs = p.legs;
+        if p.turn_s > 0.0 {
+            self.nose = "track".into();
+            self.turn_s = p.turn_s;
+        } else {
+            self.nose = "fixed".into();
+        }
+        Some(())
+    }
+
     /// The generator's parameters.
     pub fn params(&self) -> crate::engine::trajectory::TrajectoryParams {
         use crate::engine::trajectory::{Shape, TrajectoryParams};
@@ -628,7 +653,8 @@ impl Config {
     pub fn from_toml(text: &str, path: &Path) -> Result<Config, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_path_buf(),
-            message: e.to_string().trim_end().replace('\n', " | "),
+            // toml's own multi-line message: the line, a caret under the column, what it expected
+            message: e.to_string().trim_end().to_string(),
         })?;
         cfg.validate(&path.display().to_string())?;
         Ok(cfg)

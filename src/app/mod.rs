@@ -83,13 +83,16 @@ pub fn run_live_mode(cfg: &Config, fly: bool) -> Result<ExitCode, Error> {
 /// its flags to the configuration.
 #[derive(Debug)]
 pub enum Request {
-    /// The daemon (`run`; `fly` without `--dry-run` is `run --fly`).
+    /// The daemon (`run`; `fly --live` is `run --fly`).
     Run {
         /// Fly the configured trajectory once armed and in GUIDED/OFFBOARD.
         fly: bool,
     },
-    /// Print the merged configuration.
-    CheckConfig,
+    /// Print the merged configuration, saying which file it was read from.
+    CheckConfig {
+        /// The file read (None: none found, built-in defaults).
+        source: Option<std::path::PathBuf>,
+    },
     /// Replay (and score) a tlog.
     Replay(replay_run::ReplayRequest),
     /// Plan the trajectory and write it; send nothing.
@@ -117,6 +120,24 @@ pub enum Request {
     Train(crate::train::cli::TrainCli),
 }
 
+/// The comment lines `check-config` prints above the TOML: which file it read (TOML comments,
+/// so the output still parses as a configuration).
+pub fn check_config_header(source: Option<&std::path::Path>) -> String {
+    match source {
+        Some(p) => format!(
+            "# read: {} (then command-line flags)\n",
+            std::fs::canonicalize(p)
+                .unwrap_or_else(|_| p.to_path_buf())
+                .display()
+        ),
+        None => format!(
+            "# read: no file (${} unset, {} absent): built-in defaults, then command-line flags\n",
+            crate::config::CONFIG_ENV,
+            crate::config::SYSTEM_CONFIG
+        ),
+    }
+}
+
 /// `model check FILE`: print the report; an error on any contract violation.
 pub fn model_check(file: &std::path::Path) -> Result<(), Error> {
     let r = crate::nn::model_check(file)?;
@@ -138,8 +159,12 @@ pub fn model_check(file: &std::path::Path) -> Result<(), Error> {
 pub fn main(mut cfg: Config, request: Request) -> Result<ExitCode, Error> {
     match request {
         Request::Run { fly } => run_live_mode(&cfg, fly),
-        Request::CheckConfig => {
-            print!("{}", cfg.to_toml());
+        Request::CheckConfig { source } => {
+            print!(
+                "{}{}",
+                check_config_header(source.as_deref()),
+                cfg.to_toml()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Request::Sim(args) => {

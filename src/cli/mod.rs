@@ -8,7 +8,7 @@ pub mod replay;
 use crate::app::{Error, Request};
 use crate::config::{Config, ConfigError, LogFormat};
 use clap::{Args, Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// quadposnet: neural dead reckoning for quadrotors when GNSS is gone.
@@ -57,6 +57,14 @@ pub enum Command {
     /// Train one model (built with `--features train`).
     #[cfg(feature = "train")]
     Train(crate::train::cli::TrainCli),
+    /// Train one model: not in this build (build with `--features train`).
+    #[cfg(not(feature = "train"))]
+    #[command(disable_help_flag = true)]
+    Train {
+        /// Whatever was given (not parsed: this build cannot train).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
 }
 
 /// `model` subcommands.
@@ -67,16 +75,22 @@ pub enum ModelCommand {
     Check(model::ModelCheckCli),
 }
 
-/// `fly` arguments.
+/// `fly` arguments: exactly one of `--dry-run` and `--live`.
 #[derive(Debug, Clone, Args)]
+#[group(id = "fly_how", required = true, multiple = false, args = ["dry_run", "live"])]
 pub struct FlyArgs {
-    /// Only plan and write the path; send nothing.
+    /// Only plan and write the path (CSV + SVG); send nothing.
     #[arg(long)]
     pub dry_run: bool,
-    /// A preset instead of `[trajectory]`: d4, d5, outdoor-horizontal, outdoor-vertical.
+    /// Run the daemon and fly the trajectory once the vehicle is armed and in GUIDED/OFFBOARD
+    /// (the same as `run --fly`; needs `[trajectory] enabled = true`).
+    #[arg(long)]
+    pub live: bool,
+    /// A preset's shape, size, speed and legs instead of `[trajectory]`'s: d4, d5,
+    /// outdoor-horizontal, outdoor-vertical (heading and envelope stay as configured).
     #[arg(long)]
     pub preset: Option<String>,
-    /// Output directory for trajectory.csv and trajectory.svg.
+    /// Output directory for trajectory.csv and trajectory.svg (--dry-run).
     #[arg(long, default_value = "out/fly")]
     pub out: PathBuf,
     /// Configuration overrides.
@@ -147,33 +161,59 @@ pub fn parse_duration_s(s: &str) -> Result<f64, String> {
 
 /// Parse nothing more: load the configuration, apply the flags, run the subcommand.
 pub fn run(cli: Cli) -> Result<ExitCode, Error> {
-    let mut cfg = cli.load_config()?;
-    let request = cli.request(&mut cfg)?;
+    let (mut cfg, source) = cli.load_config()?;
+    let request = cli.request(&mut cfg, source.as_deref())?;
     crate::app::main(cfg, request)
 }
 
+/// Flying was asked for: the trajectory must be enabled, or the request would do nothing.
+fn needs_trajectory(cfg: &Config, what: &str) -> Result<(), Error> {
+    if cfg.trajectory.enabled {
+        Ok(())
+    } else {
+        Err(Error::Config(ConfigError::Invalid {
+            origin: what.into(),
+            key: "trajectory.enabled".into(),
+            reason: "is false: set it to true to fly the trajectory".into(),
+        }))
+    }
+}
+
 impl Cli {
-    /// The clap-free request, with this command's flags applied to `cfg`.
-    pub fn request(&self, cfg: &mut Config) -> Result<Request, Error> {
+    /// The clap-free request, with this command's flags applied to `cfg` (read from `source`,
+    /// None: the built-in defaults).
+    pub fn request(&self, cfg: &mut Config, source: Option<&Path>) -> Result<Request, Error> {
         Ok(match &self.command {
             Command::Run(o) => {
                 o.apply(cfg)?;
+                if o.fly {
+                    needs_trajectory(cfg, "run --fly")?;
+                }
                 Request::Run { fly: o.fly }
             }
             Command::CheckConfig(o) => {
                 o.apply(cfg)?;
-                Request::CheckConfig
+                Request::CheckConfig {
+                    source: source.map(Path::to_path_buf),
+                }
             }
             Command::Replay(args) => Request::Replay(args.to_request()),
             Command::Fly(args) => {
                 args.overrides.apply(cfg)?;
+                if let Some(name) = &args.preset {
+                    cfg.trajectory
+                        .apply_preset(name)
+                        .ok_or_else(|| Error::UnknownPreset(name.clone()))?;
+                    cfg.validate("--preset")?;
+                }
                 if args.dry_run {
                     Request::FlyDryRun {
-                        preset: args.preset.clone(),
+                        preset: None,
                         out: args.out.clone(),
                     }
                 } else {
-                    // the same as `run --fly`: the daemon, flying once armed and in GUIDED/OFFBOARD
+                    // --live: the same as `run --fly`, with the preset applied
+                    needs_trajectory(cfg, "fly --live")?;
                     Request::Run { fly: true }
                 }
             }
@@ -188,12 +228,21 @@ impl Cli {
             }
             #[cfg(feature = "train")]
             Command::Train(t) => Request::Train(t.clone()),
+            #[cfg(not(feature = "train"))]
+            Command::Train { .. } => {
+                return Err(Error::Usage(
+                    "this binary was built without training: build it with \
+                     `cargo build --release --features train` (burn, CPU), then run \
+                     `target/release/quadposnet train ...` (docs/train-your-vehicle.md)"
+                        .into(),
+                ))
+            }
         })
     }
 
-    /// Load the configuration file and apply the global flags.
-    pub fn load_config(&self) -> Result<Config, ConfigError> {
-        let (mut cfg, _) = Config::load(self.config.as_deref())?;
+    /// Load the configuration file and apply the global flags; also the file it came from.
+    pub fn load_config(&self) -> Result<(Config, Option<PathBuf>), ConfigError> {
+        let (mut cfg, source) = Config::load(self.config.as_deref())?;
         if let Some(l) = &self.log_level {
             cfg.log.level = l.clone();
         }
@@ -201,7 +250,7 @@ impl Cli {
             cfg.log.format = f;
         }
         cfg.validate("command line")?;
-        Ok(cfg)
+        Ok((cfg, source))
     }
 }
 

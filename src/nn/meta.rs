@@ -174,10 +174,28 @@ pub fn sidecar_path(onnx: &Path) -> PathBuf {
 impl ModelMeta {
     /// Reads and validates the sidecar of `onnx`.
     pub fn load_for(onnx: &Path) -> Result<Self, ModelError> {
+        // the file the user named comes first: a missing model is not a missing sidecar
+        if let Err(source) = std::fs::metadata(onnx) {
+            return Err(ModelError::Io {
+                path: onnx.to_path_buf(),
+                source,
+            });
+        }
         let path = sidecar_path(onnx);
-        let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io {
-            path: path.clone(),
-            source,
+        let text = std::fs::read_to_string(&path).map_err(|source| match source.kind() {
+            std::io::ErrorKind::NotFound => ModelError::Meta {
+                path: path.clone(),
+                msg: format!(
+                    "missing: every model needs its metadata sidecar beside it ({} for {}; \
+                     models/README.md, \"the ONNX contract\")",
+                    path.display(),
+                    onnx.display()
+                ),
+            },
+            _ => ModelError::Io {
+                path: path.clone(),
+                source,
+            },
         })?;
         let m: ModelMeta = toml::from_str(&text).map_err(|e| ModelError::Meta {
             path: path.clone(),

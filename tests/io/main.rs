@@ -5,6 +5,7 @@
 #[path = "../link_support/mod.rs"]
 mod link_support;
 
+mod cli_messages;
 mod link_reconnect;
 mod packaging;
 mod serial_pty;
