@@ -44,7 +44,7 @@ cargo test --all-targets --locked
 
 echo "== training pipeline (feature train): tiny train -> ONNX export -> tract, burn/tract parity"
 cargo clippy --locked --features train --lib --tests -- -D warnings
-cargo test --locked --features train --test models_pipeline
+cargo test --locked --features train --test models_pipeline --test docs_commands
 
 echo "== SITL closed loop: the release daemon flying a real ArduCopter 4.5.5 SITL (needs ../shared)"
 # The short case (15 s outage at speed-up 4) everywhere; on a developer machine (CI unset) also
