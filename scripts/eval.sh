@@ -4,8 +4,8 @@
 # reproduction test. Needs the shared data ($QUADPOSNET_SHARED/data, default ../shared/data).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --example models_cli
-target/release/examples/models_cli eval --dataset d2,d3,cf --arch quadnet,sh,mh --seeds 3 \
+cargo build --release
+target/release/quadposnet eval --dataset d2,d3,cf --arch quadnet,sh,mh --seeds 3 \
   --out models/plots
 mv models/plots/results.md models/results.md
 # PNG copies of the SVG plots, when librsvg's converter is installed (apt-get install librsvg2-bin).

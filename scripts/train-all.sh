@@ -16,11 +16,11 @@ JOBS=${JOBS:-2}
 FORCE=${FORCE:-0}
 # FRAME=heading trains SH/MH on heading-frame Δp into models/<ds>-<arch>-heading-s<seed>.onnx.
 FRAME=${FRAME:-ned}
-cargo build --release --features train --example models_cli
+cargo build --release --features train
 # Run a private copy so rebuilding during a long run cannot swap the binary under us.
 mkdir -p target/train-bin
-cp target/release/examples/models_cli "target/train-bin/models_cli-$$"
-BIN="target/train-bin/models_cli-$$"
+cp target/release/quadposnet "target/train-bin/quadposnet-$$"
+BIN="target/train-bin/quadposnet-$$"
 LOCKS=target/train-locks
 mkdir -p "$LOCKS"
 worker() {

@@ -258,3 +258,77 @@ fn the_qgc_actions_file_sends_our_commands_to_our_component() {
         .collect();
     assert_eq!(cmds, want);
 }
+
+/// Repository paths a document cites (in `code` or a link target), without placeholders.
+fn cited_paths(text: &str) -> Vec<String> {
+    const ROOTS: [&str; 12] = [
+        "src/",
+        "scripts/",
+        "tests/",
+        "docs/",
+        "models/",
+        "packaging/",
+        "config/",
+        "data/",
+        "examples/",
+        "fuzz/",
+        "benches/",
+        ".ci/",
+    ];
+    let mut out = Vec::new();
+    let mut push = |raw: &str| {
+        let p = raw
+            .trim_start_matches("./")
+            .trim_start_matches("../")
+            .split(['#', ' ', ':', ')', ','])
+            .next()
+            .unwrap_or("")
+            .trim_end_matches(['.', '/']);
+        let placeholder = p.contains(['*', '<', '>', '{', '$', '…', '?', '['])
+            || p.contains("NNN")
+            || p.contains("...");
+        if ROOTS.iter().any(|r| p.starts_with(r)) && !placeholder {
+            out.push(p.to_string());
+        }
+    };
+    for (i, chunk) in text.split('`').enumerate() {
+        if i % 2 == 1 {
+            for w in chunk.split_whitespace() {
+                push(w);
+            }
+        }
+    }
+    for part in text.split("](").skip(1) {
+        push(part);
+    }
+    out
+}
+
+#[test]
+fn every_repository_file_a_document_cites_exists() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut missing = Vec::new();
+    for f in docs() {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let dir = f.parent().unwrap();
+        for p in cited_paths(&text) {
+            // files the reader makes by following the document
+            const READERS_OWN: [&str; 2] = ["models/myquad-mh-s0.onnx", "models/mine.onnx"];
+            // relative to the repository root, or to the document (links)
+            if !root.join(&p).exists()
+                && !dir.join(&p).exists()
+                && !READERS_OWN.contains(&p.as_str())
+            {
+                missing.push(format!("{}: {p}", f.strip_prefix(root).unwrap().display()));
+            }
+        }
+    }
+    missing.sort();
+    missing.dedup();
+    assert!(
+        missing.is_empty(),
+        "{} cited files not in the repository:\n{}",
+        missing.len(),
+        missing.join("\n")
+    );
+}

@@ -124,16 +124,28 @@ pub struct DemoReport {
     pub files: Vec<PathBuf>,
 }
 
+/// Where the installers put the models' folder: `<prefix>/share/quadposnet` beside the
+/// binary's `<prefix>/bin`, and the packaged `/usr/share/quadposnet`.
+pub const INSTALLED_SHARE: &str = "/usr/share/quadposnet";
+
 /// Find the model: the flag, else the first of [`DEFAULT_MODELS`] in the working directory,
-/// else in the source tree.
+/// the installed share folder (next to the binary's prefix, then [`INSTALLED_SHARE`]), or the
+/// source tree.
 pub fn resolve_model(flag: Option<&Path>) -> Result<PathBuf, DemoError> {
     if let Some(p) = flag {
         return Ok(p.to_path_buf());
     }
-    let roots = [
-        PathBuf::from("."),
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")),
-    ];
+    let beside_binary = std::env::current_exe()
+        .ok()
+        .and_then(|exe| Some(exe.parent()?.parent()?.join("share/quadposnet")));
+    let roots: Vec<PathBuf> = [Some(PathBuf::from(".")), beside_binary]
+        .into_iter()
+        .flatten()
+        .chain([
+            PathBuf::from(INSTALLED_SHARE),
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")),
+        ])
+        .collect();
     for m in DEFAULT_MODELS {
         for r in &roots {
             let p = r.join(m);
@@ -143,7 +155,8 @@ pub fn resolve_model(flag: Option<&Path>) -> Result<PathBuf, DemoError> {
         }
     }
     Err(DemoError::Model(format!(
-        "none of {} found (run from the repository root or pass --model FILE)",
+        "none of {} found in ., {INSTALLED_SHARE} or the source tree (run from the \
+         repository root or pass --model FILE)",
         DEFAULT_MODELS.join(", ")
     )))
 }
@@ -660,5 +673,6 @@ pub fn run_demo(args: &DemoArgs) -> Result<DemoReport, DemoError> {
         .unwrap_or_else(|| path.display().to_string());
     let r = run_demo_with(args, reg, &name)?;
     print!("{}", summary(&r));
+    println!("  model file: {}", path.display());
     Ok(r)
 }

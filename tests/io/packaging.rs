@@ -351,6 +351,22 @@ fn install_script_stages_a_complete_tree_and_uninstalls() {
             installed.model.path,
             Path::new("/usr/share/quadposnet/models/default.onnx")
         );
+        // the installed `demo`, run away from the source tree, finds the installed models
+        let away = tempfile::tempdir().unwrap();
+        let out = std::process::Command::new(&bin)
+            .current_dir(away.path())
+            .args(["demo", "--fast", "--out", "demo-out"])
+            .env_remove("QUADPOSNET_CONFIG")
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{out:?}");
+        let used = models.join("d3-sh-s2.onnx");
+        assert!(
+            stdout.contains(&format!("model file: {}", used.display())),
+            "the installed demo did not use {}: {stdout}",
+            used.display()
+        );
     }
 
     // Idempotent: a second run leaves the same tree.
