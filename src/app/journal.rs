@@ -137,6 +137,7 @@ pub fn log_event(ev: &Event) {
             dropped,
             "{ev}"
         ),
+        Event::ModelMisfit { misfit } => at_level!(level, event, misfit = %misfit, "{ev}"),
         Event::ParamSet {
             name,
             value,

@@ -238,6 +238,11 @@ pub enum Event {
         /// Why.
         reason: CommandRefusal,
     },
+    /// The model does not fit the IMU stream (another IMU, or a slower rate): said once.
+    ModelMisfit {
+        /// How.
+        misfit: crate::engine::model_fit::Misfit,
+    },
     /// A ground station set one of our parameters.
     ParamSet {
         /// Parameter name.
@@ -300,6 +305,7 @@ impl Event {
             | Event::TrajectoryRefused { .. }
             | Event::CommandRefused { .. }
             | Event::ParamRefused { .. }
+            | Event::ModelMisfit { .. }
             | Event::FramesRefused { .. } => Warn,
             Event::GnssChanged { to, .. } => match to {
                 GnssState::Lost => Warn,
@@ -342,6 +348,7 @@ impl Event {
             Event::CommandRefused { .. } => "command_refused",
             Event::FramesRefused { .. } => "frames_refused",
             Event::ParamSet { .. } => "param_set",
+            Event::ModelMisfit { .. } => "model_misfit",
             Event::ParamRefused { .. } => "param_refused",
         }
     }
@@ -457,6 +464,7 @@ impl std::fmt::Display for Event {
                      ({dropped} dropped since the last report)"
                 )
             }
+            Event::ModelMisfit { misfit } => write!(f, "model: {misfit}"),
             Event::ParamSet {
                 name,
                 value,

@@ -17,19 +17,24 @@
 
 pub mod authority;
 pub mod calib;
+mod commands;
 pub mod dr;
 pub mod dr_filter;
 pub mod drag;
 pub mod event;
 pub mod flight;
+mod flying;
 pub mod gnss;
+pub mod model_fit;
 pub mod nav;
 pub mod params;
 pub mod plausibility;
 pub mod px4;
 pub mod rates;
+mod recovery;
 pub mod regressor;
 pub mod switching;
+mod telemetry;
 pub mod time;
 pub mod trajectory;
 pub mod types;
@@ -229,6 +234,8 @@ pub struct Engine {
     gps_failure_said: bool,
     /// When the switch back to GPS was asked for (the EKF settles in the GNSS frame after it).
     back_on_gps_us: Option<u64>,
+    /// The model against the IMU stream (None without a model or its provenance).
+    model_fit: Option<model_fit::ModelFit>,
 }
 
 /// After the switch back to GPS the EKF's flags and the GNSS jump check wait this long, µs: the
@@ -241,6 +248,10 @@ const RESELECT_RETRY_US: u64 = 5_000_000;
 impl Engine {
     /// A new engine; without a regressor it tracks and reports but cannot dead-reckon.
     pub fn new(cfg: EngineConfig, regressor: Option<Box<dyn Regressor>>) -> Self {
+        let model_fit = regressor
+            .as_ref()
+            .and_then(|r| r.trained_on())
+            .map(model_fit::ModelFit::new);
         let mut flight = FlightRunner::new(cfg.flight.clone());
         let plausibility = cfg.plausibility;
         if cfg.fly_when_ready {
@@ -276,14 +287,8 @@ impl Engine {
             extnav_failure_said: false,
             gps_failure_said: false,
             back_on_gps_us: None,
+            model_fit,
         }
-    }
-
-    fn say(&mut self, severity: Severity, text: String) {
-        if self.texts.len() >= 8 {
-            self.texts.pop_front(); // keep the newest when flooded
-        }
-        self.texts.push_back((severity, text));
     }
 
     /// Advance to receive time `t_us` with one input; append outputs to `out`.
@@ -306,6 +311,10 @@ impl Engine {
             Input::Attitude(a) => self.nav.on_attitude(t_us, a),
             Input::Imu(s) => {
                 self.plausibility.on_imu(t_us, s);
+                if let Some(m) = self.model_fit.as_mut().and_then(|f| f.on_imu(s)) {
+                    self.say(Severity::Warning, m.short());
+                    out.push(Output::Event(Event::ModelMisfit { misfit: m }));
+                }
                 if let Some(Err(e)) = self.nav.on_imu(t_us, s) {
                     out.push(Output::Event(Event::WindowDropped {
                         error: e.to_string(),
@@ -450,494 +459,9 @@ impl Engine {
         }
     }
 
-    fn step_denial(&mut self, t_us: u64, first_us: u64) -> Vec<GnssTransition> {
-        let mut tr = Vec::new();
-        if self.first_t_us.is_none() {
-            return tr;
-        }
-        if let Some(d) = self.cfg.deny {
-            let rel = t_us - first_us;
-            if !self.deny_started && rel >= d.from_us {
-                self.deny_started = true;
-                tr.extend(self.gnss.set_denied(t_us, true));
-            }
-            if let Some(u) = d.until_us {
-                if self.deny_started && !self.deny_lifted && rel >= u {
-                    self.deny_lifted = true;
-                    tr.extend(self.gnss.set_denied(t_us, false));
-                }
-            }
-        }
-        tr
-    }
-
-    fn on_command(
-        &mut self,
-        t_us: u64,
-        c: &CommandIn,
-        out: &mut Vec<Output>,
-    ) -> Vec<GnssTransition> {
-        let mut tr = Vec::new();
-        if let Err(reason) = self.cfg.commands.check(c) {
-            out.push(Output::Event(Event::CommandRefused {
-                command: c.command,
-                from_system: c.from_system,
-                from_component: c.from_component,
-                reason,
-            }));
-            let why = match reason {
-                CommandRefusal::UnknownSender => "unknown sender",
-                CommandRefusal::Unsigned => "unsigned",
-            };
-            self.say(
-                Severity::Warning,
-                format!(
-                    "QPN: cmd {} from {}/{} refused: {why}",
-                    c.command, c.from_system, c.from_component
-                ),
-            );
-            out.push(Output::Ack {
-                to_system: c.from_system,
-                to_component: c.from_component,
-                command: c.command,
-                result: 2, // MAV_RESULT_DENIED
-            });
-            return tr;
-        }
-        let result = match c.command {
-            CMD_DENY_GNSS => {
-                tr.extend(self.deny_gnss(t_us, c.params[0] >= 0.5));
-                0
-            }
-            CMD_APPROVE_SWITCH_BACK if self.awaiting_approval => {
-                self.awaiting_approval = false;
-                self.begin_switch_back(t_us, c.params[0] < 0.5, out);
-                0
-            }
-            CMD_APPROVE_SWITCH_BACK => 1, // temporarily rejected: nothing to approve
-            CMD_TRAJECTORY => {
-                let ctx = self.flight_context(t_us);
-                let mut fo = Vec::new();
-                if c.params[0] >= 0.5 {
-                    self.flight.command_start(&ctx, &mut fo);
-                } else {
-                    self.flight.command_stop(&ctx, &mut fo);
-                }
-                let refused = fo.iter().any(|o| matches!(o, FlightOutput::Refused(_)));
-                self.flight_outputs(fo, out);
-                if refused {
-                    4 // failed: the reason went out as STATUSTEXT
-                } else {
-                    0
-                }
-            }
-            _ => 3, // unsupported
-        };
-        out.push(Output::Ack {
-            to_system: c.from_system,
-            to_component: c.from_component,
-            command: c.command,
-            result,
-        });
-        tr
-    }
-
-    /// Deny GNSS to the daemon (or lift the denial) on the ground station's word.
-    fn deny_gnss(&mut self, t_us: u64, deny: bool) -> Option<GnssTransition> {
-        self.say(
-            Severity::Notice,
-            if deny {
-                "QPN: GNSS denied by GCS"
-            } else {
-                "QPN: GNSS denial lifted"
-            }
-            .into(),
-        );
-        self.gnss.set_denied(t_us, deny)
-    }
-
-    fn on_gnss_transition(&mut self, t_us: u64, tr: GnssTransition, out: &mut Vec<Output>) {
-        out.push(Output::Event(Event::from(&tr)));
-        match tr.to {
-            GnssState::Lost => {
-                let why = tr.reason.map(|r| format!("{r:?}")).unwrap_or_default();
-                match self.nav.mode() {
-                    NavMode::Tracking => {
-                        let last_good = self.gnss.last_good_fix().copied();
-                        if self.nav.start_dead_reckoning(t_us, last_good) {
-                            self.dr_started_us = Some(t_us);
-                            self.state = DaemonState::Active;
-                            self.say(Severity::Warning, format!("QPN: GNSS lost ({why}), DR on"));
-                            if self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot) {
-                                self.request_source(t_us, SourceSet::ExtNav, out);
-                            }
-                        } else {
-                            self.state = DaemonState::Critical;
-                            let what = if self.nav.has_model() {
-                                "no EKF pos"
-                            } else {
-                                "no model"
-                            };
-                            self.say(Severity::Critical, format!("QPN: GNSS lost, {what}: no DR"));
-                        }
-                    }
-                    NavMode::Blending => {
-                        self.nav.resume_dead_reckoning();
-                        self.awaiting_approval = false;
-                        self.say(Severity::Warning, format!("QPN: GNSS lost again ({why})"));
-                    }
-                    NavMode::DeadReckoning => {}
-                }
-            }
-            GnssState::Recovering => {
-                self.say(Severity::Notice, "QPN: GNSS back, checking".into());
-            }
-            GnssState::Healthy if self.nav.mode() == NavMode::DeadReckoning => {
-                match self.cfg.recovery {
-                    RecoveryPolicy::Hold => {
-                        self.awaiting_approval = true;
-                        let ofs = self
-                            .gnss
-                            .last_good_fix()
-                            .and_then(|f| self.nav.gnss_offset(t_us, &f.1))
-                            .map(|o| o[0].hypot(o[1]));
-                        self.say(
-                            Severity::Warning,
-                            format!("QPN: GNSS ok, ofs {}, hold: cmd 31012", fmt_m(ofs)),
-                        );
-                    }
-                    // nothing sound to blend from once untrusted: switch at once
-                    RecoveryPolicy::Blend => self.begin_switch_back(t_us, self.untrusted, out),
-                    RecoveryPolicy::Immediate => self.begin_switch_back(t_us, true, out),
-                }
-            }
-            GnssState::Healthy => {
-                if self.state == DaemonState::Critical && self.nav.mode() == NavMode::Tracking {
-                    self.state = DaemonState::Standby;
-                }
-                if tr.from == GnssState::Waiting
-                    && self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot)
-                {
-                    // After a daemon restart (e.g. mid-trial) the EKF may still be on set 2,
-                    // fed by nothing sound: with GNSS good, make sure it is on GPS.
-                    self.request_source(t_us, SourceSet::Gps, out);
-                }
-                if tr.from != GnssState::Waiting && tr.from != GnssState::Degraded {
-                    self.say(Severity::Info, "QPN: GNSS healthy".into());
-                }
-            }
-            _ => {}
-        }
-    }
-
-    fn begin_switch_back(&mut self, t_us: u64, immediate: bool, out: &mut Vec<Output>) {
-        let Some(fix) = self.gnss.last_good_fix().map(|f| f.1) else {
-            return;
-        };
-        let ofs = self.nav.start_recovery(t_us, &fix, immediate);
-        self.say(
-            Severity::Warning,
-            format!(
-                "QPN: GNSS back, ofs {} {}",
-                fmt_m(ofs),
-                if immediate || self.nav.mode() == NavMode::Tracking {
-                    "switch"
-                } else {
-                    "blend"
-                }
-            ),
-        );
-        if self.nav.mode() == NavMode::Tracking {
-            self.end_dead_reckoning(t_us, out);
-        }
-    }
-
-    fn step_blend(&mut self, t_us: u64, dt_s: f64, out: &mut Vec<Output>) {
-        if self.nav.mode() != NavMode::Blending {
-            return;
-        }
-        let live = self
-            .gnss
-            .last_good_fix()
-            .and_then(|f| self.nav.gnss_offset(t_us, &f.1));
-        if self.nav.advance_blend(dt_s, live) {
-            self.nav.finish_recovery();
-            self.end_dead_reckoning(t_us, out);
-        }
-    }
-
-    /// Do no harm: once dead reckoning cannot be trusted (σ over the limit, or the network
-    /// disagreeing with the IMU window after window), say so and — by default — stop the VPE,
-    /// so the autopilot's own failsafe acts as it would without the daemon.
-    fn check_trust(&mut self, t_us: u64, out: &mut Vec<Output>) {
-        if self.nav.mode() == NavMode::Tracking {
-            self.untrusted = false;
-            self.sigma_over_since_us = None;
-            return;
-        }
-        if self.untrusted {
-            return;
-        }
-        let sigma = self.nav.sigma_h_m(t_us);
-        let run = self.nav.stats().disagreement_run;
-        // σ must stay over the limit for a second: one window's widening is no verdict
-        let since = if sigma > self.cfg.untrusted_sigma_m {
-            *self.sigma_over_since_us.get_or_insert(t_us)
-        } else {
-            self.sigma_over_since_us = None;
-            u64::MAX
-        };
-        let speed = self
-            .nav
-            .filter()
-            .velocity_ne_mps()
-            .map(|v| v[0].hypot(v[1]));
-        self.plausibility.on_speed(t_us, speed);
-        let implausible = self.plausibility.verdict(t_us);
-        let (reason, why) = if t_us.saturating_sub(since) >= 1_000_000 && since != u64::MAX {
-            (UntrustReason::SigmaOverLimit, format!("sigma {sigma:.0}m"))
-        } else if run >= self.cfg.untrusted_windows {
-            (UntrustReason::ModelVsImu, "model vs IMU".to_string())
-        } else if let Some(Implausible::ImuClipping { share }) = implausible {
-            (
-                UntrustReason::ImuClipping,
-                format!("IMU clipping {:.0}%", share * 100.0),
-            )
-        } else if let Some(Implausible::Speed { speed_mps }) = implausible {
-            (
-                UntrustReason::ImplausibleSpeed,
-                format!("speed {speed_mps:.0}m/s"),
-            )
-        } else {
-            return;
-        };
-        self.untrusted = true;
-        self.state = DaemonState::Critical;
-        out.push(Output::Event(Event::DeadReckoningUntrusted {
-            reason,
-            sigma_h_m: sigma,
-            disagreeing_windows: run,
-        }));
-        let action = if self.cfg.stop_when_untrusted {
-            "VPE stopped"
-        } else {
-            "VPE kept"
-        };
-        self.say(
-            Severity::Critical,
-            format!("QPN: DR untrusted ({why}), {action}"),
-        );
-    }
-
     /// True while dead reckoning is judged untrusted (VPE withheld by default).
     pub fn untrusted(&self) -> bool {
         self.untrusted
-    }
-
-    fn end_dead_reckoning(&mut self, t_us: u64, out: &mut Vec<Output>) {
-        self.dr_started_us = None;
-        self.reselect = None;
-        self.extnav_failure_said = false;
-        self.back_on_gps_us = Some(t_us);
-        self.state = DaemonState::Standby;
-        if self.vehicle.autopilot() == Some(AutopilotKind::ArduPilot) {
-            self.request_source(t_us, SourceSet::Gps, out);
-        }
-    }
-
-    fn request_source(&mut self, t_us: u64, set: SourceSet, out: &mut Vec<Output>) {
-        if let Some((cmd, ev)) = self.switcher.request(t_us, set) {
-            out.push(Output::Command(cmd));
-            out.push(Output::Event(ev.into()));
-        }
-    }
-
-    /// On ArduPilot, put the EKF on the source set it should be on when that is due: ExtNav
-    /// while dead reckoning (after a reboot, once the new EKF runs; after a failed switch),
-    /// GPS while tracking (after a failed switch back), every few seconds until confirmed.
-    fn step_reselect(&mut self, t_us: u64, out: &mut Vec<Output>) {
-        let Some((at, set)) = self.reselect else {
-            return;
-        };
-        let wanted = match set {
-            SourceSet::ExtNav => self.nav.mode() != NavMode::Tracking,
-            SourceSet::Gps => self.nav.mode() == NavMode::Tracking,
-        };
-        if !wanted || self.vehicle.autopilot() != Some(AutopilotKind::ArduPilot) {
-            self.reselect = None;
-            return;
-        }
-        let idle = matches!(
-            self.switcher.state(),
-            SwitchState::Idle | SwitchState::Failed(_) | SwitchState::Confirmed(_)
-        ) && self.switcher.state() != SwitchState::Confirmed(set);
-        if t_us >= at && self.ekf_alive && idle {
-            self.reselect = None;
-            self.request_source(t_us, set, out);
-        }
-    }
-
-    fn on_switch_event(&mut self, t_us: u64, ev: SwitchEvent, out: &mut Vec<Output>) {
-        out.push(Output::Event(ev.into()));
-        match ev {
-            SwitchEvent::Confirmed(SourceSet::ExtNav) => {
-                self.extnav_failure_said = false;
-                self.say(Severity::Info, "QPN: EKF on ExtNav (set 2)".into())
-            }
-            SwitchEvent::Confirmed(SourceSet::Gps) => {
-                self.gps_failure_said = false;
-                self.say(Severity::Info, "QPN: EKF on GPS (set 1)".into())
-            }
-            SwitchEvent::Refused(s, r) => self.say(
-                Severity::Critical,
-                format!("QPN: set {} refused ({r})", s as u8),
-            ),
-            SwitchEvent::Failed(SourceSet::ExtNav) => {
-                if self.nav.mode() != NavMode::Tracking {
-                    self.reselect = Some((t_us + RESELECT_RETRY_US, SourceSet::ExtNav));
-                }
-                if !self.extnav_failure_said {
-                    self.extnav_failure_said = true;
-                    self.say(
-                        Severity::Critical,
-                        "QPN: EKF not on set 2: check VISO/EK3_SRC2".into(),
-                    );
-                }
-            }
-            SwitchEvent::Failed(SourceSet::Gps) => {
-                if self.nav.mode() == NavMode::Tracking {
-                    self.reselect = Some((t_us + RESELECT_RETRY_US, SourceSet::Gps));
-                }
-                if !self.gps_failure_said {
-                    self.gps_failure_said = true;
-                    self.say(
-                        Severity::Critical,
-                        "QPN: EKF not on set 1 (GPS) yet: retrying".into(),
-                    );
-                }
-            }
-            SwitchEvent::Sent(..) => {}
-        }
-    }
-
-    fn flight_context(&self, t_us: u64) -> FlightContext {
-        let dr_ok = self.nav.mode() != NavMode::Tracking;
-        FlightContext {
-            t_us,
-            heartbeat: if self.vehicle.connected() {
-                self.vehicle.heartbeat().copied()
-            } else {
-                None
-            },
-            autopilot: self.vehicle.autopilot(),
-            position: self.nav.ekf_position(),
-            yaw_rad: self.nav.yaw_rad(),
-            estimate_ok: self.gnss.usable() || dr_ok,
-            dead_reckoning: dr_ok,
-            sigma_h_m: self.nav.sigma_h_m(t_us),
-            time_scale: 1.0 / self.nav.sensor_clock_rate(),
-        }
-    }
-
-    fn step_flight(&mut self, t_us: u64, input: &Input, out: &mut Vec<Output>) {
-        if *self.flight.state() == flight::FlightState::Idle {
-            // an idle runner neither aborts nor steps: skip building its context (σ and the
-            // residual RMS) on every input
-            return;
-        }
-        let ctx = self.flight_context(t_us);
-        let mut fo = Vec::new();
-        match input {
-            Input::RcOverride => self.flight.abort(&ctx, StopReason::RcOverride, &mut fo),
-            Input::Link(LinkEvent::Down) => self.flight.abort(&ctx, StopReason::LinkLost, &mut fo),
-            _ => {}
-        }
-        self.flight.step(&ctx, &mut fo);
-        self.flight_outputs(fo, out);
-    }
-
-    fn flight_outputs(&mut self, fo: Vec<FlightOutput>, out: &mut Vec<Output>) {
-        for o in fo {
-            match o {
-                FlightOutput::Setpoint(s) => out.push(Output::Setpoint(s)),
-                FlightOutput::Started(d) => {
-                    out.push(Output::Event(Event::TrajectoryStarted { duration_s: d }));
-                    self.say(
-                        Severity::Notice,
-                        if d > 0.0 {
-                            format!("QPN: trajectory start, {d:.0}s")
-                        } else {
-                            "QPN: trajectory primed, set OFFBOARD".into()
-                        },
-                    );
-                }
-                FlightOutput::Refused(r) => {
-                    out.push(Output::Event(Event::TrajectoryRefused {
-                        reason: r.to_string(),
-                    }));
-                    self.say(Severity::Warning, format!("QPN: traj refused: {r}"));
-                }
-                FlightOutput::Stopped(r) => {
-                    out.push(Output::Event(Event::TrajectoryStopped { reason: r }));
-                    let sev = if r == StopReason::Finished {
-                        Severity::Notice
-                    } else {
-                        Severity::Warning
-                    };
-                    self.say(sev, format!("QPN: traj stop: {r:?}"));
-                }
-            }
-        }
-    }
-
-    fn push_telemetry(&mut self, t_us: u64, out: &mut Vec<Output>) {
-        let st = self.status();
-        out.push(Output::NamedValue {
-            name: "QPN_DRT".into(),
-            value: st.dr_time_s as f32,
-        });
-        out.push(Output::NamedValue {
-            name: "QPN_SIG".into(),
-            value: st.sigma_h_m as f32,
-        });
-        if let Some(r) = st.residual_rms_m {
-            out.push(Output::NamedValue {
-                name: "QPN_RES".into(),
-                value: r as f32,
-            });
-        }
-        let [bn, be] = self.nav.velocity_bias_mps();
-        if self.nav.has_model() {
-            out.push(Output::NamedValue {
-                name: "QPN_BIAS".into(),
-                value: bn.hypot(be) as f32,
-            });
-        }
-        if self.nav.mode() == NavMode::Blending {
-            out.push(Output::NamedValue {
-                name: "QPN_OFS".into(),
-                value: self.nav.blend_offset_m() as f32,
-            });
-        }
-        let _ = t_us;
-    }
-
-    /// A snapshot for logs and summaries.
-    pub fn status(&self) -> EngineStatus {
-        let stats = self.nav.stats();
-        EngineStatus {
-            state: self.state,
-            gnss: self.gnss.state(),
-            nav: self.nav.mode(),
-            dr_time_s: self
-                .dr_started_us
-                .map(|s| self.last_t_us.saturating_sub(s) as f64 * 1e-6)
-                .unwrap_or(0.0),
-            sigma_h_m: self.nav.sigma_h_m(self.last_t_us),
-            residual_rms_m: self.nav.residual_rms_m(),
-            windows: stats.windows,
-            failed_windows: stats.failed_windows,
-        }
     }
 
     /// What the vehicle tracker knows.
@@ -969,8 +493,4 @@ impl Engine {
     pub fn state(&self) -> DaemonState {
         self.state
     }
-}
-
-fn fmt_m(v: Option<f64>) -> String {
-    v.map(|m| format!("{m:.1}m")).unwrap_or_else(|| "?".into())
 }

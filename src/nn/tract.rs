@@ -509,4 +509,12 @@ impl Regressor for TractRegressor {
         self.channels = x;
         Ok(Self::to_prediction(self.meta.output, &raw?))
     }
+
+    fn trained_on(&self) -> Option<crate::engine::model_fit::TrainedOn> {
+        Some(crate::engine::model_fit::TrainedOn {
+            imu: self.meta.imu.clone(),
+            dataset: self.meta.dataset.clone(),
+            rate_hz: self.meta.rate_hz,
+        })
+    }
 }

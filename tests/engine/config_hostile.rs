@@ -118,6 +118,8 @@ fn every_sidecar_key_with_every_hostile_value() {
     let text = std::fs::read_to_string(onnx.with_extension("toml")).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("m.onnx");
+    // the sidecar is what is judged; the model file only has to exist
+    std::fs::write(&f, b"").unwrap();
     let ks = keys(&text);
     assert!(ks.len() > 10, "{}", ks.len());
     let (mut accepted, mut refused) = (0, 0);
