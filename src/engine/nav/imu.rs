@@ -1,0 +1,203 @@
+//! The IMU path of the navigator: each sample into the filter and the windower, rotor drag samples, and each complete window through the model into the chain and the filter.
+
+use super::*;
+
+impl Navigator {
+    /// An IMU sample: resample, and run the model when a window completes.
+    pub fn on_imu(
+        &mut self,
+        t_us: u64,
+        s: &ImuSample,
+    ) -> Option<Result<Prediction, RegressorError>> {
+        self.imu_clock.observe(t_us, s.sensor_t_us);
+        let win = self.windower.as_mut()?.push(s);
+        self.propagate_filter(s);
+        Some(self.run_window(&win?))
+    }
+
+    /// Propagate the filter with one sample of the IMU stream the windows use.
+    pub(super) fn propagate_filter(&mut self, s: &ImuSample) {
+        if self.windower.as_ref().and_then(|w| w.source()) != Some(s.source) {
+            return;
+        }
+        let (Some(te), Some((_, att))) = (
+            self.imu_clock.to_engine(s.sensor_t_us),
+            self.attitudes.back(),
+        ) else {
+            return;
+        };
+        let acc = horizontal_accel_ne(s.acc_frd_mps2, att.roll_rad, att.pitch_rad, att.yaw_rad);
+        self.filter.set_time_scale(1.0 / self.sensor_clock_rate());
+        self.filter.propagate(te, acc);
+        let g = level_force_ne(s.acc_frd_mps2, att.yaw_rad);
+        self.drag_sample(s.sensor_t_us, te, g);
+    }
+
+    /// Average the level-frame force into blocks; fit drag while tracking, measure with it
+    /// while dead reckoning.
+    pub(super) fn drag_sample(&mut self, sensor_us: u64, te: u64, g: [f64; 2]) {
+        if !self.cfg.drag.enabled || !g.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let b = self.drag_block.get_or_insert(DragBlock {
+            start_sensor_us: sensor_us,
+            start_engine_us: te,
+            sum_ne: [0.0; 2],
+            n: 0,
+        });
+        if sensor_us < b.start_sensor_us
+            || sensor_us.saturating_sub(b.start_sensor_us) > 4 * self.cfg.drag.block_us
+        {
+            // the clock went back or a gap: start over
+            *b = DragBlock {
+                start_sensor_us: sensor_us,
+                start_engine_us: te,
+                sum_ne: [0.0; 2],
+                n: 0,
+            };
+        }
+        b.sum_ne[0] += g[0];
+        b.sum_ne[1] += g[1];
+        b.n += 1;
+        if sensor_us.saturating_sub(b.start_sensor_us) < self.cfg.drag.block_us {
+            return;
+        }
+        let block = *b;
+        self.drag_block = None;
+        let mean = block.sum_ne.map(|v| v / block.n.max(1) as f64);
+        match self.mode {
+            NavMode::Tracking => {
+                if let Some((rx, p)) = self.last_lpn {
+                    if te.saturating_sub(rx) < 300_000 {
+                        self.drag
+                            .observe(mean, [p.vel_ned_mps[0], p.vel_ned_mps[1]]);
+                    }
+                }
+            }
+            NavMode::DeadReckoning | NavMode::Blending => {
+                if self.cfg.estimator != Estimator::Filter {
+                    return;
+                }
+                if let Some((v, sigma)) = self.drag.velocity(mean) {
+                    match self.filter.drag_update(block.start_engine_us, te, v, sigma) {
+                        Some((_, true)) => self.stats.drag_accepted += 1,
+                        Some((_, false)) => self.stats.drag_rejected += 1,
+                        None => {}
+                    }
+                }
+            }
+        }
+    }
+
+    pub(super) fn run_window(&mut self, win: &TimedWindow) -> Result<Prediction, RegressorError> {
+        let reg = self
+            .regressor
+            .as_mut()
+            .ok_or_else(|| RegressorError::Backend("no model".into()))?;
+        self.stats.windows += 1;
+        let res = reg.predict(&win.window).and_then(|p| {
+            if p.dp_m.iter().all(|v| v.is_finite()) {
+                Ok(p)
+            } else {
+                Err(RegressorError::NonFinite)
+            }
+        });
+        let frame = reg.output_frame();
+        let spec = reg.spec();
+        let t0 = self.imu_clock.to_engine(win.start_sensor_us).unwrap_or(0);
+        let t1 = self.imu_clock.to_engine(win.end_sensor_us).unwrap_or(0);
+        let p = match res {
+            Ok(p) => p,
+            Err(e) => {
+                self.stats.failed_windows += 1;
+                if self.mode != NavMode::Tracking {
+                    self.stats.dr_missing_s += spec.stride as f64 / spec.rate_hz;
+                }
+                self.last_error = Some(e.clone());
+                return Err(e);
+            }
+        };
+        let dp_ned = match frame {
+            OutputFrame::Ned => p.dp_m,
+            OutputFrame::Heading => {
+                let yaw = self.yaw_at(t0).unwrap_or(0.0);
+                let (s, c) = yaw.sin_cos();
+                [
+                    c * p.dp_m[0] - s * p.dp_m[1],
+                    s * p.dp_m[0] + c * p.dp_m[1],
+                    p.dp_m[2],
+                ]
+            }
+        };
+        let span_s = (t1.saturating_sub(t0)) as f64 * 1e-6;
+        // the residual compares the model's own Δp; dead reckoning adds the bias to it (or
+        // applies the online calibration)
+        let dp_raw = dp_ned;
+        let dp_ned = match self.calibration() {
+            Some(c) if span_s > 0.0 => {
+                let v = c.apply([dp_raw[0] / span_s, dp_raw[1] / span_s]);
+                [v[0] * span_s, v[1] * span_s, dp_raw[2]]
+            }
+            _ => {
+                let bias = self.velocity_bias_mps();
+                [
+                    dp_raw[0] + bias[0] * span_s,
+                    dp_raw[1] + bias[1] * span_s,
+                    dp_raw[2],
+                ]
+            }
+        };
+        let m_mps = if span_s > 0.0 {
+            [dp_raw[0] / span_s, dp_raw[1] / span_s]
+        } else {
+            [0.0; 2]
+        };
+        if span_s > 0.0 {
+            self.last_model_velocity_mps = m_mps;
+            self.last_span_s = span_s;
+            self.last_velocity_ned_mps = dp_ned.map(|v| v / span_s);
+        }
+        match self.mode {
+            NavMode::Tracking => {
+                self.pending_residuals.push_back((t0, t1, dp_raw));
+                if self.pending_residuals.len() > 8 {
+                    self.pending_residuals.pop_front();
+                }
+            }
+            NavMode::DeadReckoning | NavMode::Blending => {
+                // One chain: each window's mean velocity Δp/span advances the estimate over the
+                // time since the previous estimate. Overlapping windows then cover every
+                // instant len/stride times with weight stride/len — the integral of velocity,
+                // without the jumps two interleaved `P(t − L) + Δp` chains would show every
+                // stride (ArduPilot takes such jumps in with overshoot).
+                let anchor_t = self.anchor.map(|a| a.t_us).unwrap_or(0);
+                // physical span: the sensor clock's (a sped-up SITL runs it faster than ours)
+                let span_phys_s =
+                    win.end_sensor_us.saturating_sub(win.start_sensor_us) as f64 * 1e-6;
+                if t1 > anchor_t && span_phys_s > 0.0 && self.cfg.estimator == Estimator::Filter {
+                    let sigma = match self.calibrated_window_sigma_m(m_mps, span_s) {
+                        Some(m) => (m.max(0.05) / span_phys_s.max(0.05)).max(0.1),
+                        None => self.window_velocity_sigma_mps(span_phys_s),
+                    };
+                    let v = [dp_ned[0] / span_phys_s, dp_ned[1] / span_phys_s];
+                    if self.filter.window_update(t0, t1, v, sigma).is_some() {
+                        self.stats.disagreement_run = self.filter.disagreement_run();
+                    }
+                }
+                if t1 > anchor_t && span_s > 0.0 {
+                    self.bridge_to(t0);
+                    if let Some((tl, pl)) = self.est_track.last() {
+                        let dt_s = t1.saturating_sub(tl.max(anchor_t)) as f64 * 1e-6;
+                        let k = (dt_s / span_s).min(1.0);
+                        let pos = [0, 1, 2].map(|i| pl[i] + dp_ned[i] * k);
+                        if self.est_track.push(t1, pos) {
+                            self.last_est_us = Some(t1);
+                            self.stats.dr_windows += 1;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(p)
+    }
+}
