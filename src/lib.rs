@@ -19,8 +19,18 @@
 //!   converted here, once.
 //! - [`engine`]: the pure, synchronous core (no tokio, sockets, files or clocks). One entry
 //!   point, [`engine::Engine::step`], driven by timestamped inputs; it reports typed
-//!   [`engine::event::Event`]s (`engine/event.rs`) and never logs.
-//! - [`config`], [`logging`]: configuration, tracing.
+//!   [`engine::event::Event`]s (`engine/event.rs`) and never logs. `mod.rs` holds the
+//!   configuration, the state and `step`; the engine's own parts are `commands.rs` (31010–31012,
+//!   scheduled denial), `params.rs` (the MAVLink parameters), `recovery.rs` (loss, switch,
+//!   blend back, trust), `flying.rs` (the trajectory runner wired in), `telemetry.rs` (texts,
+//!   named values, status), `model_fit.rs` (the model against the stream); its components are
+//!   `nav/` (the navigator: `imu.rs`, `bias.rs`, `blend.rs`, `estimate.rs`), `gnss.rs`,
+//!   `switching.rs`, `flight.rs` and `trajectory.rs`, `rates.rs`, `vehicle.rs`, `authority.rs`,
+//!   `plausibility.rs`, `window.rs`, `dr*.rs`, `drag.rs`, `calib.rs`.
+//! - [`config`]: the configuration, one file per group of sections (`link.rs`: link, mavlink,
+//!   rates; `nav.rs`: gnss, model, vision, calibration, switching; `trajectory.rs`;
+//!   `service.rs`: record, log), each with its own `validate` and conversion to the engine's
+//!   settings. [`logging`]: tracing.
 //! - `train` (feature `train`), [`eval`], [`nn`], [`dataset`], [`report`]: burn training and
 //!   ONNX export, evaluation, tract inference behind the engine's regressor seam (and
 //!   `raw_to_ned`, what a window's output means), flight datasets, SVG plots.
