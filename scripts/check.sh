@@ -24,23 +24,29 @@ export QUADPOSNET_REQUIRE_FAKETIME=1
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 
-echo "== engine purity (no tokio, sockets, files or clocks in src/engine/)"
-if grep -rnE '^\s*(use|extern crate) .*(tokio|mavlink)|std::net|std::fs|Instant::|SystemTime|std::thread|tokio::' src/engine/ | grep -v '^[^:]*:[0-9]*:\s*//'; then
-    echo "src/engine/ must stay pure: the lines above break the rule" >&2
+echo "== engine purity: the engine is its own crate (crates/engine)"
+# Its Cargo.toml lists no async or I/O crate (so the compiler refuses tokio, mavlink, sockets
+# from crates), and crates/engine/clippy.toml makes clippy refuse std's clocks, files, sockets,
+# threads and environment (the workspace clippy below runs with -D warnings). Here: that the
+# dependency list stays so.
+engine_deps=$(cargo metadata --locked --format-version 1 --no-deps |
+    python3 -c 'import json,sys; m=json.load(sys.stdin); print(" ".join(sorted(d["name"] for p in m["packages"] if p["name"]=="quadposnet-engine" for d in p["dependencies"] if d["kind"] is None)))')
+if [ "$engine_deps" != "nalgebra serde" ]; then
+    echo "crates/engine depends on: $engine_deps (allowed: nalgebra serde); the core must stay pure" >&2
     exit 1
 fi
 
 echo "== one clock (the wall clock is read only in src/io/clock.rs, once)"
-if grep -rnE 'SystemTime|UNIX_EPOCH|chrono::(Utc|Local)::now' src/ | grep -v '^src/io/clock.rs:' | grep -v '^[^:]*:[0-9]*:\s*//'; then
+if grep -rnE 'SystemTime|UNIX_EPOCH|chrono::(Utc|Local)::now' src/ crates/*/src/ | grep -v '^src/io/clock.rs:' | grep -v '^[^:]*:[0-9]*:\s*//'; then
     echo "the daemon decides on one monotonic clock (src/io/clock.rs): the lines above read the wall clock" >&2
     exit 1
 fi
 
-echo "== cargo clippy --all-targets -D warnings"
-cargo clippy --all-targets --locked -- -D warnings
+echo "== cargo clippy --workspace --all-targets -D warnings"
+cargo clippy --workspace --all-targets --locked -- -D warnings
 
 echo "== cargo test"
-cargo test --all-targets --locked
+cargo test --workspace --all-targets --locked
 
 echo "== training pipeline (feature train): tiny train -> ONNX export -> tract, burn/tract parity"
 cargo clippy --locked --features train --lib --tests -- -D warnings

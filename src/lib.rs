@@ -17,9 +17,11 @@
 //!   counters. Live mode, replay, the simulator's lock-step and the scorer all use it.
 //! - [`mav`]: MAVLink framing and the translation MAVLink ⇄ engine types. Units and frames are
 //!   converted here, once.
-//! - [`engine`]: the pure, synchronous core (no tokio, sockets, files or clocks). One entry
+//! - [`engine`]: the pure, synchronous core, its own crate (`crates/engine`, re-exported here):
+//!   no tokio, sockets, files or clocks — its dependencies are nalgebra and serde, and its
+//!   `clippy.toml` refuses std's clocks, files, sockets and threads. One entry
 //!   point, [`engine::Engine::step`], driven by timestamped inputs; it reports typed
-//!   [`engine::event::Event`]s (`engine/event.rs`) and never logs. `mod.rs` holds the
+//!   [`engine::event::Event`]s (`engine/event.rs`) and never logs. `lib.rs` holds the
 //!   configuration, the state and `step`; the engine's own parts are `commands.rs` (31010–31012,
 //!   scheduled denial), `params.rs` (the MAVLink parameters), `recovery.rs` (loss, switch,
 //!   blend back, trust), `flying.rs` (the trajectory runner wired in), `telemetry.rs` (texts,
@@ -39,7 +41,7 @@ pub mod app;
 pub mod cli;
 pub mod config;
 pub mod dataset;
-pub mod engine;
+pub use quadposnet_engine as engine;
 pub mod eval;
 pub mod feed;
 pub mod io;

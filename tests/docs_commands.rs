@@ -261,7 +261,8 @@ fn the_qgc_actions_file_sends_our_commands_to_our_component() {
 
 /// Repository paths a document cites (in `code` or a link target), without placeholders.
 fn cited_paths(text: &str) -> Vec<String> {
-    const ROOTS: [&str; 12] = [
+    const ROOTS: [&str; 13] = [
+        "crates/",
         "src/",
         "scripts/",
         "tests/",

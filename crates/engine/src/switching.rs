@@ -8,7 +8,7 @@
 //! ACKed, never fused) is declared failed about 6 s before ArduCopter's EKF failsafe lands the
 //! vehicle (it acts about 8 s after the fix is lost).
 
-use crate::engine::types::{CommandOut, Input};
+use crate::types::{CommandOut, Input};
 
 /// MAV_CMD_SET_EKF_SOURCE_SET.
 pub const CMD_SET_EKF_SOURCE_SET: u16 = 42007;
@@ -306,7 +306,7 @@ impl SourceSwitcher {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::types::{CommandAck, EkfStatus, LocalPosition};
+    use crate::types::{CommandAck, EkfStatus, LocalPosition};
 
     fn ack(result: u8) -> Input {
         Input::CommandAck(CommandAck {

@@ -16,8 +16,8 @@
 //! times above [`MAX_SENSOR_T_US`] (2^53 µs, where an f64 grid stops resolving 1 µs) are dropped
 //! and counted, so no input makes `push` loop for long.
 
-use crate::engine::regressor::{ImuWindow, WindowSpec};
-use crate::engine::types::{ImuSample, ImuSource};
+use crate::regressor::{ImuWindow, WindowSpec};
+use crate::types::{ImuSample, ImuSource};
 use std::collections::VecDeque;
 
 /// One window ready for the model, with its grid times (sensor clock, µs).

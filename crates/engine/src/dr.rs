@@ -2,7 +2,7 @@
 //!
 //! The network predicts Δp over a window of length L ending at `t_end`. Windows overlap
 //! (stride < L); the navigator advances its estimate by each window's mean velocity over the
-//! time since its previous estimate (see [`crate::engine::nav`]), and keeps the result in a
+//! time since its previous estimate (see [`crate::nav`]), and keeps the result in a
 //! [`Track`] that also holds the EKF's positions up to the anchor.
 
 use std::collections::VecDeque;

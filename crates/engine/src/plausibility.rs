@@ -10,7 +10,7 @@
 //! - **speed**: the dead-reckoned horizontal speed stays above
 //!   [`PlausibilityConfig::max_speed_mps`] for [`PlausibilityConfig::hold_us`].
 
-use crate::engine::types::ImuSample;
+use crate::types::ImuSample;
 
 /// Limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,7 +124,7 @@ impl Plausibility {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::types::ImuSource;
+    use crate::types::ImuSource;
 
     fn imu(acc_z: f64) -> ImuSample {
         ImuSample {

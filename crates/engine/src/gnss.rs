@@ -10,7 +10,7 @@
 //! denial is active no report can recover the state. Time advances on every input, so
 //! silence is noticed from IMU samples or Ticks too.
 
-use crate::engine::types::{EkfStatus, EstimatorStatus, GnssFix, Input};
+use crate::types::{EkfStatus, EstimatorStatus, GnssFix, Input};
 
 /// Thresholds (from `[gnss]`).
 #[derive(Debug, Clone, PartialEq)]
@@ -356,7 +356,7 @@ impl GnssMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::types::FixType;
+    use crate::types::FixType;
 
     fn fix(kind: FixType, sats: u8, h_acc_m: Option<f64>) -> Input {
         Input::Gnss(GnssFix {

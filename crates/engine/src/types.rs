@@ -3,7 +3,7 @@
 //! Every quantity carries its unit in its name (`_mps2`, `_rps`, `_m`, `_us`). Body axes are
 //! FRD (forward, right, down), navigation axes NED about the autopilot's EKF origin. Sensor
 //! time (the autopilot's `time_usec` / `time_boot_ms`) travels inside the values; receive time
-//! is the `t_us` passed beside each input to [`crate::engine::Engine::step`].
+//! is the `t_us` passed beside each input to [`crate::Engine::step`].
 
 /// Which MAVLink message an IMU sample came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -223,7 +223,7 @@ pub struct CommandIn {
 }
 
 /// A parameter-protocol message addressed to us (from a ground station): the settings an
-/// operator changes in the field (see [`crate::engine::params`]).
+/// operator changes in the field (see [`crate::params`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParamIn {
     /// Sender system id.
@@ -462,7 +462,7 @@ pub enum Output {
         result: u8,
     },
     /// Something the shell should log at its level (the engine itself never logs).
-    Event(crate::engine::event::Event),
+    Event(crate::event::Event),
     /// Send a PARAM_VALUE (our parameters are all MAV_PARAM_TYPE_REAL32).
     ParamValue {
         /// Name, at most 16 bytes.

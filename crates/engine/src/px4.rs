@@ -15,8 +15,8 @@
 //!
 //! ArduPilot is unaffected: there the EKF ignores the VPE while GPS is the active source set.
 
-use crate::engine::nav::NavMode;
-use crate::engine::types::AutopilotKind;
+use crate::nav::NavMode;
+use crate::types::AutopilotKind;
 
 /// True when a VPE may be sent to `autopilot` while the navigator is in `mode`.
 pub fn vision_wanted(autopilot: Option<AutopilotKind>, mode: NavMode) -> bool {

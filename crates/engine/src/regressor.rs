@@ -94,7 +94,7 @@ pub trait Regressor: Send {
     /// Predict the change of position over `window`.
     fn predict(&mut self, window: &ImuWindow) -> Result<Prediction, RegressorError>;
     /// What it was trained on, when known (a model's sidecar), to check the stream against.
-    fn trained_on(&self) -> Option<crate::engine::model_fit::TrainedOn> {
+    fn trained_on(&self) -> Option<crate::model_fit::TrainedOn> {
         None
     }
 }

@@ -7,7 +7,7 @@
 //! on most boards; PX4 prefers it). The whole plan starts again after a reconnect or reboot.
 //! The achieved rate of every stream is measured from the inputs themselves.
 
-use crate::engine::types::{AutopilotKind, CommandOut, ImuSource, Input};
+use crate::types::{AutopilotKind, CommandOut, ImuSource, Input};
 use std::collections::BTreeMap;
 
 /// MAV_CMD_SET_MESSAGE_INTERVAL.
@@ -415,7 +415,7 @@ fn command(r: &Request, confirmation: u8) -> CommandOut {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::types::{CommandAck, ImuSample};
+    use crate::types::{CommandAck, ImuSample};
 
     fn ack(result: u8) -> Input {
         Input::CommandAck(CommandAck {
@@ -541,7 +541,7 @@ mod tests {
         let (mut c, mut e) = (Vec::new(), Vec::new());
         r.step(
             20_600_000,
-            &Input::LocalPosition(crate::engine::types::LocalPosition {
+            &Input::LocalPosition(crate::types::LocalPosition {
                 boot_t_us: 0,
                 pos_ned_m: [0.0; 3],
                 vel_ned_mps: [0.0; 3],

@@ -12,8 +12,8 @@
 //! sends one hold setpoint at the current position (or nothing, `abort = stop`, so the
 //! autopilot's own setpoint timeout holds) and stops streaming.
 
-use crate::engine::trajectory::{Envelope, Trajectory, TrajectoryParams};
-use crate::engine::types::{AutopilotKind, Setpoint, VehicleHeartbeat};
+use crate::trajectory::{Envelope, Trajectory, TrajectoryParams};
+use crate::types::{AutopilotKind, Setpoint, VehicleHeartbeat};
 
 /// ArduCopter GUIDED custom mode.
 pub const ARDUCOPTER_GUIDED: u32 = 4;

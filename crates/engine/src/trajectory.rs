@@ -12,7 +12,7 @@
 //! [`Envelope`] before anything flies; a plan that would leave it is refused.
 //! Everything here is a pure function of time and parameters.
 
-use crate::engine::types::Setpoint;
+use crate::types::Setpoint;
 use std::f64::consts::PI;
 
 /// Which periodic motion.

@@ -22,7 +22,7 @@
 //! The navigator freezes the fit at the anchor (windows before it only: after it the EKF was
 //! coasting) and applies the frozen calibration to every dead-reckoned window. A drag-like term
 //! is not fitted: the filter already fuses a rotor-drag velocity fitted against the EKF
-//! ([`crate::engine::drag`]).
+//! ([`crate::drag`]).
 
 use nalgebra::{Matrix4, Vector4};
 use std::collections::VecDeque;

@@ -442,7 +442,7 @@ impl DrFilter {
         Some(nis)
     }
 
-    /// A rotor-drag velocity (see [`crate::engine::drag`]) over `[t0_us, t1_us]`; gated like
+    /// A rotor-drag velocity (see [`crate::drag`]) over `[t0_us, t1_us]`; gated like
     /// the network's but not counted against it. Returns (NIS, accepted).
     pub fn drag_update(
         &mut self,

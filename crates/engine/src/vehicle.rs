@@ -4,7 +4,7 @@
 //! `time_boot_ms`, or RAW_IMU `time_usec` when it is boot time) or as its heartbeat being lost
 //! and regained. Either means stream rates must be requested again.
 
-use crate::engine::types::{AutopilotKind, Input, LinkEvent, VehicleHeartbeat};
+use crate::types::{AutopilotKind, Input, LinkEvent, VehicleHeartbeat};
 
 /// Something that changed about the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -141,7 +141,7 @@ impl VehicleTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::types::Attitude;
+    use crate::types::Attitude;
 
     fn hb(mode: u32, armed: bool) -> Input {
         Input::Heartbeat(VehicleHeartbeat {

@@ -22,20 +22,20 @@
 //! the EKF the ground), for any model also a calibration bias. It is frozen at the anchor and
 //! added to every dead-reckoned window (horizontal only), and sent as `QPN_BIAS` telemetry.
 //! With `NavConfig::calib` in `Online` mode a scale and rotation are fitted with the bias
-//! ([`crate::engine::calib`]), frozen at the anchor the same way, and applied instead.
+//! ([`crate::calib`]), frozen at the anchor the same way, and applied instead.
 
 mod bias;
 mod blend;
 mod estimate;
 mod imu;
 
-use crate::engine::calib::{CalibConfig, CalibMode, Calibration, OnlineCalib};
-use crate::engine::dr::{ClockMap, ErrorModel, Residuals, Track};
-use crate::engine::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
-use crate::engine::drag::{level_force_ne, DragConfig, DragFit};
-use crate::engine::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
-use crate::engine::types::{Attitude, GnssFix, ImuSample, LocalPosition, VisionEstimate};
-use crate::engine::window::{TimedWindow, Windower};
+use crate::calib::{CalibConfig, CalibMode, Calibration, OnlineCalib};
+use crate::dr::{ClockMap, ErrorModel, Residuals, Track};
+use crate::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
+use crate::drag::{level_force_ne, DragConfig, DragFit};
+use crate::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
+use crate::types::{Attitude, GnssFix, ImuSample, LocalPosition, VisionEstimate};
+use crate::window::{TimedWindow, Windower};
 use std::collections::VecDeque;
 
 /// Where the VPE comes from.
@@ -374,7 +374,7 @@ impl Navigator {
         self.last_error.as_ref()
     }
     /// Window counters of the resampler.
-    pub fn window_stats(&self) -> Option<crate::engine::window::WindowStats> {
+    pub fn window_stats(&self) -> Option<crate::window::WindowStats> {
         self.windower.as_ref().map(|w| w.stats())
     }
 

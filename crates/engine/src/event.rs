@@ -1,16 +1,16 @@
 //! Typed engine events for the journal: what happened, with its fields and the level to log it at.
 //!
-//! The engine never logs: it reports an [`Event`] in [`crate::engine::types::Output::Event`]
+//! The engine never logs: it reports an [`Event`] in [`crate::types::Output::Event`]
 //! and the shell logs it at [`Event::level`] ([`std::fmt::Display`] is the one-line text;
 //! `serde` gives the typed fields for JSON). An event's level matches what the ground station
 //! hears about the same thing: a STATUSTEXT sent as CRITICAL goes with an `Error` event.
 
-use crate::engine::flight::StopReason;
-use crate::engine::gnss::{GnssState, GnssTransition, LossReason};
-use crate::engine::rates::{msg_id, RateEvent};
-use crate::engine::switching::{SourceSet, SwitchEvent};
-use crate::engine::types::AutopilotKind;
-use crate::engine::vehicle::VehicleEvent;
+use crate::flight::StopReason;
+use crate::gnss::{GnssState, GnssTransition, LossReason};
+use crate::rates::{msg_id, RateEvent};
+use crate::switching::{SourceSet, SwitchEvent};
+use crate::types::AutopilotKind;
+use crate::vehicle::VehicleEvent;
 use serde::Serialize;
 
 /// How loud an event is in the journal (the shell maps it onto its logger's levels).
@@ -241,7 +241,7 @@ pub enum Event {
     /// The model does not fit the IMU stream (another IMU, or a slower rate): said once.
     ModelMisfit {
         /// How.
-        misfit: crate::engine::model_fit::Misfit,
+        misfit: crate::model_fit::Misfit,
     },
     /// A ground station set one of our parameters.
     ParamSet {

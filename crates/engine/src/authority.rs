@@ -5,8 +5,8 @@
 //! are the ground stations' conventional ids: system 255 with component 190
 //! (MAV_COMP_ID_MISSIONPLANNER: Mission Planner, QGroundControl) or 0 (MAVProxy, pymavlink).
 
-use crate::engine::event::CommandRefusal;
-use crate::engine::types::CommandIn;
+use crate::event::CommandRefusal;
+use crate::types::CommandIn;
 
 /// One allowed sender: a system id and a component id (None = any component of that system).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
