@@ -10,4 +10,5 @@ mod dr_target_shared;
 mod engine_hostile;
 mod engine_params;
 mod engine_scenarios;
+mod lifecycle;
 mod px4_ev;

@@ -501,10 +501,10 @@ impl Navigator {
 
     /// Start dead reckoning, anchored at the EKF's position at the last moment GNSS was
     /// good (`last_good`: engine time and fix of the last good report; the EKF's latest
-    /// position when unknown). Returns false (and stays tracking) without a model or an EKF
-    /// position.
+    /// position when unknown). Returns false (and changes nothing) without a model or an EKF
+    /// position, or when not tracking: a run in progress is never re-anchored.
     pub fn start_dead_reckoning(&mut self, t_us: u64, last_good: Option<(u64, GnssFix)>) -> bool {
-        if self.regressor.is_none() {
+        if self.regressor.is_none() || self.mode != NavMode::Tracking {
             return false;
         }
         let Some((t_last, _)) = self.ekf_track.last() else {
