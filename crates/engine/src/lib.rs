@@ -24,6 +24,7 @@ pub mod drag;
 pub mod event;
 pub mod flight;
 mod flying;
+pub mod geo;
 pub mod gnss;
 pub mod model_fit;
 pub mod nav;

@@ -246,17 +246,9 @@ const STALE_EKF_US: u64 = 1_000_000;
 /// Longest IMU gap bridged by extrapolation, µs; longer gaps hold the last position.
 const BRIDGE_MAX_US: u64 = 5_000_000;
 
-/// WGS-84 equatorial radius, m (for small NED offsets between fixes).
-const EARTH_RADIUS_M: f64 = 6_378_137.0;
-
 /// North/east metres from fix `a` to fix `b` (flat-earth, fine over kilometres).
 pub fn ne_offset_m(a: &GnssFix, b: &GnssFix) -> [f64; 2] {
-    let dlat = (b.lat_deg - a.lat_deg).to_radians();
-    let dlon = (b.lon_deg - a.lon_deg).to_radians();
-    [
-        dlat * EARTH_RADIUS_M,
-        dlon * EARTH_RADIUS_M * a.lat_deg.to_radians().cos(),
-    ]
+    crate::geo::ne_from_lat_lon(a.lat_deg, a.lon_deg, b.lat_deg, b.lon_deg)
 }
 
 impl Navigator {
