@@ -409,8 +409,6 @@ pub struct Autopilot {
     rebooting_until_us: u64,
 }
 
-const EARTH_RADIUS_M: f64 = 6_378_137.0;
-
 fn hyp(a: [f64; 3], b: [f64; 3]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
@@ -1584,9 +1582,11 @@ impl Autopilot {
 
     /// NED metres about home → (lat deg, lon deg, alt m MSL), flat earth.
     pub fn ned_to_global(&self, ned_m: [f64; 3]) -> (f64, f64, f64) {
-        let lat = self.cfg.home_lat_deg + (ned_m[0] / EARTH_RADIUS_M).to_degrees();
-        let lon = self.cfg.home_lon_deg
-            + (ned_m[1] / (EARTH_RADIUS_M * self.cfg.home_lat_deg.to_radians().cos())).to_degrees();
+        let (lat, lon) = crate::engine::geo::lat_lon_from_ne(
+            self.cfg.home_lat_deg,
+            self.cfg.home_lon_deg,
+            [ned_m[0], ned_m[1]],
+        );
         (lat, lon, self.cfg.home_alt_m - ned_m[2])
     }
 }
