@@ -13,14 +13,16 @@ fn sim_models_use_no_clocks_sockets_or_files() {
         "thread_rng",
         "rand::",
     ];
-    for f in [
-        "vehicle.rs",
-        "imu.rs",
-        "autopilot.rs",
-        "rng.rs",
-        "lockstep.rs",
-        "mod.rs",
-    ] {
+    let mut files: Vec<String> = ["vehicle.rs", "imu.rs", "rng.rs", "lockstep.rs", "mod.rs"]
+        .map(String::from)
+        .to_vec();
+    // the autopilot model, every file of it
+    for e in std::fs::read_dir(root.join("autopilot")).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        files.push(format!("autopilot/{name}"));
+    }
+    assert!(files.len() >= 9, "{files:?}");
+    for f in &files {
         let text = std::fs::read_to_string(root.join(f)).unwrap();
         for (i, line) in text.lines().enumerate() {
             let code = line.split("//").next().unwrap_or("");

@@ -31,7 +31,10 @@ mod tests {
         let (lat0, lon0) = (-35.363261, 149.165230);
         let (lat, lon) = lat_lon_from_ne(lat0, lon0, [120.0, -45.0]);
         let ne = ne_from_lat_lon(lat0, lon0, lat, lon);
-        assert!((ne[0] - 120.0).abs() < 1e-6 && (ne[1] + 45.0).abs() < 1e-6, "{ne:?}");
+        assert!(
+            (ne[0] - 120.0).abs() < 1e-6 && (ne[1] + 45.0).abs() < 1e-6,
+            "{ne:?}"
+        );
         // one degree of latitude is about 111.3 km
         let d = ne_from_lat_lon(0.0, 0.0, 1.0, 0.0)[0];
         assert!((d - 111_319.5).abs() < 1.0, "{d}");
