@@ -338,6 +338,8 @@ pub fn shutdown_on_signals() -> CancellationToken {
 
 /// Run live mode until ctrl-c or SIGTERM (what `quadposnet run` does).
 pub async fn run(cfg: &Config) -> Result<LiveSummary, LiveError> {
+    // the release build aborts on a panic: the hook writes and fsyncs the tlog first
+    crate::io::recorder::install_panic_flush();
     let token = shutdown_on_signals();
     run_with_cancel(cfg, token).await
 }
@@ -438,7 +440,9 @@ pub async fn run_live(
         }
         Err(e) => Some(e.to_string()),
     };
-    // even after an engine panic: let stats and the recorder finish (the tlog is evidence)
+    // even after an engine panic: let stats and the recorder finish (the tlog is evidence).
+    // This path runs where panics unwind (tests, debug builds); the release build aborts in
+    // the panic hook, after `recorder::install_panic_flush` has written and fsynced the tlog.
     token.cancel();
     let _ = stats_task.await;
     if let Some(t) = watchdog_task {

@@ -14,6 +14,17 @@
 //! could not be written: errors are counted, logged once per failure spell, and the task
 //! retries with a fresh file after [`RETRY_AFTER`]. Storage goes through the [`TlogStore`]
 //! trait so tests can inject failures.
+//!
+//! What survives the process dying (the release build aborts on a panic; systemd's watchdog
+//! kills with SIGABRT; an operator may SIGKILL). The writer is write-through with bounded
+//! buffering: it hands what it holds to the kernel whenever the queue runs empty, at
+//! [`WRITE_CHUNK`] bytes and at least every [`WRITE_EVERY`], so a frame sits in this process
+//! for at most that long (plus the writer thread's scheduling) and the kernel's page cache
+//! keeps it whatever kills the process afterwards. Durability against power loss: the file is
+//! fsynced (`sync_data`) when it is rotated and at shutdown. On a panic, the hook of
+//! [`install_panic_flush`] (the daemon installs it) queues a flush marker behind every frame
+//! already queued and waits up to [`PANIC_FLUSH_WAIT`] until the writer has written and
+//! fsynced them, before the process aborts.
 
 use crate::io::tlog::{civil_utc, encode_record, is_complete_frame};
 use std::io::Write;
@@ -27,7 +38,11 @@ use tokio::sync::mpsc;
 /// file is tried.
 pub const RETRY_AFTER: Duration = Duration::from_secs(5);
 /// Buffered bytes that force a write even while frames keep coming.
-const WRITE_CHUNK: usize = 64 * 1024;
+pub const WRITE_CHUNK: usize = 64 * 1024;
+/// Buffered records are written at least this often, even while frames keep coming.
+pub const WRITE_EVERY: Duration = Duration::from_millis(20);
+/// How long a panic waits for the recorders to write and fsync what was queued before it.
+pub const PANIC_FLUSH_WAIT: Duration = Duration::from_secs(1);
 /// File name prefix of our tlogs.
 pub const FILE_PREFIX: &str = "quadposnet-";
 
@@ -75,10 +90,22 @@ pub enum Direction {
     Tx,
 }
 
+/// A tlog file being written: bytes, and a way to make them durable.
+pub trait TlogFile: Write + Send {
+    /// Make everything written so far durable (fsync of the data).
+    fn sync(&mut self) -> std::io::Result<()>;
+}
+
+impl TlogFile for std::fs::File {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.sync_data()
+    }
+}
+
 /// Where tlog files live. [`DirStore`] is the real one; tests inject failing ones.
 pub trait TlogStore: Send + 'static {
     /// Create a new, empty file called `name`; `AlreadyExists` if it is taken.
-    fn create(&mut self, name: &str) -> std::io::Result<Box<dyn Write + Send>>;
+    fn create(&mut self, name: &str) -> std::io::Result<Box<dyn TlogFile>>;
     /// Names of the files in the store.
     fn list(&mut self) -> std::io::Result<Vec<String>>;
     /// Delete a file.
@@ -101,7 +128,7 @@ impl DirStore {
 }
 
 impl TlogStore for DirStore {
-    fn create(&mut self, name: &str) -> std::io::Result<Box<dyn Write + Send>> {
+    fn create(&mut self, name: &str) -> std::io::Result<Box<dyn TlogFile>> {
         std::fs::create_dir_all(&self.dir)?;
         let f = std::fs::OpenOptions::new()
             .write(true)
@@ -152,6 +179,8 @@ pub struct RecorderStats {
     pub files_opened: u64,
     /// Old files deleted by `keep_files`.
     pub files_deleted: u64,
+    /// Successful fsyncs (rotation, shutdown, panic flush).
+    pub syncs: u64,
     /// The file being written, if any.
     pub current_file: Option<PathBuf>,
     /// The last error, if any.
@@ -170,6 +199,7 @@ struct Counters {
     write_errors: AtomicU64,
     files_opened: AtomicU64,
     files_deleted: AtomicU64,
+    syncs: AtomicU64,
     current_file: Mutex<Option<PathBuf>>,
     last_error: Mutex<Option<String>>,
 }
@@ -188,6 +218,7 @@ impl Counters {
             write_errors: get(&self.write_errors),
             files_opened: get(&self.files_opened),
             files_deleted: get(&self.files_deleted),
+            syncs: get(&self.syncs),
             current_file: self.current_file.lock().ok().and_then(|g| g.clone()),
             last_error: self.last_error.lock().ok().and_then(|g| g.clone()),
         }
@@ -210,9 +241,73 @@ impl Counters {
     }
 }
 
-struct Item {
-    t_us: u64,
-    frame: Vec<u8>,
+enum Item {
+    /// A record to write.
+    Frame { t_us: u64, frame: Vec<u8> },
+    /// Write and fsync everything queued before this, then answer.
+    Flush(std::sync::mpsc::SyncSender<()>),
+}
+
+/// The recorders running in this process, for the panic hook (weak: they still end when
+/// every handle is dropped).
+static RUNNING: Mutex<Vec<mpsc::WeakSender<Item>>> = Mutex::new(Vec::new());
+
+fn register(tx: &mpsc::Sender<Item>) {
+    if let Ok(mut running) = RUNNING.lock() {
+        running.retain(|w| w.strong_count() > 0);
+        running.push(tx.downgrade());
+    }
+}
+
+/// Ask every running recorder to write and fsync what is queued now, and wait (at most
+/// `wait`) until they have. Returns how many confirmed. Never blocks on a lock or a full queue
+/// beyond `wait`: it runs in the panic hook, on whatever thread panicked.
+pub fn flush_all(wait: Duration) -> usize {
+    let deadline = Instant::now() + wait;
+    let senders: Vec<mpsc::Sender<Item>> = match RUNNING.try_lock() {
+        Ok(running) => running.iter().filter_map(|w| w.upgrade()).collect(),
+        Err(_) => return 0,
+    };
+    let mut answers = Vec::new();
+    for tx in senders {
+        let (ack_tx, ack_rx) = std::sync::mpsc::sync_channel(1);
+        let mut item = Item::Flush(ack_tx);
+        loop {
+            match tx.try_send(item) {
+                Ok(()) => {
+                    answers.push(ack_rx);
+                    break;
+                }
+                Err(mpsc::error::TrySendError::Full(back)) if Instant::now() < deadline => {
+                    item = back;
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                Err(_) => break,
+            }
+        }
+    }
+    answers
+        .iter()
+        .filter(|a| {
+            a.recv_timeout(deadline.saturating_duration_since(Instant::now()))
+                .is_ok()
+        })
+        .count()
+}
+
+/// Install (once) a panic hook that, after the previous hook has printed the panic, gives the
+/// running recorders [`PANIC_FLUSH_WAIT`] to write and fsync every frame queued before it. The
+/// release build aborts right after the hook, so this is what keeps the tlog whole then.
+pub fn install_panic_flush() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            previous(info);
+            let n = flush_all(PANIC_FLUSH_WAIT);
+            eprintln!("quadposnet: panic: {n} tlog recorder(s) flushed and synced");
+        }));
+    });
 }
 
 /// The callers' side: cheap to clone, never blocks.
@@ -234,7 +329,7 @@ impl RecorderHandle {
             Counters::add(&self.counters.rejected_frames, 1);
             return false;
         }
-        let item = Item {
+        let item = Item::Frame {
             t_us,
             frame: frame.to_vec(),
         };
@@ -265,13 +360,24 @@ pub fn spawn_recorder(
         tx,
         counters: counters.clone(),
     };
+    register(&handle.tx);
     let task = tokio::task::spawn_blocking(move || {
         let mut w = SessionWriter::new(settings, store, counters.clone());
         let mut rx = rx;
+        let mut written_at = Instant::now();
         while let Some(item) = rx.blocking_recv() {
-            w.push(item.t_us, &item.frame);
-            if rx.is_empty() {
+            match item {
+                Item::Frame { t_us, frame } => w.push(t_us, &frame),
+                Item::Flush(done) => {
+                    w.write_pending();
+                    w.sync();
+                    let _ = done.try_send(());
+                }
+            }
+            // write-through, bounded: nothing waits here for more than WRITE_EVERY
+            if rx.is_empty() || written_at.elapsed() >= WRITE_EVERY {
                 w.write_pending();
+                written_at = Instant::now();
             }
         }
         w.close();
@@ -329,7 +435,7 @@ struct SessionWriter {
     settings: RecorderSettings,
     store: Box<dyn TlogStore>,
     counters: Arc<Counters>,
-    file: Option<(String, Box<dyn Write + Send>)>,
+    file: Option<(String, Box<dyn TlogFile>)>,
     file_bytes: u64,
     pending: Vec<u8>,
     pending_frames: u64,
@@ -458,13 +564,23 @@ impl SessionWriter {
         }
     }
 
-    fn close_file(&mut self) {
-        if let Some((name, mut w)) = self.file.take() {
-            if let Err(e) = w.flush() {
-                let path = self.store.path_of(&name);
-                self.fail(&format!("flush {}", path.display()), e);
+    /// fsync the file being written (rotation, shutdown, panic flush).
+    fn sync(&mut self) {
+        let Some((name, w)) = self.file.as_mut() else {
+            return;
+        };
+        match w.flush().and_then(|()| w.sync()) {
+            Ok(()) => Counters::add(&self.counters.syncs, 1),
+            Err(e) => {
+                let path = self.store.path_of(name);
+                self.fail(&format!("fsync {}", path.display()), e);
             }
         }
+    }
+
+    fn close_file(&mut self) {
+        self.sync();
+        self.file = None;
         self.counters.set_current(None);
     }
 

@@ -3,8 +3,8 @@
 
 use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA, RAW_IMU_DATA};
 use quadposnet::io::recorder::{
-    is_session_file, spawn_dir_recorder, spawn_recorder, Direction, RecorderSettings,
-    RecorderStats, TlogStore,
+    flush_all, install_panic_flush, is_session_file, spawn_dir_recorder, spawn_recorder, Direction,
+    RecorderSettings, RecorderStats, TlogFile, TlogStore,
 };
 use quadposnet::io::tlog::{TlogEvent, TlogReader};
 use quadposnet::mav::frame::encode_v2;
@@ -231,8 +231,14 @@ impl Write for FlakyFile {
     }
 }
 
+impl TlogFile for FlakyFile {
+    fn sync(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
 impl TlogStore for FlakyStore {
-    fn create(&mut self, _name: &str) -> std::io::Result<Box<dyn Write + Send>> {
+    fn create(&mut self, _name: &str) -> std::io::Result<Box<dyn TlogFile>> {
         if self.dev_full {
             let f = std::fs::OpenOptions::new().write(true).open("/dev/full")?;
             return Ok(Box::new(f));
@@ -338,8 +344,14 @@ impl Write for StalledFile {
     }
 }
 
+impl TlogFile for StalledFile {
+    fn sync(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
 impl TlogStore for StalledStore {
-    fn create(&mut self, _name: &str) -> std::io::Result<Box<dyn Write + Send>> {
+    fn create(&mut self, _name: &str) -> std::io::Result<Box<dyn TlogFile>> {
         Ok(Box::new(StalledFile {
             gate: self.gate.clone(),
         }))
@@ -398,4 +410,160 @@ async fn non_frames_are_refused() {
     drop(h);
     let stats = task.await.unwrap();
     assert_eq!((stats.rejected_frames, stats.frames_written), (2, 1));
+}
+
+/// One in-memory file: its bytes and how many of them the last fsync covered.
+#[derive(Default)]
+struct MemFile {
+    bytes: Vec<u8>,
+    synced_len: usize,
+    syncs: u32,
+}
+
+/// A store of in-memory files that remembers what was fsynced; each write takes `write_delay`
+/// (a slow card).
+#[derive(Clone, Default)]
+struct SyncStore {
+    files: Arc<Mutex<Vec<MemFile>>>,
+    write_delay: std::time::Duration,
+}
+
+struct SyncFile {
+    files: Arc<Mutex<Vec<MemFile>>>,
+    index: usize,
+    write_delay: std::time::Duration,
+}
+
+impl Write for SyncFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        std::thread::sleep(self.write_delay);
+        self.files.lock().unwrap()[self.index]
+            .bytes
+            .extend_from_slice(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl TlogFile for SyncFile {
+    fn sync(&mut self) -> std::io::Result<()> {
+        let mut files = self.files.lock().unwrap();
+        let f = &mut files[self.index];
+        f.synced_len = f.bytes.len();
+        f.syncs += 1;
+        Ok(())
+    }
+}
+
+impl TlogStore for SyncStore {
+    fn create(&mut self, _name: &str) -> std::io::Result<Box<dyn TlogFile>> {
+        let mut files = self.files.lock().unwrap();
+        files.push(MemFile::default());
+        Ok(Box::new(SyncFile {
+            files: self.files.clone(),
+            index: files.len() - 1,
+            write_delay: self.write_delay,
+        }))
+    }
+    fn list(&mut self) -> std::io::Result<Vec<String>> {
+        Ok(Vec::new())
+    }
+    fn remove(&mut self, _name: &str) -> std::io::Result<()> {
+        Ok(())
+    }
+    fn path_of(&self, name: &str) -> PathBuf {
+        PathBuf::from("/mem").join(name)
+    }
+}
+
+/// (bytes, fsynced bytes, fsyncs) of each file.
+fn sync_state(store: &SyncStore) -> Vec<(usize, usize, u32)> {
+    let files = store.files.lock().unwrap();
+    files
+        .iter()
+        .map(|f| (f.bytes.len(), f.synced_len, f.syncs))
+        .collect()
+}
+
+#[tokio::test]
+async fn every_file_is_fsynced_whole_on_rotation_and_at_shutdown() {
+    let store = SyncStore::default();
+    let (h, task) = spawn_recorder(
+        RecorderSettings {
+            max_file_bytes: 4000,
+            ..RecorderSettings::default()
+        },
+        Box::new(store.clone()),
+    );
+    for i in 0..500 {
+        assert!(h.record(Direction::Rx, T0 + i as u64 * 20_000, &frame(i)));
+    }
+    drop(h);
+    let stats = task.await.unwrap();
+    assert_eq!(stats.frames_written, 500);
+    let files = sync_state(&store);
+    assert!(files.len() > 3, "{files:?}");
+    for (bytes, synced, syncs) in &files {
+        // the fsync came after the file's last byte: rotation and shutdown sync
+        assert_eq!((synced, *syncs), (bytes, 1), "{files:?}");
+    }
+    assert_eq!(stats.syncs, files.len() as u64);
+}
+
+#[tokio::test]
+async fn a_flush_writes_and_fsyncs_everything_queued_before_it() {
+    // a slow card: what is queued is still in this process when the flush is asked for
+    let store = SyncStore {
+        write_delay: std::time::Duration::from_millis(30),
+        ..SyncStore::default()
+    };
+    let (h, task) = spawn_recorder(RecorderSettings::default(), Box::new(store.clone()));
+    let mut want = 0;
+    for i in 0..300 {
+        assert!(h.record(Direction::Rx, T0 + i as u64 * 5_000, &frame(i)));
+        want += 8 + frame(i).len();
+        if i % 50 == 0 {
+            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        }
+    }
+    let before = sync_state(&store);
+    assert!(
+        before.iter().map(|f| f.1).sum::<usize>() < want,
+        "nothing should be synced yet: {before:?}"
+    );
+    let confirmed = tokio::task::spawn_blocking(|| flush_all(std::time::Duration::from_secs(10)))
+        .await
+        .unwrap();
+    assert!(confirmed >= 1);
+    let after = sync_state(&store);
+    assert_eq!(after.len(), 1, "{after:?}");
+    assert_eq!((after[0].0, after[0].1), (want, want), "{after:?}");
+    drop(h);
+    assert_eq!(task.await.unwrap().frames_written, 300);
+}
+
+#[tokio::test]
+async fn the_panic_hook_fsyncs_what_was_queued_before_the_panic() {
+    // the daemon's hook; with panic = "abort" the process ends right after it
+    install_panic_flush();
+    let store = SyncStore {
+        write_delay: std::time::Duration::from_millis(30),
+        ..SyncStore::default()
+    };
+    let (h, task) = spawn_recorder(RecorderSettings::default(), Box::new(store.clone()));
+    let mut want = 0;
+    for i in 0..100 {
+        assert!(h.record(Direction::Rx, T0 + i as u64 * 5_000, &frame(i)));
+        want += 8 + frame(i).len();
+    }
+    let panicked = std::thread::spawn(|| panic!("a bug in the engine (test)")).join();
+    assert!(panicked.is_err());
+    // the hook returned: everything queued before the panic is written and fsynced
+    let after = sync_state(&store);
+    assert_eq!(after.len(), 1, "{after:?}");
+    assert_eq!((after[0].0, after[0].1), (want, want), "{after:?}");
+    drop(h);
+    task.await.unwrap();
 }

@@ -12,6 +12,7 @@ mod live_support;
 mod py_support;
 
 mod clock_step;
+mod live_kill;
 mod live_logs;
 mod live_matches_replay;
 mod live_reconnect;

@@ -11,6 +11,8 @@ use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::live_support::signal;
+
 /// WATCHDOG_USEC for the test: pings every 150 ms.
 const WATCHDOG_US: u64 = 300_000;
 
@@ -37,12 +39,6 @@ fn expect(sock: &UnixDatagram, msg: &str, within: Duration) {
 
 fn drain(sock: &UnixDatagram) -> Vec<String> {
     std::iter::from_fn(|| recv(sock, Duration::from_millis(1))).collect()
-}
-
-fn signal(pid: u32, sig: libc::c_int) {
-    // SAFETY: kill(2) on our own child process id
-    let rc = unsafe { libc::kill(pid as libc::pid_t, sig) };
-    assert_eq!(rc, 0, "kill({pid}, {sig})");
 }
 
 #[test]

@@ -249,3 +249,19 @@ pub fn daemon_binary(port: u16, cfg: &Path) -> std::process::Command {
         .stderr(std::process::Stdio::null());
     c
 }
+
+/// Send `sig` to our child process `pid`.
+pub fn signal(pid: u32, sig: libc::c_int) {
+    // SAFETY: kill(2) on our own child process id
+    let rc = unsafe { libc::kill(pid as libc::pid_t, sig) };
+    assert_eq!(rc, 0, "kill({pid}, {sig})");
+}
+
+/// The daemon binary the process-level tests run: `QUADPOSNET_DAEMON_BIN` when set (e.g.
+/// `target/release/quadposnet`, to test the release build's `panic = "abort"` profile),
+/// else the one cargo built for this test.
+pub fn daemon_exe() -> std::path::PathBuf {
+    std::env::var_os("QUADPOSNET_DAEMON_BIN")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| env!("CARGO_BIN_EXE_quadposnet").into())
+}
