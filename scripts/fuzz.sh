@@ -1,36 +1,82 @@
 #!/usr/bin/env bash
-# Fuzz the MAVLink frame decoder and the tlog decoder, each for a bounded time.
+# Fuzz the daemon's parsers and its input pipeline with cargo-fuzz (libFuzzer), each target for
+# a bounded time or a number of executions, and print what each run reached.
 #
-# Usage: scripts/fuzz.sh [SECONDS_PER_TARGET]   (default 60)
-# Env:   FUZZ_SANITIZER=none|address (default none: the decoders are safe Rust, and no
-#        sanitizer builds much faster); FUZZ_JOBS (default 1).
+# Usage: scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]   (default 60 s, every target)
+# Targets: frame_decoder tlog_decoder engine_pipeline sidecar_parser config_parser
+# Env:   FUZZ_RUNS=N       stop each target after N executions instead (the campaigns in
+#                          docs/robustness.md: FUZZ_RUNS=10000000); then SECONDS is ignored
+#        FUZZ_KEEP=1       new inputs go into the committed corpus fuzz/corpus/<target>
+#                          (minimise it afterwards: cargo fuzz cmin); default: into
+#                          target/fuzz-new/<target>, the committed corpus only read
+#        FUZZ_SANITIZER    none|address (default none: safe Rust, and no sanitizer builds and
+#                          runs much faster); FUZZ_JOBS (default 1)
 # Needs nightly-only rustc flags; with a stable toolchain RUSTC_BOOTSTRAP=1 allows them.
-# Seeds: tests/data/*.tlog cut into 4 KiB pieces. Crashes land in fuzz/artifacts/<target>/.
+# Seeds (when a target's corpus is empty): tests/data/*.tlog cut into 4 KiB pieces for the
+# decoders, turned into records by scripts/fuzz_seeds.py for engine_pipeline, the shipped
+# configurations and committed sidecars for the parsers. Crashes land in fuzz/artifacts/<t>/.
+# Logs: target/fuzz-logs/<target>.log. One summary line per target at the end.
 set -euo pipefail
 secs="${1:-60}"
+[ $# -gt 0 ] && shift
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(frame_decoder tlog_decoder engine_pipeline sidecar_parser config_parser)
 sanitizer="${FUZZ_SANITIZER:-none}"
 jobs="${FUZZ_JOBS:-1}"
 cd "$(dirname "$0")/.."
 command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked
 export RUSTC_BOOTSTRAP=1
-for t in frame_decoder tlog_decoder; do
-    corpus="fuzz/corpus/$t"
+seed() {
+    local t="$1" corpus="fuzz/corpus/$1"
     mkdir -p "$corpus"
-    if [ -z "$(ls -A "$corpus")" ]; then
-        for f in tests/data/*.tlog; do
-            split -b 4096 -d -a 4 "$f" "$corpus/seed-$(basename "$f" .tlog)-"
-        done
-    fi
-done
+    [ -z "$(ls -A "$corpus")" ] || return 0
+    case "$t" in
+        frame_decoder | tlog_decoder)
+            for f in tests/data/*.tlog; do
+                split -b 4096 -d -a 4 "$f" "$corpus/seed-$(basename "$f" .tlog)-"
+            done ;;
+        engine_pipeline) python3 scripts/fuzz_seeds.py "$corpus" tests/data/*.tlog ;;
+        config_parser) cp config/default.toml "$corpus/seed-default.toml"
+            cp packaging/config.pi.toml "$corpus/seed-pi.toml" ;;
+        sidecar_parser) for f in models/cf-sh-s0.toml models/sitl-mh-heading-s0.toml; do
+                cp "$f" "$corpus/seed-$(basename "$f")"
+            done ;;
+        *) echo "unknown target $t" >&2; exit 2 ;;
+    esac
+}
+mkdir -p target/fuzz-logs
 status=0
-for t in frame_decoder tlog_decoder; do
-    echo "== fuzzing $t for ${secs}s (sanitizer: $sanitizer)"
+summary=()
+for t in "${targets[@]}"; do
+    seed "$t"
+    if [ -n "${FUZZ_KEEP:-}" ]; then
+        dirs=("fuzz/corpus/$t")
+    else
+        mkdir -p "target/fuzz-new/$t"
+        dirs=("target/fuzz-new/$t" "fuzz/corpus/$t")
+    fi
+    limit=(-max_total_time="$secs")
+    [ -z "${FUZZ_RUNS:-}" ] || limit=(-runs="$FUZZ_RUNS")
     par=()
     if [ "$jobs" -gt 1 ]; then par=(-jobs="$jobs" -workers="$jobs"); fi
-    if ! cargo fuzz run --sanitizer "$sanitizer" "$t" "fuzz/corpus/$t" -- \
-        -max_total_time="$secs" -max_len=16384 -print_final_stats=1 "${par[@]}"; then
-        echo "!! $t found a failure: see fuzz/artifacts/$t/" >&2
+    echo "== fuzzing $t: ${limit[*]} (sanitizer: $sanitizer)"
+    log="target/fuzz-logs/$t.log"
+    start=$(date +%s)
+    if ! cargo fuzz run --sanitizer "$sanitizer" "$t" "${dirs[@]}" -- \
+        "${limit[@]}" -max_len=16384 -print_final_stats=1 "${par[@]}" >"$log" 2>&1; then
+        tail -n 40 "$log" >&2
+        echo "!! $t found a failure: see fuzz/artifacts/$t/ and $log" >&2
         status=1
     fi
+    end=$(date +%s)
+    execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
+    rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log" | tail -n 1)
+    last=$(grep -E '^#[0-9]+' "$log" | tail -n 1 || true)
+    cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
+    ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
+    units=$(find "fuzz/corpus/$t" -type f | wc -l)
+    bytes=$(du -sb "fuzz/corpus/$t" | cut -f1)
+    summary+=("$t: ${execs:-?} executions in $((end - start)) s (${rate:-?}/s), cov ${cov:-?}, ft ${ft:-?}, corpus fuzz/corpus/$t $units files $bytes bytes")
 done
+printf '%s\n' "${summary[@]}"
 exit $status

@@ -429,3 +429,26 @@ pub enum Output {
     /// Something the shell should log at its level (the engine itself never logs).
     Event(crate::engine::event::Event),
 }
+
+impl Output {
+    /// Is every value that could steer the vehicle finite (a VISION_POSITION_ESTIMATE's
+    /// position, attitude and covariance, a setpoint, a NAMED_VALUE_FLOAT)? Other outputs
+    /// (where MAVLink may use NaN on purpose, e.g. a command's "unchanged") are not judged.
+    pub fn is_finite(&self) -> bool {
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        match self {
+            Output::Vision(v) => {
+                finite(&v.pos_ned_m) && finite(&v.rpy_rad) && finite(&v.covariance)
+            }
+            Output::Setpoint(s) => {
+                finite(&s.pos_ned_m)
+                    && finite(&s.vel_ned_mps)
+                    && finite(&s.acc_ned_mps2)
+                    && s.yaw_rad.is_finite()
+                    && s.yaw_rate_rps.is_finite()
+            }
+            Output::NamedValue { value, .. } => value.is_finite(),
+            _ => true,
+        }
+    }
+}

@@ -179,11 +179,19 @@ impl ModelMeta {
             path: path.clone(),
             source,
         })?;
-        let m: ModelMeta = toml::from_str(&text).map_err(|e| ModelError::Meta {
-            path: path.clone(),
+        Self::from_toml(&text, &path)
+    }
+
+    /// Parses and validates sidecar text; `path` names the file in errors.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ModelError> {
+        let m: ModelMeta = toml::from_str(text).map_err(|e| ModelError::Meta {
+            path: path.to_path_buf(),
             msg: e.to_string(),
         })?;
-        m.validate().map_err(|msg| ModelError::Meta { path, msg })?;
+        m.validate().map_err(|msg| ModelError::Meta {
+            path: path.to_path_buf(),
+            msg,
+        })?;
         Ok(m)
     }
 

@@ -78,29 +78,8 @@ fn mutate(f: &RawFrame, x: &mut XorShift) -> Vec<u8> {
     b
 }
 
-fn finite(v: &[f32]) -> bool {
-    v.iter().all(|x| x.is_finite())
-}
-
 fn check_output(o: &Output, round: u32) {
-    match o {
-        Output::Vision(v) => assert!(
-            finite(&v.pos_ned_m) && finite(&v.rpy_rad) && finite(&v.covariance),
-            "round {round}: {v:?}"
-        ),
-        Output::Setpoint(s) => assert!(
-            finite(&s.pos_ned_m)
-                && finite(&s.vel_ned_mps)
-                && finite(&s.acc_ned_mps2)
-                && s.yaw_rad.is_finite()
-                && s.yaw_rate_rps.is_finite(),
-            "round {round}: {s:?}"
-        ),
-        Output::NamedValue { name, value } => {
-            assert!(value.is_finite(), "round {round}: {name} = {value}")
-        }
-        _ => {}
-    }
+    assert!(o.is_finite(), "round {round}: {o:?}");
 }
 
 #[test]
