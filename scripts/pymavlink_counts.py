@@ -15,17 +15,23 @@ os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
 from pymavlink import mavutil  # noqa: E402
 
 
+def messages(path):
+    """Every message pymavlink reads from the tlog at `path`, BAD_DATA included, in order."""
+    m = mavutil.mavlink_connection(path, dialect="ardupilotmega", robust_parsing=True)
+    while True:
+        msg = m.recv_msg()
+        if msg is None:
+            return
+        yield msg
+
+
 def main() -> int:
     path = sys.argv[1]
-    m = mavutil.mavlink_connection(path, dialect="ardupilotmega", robust_parsing=True)
     by_type, unknown = {}, {}
     bad = 0
     records = 0
     first = last = None
-    while True:
-        msg = m.recv_msg()
-        if msg is None:
-            break
+    for msg in messages(path):
         t = msg.get_type()
         if t == "BAD_DATA":
             bad += 1

@@ -22,8 +22,7 @@ import os
 import re
 import sys
 
-os.environ.setdefault("MAVLINK_DIALECT", "ardupilotmega")
-from pymavlink import mavutil  # noqa: E402
+from pymavlink_counts import messages  # the same reading as the tlog-count judge
 
 OURS = (1, 197)
 RSS_SLACK_KB = 1024
@@ -40,11 +39,7 @@ def read_tlogs(paths):
     rx_t, vpe_t, rx_types = [], [], {}
     bad = 0
     for path in paths:
-        m = mavutil.mavlink_connection(path, dialect="ardupilotmega", robust_parsing=True)
-        while True:
-            msg = m.recv_msg()
-            if msg is None:
-                break
+        for msg in messages(path):
             t = msg.get_type()
             if t == "BAD_DATA":
                 bad += 1

@@ -4,7 +4,7 @@
 use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA, RAW_IMU_DATA};
 use quadposnet::io::recorder::{
     flush_all, install_panic_flush, is_session_file, spawn_dir_recorder, spawn_recorder, Direction,
-    RecorderSettings, RecorderStats, TlogFile, TlogStore,
+    RecorderHandle, RecorderSettings, RecorderStats, TlogFile, TlogStore,
 };
 use quadposnet::io::tlog::{TlogEvent, TlogReader};
 use quadposnet::mav::frame::encode_v2;
@@ -512,22 +512,33 @@ async fn every_file_is_fsynced_whole_on_rotation_and_at_shutdown() {
     assert_eq!(stats.syncs, files.len() as u64);
 }
 
-#[tokio::test]
-async fn a_flush_writes_and_fsyncs_everything_queued_before_it() {
-    // a slow card: what is queued is still in this process when the flush is asked for
+/// A recorder on a slow card (30 ms a write) with `n` frames queued: the store, the handle,
+/// the task and the bytes the frames make as records.
+fn slow_card_with(
+    n: u32,
+) -> (
+    SyncStore,
+    RecorderHandle,
+    tokio::task::JoinHandle<RecorderStats>,
+    usize,
+) {
     let store = SyncStore {
         write_delay: std::time::Duration::from_millis(30),
         ..SyncStore::default()
     };
     let (h, task) = spawn_recorder(RecorderSettings::default(), Box::new(store.clone()));
     let mut want = 0;
-    for i in 0..300 {
+    for i in 0..n {
         assert!(h.record(Direction::Rx, T0 + i as u64 * 5_000, &frame(i)));
         want += 8 + frame(i).len();
-        if i % 50 == 0 {
-            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-        }
     }
+    (store, h, task, want)
+}
+
+#[tokio::test]
+async fn a_flush_writes_and_fsyncs_everything_queued_before_it() {
+    // a slow card: what is queued is still in this process when the flush is asked for
+    let (store, h, task, want) = slow_card_with(300);
     let before = sync_state(&store);
     assert!(
         before.iter().map(|f| f.1).sum::<usize>() < want,
@@ -548,16 +559,7 @@ async fn a_flush_writes_and_fsyncs_everything_queued_before_it() {
 async fn the_panic_hook_fsyncs_what_was_queued_before_the_panic() {
     // the daemon's hook; with panic = "abort" the process ends right after it
     install_panic_flush();
-    let store = SyncStore {
-        write_delay: std::time::Duration::from_millis(30),
-        ..SyncStore::default()
-    };
-    let (h, task) = spawn_recorder(RecorderSettings::default(), Box::new(store.clone()));
-    let mut want = 0;
-    for i in 0..100 {
-        assert!(h.record(Direction::Rx, T0 + i as u64 * 5_000, &frame(i)));
-        want += 8 + frame(i).len();
-    }
+    let (store, h, task, want) = slow_card_with(100);
     let panicked = std::thread::spawn(|| panic!("a bug in the engine (test)")).join();
     assert!(panicked.is_err());
     // the hook returned: everything queued before the panic is written and fsynced
