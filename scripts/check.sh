@@ -79,3 +79,15 @@ case $rc in
     77) echo "(px4 closed loop skipped: see the line above)" ;;
     *) echo "px4 closed loop failed (rc $rc): see target/px4-sitl/" >&2; exit "$rc" ;;
 esac
+
+echo "== soak, 2 minutes: the release daemon against quadposnet sim (RSS, tlog count, VPE gaps)"
+# scripts/soak.sh fails when a criterion fails; the 1 h figures are in docs/robustness.md
+bash scripts/soak.sh --minutes 2 --out target/soak/ci
+
+echo "== fuzz, 20 s per target (cargo-fuzz; skipped, with the reason, when it cannot be installed)"
+# new inputs go to target/fuzz-new/, the committed corpus (fuzz/corpus/) is only read
+if command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked; then
+    bash scripts/fuzz.sh 20
+else
+    echo "(fuzz skipped: cargo install cargo-fuzz failed, see above)"
+fi

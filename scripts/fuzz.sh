@@ -4,8 +4,9 @@
 #
 # Usage: scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]   (default 60 s, every target)
 # Targets: frame_decoder tlog_decoder engine_pipeline sidecar_parser config_parser
-# Env:   FUZZ_RUNS=N       stop each target after N executions instead (the campaigns in
-#                          docs/robustness.md: FUZZ_RUNS=10000000); then SECONDS is ignored
+# Env:   FUZZ_RUNS=N       also stop each target after N executions (the campaigns in
+#                          docs/robustness.md: FUZZ_RUNS=10000000); SECONDS 0 = no time limit
+#        FUZZ_MAX_LEN      longest input, bytes (default 4096: a tlog seed piece, a config)
 #        FUZZ_KEEP=1       new inputs go into the committed corpus fuzz/corpus/<target>
 #                          (minimise it afterwards: cargo fuzz cmin); default: into
 #                          target/fuzz-new/<target>, the committed corpus only read
@@ -56,14 +57,14 @@ for t in "${targets[@]}"; do
         dirs=("target/fuzz-new/$t" "fuzz/corpus/$t")
     fi
     limit=(-max_total_time="$secs")
-    [ -z "${FUZZ_RUNS:-}" ] || limit=(-runs="$FUZZ_RUNS")
+    [ -z "${FUZZ_RUNS:-}" ] || limit+=(-runs="$FUZZ_RUNS")
     par=()
     if [ "$jobs" -gt 1 ]; then par=(-jobs="$jobs" -workers="$jobs"); fi
     echo "== fuzzing $t: ${limit[*]} (sanitizer: $sanitizer)"
     log="target/fuzz-logs/$t.log"
     start=$(date +%s)
     if ! cargo fuzz run --sanitizer "$sanitizer" "$t" "${dirs[@]}" -- \
-        "${limit[@]}" -max_len=16384 -print_final_stats=1 "${par[@]}" >"$log" 2>&1; then
+        "${limit[@]}" -max_len="${FUZZ_MAX_LEN:-4096}" -print_final_stats=1 "${par[@]}" >"$log" 2>&1; then
         tail -n 40 "$log" >&2
         echo "!! $t found a failure: see fuzz/artifacts/$t/ and $log" >&2
         status=1

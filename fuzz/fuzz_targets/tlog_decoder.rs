@@ -9,6 +9,7 @@ use quadposnet::mav::frame::MAX_FRAME_LEN;
 
 const A: Addressing = Addressing {
     vehicle_system_id: 1,
+    vehicle_component_id: 1,
     our_system_id: 1,
     our_component_id: 197,
 };
