@@ -22,7 +22,7 @@ use crate::config::Config;
 use crate::engine::event::{Event, MessageId, SignatureRefusal};
 use crate::engine::types::{Input, LinkEvent, Output};
 use crate::engine::Engine;
-use crate::mav::decode::{decode, Addressing, Ignored};
+use crate::mav::decode::{decode, decode_ack, raw_command_ack, Addressing, Ignored};
 use crate::mav::frame::RawFrame;
 use crate::mav::signing::{Signing, Verdict};
 use mavlink::dialects::ardupilotmega::MavMessage;
@@ -345,24 +345,26 @@ impl Feeder {
                 return Fed::Refused(reason);
             }
         };
-        match classify(&self.cfg.ids, frame) {
-            None => {
-                self.counters.decode_errors += 1;
-                Fed::Undecodable
-            }
-            Some(Classified {
-                input: Ok(mut input),
-                ..
-            }) => {
+        let classified = match classify(&self.cfg.ids, frame) {
+            Some(Classified { input, .. }) => input,
+            None => match raw_command_ack(frame.message_id, frame.payload()) {
+                // an ack the dialect's enums reject (ArduPilot's SET_MODE ack): its numbers
+                Some(ack) => decode_ack(&self.cfg.ids, frame.system_id, frame.component_id, &ack),
+                None => {
+                    self.counters.decode_errors += 1;
+                    return Fed::Undecodable;
+                }
+            },
+        };
+        match classified {
+            Ok(mut input) => {
                 if let Input::Command(c) = &mut input {
                     c.signed = signed;
                 }
                 self.step(rx_t_us, &input, out);
                 Fed::Input(input)
             }
-            Some(Classified {
-                input: Err(why), ..
-            }) => {
+            Err(why) => {
                 let c = &mut self.counters;
                 match why {
                     Ignored::OtherSystem | Ignored::OtherComponent => c.other_system += 1,
@@ -590,6 +592,48 @@ mod tests {
         assert_eq!(
             classify(&IDS, &frame(2, 1, &heartbeat())).map(|c| c.input),
             Some(Err(Ignored::OtherSystem))
+        );
+    }
+
+    fn raw(bytes: &[u8]) -> RawFrame {
+        let mut dec = FrameDecoder::new();
+        dec.push(bytes);
+        match dec.next_event() {
+            Some(FrameEvent::Frame(f)) => f,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn ardupilot_set_mode_acks_decode_as_pymavlink_does() {
+        // byte for byte from arducopter-4.5.5_sitl_gnss-outage.tlog (offset 1224342): the ack of
+        // a SET_MODE message, `command` 11 (no MAV_CMD), to the ground station 255/190;
+        // pymavlink decodes it, `mavlink` rejects the enum value
+        let bytes = [
+            0xfd, 0x0a, 0x00, 0x00, 0x1e, 0x01, 0x01, 0x4d, 0x00, 0x00, 0x0b, 0x00, 0x00, 0x00,
+            0x00, 0x00, 0x00, 0x00, 0xff, 0xbe, 0xb1, 0x36,
+        ];
+        let f = raw(&bytes);
+        assert!(f.decode().is_err(), "the dialect rejects command 11");
+        let mut out = Vec::new();
+        let mut feed = feeder(TICK_PERIOD_US);
+        assert_eq!(
+            feed.on_frame(0, &f, &mut out),
+            Fed::Ignored(Ignored::NotForUs)
+        );
+        assert_eq!(feed.counters().decode_errors, 0);
+        // the same ack to us, trimmed as MAVLink 2 sends it (no target bytes would be 0 = all)
+        let mut to_us = bytes[..20].to_vec();
+        to_us[18] = 1;
+        to_us[19] = 197;
+        let crc = crate::mav::frame::mavlink_crc(&to_us[1..], 143);
+        to_us.extend_from_slice(&crc.to_le_bytes());
+        assert_eq!(
+            feed.on_frame(1, &raw(&to_us), &mut out),
+            Fed::Input(Input::CommandAck(crate::engine::types::CommandAck {
+                command: 11,
+                result: 0
+            }))
         );
     }
 

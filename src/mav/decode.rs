@@ -87,9 +87,77 @@ fn mrad(v: i16) -> f64 {
     v as f64 * MRAD_TO_RAD
 }
 
+/// A frame we sent (a router's echo, or our transmit side in a session recording).
+fn is_own(a: &Addressing, system_id: u8, component_id: u8) -> bool {
+    system_id == a.our_system_id && component_id == a.our_component_id
+}
+
 fn addressed_to_us(a: &Addressing, target_system: u8, target_component: u8) -> bool {
     (target_system == 0 || target_system == a.our_system_id)
         && (target_component == 0 || target_component == a.our_component_id)
+}
+
+/// The COMMAND_ACK fields the engine uses, as numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AckFields {
+    /// MAV_CMD number (or, from ArduPilot, the id of the message acknowledged: SET_MODE = 11).
+    pub command: u16,
+    /// MAV_RESULT number.
+    pub result: u8,
+    /// Target system (a MAVLink 2 extension: 0 when the sender left it out).
+    pub target_system: u8,
+    /// Target component (the same).
+    pub target_component: u8,
+}
+
+/// COMMAND_ACK message id.
+pub const COMMAND_ACK_ID: u32 = 77;
+
+/// The fields of a COMMAND_ACK read straight from its payload, for the acks the dialect
+/// rejects: ArduPilot acknowledges the SET_MODE *message* with `command` = 11, which is no
+/// MAV_CMD, so `mavlink` fails on the enum while pymavlink (which keeps enums as integers)
+/// decodes the frame. Wire order (by field size): command u16, result u8, progress u8,
+/// result_param2 i32, target_system u8, target_component u8; MAVLink 2 trims trailing zero
+/// bytes and MAVLink 1 carries only the first three, so a short payload reads as zeros.
+/// None for another message id or a payload longer than the message.
+pub fn raw_command_ack(message_id: u32, payload: &[u8]) -> Option<AckFields> {
+    const LEN: usize = 10;
+    if message_id != COMMAND_ACK_ID || payload.len() > LEN {
+        return None;
+    }
+    let mut p = [0u8; LEN];
+    p[..payload.len()].copy_from_slice(payload);
+    Some(AckFields {
+        command: u16::from_le_bytes([p[0], p[1]]),
+        result: p[2],
+        target_system: p[8],
+        target_component: p[9],
+    })
+}
+
+/// A COMMAND_ACK from (`system_id`, `component_id`): an input when the autopilot sent it to us.
+pub fn decode_ack(
+    a: &Addressing,
+    system_id: u8,
+    component_id: u8,
+    ack: &AckFields,
+) -> Result<Input, Ignored> {
+    if is_own(a, system_id, component_id) {
+        return Err(Ignored::Own);
+    }
+    if system_id != a.vehicle_system_id {
+        return Err(Ignored::OtherSystem);
+    }
+    if !from_autopilot(a, component_id) {
+        return Err(Ignored::OtherComponent);
+    }
+    if !addressed_to_us(a, ack.target_system, ack.target_component) {
+        return Err(Ignored::NotForUs);
+    }
+    Ok(Input::CommandAck(CommandAck {
+        command: ack.command,
+        result: ack.result,
+    }))
 }
 
 /// The autopilot family from a heartbeat's `autopilot` field.
@@ -110,26 +178,19 @@ pub fn decode(
 ) -> Result<Input, Ignored> {
     // Our own frames never feed the engine: we share the vehicle's system id, so without
     // this a recording of our transmit side would read as vehicle telemetry.
-    if system_id == a.our_system_id && component_id == a.our_component_id {
+    if is_own(a, system_id, component_id) {
         return Err(Ignored::Own);
     }
     // Commands and acks are judged by their target; everything else by its sender.
     match msg {
         MavMessage::COMMAND_ACK(d) => {
-            if system_id != a.vehicle_system_id {
-                return Err(Ignored::OtherSystem);
-            }
-            if !from_autopilot(a, component_id) {
-                return Err(Ignored::OtherComponent);
-            }
-            // target fields are an extension: 0 when the sender left them out
-            if !addressed_to_us(a, d.target_system, d.target_component) {
-                return Err(Ignored::NotForUs);
-            }
-            return Ok(Input::CommandAck(CommandAck {
+            let ack = AckFields {
                 command: d.command as u32 as u16,
                 result: d.result as u32 as u8,
-            }));
+                target_system: d.target_system,
+                target_component: d.target_component,
+            };
+            return decode_ack(a, system_id, component_id, &ack);
         }
         MavMessage::COMMAND_LONG(d) => {
             if d.target_system != a.our_system_id || d.target_component != a.our_component_id {

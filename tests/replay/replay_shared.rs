@@ -4,10 +4,10 @@
 //! python3 with pymavlink (`scripts/setup-test-deps.sh`). Without them the test prints what
 //! it needs and returns: fresh clones use `tests/io/tlog_*.rs` / `tests/replay/replay_golden.rs` instead.
 //!
-//! Per-type message counts must equal pymavlink's exactly. Known, explained difference in
-//! *decoding* (not counting): ArduPilot acknowledges SET_MODE (message 11) with a COMMAND_ACK
-//! whose `command` is 11, which is not a MAV_CMD; the mavlink crate rejects the unknown enum
-//! value, so those frames are counted (as pymavlink does) but reported as `decode_errors`.
+//! Per-type message counts must equal pymavlink's exactly, and every frame pymavlink decodes
+//! decodes here too: ArduPilot acknowledges SET_MODE (message 11) with a COMMAND_ACK whose
+//! `command` is 11, which is no MAV_CMD; the mavlink crate rejects the enum value, so those
+//! acks are read from their payload (`mav::decode::raw_command_ack`), as pymavlink reads them.
 
 use quadposnet::app::replay::{replay_file, ReplayOptions, ReplaySummary};
 use quadposnet::engine::{Engine, EngineConfig};
@@ -106,10 +106,12 @@ fn every_shared_tlog_matches_pymavlink() {
             "{name}: {:?}",
             s.bad.unknown_by_id
         );
-        // only the SET_MODE acks (see the module doc) fail to decode
-        for (ty, n) in &s.bad.decode_errors_by_type {
-            assert_eq!(ty, "COMMAND_ACK", "{name}: {n} undecodable {ty}");
-        }
+        // nothing pymavlink decodes is undecodable here (the SET_MODE acks: see the module doc)
+        assert_eq!(
+            s.bad.decode_errors, 0,
+            "{name}: {:?}",
+            s.bad.decode_errors_by_type
+        );
         assert_eq!(s.vehicle_system_id, Some(1), "{name}");
         assert!(s.rates["GPS_RAW_INT"].count > 0, "{name}");
         assert!(!s.gnss_fix.is_empty(), "{name}");
@@ -225,4 +227,63 @@ fn sitl_at_rest_decodes_to_one_g() {
         n += 1;
     }
     assert!(n > 100, "{n} samples at rest");
+}
+
+#[test]
+fn a_sitl_log_at_speed_up_4_is_scored_in_fc_time() {
+    // recorded at SIM_SPEEDUP 4 with a 50 s GNSS outage (FC time; its .events.txt says so):
+    // the score must say 50 s, not the 12.5 s of record time it spans
+    let Some(dir) = shared_logs() else { return };
+    let path = dir.join(
+        "ardupilot-sitl-periodic/arducopter-4.5.5_sitl_periodic_horizontal_A0.5_P4_v1_h300_gnss-outage_noise-wind.tlog",
+    );
+    let score_dir = tempfile::tempdir().unwrap();
+    let req = quadposnet::app::replay_run::ReplayRequest {
+        file: path,
+        vehicle_sysid: None,
+        speed: 0.0,
+        csv_dir: None,
+        json: false,
+        outputs: None,
+        deny_gnss_from: None,
+        until: None,
+        score_dir: score_dir.path().to_path_buf(),
+        no_score: false,
+        model: None,
+        rerun: None,
+    };
+    let mut out = Vec::new();
+    let s = quadposnet::app::score::replay_scored(
+        &req,
+        &quadposnet::config::Config::default(),
+        None,
+        &mut out,
+    )
+    .unwrap()
+    .expect("the log's own outage is scored");
+    let text = String::from_utf8(out).unwrap();
+    let fc_s = s.fc_duration_s.expect("FC time");
+    assert!((45.0..=51.0).contains(&fc_s), "{fc_s}\n{text}");
+    assert!(s.record_duration_s() < 14.0, "{}", s.record_duration_s());
+    assert!(text.contains("s of FC time"), "{text}");
+    assert!(
+        text.contains("recorded at ×4.0") || text.contains("recorded at ×3.9"),
+        "{text}"
+    );
+    assert!(
+        text.contains("time        ") && text.contains("(SITL speed-up)"),
+        "{text}"
+    );
+    // the score CSV's time runs in FC seconds to the outage's end
+    let csv = std::fs::read_to_string(score_dir.path().join("score.csv")).unwrap();
+    let last_t: f64 = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((last_t - fc_s).abs() < 0.5, "{last_t} vs {fc_s}");
 }
