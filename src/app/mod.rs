@@ -9,6 +9,8 @@ pub mod live;
 pub mod outages;
 pub mod replay;
 pub mod replay_run;
+#[cfg(feature = "rerun")]
+pub mod rerun_rec;
 pub mod score;
 pub mod sim;
 

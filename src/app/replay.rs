@@ -16,13 +16,12 @@ use crate::feed::{Fed, FeedConfig, Feeder, INPUT_KINDS, OUTPUT_KINDS};
 use crate::io::tlog::{
     TlogError, TlogEvent, TlogReader, TlogStats, TruncatedTail, MAX_LISTED_UNKNOWN_IDS,
 };
-use crate::mav::decode::{Addressing, Ignored};
+use crate::mav::decode::{raw_command_ack, Addressing, Ignored};
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use mavlink::Message;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -192,6 +191,10 @@ pub struct FixInterval {
     pub from_s: f64,
     /// `to_t_us` in seconds from the first record of the file.
     pub to_s: f64,
+    /// `from_t_us` in FC seconds from the first record (None without the FC clock).
+    pub from_fc_s: Option<f64>,
+    /// `to_t_us` in FC seconds from the first record.
+    pub to_fc_s: Option<f64>,
     /// GPS_FIX_TYPE number.
     pub fix_type: u8,
     /// Its name.
@@ -252,6 +255,52 @@ pub struct EngineFeed {
     pub outputs: BTreeMap<String, u64>,
 }
 
+/// What the model did: windows formed from the IMU stream, inferences run, what was dropped.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ModelRun {
+    /// The model's input rate, Hz.
+    pub rate_hz: f64,
+    /// Samples per window.
+    pub window_len: usize,
+    /// Samples per step between windows.
+    pub stride: usize,
+    /// The IMU stream the windows were built from (None: no IMU sample reached the model).
+    pub imu_source: Option<String>,
+    /// That stream's rate by the autopilot's clock, Hz.
+    pub imu_rate_hz: Option<f64>,
+    /// IMU samples taken.
+    pub samples_in: u64,
+    /// Windows formed.
+    pub windows: u64,
+    /// Windows run through the model.
+    pub inferences: u64,
+    /// Inferences that failed (their window was dropped).
+    pub failed: u64,
+    /// Window buffer restarts on an IMU gap over the limit (every sample, when the stream is
+    /// slower than the limit allows).
+    pub gaps: u64,
+    /// Window buffer restarts on sensor time going back.
+    pub time_reversals: u64,
+    /// Samples dropped: non-finite, implausible sensor time, or a second IMU stream.
+    pub dropped_samples: u64,
+}
+
+/// The IMU must reach this share of the model's rate, else the summary warns.
+pub const MIN_IMU_RATE_SHARE: f64 = 0.9;
+
+/// The autopilot's clock against the record clock (ATTITUDE `time_boot_ms`): a SITL run at a
+/// speed-up writes record times faster or slower than flight time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FcTime {
+    /// The log's span in FC time, s.
+    pub duration_s: f64,
+    /// FC seconds per record second (1 for a real flight; the SITL speed-up otherwise).
+    pub speedup: f64,
+}
+
+/// A speed-up this far from 1 is reported (record stamps jitter by a few per cent).
+pub const SPEEDUP_REPORTED: f64 = 0.05;
+
 /// Everything `replay` reports about a file. Maps are ordered (BTreeMap): output is stable.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ReplaySummary {
@@ -295,6 +344,12 @@ pub struct ReplaySummary {
     pub engine: EngineFeed,
     /// CSV files written.
     pub csv_files: Vec<String>,
+    /// The autopilot's clock (None without two ATTITUDE messages from the vehicle).
+    pub fc_time: Option<FcTime>,
+    /// What the model did (None without a model).
+    pub model: Option<ModelRun>,
+    /// What the operator should know (an IMU slower than the model, a model that never ran).
+    pub warnings: Vec<String>,
 }
 
 /// Streams whose gaps the summary reports.
@@ -402,9 +457,11 @@ pub fn detect_vehicle_system_id(path: &Path) -> Result<Option<u8>, TlogError> {
 /// CSV files of the decoded vehicle streams, units in the headers.
 struct CsvExport {
     dir: PathBuf,
-    files: BTreeMap<&'static str, std::io::BufWriter<std::fs::File>>,
+    files: BTreeMap<&'static str, csv::Writer<std::io::BufWriter<std::fs::File>>>,
 }
 
+/// The files and their headers (the field names of the row structs below; written first, so
+/// a stream without rows still has its header).
 const CSV_HEADERS: &[(&str, &str)] = &[
     ("imu.csv", "t_us,sensor_t_us,source,acc_x_mps2,acc_y_mps2,acc_z_mps2,gyro_x_rps,gyro_y_rps,gyro_z_rps"),
     ("gps.csv", "t_us,sensor_t_us,fix_type,satellites,lat_deg,lon_deg,alt_msl_m,h_acc_m,hdop,ground_speed_mps"),
@@ -413,8 +470,105 @@ const CSV_HEADERS: &[(&str, &str)] = &[
     ("sim_state.csv", "t_us,lat_deg,lon_deg,alt_m,vn_mps,ve_mps,vd_mps"),
 ];
 
-fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
-    v.map(|v| v.to_string()).unwrap_or_default()
+/// Rows of the CSV files. Precision: IMU in m/s² and rad/s from milli-g / mrad/s integers (or
+/// HIGHRES_IMU f32) to 6 decimals; degrees from degE7 to 7; metres from mm to 3; HDOP and
+/// ground speed from centi-units to 2; ATTITUDE, LOCAL_POSITION_NED and SIM_STATE floats as
+/// the f32 they were on the wire.
+mod rows {
+    use crate::report::csv::{dp3, dp6, dp7, f32_wire, opt_dp2, opt_dp3};
+    use serde::Serialize;
+
+    #[derive(Serialize)]
+    pub struct Imu {
+        pub t_us: u64,
+        pub sensor_t_us: u64,
+        pub source: String,
+        #[serde(serialize_with = "dp6")]
+        pub acc_x_mps2: f64,
+        #[serde(serialize_with = "dp6")]
+        pub acc_y_mps2: f64,
+        #[serde(serialize_with = "dp6")]
+        pub acc_z_mps2: f64,
+        #[serde(serialize_with = "dp6")]
+        pub gyro_x_rps: f64,
+        #[serde(serialize_with = "dp6")]
+        pub gyro_y_rps: f64,
+        #[serde(serialize_with = "dp6")]
+        pub gyro_z_rps: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct Gps {
+        pub t_us: u64,
+        pub sensor_t_us: u64,
+        pub fix_type: u8,
+        pub satellites: Option<u8>,
+        #[serde(serialize_with = "dp7")]
+        pub lat_deg: f64,
+        #[serde(serialize_with = "dp7")]
+        pub lon_deg: f64,
+        #[serde(serialize_with = "dp3")]
+        pub alt_msl_m: f64,
+        #[serde(serialize_with = "opt_dp3")]
+        pub h_acc_m: Option<f64>,
+        #[serde(serialize_with = "opt_dp2")]
+        pub hdop: Option<f64>,
+        #[serde(serialize_with = "opt_dp2")]
+        pub ground_speed_mps: Option<f64>,
+    }
+
+    #[derive(Serialize)]
+    pub struct Attitude {
+        pub t_us: u64,
+        pub boot_t_us: u64,
+        #[serde(serialize_with = "f32_wire")]
+        pub roll_rad: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub pitch_rad: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub yaw_rad: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub roll_rate_rps: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub pitch_rate_rps: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub yaw_rate_rps: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct LocalPosition {
+        pub t_us: u64,
+        pub boot_t_us: u64,
+        #[serde(serialize_with = "f32_wire")]
+        pub x_ned_m: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub y_ned_m: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub z_ned_m: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub vx_ned_mps: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub vy_ned_mps: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub vz_ned_mps: f64,
+    }
+
+    #[derive(Serialize)]
+    pub struct SimState {
+        pub t_us: u64,
+        #[serde(serialize_with = "dp7")]
+        pub lat_deg: f64,
+        #[serde(serialize_with = "dp7")]
+        pub lon_deg: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub alt_m: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub vn_mps: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub ve_mps: f64,
+        #[serde(serialize_with = "f32_wire")]
+        pub vd_mps: f64,
+    }
 }
 
 impl CsvExport {
@@ -434,27 +588,30 @@ impl CsvExport {
         Ok(me)
     }
 
-    fn err(&self, name: &str, source: std::io::Error) -> ReplayError {
+    fn err(&self, name: &str, source: impl Into<std::io::Error>) -> ReplayError {
         ReplayError::Write {
             path: self.dir.join(name),
-            error: source,
+            error: source.into(),
         }
     }
 
     fn file(
         &mut self,
         name: &'static str,
-    ) -> Result<&mut std::io::BufWriter<std::fs::File>, ReplayError> {
+    ) -> Result<&mut csv::Writer<std::io::BufWriter<std::fs::File>>, ReplayError> {
         if !self.files.contains_key(name) {
             let path = self.dir.join(name);
             let f = std::fs::File::create(&path).map_err(|e| self.err(name, e))?;
-            let mut w = std::io::BufWriter::new(f);
+            let mut w = csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(std::io::BufWriter::new(f));
             let header = CSV_HEADERS
                 .iter()
                 .find(|(n, _)| *n == name)
                 .map(|(_, h)| *h)
                 .unwrap_or("");
-            writeln!(w, "{header}").map_err(|e| self.err(name, e))?;
+            w.write_record(header.split(','))
+                .map_err(|e| self.err(name, e))?;
             self.files.insert(name, w);
         }
         let path = self.dir.join(name);
@@ -464,80 +621,82 @@ impl CsvExport {
         })
     }
 
-    fn row(&mut self, t_us: u64, input: &Input) -> Result<(), ReplayError> {
-        let (name, line): (&'static str, String) = match input {
-            Input::Imu(s) => (
-                "imu.csv",
-                format!(
-                    "{t_us},{},{},{},{},{},{},{},{}",
-                    s.sensor_t_us,
-                    imu_source_name(s.source),
-                    s.acc_frd_mps2[0],
-                    s.acc_frd_mps2[1],
-                    s.acc_frd_mps2[2],
-                    s.gyro_frd_rps[0],
-                    s.gyro_frd_rps[1],
-                    s.gyro_frd_rps[2]
-                ),
-            ),
-            Input::Gnss(g) => (
-                "gps.csv",
-                format!(
-                    "{t_us},{},{},{},{},{},{},{},{},{}",
-                    g.sensor_t_us,
-                    fix_number(g.fix),
-                    opt(g.satellites),
-                    g.lat_deg,
-                    g.lon_deg,
-                    g.alt_msl_m,
-                    opt(g.h_acc_m),
-                    opt(g.hdop),
-                    opt(g.ground_speed_mps)
-                ),
-            ),
-            Input::Attitude(a) => (
-                "attitude.csv",
-                format!(
-                    "{t_us},{},{},{},{},{},{},{}",
-                    a.boot_t_us,
-                    a.roll_rad,
-                    a.pitch_rad,
-                    a.yaw_rad,
-                    a.rate_frd_rps[0],
-                    a.rate_frd_rps[1],
-                    a.rate_frd_rps[2]
-                ),
-            ),
-            Input::LocalPosition(p) => (
-                "local_position.csv",
-                format!(
-                    "{t_us},{},{},{},{},{},{},{}",
-                    p.boot_t_us,
-                    p.pos_ned_m[0],
-                    p.pos_ned_m[1],
-                    p.pos_ned_m[2],
-                    p.vel_ned_mps[0],
-                    p.vel_ned_mps[1],
-                    p.vel_ned_mps[2]
-                ),
-            ),
-            Input::SimTruth(s) => (
-                "sim_state.csv",
-                format!(
-                    "{t_us},{},{},{},{},{},{}",
-                    s.lat_deg,
-                    s.lon_deg,
-                    s.alt_m,
-                    s.vel_ned_mps[0],
-                    s.vel_ned_mps[1],
-                    s.vel_ned_mps[2]
-                ),
-            ),
-            _ => return Ok(()),
-        };
-        let w = self.file(name)?;
-        let res = writeln!(w, "{line}");
+    fn write<R: Serialize>(&mut self, name: &'static str, row: R) -> Result<(), ReplayError> {
+        let res = self.file(name)?.serialize(row);
         res.map_err(|e| self.err(name, e))
+    }
+
+    fn row(&mut self, t_us: u64, input: &Input) -> Result<(), ReplayError> {
+        match input {
+            Input::Imu(s) => self.write(
+                "imu.csv",
+                rows::Imu {
+                    t_us,
+                    sensor_t_us: s.sensor_t_us,
+                    source: imu_source_name(s.source),
+                    acc_x_mps2: s.acc_frd_mps2[0],
+                    acc_y_mps2: s.acc_frd_mps2[1],
+                    acc_z_mps2: s.acc_frd_mps2[2],
+                    gyro_x_rps: s.gyro_frd_rps[0],
+                    gyro_y_rps: s.gyro_frd_rps[1],
+                    gyro_z_rps: s.gyro_frd_rps[2],
+                },
+            ),
+            Input::Gnss(g) => self.write(
+                "gps.csv",
+                rows::Gps {
+                    t_us,
+                    sensor_t_us: g.sensor_t_us,
+                    fix_type: fix_number(g.fix),
+                    satellites: g.satellites,
+                    lat_deg: g.lat_deg,
+                    lon_deg: g.lon_deg,
+                    alt_msl_m: g.alt_msl_m,
+                    h_acc_m: g.h_acc_m,
+                    hdop: g.hdop,
+                    ground_speed_mps: g.ground_speed_mps,
+                },
+            ),
+            Input::Attitude(a) => self.write(
+                "attitude.csv",
+                rows::Attitude {
+                    t_us,
+                    boot_t_us: a.boot_t_us,
+                    roll_rad: a.roll_rad,
+                    pitch_rad: a.pitch_rad,
+                    yaw_rad: a.yaw_rad,
+                    roll_rate_rps: a.rate_frd_rps[0],
+                    pitch_rate_rps: a.rate_frd_rps[1],
+                    yaw_rate_rps: a.rate_frd_rps[2],
+                },
+            ),
+            Input::LocalPosition(p) => self.write(
+                "local_position.csv",
+                rows::LocalPosition {
+                    t_us,
+                    boot_t_us: p.boot_t_us,
+                    x_ned_m: p.pos_ned_m[0],
+                    y_ned_m: p.pos_ned_m[1],
+                    z_ned_m: p.pos_ned_m[2],
+                    vx_ned_mps: p.vel_ned_mps[0],
+                    vy_ned_mps: p.vel_ned_mps[1],
+                    vz_ned_mps: p.vel_ned_mps[2],
+                },
+            ),
+            Input::SimTruth(s) => self.write(
+                "sim_state.csv",
+                rows::SimState {
+                    t_us,
+                    lat_deg: s.lat_deg,
+                    lon_deg: s.lon_deg,
+                    alt_m: s.alt_m,
+                    vn_mps: s.vel_ned_mps[0],
+                    ve_mps: s.vel_ned_mps[1],
+                    vd_mps: s.vel_ned_mps[2],
+                },
+            ),
+            _ => Ok(()),
+        }
     }
 
     fn finish(mut self) -> Result<Vec<String>, ReplayError> {
@@ -665,6 +824,8 @@ pub struct Replayer {
     streams: BTreeMap<u32, StreamTrack>,
     sensor: Vec<(SensorKey, SensorTrack)>,
     csv: Option<CsvExport>,
+    /// (record µs, ATTITUDE `time_boot_ms` µs) of the vehicle: the FC clock.
+    fc_clock: Vec<(u64, u64)>,
 }
 
 /// Frames from one (system, component), by message id.
@@ -753,6 +914,7 @@ impl Replayer {
             streams: BTreeMap::new(),
             sensor: Vec::new(),
             csv,
+            fc_clock: Vec::new(),
         })
     }
 
@@ -816,10 +978,11 @@ impl Replayer {
             }
             (Some(f), TlogEvent::Record(rec)) => Some(f.on_frame(t_us, &rec.frame, &mut self.fed)),
             (None, TlogEvent::Unknown(_)) => None,
-            (None, TlogEvent::Record(rec)) => match rec.frame.decode() {
-                Ok(_) => None,
-                Err(_) => Some(Fed::Undecodable),
-            },
+            (None, TlogEvent::Record(rec)) => {
+                let f = &rec.frame;
+                let raw_ack = || raw_command_ack(f.message_id, f.payload()).is_some();
+                (f.decode().is_err() && !raw_ack()).then_some(Fed::Undecodable)
+            }
         };
         for (t, o) in self.fed.drain(..) {
             on_output(t, &o);
@@ -846,6 +1009,7 @@ impl Replayer {
                         self.see_sensor(SensorKey::Gps, g.sensor_t_us);
                         self.see_fix(t_us, g.fix, g.satellites);
                     }
+                    Input::Attitude(a) => self.fc_clock.push((t_us, a.boot_t_us)),
                     _ => {}
                 }
                 if let Some(csv) = self.csv.as_mut() {
@@ -877,6 +1041,8 @@ impl Replayer {
                 to_t_us: t_us,
                 from_s: 0.0,
                 to_s: 0.0,
+                from_fc_s: None,
+                to_fc_s: None,
                 fix_type,
                 fix_name: format!("{fix:?}"),
                 satellites_min: sats,
@@ -993,11 +1159,124 @@ impl Replayer {
         for (key, st) in &mut self.sensor {
             s.sensor_timing.insert(key.name(), st.summary());
         }
+        let clock = crate::eval::outages::FcClock::new(&self.fc_clock);
+        if let Some(c) = &clock {
+            let fc0 = c.fc_s(t0);
+            let duration_s = c.fc_s(s.last_t_us) - fc0;
+            if s.duration_s > 0.0 && duration_s > 0.0 {
+                s.fc_time = Some(FcTime {
+                    duration_s,
+                    speedup: duration_s / s.duration_s,
+                });
+            }
+            for iv in &mut s.gnss_fix {
+                iv.from_fc_s = Some(c.fc_s(iv.from_t_us) - fc0);
+                iv.to_fc_s = Some(c.fc_s(iv.to_t_us) - fc0);
+            }
+        }
+        if let Some(engine) = self.feeder.as_ref().map(Feeder::engine) {
+            s.model = model_run(engine, &s.sensor_timing);
+        }
+        s.warnings = warnings(s);
         if let Some(csv) = self.csv.take() {
             self.summary.csv_files = csv.finish()?;
         }
         Ok(self.summary)
     }
+}
+
+/// What the engine's model did, from its navigator's counters.
+fn model_run(engine: &Engine, timing: &BTreeMap<String, SensorTiming>) -> Option<ModelRun> {
+    let nav = engine.nav();
+    let spec = nav.window_spec()?;
+    let w = nav.window_stats().unwrap_or_default();
+    let stats = nav.stats();
+    let imu_source = nav.window_source().map(imu_source_name);
+    let imu_rate_hz = imu_source
+        .as_ref()
+        .and_then(|n| timing.get(n))
+        .map(|t| t.rate_hz);
+    Some(ModelRun {
+        rate_hz: spec.rate_hz,
+        window_len: spec.len,
+        stride: spec.stride,
+        imu_source,
+        imu_rate_hz,
+        samples_in: w.samples_in,
+        windows: w.windows,
+        inferences: stats.windows,
+        failed: stats.failed_windows,
+        gaps: w.gaps,
+        time_reversals: w.time_reversals,
+        dropped_samples: w.non_finite + w.bad_time + w.other_source,
+    })
+}
+
+/// The summary's warnings: an IMU slower than the model (the windows it needs cannot form),
+/// a model that never ran or failed.
+fn warnings(s: &ReplaySummary) -> Vec<String> {
+    let mut out = Vec::new();
+    let Some(m) = &s.model else {
+        return out;
+    };
+    match (&m.imu_source, m.imu_rate_hz) {
+        (Some(src), Some(rate)) if rate < m.rate_hz * MIN_IMU_RATE_SHARE => out.push(format!(
+            "{src} runs at {rate:.2} Hz (autopilot clock), below the model's {:.0} Hz: \
+             {} of {} samples restarted the window on a gap, {} windows formed",
+            m.rate_hz, m.gaps, m.samples_in, m.windows
+        )),
+        (None, _) => out.push("no IMU sample reached the model".to_string()),
+        _ => {}
+    }
+    if m.samples_in > 0 && m.inferences == 0 {
+        out.push(format!(
+            "the model ran on no window ({} IMU samples in, a window is {} samples at {:.0} Hz)",
+            m.samples_in, m.window_len, m.rate_hz
+        ));
+    }
+    if m.failed > 0 {
+        out.push(format!(
+            "{} of {} inferences failed (windows dropped)",
+            m.failed, m.inferences
+        ));
+    }
+    out
+}
+
+/// Seconds from the first to the last record of a tlog (0 for one record or none).
+pub fn log_span_s(path: &Path) -> Result<f64, TlogError> {
+    let mut span: Option<(u64, u64)> = None;
+    for ev in TlogReader::open(path)? {
+        let t = ev?.record().t_us;
+        let (first, _) = span.get_or_insert((t, t));
+        span = Some((*first, t));
+    }
+    Ok(span.map_or(0.0, |(a, b)| b.saturating_sub(a) as f64 * 1e-6))
+}
+
+/// `--deny-gnss-from FROM [--until UNTIL]` (seconds after the log's first record) must lie
+/// inside the log, else nothing would be denied and nothing scored.
+pub fn check_denial_inside(
+    path: &Path,
+    from_s: f64,
+    until_s: Option<f64>,
+) -> Result<(), ReplayError> {
+    let span_s = log_span_s(path)?;
+    if from_s >= span_s {
+        return Err(ReplayError::Option(format!(
+            "--deny-gnss-from {from_s} s is past the end of the log: {} spans {span_s:.1} s \
+             (record time, from its first record)",
+            path.display()
+        )));
+    }
+    if let Some(u) = until_s {
+        if u <= from_s {
+            return Err(ReplayError::Option(format!(
+                "--until {u} s is not after --deny-gnss-from {from_s} s"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Replay `path` into `engine`: every output goes to `on_output` with its engine time.
@@ -1065,6 +1344,9 @@ impl ReplaySummary {
     /// Human-readable summary (the default output).
     pub fn to_text(&self) -> String {
         let mut o = String::new();
+        let speedup_shown = self
+            .fc_time
+            .is_some_and(|fc| (fc.speedup - 1.0).abs() > SPEEDUP_REPORTED);
         let _ = writeln!(o, "file        {} ({} bytes)", self.file, self.bytes);
         let _ = writeln!(
             o,
@@ -1072,9 +1354,16 @@ impl ReplaySummary {
             self.records, self.v1_frames, self.v2_frames, self.signed_frames
         );
         if self.records > 0 {
+            let fc = match self.fc_time {
+                Some(fc) if speedup_shown => format!(
+                    "; {:.1} s of FC time: recorded at ×{:.2} (SITL speed-up)",
+                    fc.duration_s, fc.speedup
+                ),
+                _ => String::new(),
+            };
             let _ = writeln!(
                 o,
-                "time        {} .. {} ({:.1} s)",
+                "time        {} .. {} ({:.1} s{fc})",
                 fmt_t(self.first_t_us),
                 fmt_t(self.last_t_us),
                 self.duration_s
@@ -1139,9 +1428,13 @@ impl ReplaySummary {
                     (Some(a), Some(b)) => format!("{a}-{b} sats"),
                     _ => "sats unknown".to_string(),
                 };
+                let fc = match (iv.from_fc_s, iv.to_fc_s) {
+                    (Some(a), Some(b)) if speedup_shown => format!("  (FC {a:.1} .. {b:.1} s)"),
+                    _ => String::new(),
+                };
                 let _ = writeln!(
                     o,
-                    "  {:>8.1} .. {:>8.1} s  fix {} {:<9} {}",
+                    "  {:>8.1} .. {:>8.1} s  fix {} {:<9} {}{fc}",
                     iv.from_s, iv.to_s, iv.fix_type, iv.fix_name, sats
                 );
             }
@@ -1198,6 +1491,31 @@ impl ReplaySummary {
             e.invalid,
             e.unused.values().sum::<u64>()
         );
+        if let Some(m) = &self.model {
+            let imu = match (&m.imu_source, m.imu_rate_hz) {
+                (Some(src), Some(r)) => format!("{src} at {r:.2} Hz"),
+                (Some(src), None) => src.clone(),
+                _ => "no IMU".to_string(),
+            };
+            let _ = writeln!(
+                o,
+                "\nmodel       {} samples at {:.0} Hz, step {} ({imu})",
+                m.window_len, m.rate_hz, m.stride
+            );
+            let _ = writeln!(
+                o,
+                "  IMU samples {}, windows {}, inferences {}, failed {}",
+                m.samples_in, m.windows, m.inferences, m.failed
+            );
+            let _ = writeln!(
+                o,
+                "  window restarts: gaps {}, time reversals {}; samples dropped {}",
+                m.gaps, m.time_reversals, m.dropped_samples
+            );
+        }
+        for w in &self.warnings {
+            let _ = writeln!(o, "WARNING     {w}");
+        }
         for f in &self.csv_files {
             let _ = writeln!(o, "csv         {f}");
         }

@@ -31,6 +31,8 @@ pub struct ReplayRequest {
     pub no_score: bool,
     /// ONNX model to run (overrides `[model] path`).
     pub model: Option<PathBuf>,
+    /// Write a Rerun recording here (feature `rerun`).
+    pub rerun: Option<PathBuf>,
 }
 
 impl ReplayRequest {

@@ -5,6 +5,7 @@
 //! does not count: error(t) = |(est(t) − est(t0)) − (truth(t) − truth(t0))|, horizontal.
 //! Truth is SIM_STATE in SITL logs (else GPS fixes), turned into local north/east metres.
 
+use crate::app::replay::SPEEDUP_REPORTED;
 use crate::report::svg::{Plot, Series};
 use std::fmt::Write as _;
 
@@ -41,6 +42,9 @@ pub struct Score {
     pub coverage: f64,
     /// Truth and estimate tracks relative to the start (north, east), for plots.
     pub tracks: Tracks,
+    /// The interval in the autopilot's (FC) time, s, once [`Score::in_fc_time`] mapped it
+    /// (a SITL log recorded at a speed-up: record time runs faster than flight time).
+    pub fc_duration_s: Option<f64>,
 }
 
 /// Relative tracks (north, east) in metres.
@@ -77,7 +81,8 @@ fn interp_pos(s: &[PosSample], t: u64) -> Option<[f64; 3]> {
 /// Estimates further apart than this are not interpolated between, µs.
 const MAX_INTERP_GAP_US: u64 = 1_000_000;
 
-fn truth_ne(origin: &TruthSample, s: &TruthSample) -> [f64; 2] {
+/// North/east metres of `s` from `origin` (local flat earth).
+pub fn truth_ne(origin: &TruthSample, s: &TruthSample) -> [f64; 2] {
     [
         (s.1 - origin.1).to_radians() * EARTH_RADIUS_M,
         (s.2 - origin.2).to_radians() * EARTH_RADIUS_M * origin.1.to_radians().cos(),
@@ -145,18 +150,44 @@ pub fn score(
         coverage: ours_v.len() as f64 / samples.len().max(1) as f64,
         samples,
         tracks,
+        fc_duration_s: None,
     })
 }
 
 impl Score {
+    /// The interval's length in record (log) time, s.
+    pub fn record_duration_s(&self) -> f64 {
+        (self.until_us - self.from_us) as f64 * 1e-6
+    }
+
+    /// Sample times (`samples`, the CSV's `t_s`, the error plot's axis) and the scored
+    /// duration in the autopilot's time, by `clock` (ATTITUDE `time_boot_ms` against record
+    /// time).
+    pub fn in_fc_time(&mut self, clock: &crate::eval::outages::FcClock) {
+        let fc0 = clock.fc_s(self.from_us);
+        for s in &mut self.samples {
+            let t_us = self.from_us + (s.0 * 1e6).round() as u64;
+            s.0 = clock.fc_s(t_us) - fc0;
+        }
+        self.fc_duration_s = Some(clock.fc_s(self.until_us) - fc0);
+    }
+
     /// A Markdown table, ours next to the EKF.
     pub fn table(&self, label: &str) -> String {
         let f = |v: Option<f64>| v.map(|x| format!("{x:.1}")).unwrap_or_else(|| "–".into());
         let mut s = String::new();
+        let rec_s = self.record_duration_s();
+        let duration = match self.fc_duration_s {
+            Some(fc_s) if rec_s > 0.0 && (fc_s / rec_s - 1.0).abs() > SPEEDUP_REPORTED => format!(
+                "{fc_s:.1} s of FC time ({rec_s:.1} s of log time, recorded at ×{:.2})",
+                fc_s / rec_s
+            ),
+            Some(fc_s) => format!("{fc_s:.1} s"),
+            None => format!("{rec_s:.1} s"),
+        };
         let _ = writeln!(
             s,
-            "scored {:.1} s ({:.0} m travelled), horizontal error vs truth:",
-            (self.until_us - self.from_us) as f64 * 1e-6,
+            "scored {duration} ({:.0} m travelled), horizontal error vs truth:",
             self.truth_path_m
         );
         let _ = writeln!(s, "| estimate | final [m] | RMSE [m] | max [m] |");
@@ -181,21 +212,38 @@ impl Score {
         s
     }
 
-    /// CSV of the error over time.
-    pub fn csv(&self) -> String {
-        let mut s = String::from("t_s,ours_err_m,ekf_err_m\n");
-        let f = |v: &Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
-        for (t, e, k) in &self.samples {
-            let _ = writeln!(s, "{t:.3},{},{}", f(e), f(k));
+    /// CSV of the error over time (`t_s`: seconds since the start, FC time once
+    /// [`Score::in_fc_time`] mapped it), to the millimetre.
+    pub fn csv(&self) -> std::io::Result<String> {
+        #[derive(serde::Serialize)]
+        struct Row {
+            #[serde(serialize_with = "crate::report::csv::dp3")]
+            t_s: f64,
+            #[serde(serialize_with = "crate::report::csv::opt_dp3")]
+            ours_err_m: Option<f64>,
+            #[serde(serialize_with = "crate::report::csv::opt_dp3")]
+            ekf_err_m: Option<f64>,
         }
-        s
+        let rows = self
+            .samples
+            .iter()
+            .map(|&(t_s, ours_err_m, ekf_err_m)| Row {
+                t_s,
+                ours_err_m,
+                ekf_err_m,
+            });
+        crate::report::csv::to_string(&["t_s", "ours_err_m", "ekf_err_m"], rows)
     }
 
     /// Two SVG plots: error over time, and the tracks from above.
     pub fn plots(&self, label: &str) -> (String, String) {
         let err = Plot {
             title: "horizontal error vs truth during the denied interval".into(),
-            x_label: "time since GNSS loss [s]".into(),
+            x_label: if self.fc_duration_s.is_some() {
+                "time since GNSS loss [s, autopilot clock]".into()
+            } else {
+                "time since GNSS loss [s]".into()
+            },
             y_label: "error [m]".into(),
             series: vec![
                 Series::new(
@@ -259,9 +307,9 @@ mod tests {
         assert!(s
             .table("QuadPosNet")
             .contains("| autopilot EKF (from the log) | 5.0 |"));
-        assert_eq!(s.csv().lines().count(), 102);
+        assert_eq!(s.csv().unwrap().lines().count(), 102);
         let (a, b) = s.plots("QuadPosNet");
-        assert!(a.contains("<path") && b.contains("<path"));
+        assert!(a.contains("<polyline") && b.contains("<polyline"));
     }
 
     #[test]
@@ -406,6 +454,7 @@ pub fn replay_scored(
     use crate::engine::types::Output;
     let mut cfg = cfg.clone();
     if let Some(from) = args.deny_gnss_from {
+        crate::app::replay::check_denial_inside(&args.file, from, args.until)?;
         cfg.gnss.deny_after_s = from.max(1e-6);
         cfg.gnss.deny_until_s = args.until.unwrap_or(0.0);
         cfg.validate("command line")?;
@@ -415,14 +464,30 @@ pub fn replay_scored(
     } else {
         "ours (no model)"
     };
+    if args.rerun.is_some() && !cfg!(feature = "rerun") {
+        return Err(Error::Usage(
+            "--rerun: this build has no Rerun support; build with `cargo build --release \
+             --features rerun`"
+                .to_string(),
+        ));
+    }
     let engine = crate::engine::Engine::new(cfg.engine_config(), regressor);
     let mut vpe: Vec<PosSample> = Vec::new();
+    // the outputs a recording shows (only kept when one is asked for)
+    let mut shown: Vec<(u64, Output)> = Vec::new();
     let summary = crate::app::replay_run::run(args, &cfg, engine, out, &mut |t, o| {
         if let Output::Vision(v) = o {
             vpe.push((t, v.pos_ned_m.map(|x| x as f64)));
         }
+        let kept = matches!(
+            o,
+            Output::Vision(_) | Output::Setpoint(_) | Output::Event(_) | Output::StatusText { .. }
+        );
+        if args.rerun.is_some() && kept {
+            shown.push((t, o.clone()));
+        }
     })?;
-    if args.no_score {
+    if args.no_score && args.rerun.is_none() {
         return Ok(None);
     }
     let Some(vehicle) = summary.vehicle_system_id else {
@@ -437,6 +502,14 @@ pub fn replay_scored(
         our_component_id: opts.our_component_id,
     };
     let reference = collect_reference(&args.file, &ids).map_err(Error::Reference)?;
+    #[cfg(feature = "rerun")]
+    if let Some(rrd) = &args.rerun {
+        write_recording(rrd, &shown, &reference, summary.first_t_us, out)?;
+    }
+    drop(shown);
+    if args.no_score {
+        return Ok(None);
+    }
     let first = summary.first_t_us;
     let interval = match args.deny_gnss_from {
         Some(from) => Some((
@@ -475,13 +548,26 @@ pub fn replay_scored(
         .map_err(&w)?;
         return Ok(None);
     }
-    let Some(s) = score(&reference.truth, &vpe, &reference.ekf, from_us, until_us) else {
+    let Some(mut s) = score(&reference.truth, &vpe, &reference.ekf, from_us, until_us) else {
         writeln!(out, "score: no truth inside the interval").map_err(&w)?;
         return Ok(None);
     };
+    let clock = crate::eval::outages::FcClock::new(&reference.fc_clock);
+    let fc_span = match &clock {
+        Some(c) => {
+            s.in_fc_time(c);
+            let fc0 = c.fc_s(first);
+            format!(
+                " (FC {:.1}..{:.1} s)",
+                c.fc_s(from_us) - fc0,
+                c.fc_s(until_us) - fc0
+            )
+        }
+        None => String::new(),
+    };
     writeln!(
         out,
-        "\nscore over {:.1}..{:.1} s of the log (truth: {:?}){}",
+        "\nscore over {:.1}..{:.1} s of the log{fc_span} (truth: {:?}){}",
         (from_us - first) as f64 * 1e-6,
         (until_us - first) as f64 * 1e-6,
         reference.truth_source.unwrap_or(TruthSource::Gps),
@@ -512,8 +598,10 @@ pub fn replay_scored(
     let dir = &args.score_dir;
     std::fs::create_dir_all(dir).map_err(Error::write(dir))?;
     let (err_svg, map_svg) = s.plots(label);
+    let csv_path = dir.join("score.csv");
+    let csv = s.csv().map_err(Error::write(&csv_path))?;
     for (name, body) in [
-        ("score.csv", s.csv()),
+        ("score.csv", csv),
         ("error.svg", err_svg),
         ("tracks.svg", map_svg),
     ] {
@@ -527,6 +615,32 @@ pub fn replay_scored(
     )
     .map_err(&w)?;
     Ok(Some(s))
+}
+
+/// `--rerun FILE.rrd`: the recording, and a line saying what went into it.
+#[cfg(feature = "rerun")]
+fn write_recording(
+    rrd: &std::path::Path,
+    shown: &[(u64, crate::engine::types::Output)],
+    reference: &Reference,
+    first_t_us: u64,
+    out: &mut dyn std::io::Write,
+) -> Result<(), crate::app::Error> {
+    use crate::app::Error;
+    let n = crate::app::rerun_rec::write_rrd(rrd, shown, reference, first_t_us)
+        .map_err(|e| Error::Usage(format!("--rerun {e}")))?;
+    writeln!(
+        out,
+        "wrote {} (Rerun: {} truth, {} EKF, {} VPE, {} setpoints, {} GNSS, {} events)",
+        rrd.display(),
+        n.truth,
+        n.ekf,
+        n.vpe,
+        n.setpoints,
+        n.gnss,
+        n.events
+    )
+    .map_err(Error::write("<stdout>"))
 }
 
 #[cfg(test)]

@@ -40,6 +40,10 @@ pub struct ReplayArgs {
     /// ONNX model to run (overrides `[model] path`).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// Write a Rerun recording (truth, EKF, VPE and σ, plan, GNSS, events) to this file
+    /// (needs a build with `--features rerun`).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rerun: Option<PathBuf>,
 }
 
 impl ReplayArgs {
@@ -57,6 +61,7 @@ impl ReplayArgs {
             score_dir: self.score_dir.clone(),
             no_score: self.no_score,
             model: self.model.clone(),
+            rerun: self.rerun.clone(),
         }
     }
 }

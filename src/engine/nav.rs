@@ -29,7 +29,9 @@ use crate::engine::dr::{ClockMap, ErrorModel, Residuals, Track};
 use crate::engine::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
 use crate::engine::drag::{level_force_ne, DragConfig, DragFit};
 use crate::engine::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
-use crate::engine::types::{Attitude, GnssFix, ImuSample, LocalPosition, VisionEstimate};
+use crate::engine::types::{
+    Attitude, GnssFix, ImuSample, ImuSource, LocalPosition, VisionEstimate,
+};
 use crate::engine::window::{TimedWindow, Windower};
 use std::collections::VecDeque;
 
@@ -506,6 +508,16 @@ impl Navigator {
     /// Window counters of the resampler.
     pub fn window_stats(&self) -> Option<crate::engine::window::WindowStats> {
         self.windower.as_ref().map(|w| w.stats())
+    }
+
+    /// The model's window shape (None without a model).
+    pub fn window_spec(&self) -> Option<crate::engine::regressor::WindowSpec> {
+        self.windower.as_ref().map(|w| w.spec())
+    }
+
+    /// The IMU stream the windows are built from (None before the first sample).
+    pub fn window_source(&self) -> Option<ImuSource> {
+        self.windower.as_ref().and_then(|w| w.source())
     }
 
     /// An autopilot reboot: sensor clocks restart, buffers are stale.

@@ -10,5 +10,7 @@ mod replay_bounded;
 mod replay_cli;
 mod replay_golden;
 mod replay_outages;
+#[cfg(feature = "rerun")]
+mod replay_rerun;
 mod replay_score;
 mod replay_shared;
