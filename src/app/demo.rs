@@ -19,7 +19,7 @@ use crate::sim::lockstep::Lockstep;
 use crate::sim::{Scenario, SeriesRow, Sim, SimConfig, SimReport};
 use clap::Args;
 use std::fmt::Write as _;
-use std::io::{IsTerminal, Write as _};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -286,17 +286,24 @@ pub fn run_demo_with(
         );
     }
     let mut last_line = -1i64;
+    // a terminal gets an indicatif bar (position in 0.1 s of flight); logs a line every 5 s
+    let bar = if tty {
+        let pb = indicatif::ProgressBar::new((duration_s * 10.0).round() as u64);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template("[{bar:30}] {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("#>."),
+        );
+        pb
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
     let mut show = |p: &Progress| {
         if quiet {
             return;
         }
-        let width = 30usize;
-        let done = ((p.t_s / duration_s) * width as f64).round() as usize;
-        let bar: String = (0..width)
-            .map(|i| if i < done { '#' } else { '.' })
-            .collect();
         let line = format!(
-            "[{bar}] {:4.0}/{duration_s:.0} s  GNSS {}  EKF set {} {}  VPE {}  last VPE {:5.1} m from truth",
+            "{:4.0}/{duration_s:.0} s  GNSS {}  EKF set {} {}  VPE {}  last VPE {:5.1} m from truth",
             p.t_s,
             if p.gps_ok { "ok  " } else { "LOST" },
             p.source_set,
@@ -305,8 +312,8 @@ pub fn run_demo_with(
             p.vpe_err_h_m.unwrap_or(f64::NAN),
         );
         if tty {
-            eprint!("\r{line}\x1b[K");
-            let _ = std::io::stderr().flush();
+            bar.set_position((p.t_s * 10.0).round() as u64);
+            bar.set_message(line);
         } else if (p.t_s as i64) / 5 != last_line {
             last_line = (p.t_s as i64) / 5;
             eprintln!("{line}");
@@ -317,9 +324,7 @@ pub fn run_demo_with(
     } else {
         run_realtime(sim, &cfg, regressor, &mut show)?
     };
-    if tty {
-        eprintln!();
-    }
+    bar.finish();
     events.extend(report.events.iter().cloned());
     let sc = score(&report, &dataset, outage)?;
 
@@ -494,7 +499,8 @@ fn write_outputs(
         std::fs::write(&p, text).map_err(|e| DemoError::Io(format!("{}: {e}", p.display())))?;
         Ok(p)
     };
-    let mut files = vec![w("demo.csv", crate::app::sim::series_csv(r))?];
+    let series = crate::app::sim::series_csv(r).map_err(|e| DemoError::Io(e.to_string()))?;
+    let mut files = vec![w("demo.csv", series)?];
     let ne = |f: &dyn Fn(&SeriesRow) -> Option<[f64; 3]>| -> Vec<(f64, f64)> {
         r.series
             .iter()
@@ -561,15 +567,39 @@ fn write_outputs(
         ],
     };
     files.push(w("demo-error.svg", err.to_svg())?);
-    let mut csv =
-        String::from("t_s,err_vpe_m,err_ekf_m,err_unaided_m,err_const_vel_m,err_strapdown_m\n");
-    for i in 0..sc.t_s.len() {
-        let _ = writeln!(
-            csv,
-            "{:.2},{:.3},{:.3},{:.3},{:.3},{:.3}",
-            sc.t_s[i], sc.vpe[i], sc.ekf[i], sc.unaided[i], sc.cv[i], sc.ins[i]
-        );
+    #[derive(serde::Serialize)]
+    struct ErrorRow {
+        #[serde(serialize_with = "crate::report::csv::dp2")]
+        t_s: f64,
+        #[serde(serialize_with = "crate::report::csv::dp3")]
+        err_vpe_m: f64,
+        #[serde(serialize_with = "crate::report::csv::dp3")]
+        err_ekf_m: f64,
+        #[serde(serialize_with = "crate::report::csv::dp3")]
+        err_unaided_m: f64,
+        #[serde(serialize_with = "crate::report::csv::dp3")]
+        err_const_vel_m: f64,
+        #[serde(serialize_with = "crate::report::csv::dp3")]
+        err_strapdown_m: f64,
     }
+    let header = [
+        "t_s",
+        "err_vpe_m",
+        "err_ekf_m",
+        "err_unaided_m",
+        "err_const_vel_m",
+        "err_strapdown_m",
+    ];
+    let rows = (0..sc.t_s.len()).map(|i| ErrorRow {
+        t_s: sc.t_s[i],
+        err_vpe_m: sc.vpe[i],
+        err_ekf_m: sc.ekf[i],
+        err_unaided_m: sc.unaided[i],
+        err_const_vel_m: sc.cv[i],
+        err_strapdown_m: sc.ins[i],
+    });
+    let csv =
+        crate::report::csv::to_string(&header, rows).map_err(|e| DemoError::Io(e.to_string()))?;
     files.push(w("demo-errors.csv", csv)?);
     Ok(files)
 }

@@ -5,7 +5,6 @@ use crate::app::Error;
 use crate::config::Config;
 use crate::engine::trajectory::{Shape, Trajectory, TrajectoryParams};
 use crate::report::svg::{Plot, Series};
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// What a dry run wrote.
@@ -25,6 +24,40 @@ pub struct DryRunReport {
     pub svg: PathBuf,
 }
 
+/// One setpoint of `trajectory.csv`: time to the ms, the rest as the f32 sent on the wire
+/// (shortest form).
+#[derive(serde::Serialize)]
+struct SetpointRow {
+    #[serde(serialize_with = "crate::report::csv::dp3")]
+    t_s: f64,
+    north_m: f32,
+    east_m: f32,
+    down_m: f32,
+    vn_mps: f32,
+    ve_mps: f32,
+    vd_mps: f32,
+    an_mps2: f32,
+    ae_mps2: f32,
+    ad_mps2: f32,
+    yaw_rad: f32,
+    type_mask: u16,
+}
+
+const SETPOINT_HEADER: &[&str] = &[
+    "t_s",
+    "north_m",
+    "east_m",
+    "down_m",
+    "vn_mps",
+    "ve_mps",
+    "vd_mps",
+    "an_mps2",
+    "ae_mps2",
+    "ad_mps2",
+    "yaw_rad",
+    "type_mask",
+];
+
 /// Plan `[trajectory]` (or `preset`) from the origin and write `trajectory.csv` and
 /// `trajectory.svg` into `out_dir`, sampled at the configured setpoint rate.
 pub fn dry_run(cfg: &Config, preset: Option<&str>, out_dir: &Path) -> Result<DryRunReport, Error> {
@@ -42,9 +75,7 @@ pub fn dry_run(cfg: &Config, preset: Option<&str>, out_dir: &Path) -> Result<Dry
     std::fs::create_dir_all(out_dir).map_err(Error::write(out_dir))?;
     let dt = 1.0 / cfg.trajectory.setpoint_rate_hz;
     let n = (traj.duration_s() / dt).ceil() as usize;
-    let mut csv = String::from(
-        "t_s,north_m,east_m,down_m,vn_mps,ve_mps,vd_mps,an_mps2,ae_mps2,ad_mps2,yaw_rad,type_mask\n",
-    );
+    let mut rows: Vec<SetpointRow> = Vec::with_capacity(n + 1);
     let (mut vmax, mut amax) = (0.0f64, 0.0f64);
     let mut plan_pts = Vec::with_capacity(n + 1);
     for k in 0..=n {
@@ -54,21 +85,20 @@ pub fn dry_run(cfg: &Config, preset: Option<&str>, out_dir: &Path) -> Result<Dry
         let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         vmax = vmax.max(norm(pp.vel_ned_mps));
         amax = amax.max(norm(pp.acc_ned_mps2));
-        let _ = writeln!(
-            csv,
-            "{t:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{}",
-            sp.pos_ned_m[0],
-            sp.pos_ned_m[1],
-            sp.pos_ned_m[2],
-            sp.vel_ned_mps[0],
-            sp.vel_ned_mps[1],
-            sp.vel_ned_mps[2],
-            sp.acc_ned_mps2[0],
-            sp.acc_ned_mps2[1],
-            sp.acc_ned_mps2[2],
-            sp.yaw_rad,
-            sp.type_mask
-        );
+        rows.push(SetpointRow {
+            t_s: t,
+            north_m: sp.pos_ned_m[0],
+            east_m: sp.pos_ned_m[1],
+            down_m: sp.pos_ned_m[2],
+            vn_mps: sp.vel_ned_mps[0],
+            ve_mps: sp.vel_ned_mps[1],
+            vd_mps: sp.vel_ned_mps[2],
+            an_mps2: sp.acc_ned_mps2[0],
+            ae_mps2: sp.acc_ned_mps2[1],
+            ad_mps2: sp.acc_ned_mps2[2],
+            yaw_rad: sp.yaw_rad,
+            type_mask: sp.type_mask,
+        });
         plan_pts.push(pp);
     }
     let (hs, hc) = params.heading_rad.sin_cos();
@@ -104,6 +134,8 @@ pub fn dry_run(cfg: &Config, preset: Option<&str>, out_dir: &Path) -> Result<Dry
     };
     let csv_path = out_dir.join("trajectory.csv");
     let svg_path = out_dir.join("trajectory.svg");
+    let csv =
+        crate::report::csv::to_string(SETPOINT_HEADER, rows).map_err(Error::write(&csv_path))?;
     std::fs::write(&csv_path, csv).map_err(Error::write(&csv_path))?;
     std::fs::write(&svg_path, plot.to_svg()).map_err(Error::write(&svg_path))?;
     Ok(DryRunReport {
@@ -129,7 +161,9 @@ mod tests {
         assert_eq!(csv.lines().count(), r.setpoints + 1);
         assert!(csv.lines().nth(1).unwrap().ends_with(",2048"));
         assert!(r.max_speed_mps <= cfg.trajectory.max_speed_mps);
-        assert!(std::fs::read_to_string(&r.svg).unwrap().contains("<path"));
+        assert!(std::fs::read_to_string(&r.svg)
+            .unwrap()
+            .contains("<polyline"));
         assert!(dry_run(&cfg, Some("nope"), dir.path()).is_err());
     }
 

@@ -276,35 +276,83 @@ pub fn progress_line(p: &SimProgress) -> String {
     s
 }
 
+/// One line of the series CSV: positions in m NED to the millimetre.
+#[derive(serde::Serialize)]
+struct SeriesCsvRow {
+    #[serde(serialize_with = "crate::report::csv::dp2")]
+    t_s: f64,
+    #[serde(serialize_with = "crate::report::csv::dp3")]
+    truth_n_m: f64,
+    #[serde(serialize_with = "crate::report::csv::dp3")]
+    truth_e_m: f64,
+    #[serde(serialize_with = "crate::report::csv::dp3")]
+    truth_d_m: f64,
+    #[serde(serialize_with = "crate::report::csv::dp3")]
+    ekf_n_m: f64,
+    #[serde(serialize_with = "crate::report::csv::dp3")]
+    ekf_e_m: f64,
+    #[serde(serialize_with = "crate::report::csv::dp3")]
+    ekf_d_m: f64,
+    #[serde(serialize_with = "crate::report::csv::opt_dp3")]
+    vpe_n_m: Option<f64>,
+    #[serde(serialize_with = "crate::report::csv::opt_dp3")]
+    vpe_e_m: Option<f64>,
+    #[serde(serialize_with = "crate::report::csv::opt_dp3")]
+    vpe_d_m: Option<f64>,
+    #[serde(serialize_with = "crate::report::csv::opt_dp3")]
+    unaided_n_m: Option<f64>,
+    #[serde(serialize_with = "crate::report::csv::opt_dp3")]
+    unaided_e_m: Option<f64>,
+    source_set: u8,
+    gps_ok: u8,
+    ekf_flags: String,
+    mode: u32,
+}
+
+/// The header of [`series_csv`].
+pub const SERIES_CSV_HEADER: &[&str] = &[
+    "t_s",
+    "truth_n_m",
+    "truth_e_m",
+    "truth_d_m",
+    "ekf_n_m",
+    "ekf_e_m",
+    "ekf_d_m",
+    "vpe_n_m",
+    "vpe_e_m",
+    "vpe_d_m",
+    "unaided_n_m",
+    "unaided_e_m",
+    "source_set",
+    "gps_ok",
+    "ekf_flags",
+    "mode",
+];
+
 /// The series as CSV (t, truth, EKF, VPE, no-aiding EKF, source set, GNSS, flags, mode).
-pub fn series_csv(r: &SimReport) -> String {
-    let mut s = String::from(
-        "t_s,truth_n_m,truth_e_m,truth_d_m,ekf_n_m,ekf_e_m,ekf_d_m,vpe_n_m,vpe_e_m,vpe_d_m,unaided_n_m,unaided_e_m,source_set,gps_ok,ekf_flags,mode\n",
-    );
-    let o = |v: Option<[f64; 3]>, k: usize| v.map(|p| format!("{:.3}", p[k])).unwrap_or_default();
-    for row in &r.series {
-        let _ = writeln!(
-            s,
-            "{:.2},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{},{},{},{},{},0x{:04x},{}",
-            row.t_s,
-            row.truth_ned_m[0],
-            row.truth_ned_m[1],
-            row.truth_ned_m[2],
-            row.ekf_ned_m[0],
-            row.ekf_ned_m[1],
-            row.ekf_ned_m[2],
-            o(row.vpe_ned_m, 0),
-            o(row.vpe_ned_m, 1),
-            o(row.vpe_ned_m, 2),
-            o(row.unaided_ned_m, 0),
-            o(row.unaided_ned_m, 1),
-            row.source_set,
-            row.gps_ok as u8,
-            row.ekf_flags,
-            row.mode
-        );
-    }
-    s
+pub fn series_csv(r: &SimReport) -> std::io::Result<String> {
+    let rows = r.series.iter().map(|row| {
+        let o = |v: Option<[f64; 3]>, k: usize| v.map(|p| p[k]);
+        SeriesCsvRow {
+            t_s: row.t_s,
+            truth_n_m: row.truth_ned_m[0],
+            truth_e_m: row.truth_ned_m[1],
+            truth_d_m: row.truth_ned_m[2],
+            ekf_n_m: row.ekf_ned_m[0],
+            ekf_e_m: row.ekf_ned_m[1],
+            ekf_d_m: row.ekf_ned_m[2],
+            vpe_n_m: o(row.vpe_ned_m, 0),
+            vpe_e_m: o(row.vpe_ned_m, 1),
+            vpe_d_m: o(row.vpe_ned_m, 2),
+            unaided_n_m: o(row.unaided_ned_m, 0),
+            unaided_e_m: o(row.unaided_ned_m, 1),
+            source_set: row.source_set,
+            gps_ok: row.gps_ok as u8,
+            ekf_flags: format!("0x{:04x}", row.ekf_flags),
+            mode: row.mode,
+        }
+    });
+    crate::report::csv::to_string(SERIES_CSV_HEADER, rows)
 }
 
 /// Run the simulator until `cancel`, `--duration` or the dataset's end (async; for tests and
@@ -361,7 +409,8 @@ pub fn run_sim(args: &SimArgs) -> Result<SimSummary, SimRunError> {
         let _ = tokio::time::timeout(Duration::from_millis(200), printer).await;
         let s = r?;
         if let Some(path) = &args.series_csv {
-            std::fs::write(path, series_csv(&s.report))
+            series_csv(&s.report)
+                .and_then(|text| std::fs::write(path, text))
                 .map_err(|e| SimRunError::Io(format!("{}: {e}", path.display())))?;
         }
         let v = &s.report.vpe;

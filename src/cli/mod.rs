@@ -108,7 +108,7 @@ pub struct Overrides {
     /// ONNX model to run (its .toml metadata sidecar beside it).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
-    /// Field trial: deny GNSS to the daemon this long after start (e.g. 60s, 1.5m, 90).
+    /// Field trial: deny GNSS to the daemon this long after start (e.g. 60s, 1m30s, 90).
     #[arg(long, value_name = "DURATION", value_parser = parse_duration_s)]
     pub deny_gnss_after: Option<f64>,
     /// ... and lift the denial this long after start.
@@ -120,28 +120,20 @@ pub struct Overrides {
     pub fly: bool,
 }
 
-/// Parse `90`, `90s`, `1.5m`, `250ms` into seconds.
+/// Parse a duration into seconds: a bare number is seconds (`90`, `1.5`), anything else is
+/// humantime's (`90s`, `1m30s`, `1m 30s`, `250ms`, `2h`).
 pub fn parse_duration_s(s: &str) -> Result<f64, String> {
     let t = s.trim();
-    let (num, scale) = if let Some(n) = t.strip_suffix("ms") {
-        (n, 1e-3)
-    } else if let Some(n) = t.strip_suffix('s') {
-        (n, 1.0)
-    } else if let Some(n) = t.strip_suffix('m') {
-        (n, 60.0)
-    } else if let Some(n) = t.strip_suffix('h') {
-        (n, 3600.0)
-    } else {
-        (t, 1.0)
-    };
-    let v: f64 = num
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}` is not a duration (e.g. 60s, 1.5m, 250ms)"))?;
-    if !(v.is_finite() && v >= 0.0) {
-        return Err(format!("`{s}`: a duration must be >= 0"));
+    if let Ok(v) = t.parse::<f64>() {
+        return if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(format!("`{s}`: a duration must be >= 0"))
+        };
     }
-    Ok(v * scale)
+    humantime::parse_duration(t)
+        .map(|d| d.as_secs_f64())
+        .map_err(|e| format!("`{s}` is not a duration (e.g. 60s, 1m30s, 250ms): {e}"))
 }
 
 /// Parse nothing more: load the configuration, apply the flags, run the subcommand.
@@ -246,7 +238,9 @@ mod tests {
     #[test]
     fn durations() {
         assert_eq!(parse_duration_s("60s"), Ok(60.0));
-        assert_eq!(parse_duration_s("1.5m"), Ok(90.0));
+        assert_eq!(parse_duration_s("1m30s"), Ok(90.0));
+        assert_eq!(parse_duration_s("1m 30s"), Ok(90.0));
+        assert_eq!(parse_duration_s("1.5"), Ok(1.5));
         assert_eq!(parse_duration_s("250ms"), Ok(0.25));
         assert_eq!(parse_duration_s("42"), Ok(42.0));
         assert!(parse_duration_s("soon").is_err());

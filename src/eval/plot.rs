@@ -1,11 +1,11 @@
 //! SVG plots of GT against predicted tracks, like the paper's figures: along-track distance vs
 //! height for vertical trajectories (x–z), North vs East for horizontal ones (x–y).
 //!
-//! plotters' SVG backend writes text as SVG `<text>` elements, so no font files are needed.
+//! Drawn by [`crate::report::svg`] (plotters' SVG backend: text as `<text>`, no font files).
 
 use std::path::Path;
 
-use plotters::prelude::*;
+use crate::report::svg::{Plot, Series};
 
 /// Projects NED tracks to the plot plane. Vertical: x = distance along the GT start→end
 /// horizontal direction, y = height (−Down). Horizontal: x = East, y = North.
@@ -26,7 +26,8 @@ pub fn project(vertical: bool, gt: &[[f64; 3]], p: &[[f64; 3]]) -> Vec<(f64, f64
     }
 }
 
-/// Writes one SVG with the GT track and each predicted series.
+/// Writes one SVG with the GT track and each predicted series (the report's plot: one
+/// plotting stack for every picture).
 pub fn plot_tracks(
     file: &Path,
     title: &str,
@@ -35,64 +36,34 @@ pub fn plot_tracks(
     series: &[(String, Vec<[f64; 3]>)],
 ) -> Result<(), String> {
     let gt_xy = project(vertical, gt, gt);
-    let all: Vec<Vec<(f64, f64)>> = series
+    let tracks: Vec<Vec<(f64, f64)>> = series
         .iter()
         .map(|(_, s)| project(vertical, gt, s))
         .collect();
-    let pts = gt_xy.iter().chain(all.iter().flatten());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in pts {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
-    }
-    if !(x0.is_finite() && y0.is_finite()) {
+    let finite = |p: &&(f64, f64)| p.0.is_finite() && p.1.is_finite();
+    if !gt_xy
+        .iter()
+        .chain(tracks.iter().flatten())
+        .any(|p| finite(&p))
+    {
         return Err("nothing to plot".into());
     }
-    let pad = |a: f64, b: f64| ((b - a) * 0.05).max(0.5);
-    let (px, py) = (pad(x0, x1), pad(y0, y1));
-    let root = SVGBackend::new(file, (900, 600)).into_drawing_area();
-    let e = |e: &dyn std::fmt::Display| e.to_string();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let (xl, yl) = if vertical {
+    let (x_label, y_label) = if vertical {
         ("along-track distance [m]", "height [m]")
     } else {
         ("East [m]", "North [m]")
     };
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(55)
-        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
-        .map_err(|x| e(&x))?;
-    chart
-        .configure_mesh()
-        .x_desc(xl)
-        .y_desc(yl)
-        .draw()
-        .map_err(|x| e(&x))?;
-    chart
-        .draw_series(LineSeries::new(gt_xy, BLACK.stroke_width(3)))
-        .map_err(|x| e(&x))?
-        .label("GT")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
-    let colours = [RED, BLUE, GREEN, MAGENTA, CYAN];
-    for (k, ((label, _), xy)) in series.iter().zip(all).enumerate() {
-        let c = colours[k % colours.len()];
-        chart
-            .draw_series(LineSeries::new(xy, c.stroke_width(2)))
-            .map_err(|x| e(&x))?
-            .label(label.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    const COLOURS: [&str; 5] = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#17becf"];
+    let mut lines = vec![Series::new("GT", "black", gt_xy)];
+    for (k, ((label, _), xy)) in series.iter().zip(tracks).enumerate() {
+        lines.push(Series::new(label, COLOURS[k % COLOURS.len()], xy));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))?;
-    Ok(())
+    let plot = Plot {
+        title: title.to_string(),
+        x_label: x_label.into(),
+        y_label: y_label.into(),
+        series: lines,
+        equal_aspect: false,
+    };
+    std::fs::write(file, plot.to_svg()).map_err(|e| format!("{}: {e}", file.display()))
 }

@@ -1,3 +1,4 @@
-//! Reports for people: small dependency-free SVG plots and CSV writing helpers.
+//! Reports for people: SVG plots (plotters) and CSV files (the `csv` crate).
 
+pub mod csv;
 pub mod svg;

@@ -1,18 +1,20 @@
-//! A tiny seeded random number generator (SplitMix64 + Box–Muller) so every simulation is reproducible without extra dependencies.
+//! The simulator's seeded random source: PCG (`rand_pcg::Pcg64Mcg`) with `rand_distr`'s normal, so every simulation is reproducible.
 
-/// Deterministic pseudo-random source: the same seed gives the same sequence on every platform.
+use rand_distr::{Distribution, StandardNormal, StandardUniform};
+use rand_pcg::rand_core::{Rng, SeedableRng};
+
+/// Deterministic pseudo-random source: the same seed gives the same sequence on every platform
+/// (PCG's output and `rand_distr`'s ziggurat normal are specified bit for bit).
 #[derive(Debug, Clone)]
 pub struct SimRng {
-    state: u64,
-    spare_normal: Option<f64>,
+    pcg: rand_pcg::Pcg64Mcg,
 }
 
 impl SimRng {
     /// A generator seeded with `seed`.
     pub fn new(seed: u64) -> Self {
         Self {
-            state: seed ^ 0x9E37_79B9_7F4A_7C15,
-            spare_normal: None,
+            pcg: rand_pcg::Pcg64Mcg::seed_from_u64(seed),
         }
     }
 
@@ -23,30 +25,17 @@ impl SimRng {
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.pcg.next_u64()
     }
 
     /// Uniform in [0, 1).
     pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        StandardUniform.sample(&mut self.pcg)
     }
 
     /// Standard normal (mean 0, σ 1).
     pub fn normal(&mut self) -> f64 {
-        if let Some(z) = self.spare_normal.take() {
-            return z;
-        }
-        // Box–Muller; 1 − u keeps the logarithm finite
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
-        self.spare_normal = Some(r * s);
-        r * c
+        StandardNormal.sample(&mut self.pcg)
     }
 
     /// Three independent normals scaled by `sigma`.
