@@ -34,7 +34,7 @@ use crate::dr::{ClockMap, ErrorModel, Residuals, Track};
 use crate::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
 use crate::drag::{level_force_ne, DragConfig, DragFit};
 use crate::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
-use crate::types::{Attitude, GnssFix, ImuSample, LocalPosition, VisionEstimate};
+use crate::types::{Attitude, GnssFix, ImuSample, ImuSource, LocalPosition, VisionEstimate};
 use crate::window::{TimedWindow, Windower};
 use std::collections::VecDeque;
 
@@ -368,6 +368,16 @@ impl Navigator {
     /// Window counters of the resampler.
     pub fn window_stats(&self) -> Option<crate::window::WindowStats> {
         self.windower.as_ref().map(|w| w.stats())
+    }
+
+    /// The model's window shape (None without a model).
+    pub fn window_spec(&self) -> Option<crate::regressor::WindowSpec> {
+        self.windower.as_ref().map(|w| w.spec())
+    }
+
+    /// The IMU stream the windows are built from (None before the first sample).
+    pub fn window_source(&self) -> Option<ImuSource> {
+        self.windower.as_ref().and_then(|w| w.source())
     }
 
     /// An autopilot reboot: sensor clocks restart, buffers are stale.
