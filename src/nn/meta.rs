@@ -21,6 +21,11 @@ pub const MIN_RATE_HZ: f64 = 1.0;
 pub const MAX_RATE_HZ: f64 = 10_000.0;
 /// Longest window a sidecar may declare, samples (6 channels × 100 000 × f32 = 2.4 MB).
 pub const MAX_WINDOW: usize = 100_000;
+/// Largest |norm_mean| and norm_std a sidecar may declare (SI units: a ±16 g accelerometer
+/// reads up to 157 m/s², a ±2000 °/s gyro 35 rad/s), so normalising never overflows f32.
+pub const MAX_NORM: f32 = 1000.0;
+/// Smallest norm_std a sidecar may declare.
+pub const MIN_NORM_STD: f32 = 1e-6;
 
 /// What the single ONNX output means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -286,13 +291,17 @@ impl ModelMeta {
             return Err("norm_mean and norm_std need 6 values".into());
         }
         if self
-            .norm_std
+            .norm_mean
             .iter()
-            .chain(&self.norm_mean)
-            .any(|v| !v.is_finite())
-            || self.norm_std.iter().any(|s| *s <= 0.0)
+            .any(|m| !(-MAX_NORM..=MAX_NORM).contains(m))
+            || self
+                .norm_std
+                .iter()
+                .any(|s| !(MIN_NORM_STD..=MAX_NORM).contains(s))
         {
-            return Err("norm_std must be finite and positive, norm_mean finite".into());
+            return Err(format!(
+                "norm_mean must lie within ±{MAX_NORM}, norm_std within {MIN_NORM_STD}..={MAX_NORM}"
+            ));
         }
         if self.inputs.is_empty() {
             return Err("no inputs".into());
@@ -323,5 +332,43 @@ impl ModelMeta {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SIDECAR: &str = include_str!("../../models/cf-sh-s0.toml");
+
+    #[test]
+    fn absurd_normalisation_is_refused_so_the_probe_window_stays_finite() {
+        let path = Path::new("m.toml");
+        let ok = ModelMeta::from_toml(SIDECAR, path).unwrap();
+        assert!(ok.probe_window().iter().all(|x| x.is_finite()));
+        // accepted before: mean + std · sin(…) overflowed f32 to ∞ in the probe window
+        for (key, value) in [
+            ("norm_mean", "[3e38, 0.0, -9.8, 0.0, 0.0, 0.0]"),
+            ("norm_std", "[3e38, 1.0, 1.0, 1.0, 1.0, 1.0]"),
+            ("norm_std", "[1e-30, 1.0, 1.0, 1.0, 1.0, 1.0]"),
+            ("norm_std", "[0.0, 1.0, 1.0, 1.0, 1.0, 1.0]"),
+            ("norm_mean", "[nan, 0.0, -9.8, 0.0, 0.0, 0.0]"),
+        ] {
+            let text: String = SIDECAR
+                .lines()
+                .map(|l| {
+                    if l.starts_with(&format!("{key} =")) {
+                        format!("{key} = {value}\n")
+                    } else {
+                        format!("{l}\n")
+                    }
+                })
+                .collect();
+            let e = ModelMeta::from_toml(&text, path).unwrap_err().to_string();
+            assert!(
+                e.contains("m.toml") && e.contains(key),
+                "{key} = {value}: {e}"
+            );
+        }
     }
 }
