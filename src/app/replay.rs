@@ -266,7 +266,8 @@ pub struct ModelRun {
     pub stride: usize,
     /// The IMU stream the windows were built from (None: no IMU sample reached the model).
     pub imu_source: Option<String>,
-    /// That stream's rate by the autopilot's clock, Hz.
+    /// That stream's rate by the autopilot's clock (by record time where that clock went
+    /// back), Hz.
     pub imu_rate_hz: Option<f64>,
     /// IMU samples taken.
     pub samples_in: u64,
@@ -1175,7 +1176,7 @@ impl Replayer {
             }
         }
         if let Some(engine) = self.feeder.as_ref().map(Feeder::engine) {
-            s.model = model_run(engine, &s.sensor_timing);
+            s.model = model_run(engine, &s.sensor_timing, &s.rates);
         }
         s.warnings = warnings(s);
         if let Some(csv) = self.csv.take() {
@@ -1186,16 +1187,22 @@ impl Replayer {
 }
 
 /// What the engine's model did, from its navigator's counters.
-fn model_run(engine: &Engine, timing: &BTreeMap<String, SensorTiming>) -> Option<ModelRun> {
+fn model_run(
+    engine: &Engine,
+    timing: &BTreeMap<String, SensorTiming>,
+    rates: &BTreeMap<String, RateSummary>,
+) -> Option<ModelRun> {
     let nav = engine.nav();
     let spec = nav.window_spec()?;
     let w = nav.window_stats().unwrap_or_default();
     let stats = nav.stats();
     let imu_source = nav.window_source().map(imu_source_name);
-    let imu_rate_hz = imu_source
-        .as_ref()
-        .and_then(|n| timing.get(n))
-        .map(|t| t.rate_hz);
+    // by the autopilot's clock; where that is unknown (its time went back: a reboot, or
+    // stamps out of order), by record time
+    let imu_rate_hz = imu_source.as_ref().and_then(|n| {
+        let sensor = timing.get(n).map(|t| t.rate_hz).filter(|&r| r > 0.0);
+        sensor.or_else(|| rates.get(n).map(|r| r.rate_hz))
+    });
     Some(ModelRun {
         rate_hz: spec.rate_hz,
         window_len: spec.len,
@@ -1221,7 +1228,7 @@ fn warnings(s: &ReplaySummary) -> Vec<String> {
     };
     match (&m.imu_source, m.imu_rate_hz) {
         (Some(src), Some(rate)) if rate < m.rate_hz * MIN_IMU_RATE_SHARE => out.push(format!(
-            "{src} runs at {rate:.2} Hz (autopilot clock), below the model's {:.0} Hz: \
+            "{src} runs at {rate:.2} Hz, below the model's {:.0} Hz: \
              {} of {} samples restarted the window on a gap, {} windows formed",
             m.rate_hz, m.gaps, m.samples_in, m.windows
         )),

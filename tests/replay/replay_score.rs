@@ -119,7 +119,7 @@ fn replay_says_what_the_model_did_and_warns_when_the_imu_is_slower_than_the_mode
     assert!(text.contains("windows 0, inferences 0"), "{text}");
     assert!(
         text.contains(
-            "WARNING     SCALED_IMU2 runs at 4.13 Hz (autopilot clock), below the model's \
+            "WARNING     SCALED_IMU2 runs at 4.13 Hz, below the model's \
              120 Hz: 120 of 122 samples restarted the window on a gap, 0 windows formed"
         ),
         "{text}"
