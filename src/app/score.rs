@@ -58,7 +58,7 @@ pub struct Tracks {
     pub ekf: Vec<(f64, f64)>,
 }
 
-const EARTH_RADIUS_M: f64 = 6_378_137.0;
+use crate::engine::geo::ne_from_lat_lon;
 
 fn interp_pos(s: &[PosSample], t: u64) -> Option<[f64; 3]> {
     let i = s.partition_point(|x| x.0 <= t);
@@ -83,10 +83,7 @@ const MAX_INTERP_GAP_US: u64 = 1_000_000;
 
 /// North/east metres of `s` from `origin` (local flat earth).
 pub fn truth_ne(origin: &TruthSample, s: &TruthSample) -> [f64; 2] {
-    [
-        (s.1 - origin.1).to_radians() * EARTH_RADIUS_M,
-        (s.2 - origin.2).to_radians() * EARTH_RADIUS_M * origin.1.to_radians().cos(),
-    ]
+    ne_from_lat_lon(origin.1, origin.2, s.1, s.2)
 }
 
 /// Score `ours` (VPE) and `ekf` (LOCAL_POSITION_NED) against `truth` over `[from_us, until_us]`.
@@ -290,7 +287,7 @@ mod tests {
         // truth flies north 1 m/s for 10 s; ours is perfect but 100 m off in frame,
         // the EKF stops after 5 s
         let lat0 = -35.0;
-        let deg_per_m = (1.0 / EARTH_RADIUS_M).to_degrees();
+        let deg_per_m = (1.0 / crate::engine::geo::EARTH_RADIUS_M).to_degrees();
         let truth: Vec<TruthSample> = (0..=100)
             .map(|k| (k * 100_000, lat0 + k as f64 * 0.1 * deg_per_m, 149.0, 600.0))
             .collect();
@@ -377,14 +374,8 @@ pub fn collect_reference(
             if rec.frame.system_id == vehicle_system_id && (g.lat != 0 || g.lon != 0) {
                 let (lat, lon) = (g.lat as f64 * 1e-7, g.lon as f64 * 1e-7);
                 let (lat0, lon0) = *global_origin.get_or_insert((lat, lon));
-                global.push((
-                    t,
-                    [
-                        (lat - lat0).to_radians() * EARTH_RADIUS_M,
-                        (lon - lon0).to_radians() * EARTH_RADIUS_M * lat0.to_radians().cos(),
-                        -(g.relative_alt as f64) * 1e-3,
-                    ],
-                ));
+                let [n, e] = ne_from_lat_lon(lat0, lon0, lat, lon);
+                global.push((t, [n, e, -(g.relative_alt as f64) * 1e-3]));
             }
             continue;
         }
