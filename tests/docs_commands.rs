@@ -285,7 +285,12 @@ fn cited_paths(text: &str) -> Vec<String> {
             .next()
             .unwrap_or("")
             .trim_end_matches(['.', '/']);
+        // `fuzz/corpus/TARGET`, `out/NNNN`: an upper-case segment stands for a name
+        let upper_segment = p
+            .split('/')
+            .any(|seg| seg.len() >= 3 && seg.chars().all(|c| c.is_ascii_uppercase() || c == '_'));
         let placeholder = p.contains(['*', '<', '>', '{', '$', '…', '?', '['])
+            || upper_segment
             || p.contains("NNN")
             || p.contains("...");
         if ROOTS.iter().any(|r| p.starts_with(r)) && !placeholder {
