@@ -38,10 +38,7 @@ impl Engine {
                 from_component: c.from_component,
                 reason,
             }));
-            let why = match reason {
-                CommandRefusal::UnknownSender => "unknown sender",
-                CommandRefusal::Unsigned => "unsigned",
-            };
+            let why = reason.short();
             self.say(
                 Severity::Warning,
                 format!(

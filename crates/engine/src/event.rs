@@ -98,6 +98,16 @@ pub enum CommandRefusal {
     Unsigned,
 }
 
+impl CommandRefusal {
+    /// A word or two for a STATUSTEXT.
+    pub fn short(self) -> &'static str {
+        match self {
+            CommandRefusal::UnknownSender => "unknown sender",
+            CommandRefusal::Unsigned => "unsigned",
+        }
+    }
+}
+
 /// Why a frame was dropped before decoding, by its MAVLink 2 signature.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]

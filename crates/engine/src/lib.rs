@@ -42,7 +42,7 @@ pub mod types;
 pub mod vehicle;
 pub mod window;
 
-use event::{CommandRefusal, Event, UntrustReason};
+use event::{Event, UntrustReason};
 use flight::{FlightConfig, FlightContext, FlightOutput, FlightRunner, StopReason};
 use gnss::{GnssConfig, GnssMonitor, GnssState, GnssTransition};
 use nav::{NavConfig, NavMode, Navigator};

@@ -301,12 +301,7 @@ impl Engine {
                         .commands
                         .check_sender(p.from_system, p.from_component, p.signed)
                     {
-                        Err(r) => Err(match r {
-                            super::event::CommandRefusal::UnknownSender => {
-                                "unknown sender".to_string()
-                            }
-                            super::event::CommandRefusal::Unsigned => "unsigned".to_string(),
-                        }),
+                        Err(r) => Err(r.short().to_string()),
                         Ok(()) => s
                             .check(*value)
                             .and_then(|()| self.set_param(t_us, s.param, *value, &mut tr, out)),
