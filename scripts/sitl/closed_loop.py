@@ -424,12 +424,14 @@ def analyse(gcs, times, variant, out_dir, plan_max_speed):
     if vpe and sig:
         st = sorted(sig.items())
         inside1 = inside2 = total = 0
+        # per axis (north, east), as the covariance states it: an honest σ covers 68 % / 95 %
         for v in vpe:
             s = interp(st, v[0], idx=(1,))[0]
-            e = math.dist(v[1:3], interp(truth, v[0]))
-            total += 1
-            inside1 += e <= s
-            inside2 += e <= 2 * s
+            tn, te = interp(truth, v[0])
+            for e in (abs(v[1] - tn), abs(v[2] - te)):
+                total += 1
+                inside1 += e <= s
+                inside2 += e <= 2 * s
         res["sigma_cover_1"] = inside1 / total
         res["sigma_cover_2"] = inside2 / total
     # timeline, s after the cut
@@ -550,8 +552,8 @@ def table(results, case):
                          ("lost_again_after_return", "'GNSS lost again' after the return"),
                          ("vpe_end_m", "VPE error at end of outage, m"),
                          ("vpe_rmse_m", "VPE RMSE over the outage, m"),
-                         ("sigma_cover_1", "share of VPE errors within 1σ"),
-                         ("sigma_cover_2", "share of VPE errors within 2σ")]:
+                         ("sigma_cover_1", "share of VPE axis errors within 1σ"),
+                         ("sigma_cover_2", "share of VPE axis errors within 2σ")]:
             v = d.get(k)
             if isinstance(v, (list, tuple)):
                 v = f"{v[0]:.2f} s: {v[1]}"

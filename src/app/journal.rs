@@ -138,6 +138,14 @@ pub fn log_event(ev: &Event) {
             "{ev}"
         ),
         Event::ModelMisfit { misfit } => at_level!(level, event, misfit = %misfit, "{ev}"),
+        Event::InputsOutOfRange { excess } => at_level!(
+            level,
+            event,
+            channel = excess.channel,
+            value = excess.value,
+            limit = excess.limit,
+            "{ev}"
+        ),
         Event::ParamSet {
             name,
             value,

@@ -4,12 +4,12 @@
 //! the rule, the baselines and the table are [`crate::eval::outages`].
 
 use crate::app::replay::{detect_vehicle_system_id, replay_file, ReplayOptions};
-use crate::app::score::{collect_reference, score, PosSample, TruthSource};
+use crate::app::score::{collect_reference, normalised_errors, score, PosSample, TruthSource};
 use crate::app::Error;
 use crate::config::{Config, UntrustedName};
 use crate::eval::outages::{
-    hold_baselines, outages_markdown, plan_flight, summarise, summary_markdown, FcClock,
-    OutageKind, OutageResult, OutageRule, SetSummary,
+    coverage_markdown, hold_baselines, outages_markdown, plan_flight, summarise, summary_markdown,
+    FcClock, OutageKind, OutageResult, OutageRule, SetSummary,
 };
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -75,11 +75,13 @@ impl OutageReport {
     /// The tables, as Markdown.
     pub fn to_markdown(&self) -> String {
         let mut s = format!(
-            "model {}, estimator {}, calibration {}\n\n{}\nper outage:\n\n{}",
+            "model {}, estimator {}, calibration {}\n\n{}\nσ coverage (per axis; honest: \
+             68 % / 95 %):\n\n{}\nper outage:\n\n{}",
             self.model,
             self.estimator,
             self.calibration,
             summary_markdown(&self.summary),
+            coverage_markdown(&self.summary),
             outages_markdown(&self.outages)
         );
         for f in self.flights.iter().filter(|f| f.skipped.is_some()) {
@@ -122,13 +124,12 @@ pub fn manifest_flights(
     Ok(out)
 }
 
+/// The VPEs of one replay: positions, and the per-axis horizontal 1σ of their covariance.
+type VpeTrack = (Vec<PosSample>, Vec<(u64, f64)>);
+
 /// Replay `path` through a fresh engine (GNSS denied over `deny_s` seconds after the log's
-/// start when given) and return its VPE positions.
-fn run_engine(
-    path: &Path,
-    cfg: &Config,
-    deny_s: Option<(f64, f64)>,
-) -> Result<Vec<PosSample>, Error> {
+/// start when given) and return its VPEs.
+fn run_engine(path: &Path, cfg: &Config, deny_s: Option<(f64, f64)>) -> Result<VpeTrack, Error> {
     let mut cfg = cfg.clone();
     cfg.vision.on_untrusted = UntrustedName::Continue;
     if let Some((from, until)) = deny_s {
@@ -139,6 +140,7 @@ fn run_engine(
     let regressor = crate::app::load_model(&cfg)?;
     let engine = crate::engine::Engine::new(cfg.engine_config(), regressor);
     let mut vpe: Vec<PosSample> = Vec::new();
+    let mut sigma: Vec<(u64, f64)> = Vec::new();
     replay_file(
         path,
         &ReplayOptions::from_config(&cfg),
@@ -146,10 +148,13 @@ fn run_engine(
         &mut |t, o| {
             if let crate::engine::types::Output::Vision(v) = o {
                 vpe.push((t, v.pos_ned_m.map(|x| x as f64)));
+                // covariance diagonal x, y (upper triangle, row-major: 0, 6)
+                let var = f64::from(v.covariance[0]).max(f64::from(v.covariance[6]));
+                sigma.push((t, var.max(0.0).sqrt()));
             }
         },
     )?;
-    Ok(vpe)
+    Ok((vpe, sigma))
 }
 
 /// Apply the rule to one flight and score every outage.
@@ -223,7 +228,7 @@ pub fn evaluate_flight(
                 Some((from, until))
             }
         };
-        let vpe = run_engine(path, cfg, deny)?;
+        let (vpe, sigma) = run_engine(path, cfg, deny)?;
         for o in group {
             let (from_us, until_us) = (
                 clock.record_us(o.start_fc_s),
@@ -242,6 +247,9 @@ pub fn evaluate_flight(
                 hold_position_m: f64::NAN,
                 hold_velocity_m: f64::NAN,
                 truth_path_m: f64::NAN,
+                z_final: None,
+                sigma_final_m: None,
+                cover: Default::default(),
             };
             let Some(s) = score(&r.truth, &vpe, &r.ekf, from_us, until_us) else {
                 results.push(unscored);
@@ -263,6 +271,8 @@ pub fn evaluate_flight(
                 .unwrap_or([0.0; 2]);
             let dt_fc = clock.fc_s(s.until_us) - clock.fc_s(s.from_us);
             let (hold_position_m, hold_velocity_m) = hold_baselines(disp, v0, dt_fc);
+            let z = normalised_errors(&r.truth, &vpe, &sigma, from_us, until_us);
+            let sigma_end = sigma.iter().rev().find(|x| x.0 <= s.until_us).map(|x| x.1);
             results.push(OutageResult {
                 final_m: last.and_then(|l| l.1),
                 ekf_m: match kind {
@@ -272,6 +282,9 @@ pub fn evaluate_flight(
                 hold_position_m,
                 hold_velocity_m,
                 truth_path_m: s.truth_path_m,
+                z_final: last.and_then(|l| l.1).and(z.last().copied()),
+                sigma_final_m: last.and_then(|l| l.1).and(sigma_end),
+                cover: crate::eval::outages::SigmaCover::of(&z),
                 ..unscored
             });
         }

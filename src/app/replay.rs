@@ -277,6 +277,8 @@ pub struct ModelRun {
     pub inferences: u64,
     /// Inferences that failed (their window was dropped).
     pub failed: u64,
+    /// Windows unlike the model's training inputs (`[vision] input_check`).
+    pub unlike_training: u64,
     /// Window buffer restarts on an IMU gap over the limit (every sample, when the stream is
     /// slower than the limit allows).
     pub gaps: u64,
@@ -1213,6 +1215,7 @@ fn model_run(
         windows: w.windows,
         inferences: stats.windows,
         failed: stats.failed_windows,
+        unlike_training: stats.ood_windows,
         gaps: w.gaps,
         time_reversals: w.time_reversals,
         dropped_samples: w.non_finite + w.bad_time + w.other_source,
@@ -1511,8 +1514,9 @@ impl ReplaySummary {
             );
             let _ = writeln!(
                 o,
-                "  IMU samples {}, windows {}, inferences {}, failed {}",
-                m.samples_in, m.windows, m.inferences, m.failed
+                "  IMU samples {}, windows {}, inferences {}, failed {}, unlike the training \
+                 inputs {}",
+                m.samples_in, m.windows, m.inferences, m.failed, m.unlike_training
             );
             let _ = writeln!(
                 o,

@@ -151,6 +151,51 @@ pub fn score(
     })
 }
 
+/// Our per-axis (north, east) errors over `[from_us, until_us]`, each divided by the per-axis
+/// 1σ the estimate carried (the VPE covariance's horizontal diagonal): one pair per truth
+/// sample with an estimate, in time order. Errors are displacements from the interval's start,
+/// as in [`score`]. The σ of a sample is the last one sent at or before it. If the covariance
+/// tells the truth, each value is a standard normal draw: 68.3 % within ±1, 95.4 % within ±2.
+pub fn normalised_errors(
+    truth: &[TruthSample],
+    ours: &[PosSample],
+    sigma_m: &[(u64, f64)],
+    from_us: u64,
+    until_us: u64,
+) -> Vec<[f64; 2]> {
+    let tr: Vec<&TruthSample> = truth
+        .iter()
+        .filter(|s| s.0 >= from_us && s.0 <= until_us)
+        .collect();
+    let Some(t0) = tr.first() else {
+        return Vec::new();
+    };
+    let Some(o0) = interp_pos(ours, t0.0) else {
+        return Vec::new();
+    };
+    let mut out = Vec::with_capacity(tr.len());
+    for s in &tr {
+        let (Some(o), Some(sig)) = (interp_pos(ours, s.0), sigma_at(sigma_m, s.0)) else {
+            continue;
+        };
+        if !(sig > 0.0 && sig.is_finite()) {
+            continue;
+        }
+        let d_truth = truth_ne(t0, s);
+        out.push([
+            (o[0] - o0[0] - d_truth[0]) / sig,
+            (o[1] - o0[1] - d_truth[1]) / sig,
+        ]);
+    }
+    out
+}
+
+/// The last σ sent at or before `t`.
+fn sigma_at(s: &[(u64, f64)], t: u64) -> Option<f64> {
+    let i = s.partition_point(|x| x.0 <= t);
+    (i > 0).then(|| s[i - 1].1)
+}
+
 impl Score {
     /// The interval's length in record (log) time, s.
     pub fn record_duration_s(&self) -> f64 {

@@ -235,6 +235,7 @@ impl Config {
             anchor_sigma_m,
             window_sigma_m,
             extrapolation_sigma_mps,
+            velocity_bias_sigma_mps,
             max_imu_gap_ms,
             velocity_bias_window_s,
             estimator,
@@ -242,6 +243,10 @@ impl Config {
             untrusted_sigma_m,
             untrusted_windows,
             on_untrusted,
+            input_check,
+            input_mean_sigmas,
+            input_spread_ratio,
+            input_unlike_sigma_mps,
         } = *vision;
         EngineConfig {
             rates: rates.rate_plan(),
@@ -267,6 +272,7 @@ impl Config {
                     anchor_sigma_m,
                     window_sigma_m,
                     extrapolation_mps: extrapolation_sigma_mps,
+                    velocity_bias_mps: velocity_bias_sigma_mps,
                     ..ErrorModel::default()
                 },
                 max_imu_gap_us: ms_to_us(max_imu_gap_ms),
@@ -274,6 +280,12 @@ impl Config {
                 blend_max_m: switching.blend_max_m,
                 bias_window_us: (velocity_bias_window_s * 1e6) as u64,
                 calib: calibration.calib_config(),
+                ood: crate::engine::ood::OodConfig {
+                    enabled: input_check,
+                    mean_sigmas: input_mean_sigmas,
+                    spread_ratio: input_spread_ratio,
+                    velocity_sigma_mps: input_unlike_sigma_mps,
+                },
                 ..nav::NavConfig::default()
             },
             untrusted_sigma_m,

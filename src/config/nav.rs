@@ -152,6 +152,9 @@ pub struct VisionConfig {
     pub window_sigma_m: f64,
     /// Velocity error assumed while extrapolating or bridging gaps, m/s.
     pub extrapolation_sigma_mps: f64,
+    /// 1σ of the velocity bias the correction leaves (per axis, m/s): σ grows by it times the
+    /// dead-reckoning time. Chosen on the corpus validation flights (models/README.md).
+    pub velocity_bias_sigma_mps: f64,
     /// IMU gap that restarts the window buffer, ms.
     pub max_imu_gap_ms: u64,
     /// Seconds of model-vs-EKF residuals before the loss averaged into the velocity bias
@@ -167,6 +170,16 @@ pub struct VisionConfig {
     pub untrusted_windows: u32,
     /// Then: "stop" the VPE (the autopilot's failsafe acts) or "continue".
     pub on_untrusted: UntrustedName,
+    /// Judge each window against the model's training inputs (the sidecar's normalisation);
+    /// while dead reckoning, unlike windows widen σ and the first is said.
+    pub input_check: bool,
+    /// A window whose channel mean is this many training σ from the training mean is unlike.
+    pub input_mean_sigmas: f64,
+    /// ... or whose channel spread is this many times the training σ.
+    pub input_spread_ratio: f64,
+    /// Velocity error assumed for an unlike window while dead reckoning, m/s (σ grows by it
+    /// times the window step).
+    pub input_unlike_sigma_mps: f64,
 }
 
 impl Default for VisionConfig {
@@ -177,6 +190,7 @@ impl Default for VisionConfig {
             anchor_sigma_m: 0.2,
             window_sigma_m: 0.5,
             extrapolation_sigma_mps: 1.0,
+            velocity_bias_sigma_mps: 0.12,
             max_imu_gap_ms: 100,
             velocity_bias_window_s: 20.0,
             estimator: EstimatorName::Filter,
@@ -184,6 +198,10 @@ impl Default for VisionConfig {
             untrusted_sigma_m: 15.0,
             untrusted_windows: 6,
             on_untrusted: UntrustedName::Stop,
+            input_check: true,
+            input_mean_sigmas: 4.0,
+            input_spread_ratio: 3.0,
+            input_unlike_sigma_mps: 1.0,
         }
     }
 }
@@ -323,6 +341,7 @@ impl VisionConfig {
             anchor_sigma_m,
             window_sigma_m,
             extrapolation_sigma_mps,
+            velocity_bias_sigma_mps,
             max_imu_gap_ms,
             velocity_bias_window_s,
             estimator: _,
@@ -330,7 +349,26 @@ impl VisionConfig {
             untrusted_sigma_m,
             untrusted_windows,
             on_untrusted: _,
+            input_check: _,
+            input_mean_sigmas,
+            input_spread_ratio,
+            input_unlike_sigma_mps,
         } = *self;
+        let us = input_unlike_sigma_mps;
+        if !(us.is_finite() && (0.0..=10.0).contains(&us)) {
+            return bad(
+                "vision.input_unlike_sigma_mps",
+                format!("{us} must be between 0 and 10 m/s"),
+            );
+        }
+        for (key, v) in [
+            ("vision.input_mean_sigmas", input_mean_sigmas),
+            ("vision.input_spread_ratio", input_spread_ratio),
+        ] {
+            if !(v.is_finite() && (1.0..=100.0).contains(&v)) {
+                return bad(key, format!("{v} must be between 1 and 100"));
+            }
+        }
         let imu_period_ms = (1000.0 / imu_hz).ceil() as u64;
         check_ms(
             "vision.max_imu_gap_ms",
@@ -358,6 +396,13 @@ impl VisionConfig {
         check_positive("vision.anchor_sigma_m", anchor_sigma_m)?;
         check_positive("vision.window_sigma_m", window_sigma_m)?;
         check_positive("vision.extrapolation_sigma_mps", extrapolation_sigma_mps)?;
+        let vb = velocity_bias_sigma_mps;
+        if !(vb.is_finite() && (0.0..=5.0).contains(&vb)) {
+            return bad(
+                "vision.velocity_bias_sigma_mps",
+                format!("{vb} must be between 0 (off) and 5 m/s"),
+            );
+        }
         let bw = velocity_bias_window_s;
         if !(bw.is_finite() && (0.0..=600.0).contains(&bw)) {
             return bad(

@@ -25,6 +25,9 @@
 //!   times the FC duration).
 //! * Statistics per set (flights' label × real / simulated duration): median, p90 (nearest
 //!   rank) and worst of the final error and of its ratio to each baseline.
+//! * σ coverage (issue 12 item 4): per axis (north, east), the error ÷ the 1σ of the VPE
+//!   covariance; the share within 1σ and 2σ (honest: 68.3 % and 95.4 %) at each outage's end
+//!   and over all its samples.
 
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -241,6 +244,55 @@ pub struct OutageResult {
     pub hold_velocity_m: f64,
     /// Distance the truth travelled, m.
     pub truth_path_m: f64,
+    /// Our per-axis (north, east) error at the end ÷ the 1σ the VPE carried then.
+    pub z_final: Option<[f64; 2]>,
+    /// The per-axis 1σ the VPE carried at the end, m.
+    pub sigma_final_m: Option<f64>,
+    /// How often the VPE's σ covered its per-axis error over the whole outage.
+    pub cover: SigmaCover,
+}
+
+/// Counts of per-axis errors within 1σ and 2σ of the covariance the VPE carried.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct SigmaCover {
+    /// Axis errors counted (two per sample: north, east).
+    pub n: usize,
+    /// Of them, within 1σ.
+    pub within_1: usize,
+    /// Of them, within 2σ.
+    pub within_2: usize,
+}
+
+impl SigmaCover {
+    /// Count normalised errors (error ÷ σ, per axis).
+    pub fn of(z: &[[f64; 2]]) -> Self {
+        let mut c = Self::default();
+        for v in z.iter().flatten() {
+            c.n += 1;
+            c.within_1 += usize::from(v.abs() <= 1.0);
+            c.within_2 += usize::from(v.abs() <= 2.0);
+        }
+        c
+    }
+
+    /// The two counts summed.
+    pub fn plus(self, o: Self) -> Self {
+        Self {
+            n: self.n + o.n,
+            within_1: self.within_1 + o.within_1,
+            within_2: self.within_2 + o.within_2,
+        }
+    }
+
+    /// Shares within 1σ and 2σ (None when nothing was counted).
+    pub fn shares(&self) -> Option<(f64, f64)> {
+        (self.n > 0).then(|| {
+            (
+                self.within_1 as f64 / self.n as f64,
+                self.within_2 as f64 / self.n as f64,
+            )
+        })
+    }
 }
 
 impl OutageResult {
@@ -342,6 +394,15 @@ pub struct SetSummary {
     pub hold_velocity_m: Option<Dist>,
     /// Hold position's final error, m.
     pub hold_position_m: Option<Dist>,
+    /// σ at the end of each outage: per-axis errors within 1σ / 2σ.
+    pub cover_final: SigmaCover,
+    /// σ over every sample of every outage: per-axis errors within 1σ / 2σ.
+    pub cover_all: SigmaCover,
+    /// The factor σ at the end would need for 68.3 % of the end errors to fall within it
+    /// (the 68.3rd percentile of |error ÷ σ|; 1 for an honest σ, over 1 for an optimistic one).
+    pub sigma_scale_68: Option<f64>,
+    /// The per-axis σ at the end, m.
+    pub sigma_final_m: Option<Dist>,
 }
 
 fn ratio(ours: Option<f64>, base: f64) -> f64 {
@@ -404,11 +465,75 @@ pub fn summarise(results: &[OutageResult]) -> Vec<SetSummary> {
                 hold_position_m: Dist::of(
                     &rs.iter().map(|r| r.hold_position_m).collect::<Vec<_>>(),
                 ),
+                cover_final: rs
+                    .iter()
+                    .filter_map(|r| r.z_final)
+                    .map(|z| SigmaCover::of(&[z]))
+                    .fold(SigmaCover::default(), SigmaCover::plus),
+                cover_all: rs
+                    .iter()
+                    .map(|r| r.cover)
+                    .fold(SigmaCover::default(), SigmaCover::plus),
+                sigma_scale_68: quantile_abs(
+                    &rs.iter()
+                        .filter_map(|r| r.z_final)
+                        .flatten()
+                        .collect::<Vec<_>>(),
+                    0.683,
+                ),
+                sigma_final_m: Dist::of(
+                    &rs.iter()
+                        .filter_map(|r| r.sigma_final_m)
+                        .collect::<Vec<_>>(),
+                ),
                 set,
                 class,
             }
         })
         .collect()
+}
+
+/// The `q` quantile (nearest rank) of |v| (None when empty).
+fn quantile_abs(v: &[f64], q: f64) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mut a: Vec<f64> = v.iter().map(|x| x.abs()).collect();
+    a.sort_by(|x, y| x.total_cmp(y));
+    let rank = ((q * a.len() as f64).ceil() as usize).clamp(1, a.len());
+    Some(a[rank - 1])
+}
+
+/// How well the VPE's σ covered its error, as a Markdown table: per axis (north, east), the
+/// share of errors within 1σ and 2σ of the covariance sent (honest: 68.3 % and 95.4 %), at
+/// the end of each outage and over every sample of it.
+pub fn coverage_markdown(rows: &[SetSummary]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| set | outages | n | σ at the end [m] | within 1σ / 2σ at the end | within 1σ / 2σ over the outage | σ × this covers 68 % at the end |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    let pct = |c: &SigmaCover| match c.shares() {
+        Some((a, b)) => format!("{:.0} % / {:.0} %", a * 100.0, b * 100.0),
+        None => "–".into(),
+    };
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            r.set,
+            r.class,
+            r.n,
+            Dist::cell(r.sigma_final_m, 1),
+            pct(&r.cover_final),
+            pct(&r.cover_all),
+            r.sigma_scale_68
+                .map(|x| fmt_num(x, 2))
+                .unwrap_or_else(|| "–".into()),
+        );
+    }
+    s
 }
 
 /// The summary as a Markdown table (median / p90 / worst in each cell).
@@ -588,6 +713,9 @@ mod tests {
             hold_position_m: 10.0,
             hold_velocity_m: 20.0,
             truth_path_m: 50.0,
+            z_final: fin.map(|f| [f / 5.0, -0.5]),
+            sigma_final_m: fin.map(|_| 5.0),
+            cover: SigmaCover::of(&[[0.5, -1.5], [2.5, 0.0]]),
         };
         let rows = summarise(&[
             r("val", OutageKind::Simulated, 60.0, Some(4.0), None),
@@ -618,5 +746,35 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("2 (1 without an estimate)"), "{md}");
+        // σ coverage: the real outage ended at z = (1.0, −0.5), both within 1σ; over the
+        // outage 2 of 4 axis errors within 1σ, 3 of 4 within 2σ
+        assert_eq!(
+            rows[0].cover_final,
+            SigmaCover {
+                n: 2,
+                within_1: 2,
+                within_2: 2
+            }
+        );
+        assert_eq!(rows[0].cover_all.shares(), Some((0.5, 0.75)));
+        assert_eq!(rows[0].sigma_scale_68, Some(1.0));
+        // val 30 s: one outage scored (z 0.4, −0.5), one without an estimate (not counted)
+        assert_eq!(rows[1].cover_final.n, 2);
+        let cm = coverage_markdown(&rows);
+        assert!(
+            cm.contains(
+                "| test | real | 1 | 5.0 / 5.0 / 5.0 | 100 % / 100 % | 50 % / 75 % | 1.00 |"
+            ),
+            "{cm}"
+        );
+    }
+
+    #[test]
+    fn sigma_cover_counts_both_axes() {
+        let c = SigmaCover::of(&[[0.0, 1.0], [-1.01, 2.0], [3.0, -2.01]]);
+        assert_eq!((c.n, c.within_1, c.within_2), (6, 2, 4));
+        assert!(SigmaCover::default().shares().is_none());
+        assert_eq!(quantile_abs(&[-3.0, 1.0, 2.0], 0.683), Some(3.0));
+        assert_eq!(quantile_abs(&[-3.0, 1.0, 2.0, 0.5], 0.5), Some(1.0));
     }
 }

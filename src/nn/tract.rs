@@ -510,6 +510,16 @@ impl Regressor for TractRegressor {
         Ok(Self::to_prediction(self.meta.output, &raw?))
     }
 
+    fn input_stats(&self) -> Option<crate::engine::ood::InputStats> {
+        // the sidecar's normalisation is the training inputs' per-sample mean and σ, in the
+        // canonical order (acc x, y, z, gyro x, y, z; checked when the sidecar was read)
+        let (m, s) = (&self.meta.norm_mean, &self.meta.norm_std);
+        (m.len() == 6 && s.len() == 6).then(|| crate::engine::ood::InputStats {
+            mean: std::array::from_fn(|k| f64::from(m[k])),
+            std: std::array::from_fn(|k| f64::from(s[k])),
+        })
+    }
+
     fn trained_on(&self) -> Option<crate::engine::model_fit::TrainedOn> {
         Some(crate::engine::model_fit::TrainedOn {
             imu: self.meta.imu.clone(),

@@ -19,6 +19,8 @@ pub struct ConstantVelocity {
     pub fail_on: Vec<usize>,
     /// From this call number on, answer this velocity instead (a model that goes wrong).
     pub change_after: Option<(usize, [f64; 3])>,
+    /// The training input statistics it reports (None: unknown, as a bare ONNX).
+    pub input_stats: Option<quadposnet::engine::ood::InputStats>,
 }
 
 impl ConstantVelocity {
@@ -33,6 +35,7 @@ impl ConstantVelocity {
             calls: 0,
             fail_on: Vec::new(),
             change_after: None,
+            input_stats: None,
         }
     }
 }
@@ -43,6 +46,9 @@ impl Regressor for ConstantVelocity {
     }
     fn output_frame(&self) -> OutputFrame {
         OutputFrame::Ned
+    }
+    fn input_stats(&self) -> Option<quadposnet::engine::ood::InputStats> {
+        self.input_stats
     }
     fn predict(&mut self, w: &ImuWindow) -> Result<Prediction, RegressorError> {
         self.calls += 1;

@@ -1014,3 +1014,99 @@ fn a_saturated_imu_during_dead_reckoning_is_untrusted_and_the_vpe_stops() {
     assert_eq!(vpe_after, 0, "VPE kept flowing after the untrusted verdict");
     assert!(r.engine.untrusted());
 }
+
+/// The VPE's per-axis horizontal σ at the last VPE before `t_us`.
+fn sigma_before(r: &Run, t_us: u64) -> f64 {
+    vpes(r)
+        .iter()
+        .rev()
+        .find(|(t, _)| *t < t_us)
+        .map(|(_, v)| f64::from(v.covariance[0]).sqrt())
+        .expect("a VPE")
+}
+
+#[test]
+fn the_velocity_bias_term_grows_sigma_linearly_with_the_outage() {
+    // 30 s outage from 20 s on; σ near its end with and without the velocity-bias term
+    let inputs = straight_flight(60.0, 3.0, |t| !(20.0..50.0).contains(&t), false);
+    let with = |vb: f64| {
+        let mut cfg = EngineConfig::default();
+        cfg.nav.error.velocity_bias_mps = vb;
+        let r = run(cfg, Some(ConstantVelocity::new([3.0, 0.0, 0.0])), &inputs);
+        (
+            sigma_before(&r, T0 + 35_000_000),
+            sigma_before(&r, T0 + 49_000_000),
+        )
+    };
+    let (a0, b0) = with(0.0);
+    let (a1, b1) = with(0.12);
+    // the term alone: 0.12 m/s × ~15 s and × ~29 s of dead reckoning, in quadrature
+    let term = |s_with: f64, s_without: f64| (s_with.powi(2) - s_without.powi(2)).sqrt();
+    assert!((term(a1, a0) - 0.12 * 15.0).abs() < 0.4, "{a0} {a1}");
+    assert!((term(b1, b0) - 0.12 * 29.0).abs() < 0.5, "{b0} {b1}");
+    assert!(b1 > a1 && b0 < 0.12 * 29.0, "{a0} {b0} {a1} {b1}");
+}
+
+#[test]
+fn windows_unlike_the_training_inputs_widen_sigma_and_are_said_once_per_run() {
+    use quadposnet::engine::ood::InputStats;
+    // two outages; the flight's IMU reads level hover (acc z −9.81, nothing else)
+    let inputs = straight_flight(
+        80.0,
+        3.0,
+        |t| !(20.0..35.0).contains(&t) && !(50.0..65.0).contains(&t),
+        false,
+    );
+    let with = |stats: Option<InputStats>| {
+        let mut m = ConstantVelocity::new([3.0, 0.0, 0.0]);
+        m.input_stats = stats;
+        run(EngineConfig::default(), Some(m), &inputs)
+    };
+    // trained on a vehicle that always leant forward (acc x mean −3, σ 0.5): hover is 6 σ off
+    let leaning = InputStats {
+        mean: [-3.0, 0.0, -9.8, 0.0, 0.0, 0.0],
+        std: [0.5, 0.5, 0.5, 0.1, 0.1, 0.1],
+    };
+    let like = InputStats {
+        mean: [0.0, 0.0, -9.8, 0.0, 0.0, 0.0],
+        ..leaning
+    };
+    let unknown = with(None);
+    let unlike = with(Some(leaning));
+    let alike = with(Some(like));
+    let said: Vec<_> = texts(&unlike)
+        .into_iter()
+        .filter(|(_, t)| t.contains("IMU off training"))
+        .collect();
+    assert_eq!(said.len(), 2, "once per dead-reckoning run: {said:?}");
+    assert!(said[0].1.contains("acc_x mean 6.0sd"), "{said:?}");
+    assert!(said[0].1.len() <= 50, "fits a STATUSTEXT: {:?}", said[0].1);
+    let events = unlike
+        .outputs
+        .iter()
+        .filter(|(_, o)| {
+            matches!(
+                o,
+                Output::Event(quadposnet::engine::event::Event::InputsOutOfRange { .. })
+            )
+        })
+        .count();
+    assert_eq!(events, 2);
+    assert!(texts(&alike).iter().all(|(_, t)| !t.contains("IMU off")));
+    assert!(texts(&unknown).iter().all(|(_, t)| !t.contains("IMU off")));
+    // every unlike window adds 1 m/s × its 0.5 s step, two a second: σ grows by ~14 m over
+    // the ~14 s of dead reckoning, linearly
+    let t = T0 + 34_000_000;
+    let (s_unknown, s_alike, s_unlike) = (
+        sigma_before(&unknown, t),
+        sigma_before(&alike, t),
+        sigma_before(&unlike, t),
+    );
+    assert_eq!(s_unknown, s_alike);
+    let added = (s_unlike.powi(2) - s_alike.powi(2)).sqrt();
+    assert!((12.0..15.0).contains(&added), "{s_alike} → {s_unlike}");
+    // counted while tracking too, without widening anything
+    let n = unlike.engine.nav().stats().ood_windows;
+    assert!(n > 100, "{n}");
+    assert_eq!(alike.engine.nav().stats().ood_windows, 0);
+}

@@ -71,6 +71,14 @@ fn the_real_outage_is_scored_with_every_baseline() {
     // the vehicle flies in GUIDED: standing still is off by what it travelled, or less
     assert!(r.hold_position_m <= r.truth_path_m + 1e-9, "{r:?}");
     assert!(r.truth_path_m > 1.0, "{r:?}");
+    // σ coverage: the end error ÷ the VPE's σ there is the final error's components over σ,
+    // and every sample of the outage counted, two axes each
+    let (z, sigma) = (r.z_final.unwrap(), r.sigma_final_m.unwrap());
+    assert!(sigma > 0.0 && sigma.is_finite(), "{r:?}");
+    let radial = z[0].hypot(z[1]) * sigma;
+    assert!((radial - r.final_m.unwrap()).abs() < 0.05, "{r:?}");
+    assert!(r.cover.n >= 20 && r.cover.n % 2 == 0, "{:?}", r.cover);
+    assert!(r.cover.within_1 <= r.cover.within_2 && r.cover.within_2 <= r.cover.n);
 }
 
 /// The excerpt's first 3.5 s, before the GNSS loss: a GNSS-healthy flight.
@@ -141,6 +149,11 @@ fn the_command_prints_json() {
         serde_json::json!([30.0, 60.0, 120.0])
     );
     assert_eq!(v["calibration"], "bias");
+    let cover = &v["summary"][0]["cover_final"];
+    assert_eq!(cover["n"], 2, "{cover}");
+    assert!(v["outages"][0]["z_final"]
+        .as_array()
+        .is_some_and(|z| z.len() == 2));
 }
 
 /// Needs the SITL corpus (`out/corpus/` in the repo, or `$QPN_CORPUS_DIR`, see

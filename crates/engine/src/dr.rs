@@ -176,7 +176,9 @@ impl Track {
 ///
 /// Horizontal variance after `n` windows and `extra_s` of extrapolation or dropped data:
 /// `σ² = σ0² + n·σw² + (v_err·extra_s)²` — independent per-window errors (a random walk over
-/// windows) on top of the anchor's own error.
+/// windows) on top of the anchor's own error — plus, after `dr_s` of dead reckoning,
+/// `(σ_b·dr_s)²`: the velocity bias (wind, scale) the correction left, constant over an outage,
+/// grows the error linearly, not as a random walk (issue 12 item 4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ErrorModel {
     /// Anchor error (1σ), m. ArduPilot floors per-axis errors at VISO_POS_M_NSE = 0.2 m.
@@ -185,6 +187,8 @@ pub struct ErrorModel {
     pub window_sigma_m: f64,
     /// Velocity error used for extrapolation and gaps, m/s.
     pub extrapolation_mps: f64,
+    /// 1σ of the velocity bias left after the correction, per axis, m/s.
+    pub velocity_bias_mps: f64,
     /// Vertical error (z is the EKF's own height), m.
     pub vertical_sigma_m: f64,
 }
@@ -195,6 +199,7 @@ impl Default for ErrorModel {
             anchor_sigma_m: 0.2,
             window_sigma_m: 0.5,
             extrapolation_mps: 1.0,
+            velocity_bias_mps: 0.0,
             vertical_sigma_m: 0.3,
         }
     }
@@ -207,6 +212,12 @@ impl ErrorModel {
             + windows as f64 * self.window_sigma_m.powi(2)
             + (self.extrapolation_mps * extra_s).powi(2))
         .sqrt()
+    }
+
+    /// `sigma_m` (a random-walk σ) with the velocity bias's linear growth after `dr_s` seconds
+    /// of dead reckoning (sensor time) added in quadrature, m.
+    pub fn with_bias_growth(&self, sigma_m: f64, dr_s: f64) -> f64 {
+        sigma_m.hypot(self.velocity_bias_mps * dr_s.max(0.0))
     }
 
     /// The VPE covariance (upper-right triangle of the 6×6, row-major) for these sigmas.

@@ -253,6 +253,12 @@ pub enum Event {
         /// How.
         misfit: crate::model_fit::Misfit,
     },
+    /// While dead reckoning, a window unlike the model's training inputs (σ widened): said
+    /// once per run.
+    InputsOutOfRange {
+        /// The worst excess of the window.
+        excess: crate::ood::OutOfRange,
+    },
     /// A ground station set one of our parameters.
     ParamSet {
         /// Parameter name.
@@ -316,6 +322,7 @@ impl Event {
             | Event::CommandRefused { .. }
             | Event::ParamRefused { .. }
             | Event::ModelMisfit { .. }
+            | Event::InputsOutOfRange { .. }
             | Event::FramesRefused { .. } => Warn,
             Event::GnssChanged { to, .. } => match to {
                 GnssState::Lost => Warn,
@@ -359,6 +366,7 @@ impl Event {
             Event::FramesRefused { .. } => "frames_refused",
             Event::ParamSet { .. } => "param_set",
             Event::ModelMisfit { .. } => "model_misfit",
+            Event::InputsOutOfRange { .. } => "inputs_out_of_range",
             Event::ParamRefused { .. } => "param_refused",
         }
     }
@@ -475,6 +483,10 @@ impl std::fmt::Display for Event {
                 )
             }
             Event::ModelMisfit { misfit } => write!(f, "model: {misfit}"),
+            Event::InputsOutOfRange { excess } => write!(
+                f,
+                "IMU unlike the model's training data: {excess}; σ widened"
+            ),
             Event::ParamSet {
                 name,
                 value,

@@ -28,6 +28,7 @@ pub mod geo;
 pub mod gnss;
 pub mod model_fit;
 pub mod nav;
+pub mod ood;
 pub mod params;
 pub mod plausibility;
 pub mod px4;
@@ -320,6 +321,13 @@ impl Engine {
                     out.push(Output::Event(Event::WindowDropped {
                         error: e.to_string(),
                     }));
+                }
+                if let Some(o) = self.nav.take_ood_report() {
+                    self.say(
+                        Severity::Warning,
+                        format!("QPN: IMU off training: {}", o.short()),
+                    );
+                    out.push(Output::Event(Event::InputsOutOfRange { excess: o }));
                 }
             }
             Input::Timesync(ts) if ts.tc1_ns == 0 => {

@@ -97,4 +97,9 @@ pub trait Regressor: Send {
     fn trained_on(&self) -> Option<crate::model_fit::TrainedOn> {
         None
     }
+    /// Per-sample statistics of its training inputs, when known (a model's sidecar), to judge
+    /// whether a window is like what it learned from ([`crate::ood`]).
+    fn input_stats(&self) -> Option<crate::ood::InputStats> {
+        None
+    }
 }

@@ -79,14 +79,17 @@ impl Navigator {
                         .map(|t| t_us.saturating_sub(t) as f64 * 1e-6)
                         .unwrap_or(0.0);
                 let chain = em.horizontal_sigma_m(self.stats.dr_windows, extra_s);
+                let dr_s = self.stats.dr_sensor_s + extra_s;
+                // windows unlike the training inputs add their own error
+                let unlike = self.stats.dr_unlike_sigma_m;
                 if !self.filtering() {
-                    return chain;
+                    return em.with_bias_growth(chain, dr_s).hypot(unlike);
                 }
                 // the filter's own σ where it is larger (gaps, IMU-only stretches); a network
                 // that keeps disagreeing with the IMU widens it at once
                 let filt = self.filter.position_sigma_m().unwrap_or(0.0);
                 let run = self.stats.disagreement_run.min(10) as f64;
-                chain.max(filt) * (1.0 + 0.5 * run)
+                em.with_bias_growth(chain.max(filt), dr_s).hypot(unlike) * (1.0 + 0.5 * run)
             }
         }
     }

@@ -90,6 +90,7 @@ impl Navigator {
     }
 
     pub(super) fn run_window(&mut self, win: &TimedWindow) -> Result<Prediction, RegressorError> {
+        self.judge_inputs(win);
         let reg = self
             .regressor
             .as_mut()
@@ -193,11 +194,39 @@ impl Navigator {
                         if self.est_track.push(t1, pos) {
                             self.last_est_us = Some(t1);
                             self.stats.dr_windows += 1;
+                            self.stats.dr_sensor_s += spec.stride as f64 / spec.rate_hz;
                         }
                     }
                 }
             }
         }
         Ok(p)
+    }
+
+    /// Is this window like the model's training inputs? Counts it, and while dead reckoning
+    /// widens σ by each unlike one and keeps the run's first for the engine to say.
+    fn judge_inputs(&mut self, win: &TimedWindow) {
+        let Some(stats) = self.input_stats else {
+            return;
+        };
+        let verdict = crate::ood::check(&stats, &self.cfg.ood, &win.window);
+        if verdict.is_some() {
+            self.stats.ood_windows += 1;
+        }
+        if self.mode == NavMode::Tracking {
+            return;
+        }
+        if let Some(o) = verdict {
+            let step_s = self
+                .regressor
+                .as_ref()
+                .map(|r| r.spec())
+                .map_or(0.0, |s| s.stride as f64 / s.rate_hz);
+            self.stats.dr_unlike_sigma_m += self.cfg.ood.velocity_sigma_mps * step_s;
+            if !self.ood_reported {
+                self.ood_reported = true;
+                self.ood_report = Some(o);
+            }
+        }
     }
 }

@@ -33,6 +33,7 @@ use crate::calib::{CalibConfig, CalibMode, Calibration, OnlineCalib};
 use crate::dr::{ClockMap, ErrorModel, Residuals, Track};
 use crate::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
 use crate::drag::{level_force_ne, DragConfig, DragFit};
+use crate::ood::{InputStats, OodConfig, OutOfRange};
 use crate::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
 use crate::types::{Attitude, GnssFix, ImuSample, ImuSource, LocalPosition, VisionEstimate};
 use crate::window::{TimedWindow, Windower};
@@ -103,6 +104,8 @@ pub struct NavConfig {
     pub bias_min_mps: f64,
     /// Velocity calibration: the constant bias above, or the online fit.
     pub calib: CalibConfig,
+    /// Windows unlike the model's training inputs ([`crate::ood`]).
+    pub ood: OodConfig,
 }
 
 impl Default for NavConfig {
@@ -123,6 +126,7 @@ impl Default for NavConfig {
             bias_min_us: 5_000_000,
             bias_min_mps: 0.1,
             calib: CalibConfig::default(),
+            ood: OodConfig::default(),
         }
     }
 }
@@ -138,6 +142,8 @@ pub struct NavStats {
     pub dr_windows: u64,
     /// Seconds of missing estimate in the current run (gaps, failures).
     pub dr_missing_s: f64,
+    /// Sensor (autopilot) seconds the integrated windows advanced the current run by.
+    pub dr_sensor_s: f64,
     /// Anchors / re-anchors so far (= reset_counter bumps).
     pub anchors: u64,
     /// Consecutive windows whose velocity disagreed with the IMU-propagated filter beyond its
@@ -147,6 +153,11 @@ pub struct NavStats {
     pub drag_accepted: u64,
     /// See `drag_accepted`.
     pub drag_rejected: u64,
+    /// Windows outside the model's training inputs ([`crate::ood`]), in all.
+    pub ood_windows: u64,
+    /// Position error such windows added to the current dead-reckoning run (each adds its
+    /// assumed velocity error times its step, linearly: their errors need not cancel), m.
+    pub dr_unlike_sigma_m: f64,
 }
 
 /// IMU samples being averaged into one drag block.
@@ -200,6 +211,12 @@ pub struct Navigator {
     /// The model's own (uncalibrated) velocity and engine-time span of the last window.
     last_model_velocity_mps: [f64; 2],
     last_span_s: f64,
+    /// The model's training input statistics, when its sidecar gives them.
+    input_stats: Option<InputStats>,
+    /// The first out-of-range window of this dead-reckoning run, until the engine says it.
+    ood_report: Option<OutOfRange>,
+    /// Whether this run's first one was already reported.
+    ood_reported: bool,
 }
 
 /// GNSS fixes against the daemon's own estimate: while both are good the offset between the
@@ -257,6 +274,7 @@ impl Navigator {
         let windower = regressor
             .as_ref()
             .map(|r| Windower::new(r.spec(), cfg.max_imu_gap_us));
+        let input_stats = regressor.as_ref().and_then(|r| r.input_stats());
         let filter_cfg = cfg.filter;
         let drag_cfg = cfg.drag;
         let calib_cfg = cfg.calib;
@@ -293,7 +311,15 @@ impl Navigator {
             calib: OnlineCalib::new(calib_cfg),
             last_model_velocity_mps: [0.0; 2],
             last_span_s: 0.0,
+            input_stats,
+            ood_report: None,
+            ood_reported: false,
         }
+    }
+
+    /// The first window of this dead-reckoning run outside the model's training inputs, once.
+    pub fn take_ood_report(&mut self) -> Option<OutOfRange> {
+        self.ood_report.take()
     }
 
     /// The rotor-drag fit (for telemetry and tests).
@@ -495,7 +521,11 @@ impl Navigator {
         self.last_est_us = Some(t_us);
         self.stats.dr_windows = 0;
         self.stats.dr_missing_s = 0.0;
+        self.stats.dr_sensor_s = 0.0;
         self.stats.disagreement_run = 0;
+        self.stats.dr_unlike_sigma_m = 0.0;
+        self.ood_reported = false;
+        self.ood_report = None;
         self.stats.anchors += 1;
         self.reset_counter = self.reset_counter.wrapping_add(1);
         self.filter.clear_window_stats();
