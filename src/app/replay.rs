@@ -1338,8 +1338,12 @@ fn fmt_t(t_us: u64) -> String {
     // UTC date-time of a UNIX µs stamp, e.g. 2024-05-01T12:00:00.123Z
     let secs = t_us / 1_000_000;
     let ms = (t_us % 1_000_000) / 1000;
-    let (y, mo, d, h, mi, s) = crate::io::tlog::civil_utc(secs);
-    format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{ms:03}Z")
+    match crate::io::tlog::civil_utc(secs) {
+        Some((y, mo, d, h, mi, s)) => {
+            format!("{y:04}-{mo:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{ms:03}Z")
+        }
+        None => format!("{t_us} µs (past year 9999)"),
+    }
 }
 
 impl ReplaySummary {

@@ -395,11 +395,18 @@ pub fn spawn_dir_recorder(
 }
 
 /// `quadposnet-NNNNNN-YYYYmmdd-HHMMSS.tlog`: sequence number `seq` (at least 6 digits), then
-/// the UTC time of a UNIX µs time.
+/// the UTC time of a UNIX µs time (`00000000-000000` for a clock past year 9999: the sequence
+/// number orders the files, so the name stays valid).
 pub fn session_file_name(seq: u64, t_us: u64) -> String {
-    let (y, mo, d, h, mi, s) = civil_utc(t_us / 1_000_000);
-    format!("{FILE_PREFIX}{seq:06}-{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}.tlog")
+    let stamp = match civil_utc(t_us / 1_000_000) {
+        Some((y, mo, d, h, mi, s)) => format!("{y:04}{mo:02}{d:02}-{h:02}{mi:02}{s:02}"),
+        None => UNKNOWN_STAMP.to_string(),
+    };
+    format!("{FILE_PREFIX}{seq:06}-{stamp}.tlog")
 }
+
+/// The date-time part of a file name whose clock the calendar cannot represent.
+const UNKNOWN_STAMP: &str = "00000000-000000";
 
 /// `YYYYmmdd-HHMMSS`?
 fn is_stamp(s: &str) -> bool {
@@ -662,6 +669,10 @@ mod tests {
             session_file_name(1_234_567, t),
             "quadposnet-1234567-20251212-115045.tlog"
         );
+        // a clock past the calendar: a valid name that still sorts by its sequence
+        let far = session_file_name(8, u64::MAX);
+        assert_eq!(far, "quadposnet-000008-00000000-000000.tlog");
+        assert!(session_key("quadposnet-000007-20251212-115045.tlog") < session_key(&far));
         assert_eq!(
             session_key("quadposnet-000007-20251212-115045.tlog"),
             Some((7, "20251212-115045".to_string(), 0))

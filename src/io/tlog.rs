@@ -869,28 +869,19 @@ impl<W: AsyncWrite + Unpin> AsyncTlogWriter<W> {
     }
 }
 
-/// UTC calendar date and time of a UNIX time in seconds: (year, month, day, hour, min, sec).
-/// (Howard Hinnant's days-from-civil inverse; valid for any date after 1970.)
-pub fn civil_utc(unix_s: u64) -> (u64, u32, u32, u32, u32, u32) {
-    let days = unix_s / 86_400;
-    let rem = unix_s % 86_400;
-    let z = days + 719_468;
-    let era = z / 146_097;
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    let y = yoe + era * 400 + u64::from(m <= 2);
-    (
-        y,
-        m,
-        d,
-        (rem / 3600) as u32,
-        (rem / 60 % 60) as u32,
-        (rem % 60) as u32,
-    )
+/// UTC calendar date and time of a UNIX time in seconds: (year, month, day, hour, min, sec),
+/// by the `time` crate. None past what it represents (after 9999-12-31T23:59:59Z): the value
+/// comes from a wall clock or a file, so callers fall back instead of panicking.
+pub fn civil_utc(unix_s: u64) -> Option<(i32, u8, u8, u8, u8, u8)> {
+    let t = time::OffsetDateTime::from_unix_timestamp(i64::try_from(unix_s).ok()?).ok()?;
+    Some((
+        t.year(),
+        u8::from(t.month()),
+        t.day(),
+        t.hour(),
+        t.minute(),
+        t.second(),
+    ))
 }
 
 /// Decode a whole in-memory tlog: events, then the final counters (after `finish`).
@@ -1063,9 +1054,13 @@ mod tests {
 
     #[test]
     fn civil_dates() {
-        assert_eq!(civil_utc(0), (1970, 1, 1, 0, 0, 0));
-        assert_eq!(civil_utc(951_782_400), (2000, 2, 29, 0, 0, 0));
-        assert_eq!(civil_utc(1_765_540_245), (2025, 12, 12, 11, 50, 45));
+        assert_eq!(civil_utc(0), Some((1970, 1, 1, 0, 0, 0)));
+        assert_eq!(civil_utc(951_782_400), Some((2000, 2, 29, 0, 0, 0)));
+        assert_eq!(civil_utc(1_765_540_245), Some((2025, 12, 12, 11, 50, 45)));
+        // the last second the crate represents, then out of range: None, never a panic
+        assert_eq!(civil_utc(253_402_300_799), Some((9999, 12, 31, 23, 59, 59)));
+        assert_eq!(civil_utc(253_402_300_800), None);
+        assert_eq!(civil_utc(u64::MAX), None);
     }
 
     #[tokio::test]
