@@ -150,6 +150,11 @@ pub struct Gap {
     pub after_s: f64,
     /// Gap length, ms.
     pub gap_ms: f64,
+    /// Seconds of FC time from the first record to the start of the gap (None without the
+    /// autopilot's clock).
+    pub after_fc_s: Option<f64>,
+    /// Gap length in FC time, ms (the same gap: record time mapped by the autopilot's clock).
+    pub gap_fc_ms: Option<f64>,
 }
 
 /// Inter-arrival gaps (record time) of one stream from the vehicle.
@@ -159,7 +164,10 @@ pub struct GapSummary {
     pub count: u64,
     /// Median gap, ms.
     pub median_ms: f64,
-    /// The largest gaps, largest first.
+    /// Median gap in FC time, ms: the median times the log's speed-up (None without the
+    /// autopilot's clock).
+    pub median_fc_ms: Option<f64>,
+    /// The largest gaps (by record time), largest first.
     pub largest: Vec<Gap>,
 }
 
@@ -1111,6 +1119,18 @@ impl Replayer {
         s.bad.truncated_tail = stats.truncated_tail;
         let t0 = s.first_t_us;
         let rel = |t: u64| (t.saturating_sub(t0)) as f64 * 1e-6;
+        let clock = crate::eval::outages::FcClock::new(&self.fc_clock);
+        let fc_rel = |t: u64| clock.as_ref().map(|c| c.fc_s(t) - c.fc_s(t0));
+        if let Some(c) = &clock {
+            let duration_s = c.fc_s(s.last_t_us) - c.fc_s(t0);
+            if s.duration_s > 0.0 && duration_s > 0.0 {
+                s.fc_time = Some(FcTime {
+                    duration_s,
+                    speedup: duration_s / s.duration_s,
+                });
+            }
+        }
+        let speedup = s.fc_time.map(|fc| fc.speedup);
         for iv in &mut s.gnss_fix {
             iv.from_s = rel(iv.from_t_us);
             iv.to_s = rel(iv.to_t_us);
@@ -1144,6 +1164,7 @@ impl Replayer {
                     GapSummary {
                         count: st.count,
                         median_ms,
+                        median_fc_ms: speedup.map(|x| median_ms * x),
                         largest: st
                             .largest
                             .iter()
@@ -1151,6 +1172,10 @@ impl Replayer {
                                 after_t_us: after,
                                 after_s: rel(after),
                                 gap_ms: gap_us as f64 * 1e-3,
+                                after_fc_s: fc_rel(after),
+                                gap_fc_ms: fc_rel(after.saturating_add(gap_us))
+                                    .zip(fc_rel(after))
+                                    .map(|(b, a)| (b - a) * 1e3),
                             })
                             .collect(),
                     },
@@ -1160,20 +1185,9 @@ impl Replayer {
         for (key, st) in &mut self.sensor {
             s.sensor_timing.insert(key.name(), st.summary());
         }
-        let clock = crate::eval::outages::FcClock::new(&self.fc_clock);
-        if let Some(c) = &clock {
-            let fc0 = c.fc_s(t0);
-            let duration_s = c.fc_s(s.last_t_us) - fc0;
-            if s.duration_s > 0.0 && duration_s > 0.0 {
-                s.fc_time = Some(FcTime {
-                    duration_s,
-                    speedup: duration_s / s.duration_s,
-                });
-            }
-            for iv in &mut s.gnss_fix {
-                iv.from_fc_s = Some(c.fc_s(iv.from_t_us) - fc0);
-                iv.to_fc_s = Some(c.fc_s(iv.to_t_us) - fc0);
-            }
+        for iv in &mut s.gnss_fix {
+            iv.from_fc_s = fc_rel(iv.from_t_us);
+            iv.to_fc_s = fc_rel(iv.to_t_us);
         }
         if let Some(engine) = self.feeder.as_ref().map(Feeder::engine) {
             s.model = model_run(engine, &s.sensor_timing, &s.rates);
@@ -1284,6 +1298,48 @@ pub fn check_denial_inside(
         }
     }
     Ok(())
+}
+
+/// `--deny-gnss-from FROM [--until UNTIL]` given in FC seconds from the log's first record
+/// (`--deny-time fc`), as the record seconds from the first record that the engine's denial
+/// and the score take, mapped by the autopilot's clock `clock` (ATTITUDE `time_boot_ms`). The
+/// record times `first_t_us`..`last_t_us` span the log. An interval the log's FC span does not
+/// hold, or a log without that clock, is an error that names the axis.
+pub fn denial_fc_to_log_s(
+    path: &Path,
+    clock: Option<&crate::eval::outages::FcClock>,
+    (first_t_us, last_t_us): (u64, u64),
+    from_fc_s: f64,
+    until_fc_s: Option<f64>,
+) -> Result<(f64, Option<f64>), ReplayError> {
+    let Some(c) = clock else {
+        return Err(ReplayError::Option(format!(
+            "--deny-time fc: {} has no ATTITUDE (time_boot_ms) from the vehicle, so no \
+             flight-controller clock; give --deny-gnss-from/--until in record seconds \
+             (--deny-time log)",
+            path.display()
+        )));
+    };
+    let fc0_s = c.fc_s(first_t_us);
+    let span_fc_s = c.fc_s(last_t_us) - fc0_s;
+    let span_log_s = last_t_us.saturating_sub(first_t_us) as f64 * 1e-6;
+    if from_fc_s >= span_fc_s {
+        return Err(ReplayError::Option(format!(
+            "--deny-gnss-from {from_fc_s} s (FC time) is past the end of the log: {} spans \
+             {span_fc_s:.1} s of FC time ({span_log_s:.1} s of record time), from its first \
+             record",
+            path.display()
+        )));
+    }
+    if let Some(u) = until_fc_s {
+        if u <= from_fc_s {
+            return Err(ReplayError::Option(format!(
+                "--until {u} s is not after --deny-gnss-from {from_fc_s} s (FC time)"
+            )));
+        }
+    }
+    let log_s = |fc_s: f64| c.record_us(fc0_s + fc_s).saturating_sub(first_t_us) as f64 * 1e-6;
+    Ok((log_s(from_fc_s), until_fc_s.map(log_s)))
 }
 
 /// Replay `path` into `engine`: every output goes to `on_output` with its engine time.
@@ -1403,19 +1459,39 @@ impl ReplaySummary {
             }
         }
         if !self.gaps.is_empty() {
-            let _ = writeln!(o, "\ngaps (record time)         median   largest (at s)");
+            // a sped-up log: the same gaps on the FC axis (the one its GNSS fix list and
+            // score use, and `--deny-time fc` takes)
+            let fc_axis = self.fc_time.filter(|_| speedup_shown);
+            match fc_axis {
+                Some(fc) => {
+                    let _ = writeln!(
+                        o,
+                        "\ngaps (FC time; log recorded at ×{:.2})  median   largest (at FC s)",
+                        fc.speedup
+                    );
+                }
+                None => {
+                    let _ = writeln!(o, "\ngaps (record time)         median   largest (at s)");
+                }
+            }
             for (k, g) in &self.gaps {
+                let on_fc = |x: &Gap| match (fc_axis, x.gap_fc_ms, x.after_fc_s) {
+                    (Some(_), Some(ms), Some(at)) => (ms, at),
+                    _ => (x.gap_ms, x.after_s),
+                };
                 let largest: Vec<String> = g
                     .largest
                     .iter()
-                    .map(|x| format!("{:.1} ms @{:.1}", x.gap_ms, x.after_s))
+                    .map(|x| {
+                        let (ms, at) = on_fc(x);
+                        format!("{ms:.1} ms @{at:.1}")
+                    })
                     .collect();
-                let _ = writeln!(
-                    o,
-                    "  {k:<22} {:>8.1} ms  {}",
-                    g.median_ms,
-                    largest.join(", ")
-                );
+                let median_ms = match (fc_axis, g.median_fc_ms) {
+                    (Some(_), Some(ms)) => ms,
+                    _ => g.median_ms,
+                };
+                let _ = writeln!(o, "  {k:<22} {median_ms:>8.1} ms  {}", largest.join(", "));
             }
         }
         if !self.sensor_timing.is_empty() {
@@ -1537,6 +1613,35 @@ impl ReplaySummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_denial_in_fc_seconds_maps_to_record_seconds_by_the_clock() {
+        // record time runs at a quarter of FC time (speed-up 4); FC is at 40 s at the first record
+        let pairs: Vec<(u64, u64)> = (0..=100u64)
+            .map(|i| (1_000_000 + i * 250_000, 40_000_000 + i * 1_000_000))
+            .collect();
+        let c = crate::eval::outages::FcClock::new(&pairs).unwrap();
+        let span = (1_000_000, 26_000_000); // 25 s of record time, 100 s of FC time
+        let path = Path::new("a.tlog");
+        let (from, until) = denial_fc_to_log_s(path, Some(&c), span, 20.0, Some(60.0)).unwrap();
+        assert!((from - 5.0).abs() < 1e-6, "{from}");
+        assert!((until.unwrap() - 15.0).abs() < 1e-6, "{until:?}");
+        let e = denial_fc_to_log_s(path, Some(&c), span, 100.0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("100 s (FC time) is past the end of the log: a.tlog spans 100.0 s of FC time (25.0 s of record time)"),
+            "{e}"
+        );
+        let e = denial_fc_to_log_s(path, Some(&c), span, 20.0, Some(20.0))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--until 20 s is not after"), "{e}");
+        let e = denial_fc_to_log_s(path, None, span, 1.0, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no ATTITUDE"), "{e}");
+    }
 
     #[test]
     fn largest_gaps_match_a_full_sort() {

@@ -6,6 +6,27 @@ use crate::engine::Engine;
 use std::io::Write;
 use std::path::PathBuf;
 
+/// The clock `--deny-gnss-from` / `--until` count seconds of, both from the log's first record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DenyTime {
+    /// Record (log) seconds: the ground station's clock, what the summary's `time` line spans.
+    #[default]
+    Log,
+    /// Flight-controller seconds (ATTITUDE `time_boot_ms`), the axis the summary prints the
+    /// GNSS fix and gap lists on when a SITL log was recorded at a speed-up.
+    Fc,
+}
+
+impl DenyTime {
+    /// The name the command line takes (`log`, `fc`).
+    pub fn name(self) -> &'static str {
+        match self {
+            DenyTime::Log => "log",
+            DenyTime::Fc => "fc",
+        }
+    }
+}
+
 /// What `quadposnet replay` was asked to do.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayRequest {
@@ -25,6 +46,8 @@ pub struct ReplayRequest {
     pub deny_gnss_from: Option<f64>,
     /// ... until this many seconds after the start (None: the end of the log).
     pub until: Option<f64>,
+    /// Which clock `deny_gnss_from` and `until` count seconds of.
+    pub deny_time: DenyTime,
     /// Where the score (CSV + SVG plots) goes.
     pub score_dir: PathBuf,
     /// Do not score.

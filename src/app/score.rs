@@ -343,6 +343,8 @@ pub struct Reference {
     pub ekf_velocity: Vec<(u64, [f64; 3])>,
     /// The first record's time (replay's and the engine's time origin).
     pub first_t_us: Option<u64>,
+    /// The last record's time.
+    pub last_t_us: Option<u64>,
 }
 
 /// Read truth, EKF positions and GNSS states from a tlog (record time is engine time),
@@ -367,6 +369,7 @@ pub fn collect_reference(
         let t = rec.t_us.max(last_t); // the engine clamps time the same way
         last_t = t;
         r.first_t_us.get_or_insert(t);
+        r.last_t_us = Some(t);
         let Some(Classified { msg, input }) = classify(ids, &rec.frame) else {
             continue;
         };
@@ -441,14 +444,62 @@ pub fn replay_scored(
     regressor: Option<Box<dyn crate::engine::regressor::Regressor>>,
     out: &mut dyn std::io::Write,
 ) -> Result<Option<Score>, crate::app::Error> {
+    use crate::app::replay_run::DenyTime;
     use crate::app::Error;
     use crate::engine::types::Output;
     let mut cfg = cfg.clone();
+    // the replay's own addressing (the vehicle as given or as the replay will find it)
+    let addressing = |cfg: &crate::config::Config, vehicle_system_id: u8| {
+        let opts = args.options(cfg);
+        crate::mav::decode::Addressing {
+            vehicle_system_id,
+            vehicle_component_id: opts.vehicle_component_id,
+            our_system_id: opts.our_system_id,
+            our_component_id: opts.our_component_id,
+        }
+    };
+    // the reference read before the replay (`--deny-time fc` needs the log's clock first)
+    let mut early: Option<(u8, Reference)> = None;
+    // the denial in record seconds from the first record (what the engine and score take)
+    let mut deny_log_s: Option<(f64, Option<f64>)> = None;
     if let Some(from) = args.deny_gnss_from {
-        crate::app::replay::check_denial_inside(&args.file, from, args.until)?;
-        cfg.gnss.deny_after_s = from.max(1e-6);
-        cfg.gnss.deny_until_s = args.until.unwrap_or(0.0);
+        let (from_s, until_s) = match args.deny_time {
+            DenyTime::Log => {
+                crate::app::replay::check_denial_inside(&args.file, from, args.until)?;
+                (from, args.until)
+            }
+            DenyTime::Fc => {
+                let vehicle = match args.vehicle_sysid {
+                    Some(v) => Some(v),
+                    None => crate::app::replay::detect_vehicle_system_id(&args.file)
+                        .map_err(crate::app::replay::ReplayError::from)?,
+                };
+                let Some(vehicle) = vehicle else {
+                    return Err(Error::Usage(format!(
+                        "--deny-time fc: {} has no autopilot HEARTBEAT, so no vehicle whose \
+                         clock to use; give --vehicle-sysid or --deny-time log",
+                        args.file.display()
+                    )));
+                };
+                let r = collect_reference(&args.file, &addressing(&cfg, vehicle))
+                    .map_err(Error::Reference)?;
+                let clock = crate::eval::outages::FcClock::new(&r.fc_clock);
+                let span = (r.first_t_us.unwrap_or(0), r.last_t_us.unwrap_or(0));
+                let d = crate::app::replay::denial_fc_to_log_s(
+                    &args.file,
+                    clock.as_ref(),
+                    span,
+                    from,
+                    args.until,
+                )?;
+                early = Some((vehicle, r));
+                d
+            }
+        };
+        cfg.gnss.deny_after_s = from_s.max(1e-6);
+        cfg.gnss.deny_until_s = until_s.unwrap_or(0.0);
         cfg.validate("command line")?;
+        deny_log_s = Some((from_s, until_s));
     }
     let label = if regressor.is_some() {
         "QuadPosNet (ours)"
@@ -484,15 +535,10 @@ pub fn replay_scored(
     let Some(vehicle) = summary.vehicle_system_id else {
         return Ok(None);
     };
-    // the replay's own addressing, the vehicle as it found it
-    let opts = args.options(&cfg);
-    let ids = crate::mav::decode::Addressing {
-        vehicle_system_id: vehicle,
-        vehicle_component_id: opts.vehicle_component_id,
-        our_system_id: opts.our_system_id,
-        our_component_id: opts.our_component_id,
+    let reference = match early {
+        Some((v, r)) if v == vehicle => r,
+        _ => collect_reference(&args.file, &addressing(&cfg, vehicle)).map_err(Error::Reference)?,
     };
-    let reference = collect_reference(&args.file, &ids).map_err(Error::Reference)?;
     #[cfg(feature = "rerun")]
     if let Some(rrd) = &args.rerun {
         write_recording(rrd, &shown, &reference, summary.first_t_us, out)?;
@@ -502,10 +548,10 @@ pub fn replay_scored(
         return Ok(None);
     }
     let first = summary.first_t_us;
-    let interval = match args.deny_gnss_from {
-        Some(from) => Some((
+    let interval = match deny_log_s {
+        Some((from, until)) => Some((
             first + (from * 1e6) as u64,
-            args.until
+            until
                 .map(|u| first + (u * 1e6) as u64)
                 .unwrap_or(summary.last_t_us),
         )),

@@ -1,6 +1,7 @@
 //! `quadposnet replay` flags (clap), converted to the clap-free [`ReplayRequest`].
 
-use crate::app::replay_run::ReplayRequest;
+use crate::app::replay_run::{DenyTime, ReplayRequest};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -31,6 +32,17 @@ pub struct ReplayArgs {
     /// ... until this many seconds after the start (default: the end of the log).
     #[arg(long, value_name = "SECONDS", value_parser = super::parse_duration_s)]
     pub until: Option<f64>,
+    /// The clock of --deny-gnss-from / --until: `log` = record seconds (the summary's `time`
+    /// line), `fc` = flight-controller seconds (ATTITUDE time_boot_ms; the axis the summary
+    /// uses for a SITL log recorded at a speed-up). Both count from the log's first record.
+    #[arg(
+        long,
+        value_name = "CLOCK",
+        default_value = "log",
+        value_parser = PossibleValuesParser::new(["log", "fc"])
+            .map(|s| if s == "fc" { DenyTime::Fc } else { DenyTime::Log })
+    )]
+    pub deny_time: DenyTime,
     /// Where the score (CSV + SVG plots) goes.
     #[arg(long, value_name = "DIR", default_value = "out/replay")]
     pub score_dir: PathBuf,
@@ -58,6 +70,7 @@ impl ReplayArgs {
             outputs: self.outputs.clone(),
             deny_gnss_from: self.deny_gnss_from,
             until: self.until,
+            deny_time: self.deny_time,
             score_dir: self.score_dir.clone(),
             no_score: self.no_score,
             model: self.model.clone(),

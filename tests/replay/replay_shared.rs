@@ -247,6 +247,7 @@ fn a_sitl_log_at_speed_up_4_is_scored_in_fc_time() {
         outputs: None,
         deny_gnss_from: None,
         until: None,
+        deny_time: quadposnet::app::replay_run::DenyTime::Log,
         score_dir: score_dir.path().to_path_buf(),
         no_score: false,
         model: None,
@@ -286,4 +287,58 @@ fn a_sitl_log_at_speed_up_4_is_scored_in_fc_time() {
         .parse()
         .unwrap();
     assert!((last_t - fc_s).abs() < 0.5, "{last_t} vs {fc_s}");
+}
+
+#[test]
+fn a_sitl_log_at_speed_up_4_takes_the_denial_in_fc_time() {
+    // needs the shared SIM_SPEEDUP 4 flight (ardupilot-sitl-periodic/…_P4_…_gnss-outage…):
+    // `--deny-time fc` counts the flight controller's seconds, 4 of them per record second
+    let Some(dir) = shared_logs() else { return };
+    let path = dir.join(
+        "ardupilot-sitl-periodic/arducopter-4.5.5_sitl_periodic_horizontal_A0.5_P4_v1_h300_gnss-outage_noise-wind.tlog",
+    );
+    if !path.is_file() {
+        eprintln!("SKIPPED: {} not found", path.display());
+        return;
+    }
+    let score_dir = tempfile::tempdir().unwrap();
+    let req = quadposnet::app::replay_run::ReplayRequest {
+        file: path,
+        vehicle_sysid: None,
+        speed: 0.0,
+        csv_dir: None,
+        json: false,
+        outputs: None,
+        deny_gnss_from: Some(100.0),
+        until: Some(140.0),
+        deny_time: quadposnet::app::replay_run::DenyTime::Fc,
+        score_dir: score_dir.path().to_path_buf(),
+        no_score: false,
+        model: None,
+        rerun: None,
+    };
+    let mut out = Vec::new();
+    let s = quadposnet::app::score::replay_scored(
+        &req,
+        &quadposnet::config::Config::default(),
+        None,
+        &mut out,
+    )
+    .unwrap()
+    .expect("the denied interval is scored");
+    let text = String::from_utf8(out).unwrap();
+    let fc_s = s.fc_duration_s.expect("FC time");
+    assert!((fc_s - 40.0).abs() < 0.5, "{fc_s}\n{text}");
+    assert!(
+        (s.record_duration_s() - 10.0).abs() < 0.6,
+        "{}",
+        s.record_duration_s()
+    );
+    assert!(text.contains("(FC 100.0..140.0 s)"), "{text}");
+    assert!(text.contains("GNSS denied"), "{text}");
+    assert!(
+        text.contains("gaps (FC time; log recorded at ×4.0")
+            || text.contains("gaps (FC time; log recorded at ×3.9"),
+        "{text}"
+    );
 }
