@@ -21,10 +21,20 @@ fn main() {
         Some(c) => c,
         None => "unknown".into(),
     };
-    let features = if std::env::var_os("CARGO_FEATURE_TRAIN").is_some() {
-        "train"
+    // the optional features, comma-separated (`features: rerun` is how scripts/sitl/closed_loop.py
+    // knows `replay --rerun` works)
+    let on: Vec<&str> = [
+        ("CARGO_FEATURE_TRAIN", "train"),
+        ("CARGO_FEATURE_RERUN", "rerun"),
+    ]
+    .into_iter()
+    .filter(|(var, _)| std::env::var_os(var).is_some())
+    .map(|(_, name)| name)
+    .collect();
+    let features = if on.is_empty() {
+        "none".to_string()
     } else {
-        "none"
+        on.join(",")
     };
     println!("cargo:rustc-env=QUADPOSNET_GIT_COMMIT={commit}");
     println!(

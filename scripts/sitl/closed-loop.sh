@@ -6,6 +6,7 @@
 #   bash scripts/sitl/closed-loop.sh                       # case nominal: daemon, stock, drag
 #   bash scripts/sitl/closed-loop.sh --case ci --check     # the short CI case
 #   bash scripts/sitl/closed-loop.sh --list                # the named cases
+#   bash scripts/sitl/closed-loop.sh --case ci --rerun     # + OUT/CASE/VARIANT/flight.rrd (Rerun)
 # Exit 77 (skip) when ../shared's SITL or unshare -n is not available here.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -31,8 +32,15 @@ fi
 # pymavlink and matplotlib, pinned, in the project's venv (target/pyenv)
 PYENV=$(bash scripts/setup-test-deps.sh | tail -n 1)
 export PATH="$PYENV/bin:$PATH"
+# --rerun: the recording is written by `replay --rerun`, which needs the `rerun` feature
+FEATURES=()
+for a in "$@"; do
+    if [ "$a" = "--rerun" ]; then
+        FEATURES=(--features rerun)
+    fi
+done
 if [ -z "${SKIP_BUILD:-}" ]; then
-    cargo build --release --locked --bin quadposnet
+    cargo build --release --locked --bin quadposnet ${FEATURES[@]+"${FEATURES[@]}"}
 fi
 export QUADPOSNET_SHARED=$SHARED
 exec unshare -n bash -c 'ip link set lo up && exec python3 scripts/sitl/closed_loop.py "$@"' closed-loop "$@"

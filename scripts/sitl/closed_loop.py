@@ -651,6 +651,65 @@ def write_report(results, dirs, case_dir, case):
     plots(dirs, case_dir, case)
 
 
+def binary_features(binary):
+    """The optional features `binary --version` lists (`... (git X, features: rerun)`)."""
+    try:
+        out = subprocess.run([binary, "--version"], capture_output=True, text=True,
+                             check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return set()
+    if "features: " not in out:
+        return set()
+    return set(out.rsplit("features: ", 1)[1].strip().rstrip(")").split(",")) - {"none"}
+
+
+def rerun_sources(variant, out_dir):
+    """The tlog(s) a flight's recording is replayed from: the daemon's own recording (a replay
+    of it reproduces what the daemon sent: VPE and sigma, plan, events), else the ground
+    station's (truth, EKF, GNSS; no daemon)."""
+    d = os.path.join(out_dir, "daemon-tlogs")
+    if variant.startswith("daemon") and os.path.isdir(d):
+        tlogs = sorted(os.path.join(d, n) for n in os.listdir(d) if n.endswith(".tlog"))
+        if tlogs:
+            return tlogs
+    gcs = os.path.join(out_dir, "gcs.tlog")
+    return [gcs] if os.path.exists(gcs) else []
+
+
+def write_rerun(args, variant, out_dir):
+    """`--rerun`: OUT/CASE/VARIANT/flight.rrd (flight-N.rrd when the daemon's recording was
+    split into N files), by `quadposnet --config daemon.toml replay TLOG --no-score --rerun
+    FILE.rrd` with the flight's own configuration and model; when TLOG is the daemon's, its
+    truth is the SIM_STATE of gcs.tlog (`--rerun-truth`: the daemon's link has none). Returns
+    what was written, or the reason nothing was."""
+    if "rerun" not in binary_features(args.binary):
+        return {"error": f"{args.binary} has no Rerun support: build it with `cargo build "
+                         "--release --features rerun` (closed-loop.sh does with --rerun)"}
+    tlogs = rerun_sources(variant, out_dir)
+    if not tlogs:
+        return {"error": f"no tlog under {out_dir} to record"}
+    cfg = os.path.join(out_dir, "daemon.toml")
+    gcs = os.path.join(out_dir, "gcs.tlog")
+    written = []
+    for i, tlog in enumerate(tlogs, 1):
+        rrd = os.path.join(out_dir, "flight.rrd" if len(tlogs) == 1 else f"flight-{i}.rrd")
+        cmd = [args.binary]
+        if os.path.exists(cfg):
+            cmd += ["--config", cfg]
+        cmd += ["replay", tlog, "--no-score", "--model", os.path.abspath(args.model),
+                "--rerun", rrd]
+        if tlog != gcs and os.path.exists(gcs):
+            cmd += ["--rerun-truth", gcs]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            return {"error": f"{' '.join(cmd)} failed ({p.returncode}): {p.stderr.strip()}",
+                    "written": written}
+        said = [ln for ln in p.stdout.splitlines() if ln.startswith("wrote ")]
+        print(f"   rerun: {said[-1] if said else 'wrote ' + rrd} (from {tlog})", flush=True)
+        written.append(rrd)
+    return {"written": written, "from": tlogs}
+
+
 def report_only(args):
     """Table and plots from flights already flown (e.g. variants flown in separate runs)."""
     case_dir = os.path.join(args.out, args.case)
@@ -696,6 +755,10 @@ def main():
     ap.add_argument("--outage", type=float, default=40.0)
     ap.add_argument("--after", type=float, default=25.0, help="s flown after the restore")
     ap.add_argument("--check", action="store_true", help="exit 1 if the CI criteria fail")
+    ap.add_argument("--rerun", action="store_true",
+                    help="also write OUT/CASE/VARIANT/flight.rrd, a Rerun recording of each "
+                    "flight (its tlog through `quadposnet replay --rerun`); needs a binary "
+                    "built with --features rerun (closed-loop.sh builds one when given --rerun)")
     ap.add_argument("--report-only", action="store_true",
                     help="fly nothing: rebuild table.md and the plots from OUT/CASE/*/result.json")
     args = ap.parse_args()
@@ -730,6 +793,10 @@ def main():
         except (RuntimeError, TimeoutError) as e:
             r = {"variant": v, "error": f"flight failed: {e}"}
         r["host_s"] = round(time.monotonic() - t0, 1)
+        if args.rerun:
+            r["rerun"] = write_rerun(args, v, d)
+            if "error" in r["rerun"]:
+                print(f"   rerun: NOT WRITTEN: {r['rerun']['error']}", flush=True)
         print(json.dumps(r, default=str), flush=True)
         with open(os.path.join(d, "result.json"), "w") as f:
             json.dump(r, f, indent=1, default=str)

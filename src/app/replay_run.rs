@@ -56,6 +56,8 @@ pub struct ReplayRequest {
     pub model: Option<PathBuf>,
     /// Write a Rerun recording here (feature `rerun`).
     pub rerun: Option<PathBuf>,
+    /// The recording's truth (SIM_STATE) from this tlog of the same flight instead.
+    pub rerun_truth: Option<PathBuf>,
 }
 
 impl ReplayRequest {

@@ -541,7 +541,17 @@ pub fn replay_scored(
     };
     #[cfg(feature = "rerun")]
     if let Some(rrd) = &args.rerun {
-        write_recording(rrd, &shown, &reference, summary.first_t_us, out)?;
+        let with_truth = match &args.rerun_truth {
+            Some(p) => Some(truth_from(
+                p,
+                &addressing(&cfg, vehicle),
+                &reference,
+                (summary.first_t_us, summary.last_t_us),
+            )?),
+            None => None,
+        };
+        let shown_ref = with_truth.as_ref().unwrap_or(&reference);
+        write_recording(rrd, &shown, shown_ref, summary.first_t_us, out)?;
     }
     drop(shown);
     if args.no_score {
@@ -652,6 +662,43 @@ pub fn replay_scored(
     )
     .map_err(&w)?;
     Ok(Some(s))
+}
+
+/// `--rerun-truth FILE.tlog`: `reference` with its truth replaced by the SIM_STATE of another
+/// tlog of the same flight (recorded on the same clock), cut to the replayed log's record span
+/// `first_t_us..=last_t_us`. A file without SIM_STATE is an error, not a silent GPS fallback.
+#[cfg(feature = "rerun")]
+fn truth_from(
+    path: &std::path::Path,
+    ids: &crate::mav::decode::Addressing,
+    reference: &Reference,
+    (first_t_us, last_t_us): (u64, u64),
+) -> Result<Reference, crate::app::Error> {
+    use crate::app::Error;
+    let other = collect_reference(path, ids).map_err(Error::Reference)?;
+    if other.truth_source != Some(TruthSource::SimState) {
+        return Err(Error::Usage(format!(
+            "--rerun-truth {}: no SIM_STATE in it (a SITL ground station's tlog has it)",
+            path.display()
+        )));
+    }
+    let truth: Vec<TruthSample> = other
+        .truth
+        .into_iter()
+        .filter(|s| (first_t_us..=last_t_us).contains(&s.0))
+        .collect();
+    if truth.is_empty() {
+        return Err(Error::Usage(format!(
+            "--rerun-truth {}: none of its SIM_STATE falls inside the replayed log's time span \
+             (not the same flight, or another clock?)",
+            path.display()
+        )));
+    }
+    Ok(Reference {
+        truth,
+        truth_source: Some(TruthSource::SimState),
+        ..reference.clone()
+    })
 }
 
 /// `--rerun FILE.rrd`: the recording, and a line saying what went into it.

@@ -56,6 +56,11 @@ pub struct ReplayArgs {
     /// (needs a build with `--features rerun`).
     #[arg(long, value_name = "FILE.rrd")]
     pub rerun: Option<PathBuf>,
+    /// With --rerun: the recording's truth (SIM_STATE) from this tlog of the same flight, on
+    /// the same clock (e.g. the ground station's, when FILE.tlog is the daemon's own recording,
+    /// whose link carries no SIM_STATE).
+    #[arg(long, value_name = "FILE.tlog", requires = "rerun")]
+    pub rerun_truth: Option<PathBuf>,
 }
 
 impl ReplayArgs {
@@ -75,6 +80,7 @@ impl ReplayArgs {
             no_score: self.no_score,
             model: self.model.clone(),
             rerun: self.rerun.clone(),
+            rerun_truth: self.rerun_truth.clone(),
         }
     }
 }

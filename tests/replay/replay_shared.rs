@@ -252,6 +252,7 @@ fn a_sitl_log_at_speed_up_4_is_scored_in_fc_time() {
         no_score: false,
         model: None,
         rerun: None,
+        rerun_truth: None,
     };
     let mut out = Vec::new();
     let s = quadposnet::app::score::replay_scored(
@@ -316,6 +317,7 @@ fn a_sitl_log_at_speed_up_4_takes_the_denial_in_fc_time() {
         no_score: false,
         model: None,
         rerun: None,
+        rerun_truth: None,
     };
     let mut out = Vec::new();
     let s = quadposnet::app::score::replay_scored(
