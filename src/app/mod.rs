@@ -23,7 +23,33 @@ pub fn load_model(
     cfg: &crate::config::Config,
 ) -> Result<Option<Box<dyn crate::engine::regressor::Regressor>>, Error> {
     if cfg.model.path.as_os_str().is_empty() {
+        if let Some(p) = cfg.model.ensemble.first() {
+            return Err(Error::Usage(format!(
+                "[model] ensemble ({}) needs [model] path, its first member",
+                p.display()
+            )));
+        }
         return Ok(None);
+    }
+    if !cfg.model.ensemble.is_empty() {
+        let mut paths = vec![cfg.model.path.clone()];
+        paths.extend(cfg.model.ensemble.iter().cloned());
+        let e = crate::nn::ensemble::Ensemble::load(&paths).map_err(|source| Error::ModelLoad {
+            path: cfg.model.path.clone(),
+            source,
+        })?;
+        for m in e.members() {
+            let meta = m.meta();
+            tracing::info!(
+                path = %m.path().display(),
+                arch = %meta.arch,
+                seed = meta.seed,
+                git_commit = %meta.git_commit,
+                onnx_sha256 = %meta.onnx_sha256,
+                "ensemble member loaded"
+            );
+        }
+        return Ok(Some(Box::new(e)));
     }
     let r =
         crate::nn::TractRegressor::load(&cfg.model.path).map_err(|source| Error::ModelLoad {

@@ -98,12 +98,16 @@ pub struct ModelConfig {
     /// ONNX file; its metadata sidecar (`.toml` beside it) is read too. Empty = no model
     /// (the daemon then tracks and reports but cannot dead-reckon).
     pub path: PathBuf,
+    /// More models of the same contract (other seeds): with them, every window runs through
+    /// all, the mean is used and the spread widens the window's σ.
+    pub ensemble: Vec<PathBuf>,
 }
 
 impl Default for ModelConfig {
     fn default() -> Self {
         Self {
             path: PathBuf::new(),
+            ensemble: Vec::new(),
         }
     }
 }

@@ -1,7 +1,9 @@
 //! Neural inference for the daemon: model metadata, the tract-backed [`TractRegressor`] behind
-//! the engine's [`Regressor`](crate::engine::regressor::Regressor) seam, and `model check`.
+//! the engine's [`Regressor`](crate::engine::regressor::Regressor) seam, seed ensembles of
+//! them, and `model check`.
 
 pub mod check;
+pub mod ensemble;
 pub mod guard;
 pub mod meta;
 pub mod tract;

@@ -363,6 +363,11 @@ impl TractRegressor {
         &self.meta
     }
 
+    /// The ONNX file it was loaded from.
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+
     /// Runs the network on one window in the canonical layout (6 × len, channel-major, SI,
     /// body FRD, not normalised) and returns the raw output components.
     pub fn run_raw(&mut self, x_6xlen: &[f32]) -> Result<Vec<f32>, RegressorError> {

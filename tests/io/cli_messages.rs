@@ -145,3 +145,36 @@ fn link_addresses_get_the_message_the_docs_promise() {
     let o = qpn(&["check-config", "--link", "udpout:::1:14550"], None);
     assert!(stderr(&o).contains("brackets"), "{}", stderr(&o));
 }
+
+#[test]
+fn an_ensemble_needs_its_first_model_and_members_of_one_contract() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let m = |n: &str| root.join("models").join(n).display().to_string();
+    let cfg = dir.path().join("e.toml");
+    std::fs::write(
+        &cfg,
+        format!("[model]\nensemble = [\"{}\"]\n", m("d3-mh-s1.onnx")),
+    )
+    .unwrap();
+    let o = qpn(&["run", "--no-record"], Some(&cfg));
+    assert_eq!(o.status.code(), Some(64), "{o:?}");
+    assert!(stderr(&o).contains("needs [model] path"), "{}", stderr(&o));
+    // a member with another window and rate is named
+    std::fs::write(
+        &cfg,
+        format!(
+            "[model]\npath = \"{}\"\nensemble = [\"{}\"]\n",
+            m("d3-mh-s0.onnx"),
+            m("cf-mh-s0.onnx")
+        ),
+    )
+    .unwrap();
+    let o = qpn(&["run", "--no-record"], Some(&cfg));
+    assert_eq!(o.status.code(), Some(78), "{o:?}");
+    let e = stderr(&o);
+    assert!(
+        e.contains("cf-mh-s0.onnx") && e.contains("ensemble member"),
+        "{e}"
+    );
+}

@@ -5,6 +5,7 @@
 mod models_bomb;
 mod models_check;
 mod models_dataset;
+mod models_ensemble;
 mod models_foreign;
 mod models_shared;
 mod models_tlog;

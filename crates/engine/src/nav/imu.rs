@@ -180,6 +180,13 @@ impl Navigator {
                         Some(m) => (m.max(0.05) / span_phys_s.max(0.05)).max(0.1),
                         None => self.window_velocity_sigma_mps(span_phys_s),
                     };
+                    // a model's own σ (an ensemble's spread) adds to it, per horizontal axis
+                    let sigma = match p.sigma_m {
+                        Some(s) if s[0].is_finite() && s[1].is_finite() => sigma.hypot(
+                            s[0].hypot(s[1]) / std::f64::consts::SQRT_2 / span_phys_s.max(0.05),
+                        ),
+                        _ => sigma,
+                    };
                     let v = [dp_ned[0] / span_phys_s, dp_ned[1] / span_phys_s];
                     if self.filter.window_update(t0, t1, v, sigma).is_some() {
                         self.stats.disagreement_run = self.filter.disagreement_run();
