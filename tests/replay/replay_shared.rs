@@ -238,31 +238,8 @@ fn a_sitl_log_at_speed_up_4_is_scored_in_fc_time() {
         "ardupilot-sitl-periodic/arducopter-4.5.5_sitl_periodic_horizontal_A0.5_P4_v1_h300_gnss-outage_noise-wind.tlog",
     );
     let score_dir = tempfile::tempdir().unwrap();
-    let req = quadposnet::app::replay_run::ReplayRequest {
-        file: path,
-        vehicle_sysid: None,
-        speed: 0.0,
-        csv_dir: None,
-        json: false,
-        outputs: None,
-        deny_gnss_from: None,
-        until: None,
-        deny_time: quadposnet::app::replay_run::DenyTime::Log,
-        score_dir: score_dir.path().to_path_buf(),
-        no_score: false,
-        model: None,
-        rerun: None,
-        rerun_truth: None,
-    };
-    let mut out = Vec::new();
-    let s = quadposnet::app::score::replay_scored(
-        &req,
-        &quadposnet::config::Config::default(),
-        None,
-        &mut out,
-    )
-    .unwrap()
-    .expect("the log's own outage is scored");
+    let (s, out) = replay_default(path, None, score_dir.path());
+    let s = s.expect("the log's own outage is scored");
     let text = String::from_utf8(out).unwrap();
     let fc_s = s.fc_duration_s.expect("FC time");
     assert!((45.0..=51.0).contains(&fc_s), "{fc_s}\n{text}");
@@ -303,31 +280,12 @@ fn a_sitl_log_at_speed_up_4_takes_the_denial_in_fc_time() {
         return;
     }
     let score_dir = tempfile::tempdir().unwrap();
-    let req = quadposnet::app::replay_run::ReplayRequest {
-        file: path,
-        vehicle_sysid: None,
-        speed: 0.0,
-        csv_dir: None,
-        json: false,
-        outputs: None,
-        deny_gnss_from: Some(100.0),
-        until: Some(140.0),
-        deny_time: quadposnet::app::replay_run::DenyTime::Fc,
-        score_dir: score_dir.path().to_path_buf(),
-        no_score: false,
-        model: None,
-        rerun: None,
-        rerun_truth: None,
-    };
-    let mut out = Vec::new();
-    let s = quadposnet::app::score::replay_scored(
-        &req,
-        &quadposnet::config::Config::default(),
-        None,
-        &mut out,
-    )
-    .unwrap()
-    .expect("the denied interval is scored");
+    let (s, out) = replay_default(
+        path,
+        Some((100.0, 140.0, quadposnet::app::replay_run::DenyTime::Fc)),
+        score_dir.path(),
+    );
+    let s = s.expect("the denied interval is scored");
     let text = String::from_utf8(out).unwrap();
     let fc_s = s.fc_duration_s.expect("FC time");
     assert!((fc_s - 40.0).abs() < 0.5, "{fc_s}\n{text}");
@@ -343,4 +301,38 @@ fn a_sitl_log_at_speed_up_4_takes_the_denial_in_fc_time() {
             || text.contains("gaps (FC time; log recorded at ×3.9"),
         "{text}"
     );
+}
+
+/// `replay` of `path` with the default configuration and model, GNSS denied over `deny`
+/// (from, until, axis) when given: the score and the printed summary.
+fn replay_default(
+    path: std::path::PathBuf,
+    deny: Option<(f64, f64, quadposnet::app::replay_run::DenyTime)>,
+    score_dir: &std::path::Path,
+) -> (Option<quadposnet::app::score::Score>, Vec<u8>) {
+    let req = quadposnet::app::replay_run::ReplayRequest {
+        file: path,
+        vehicle_sysid: None,
+        speed: 0.0,
+        csv_dir: None,
+        json: false,
+        outputs: None,
+        deny_gnss_from: deny.map(|d| d.0),
+        until: deny.map(|d| d.1),
+        deny_time: deny.map_or(quadposnet::app::replay_run::DenyTime::Log, |d| d.2),
+        score_dir: score_dir.to_path_buf(),
+        no_score: false,
+        model: None,
+        rerun: None,
+        rerun_truth: None,
+    };
+    let mut out = Vec::new();
+    let s = quadposnet::app::score::replay_scored(
+        &req,
+        &quadposnet::config::Config::default(),
+        None,
+        &mut out,
+    )
+    .unwrap();
+    (s, out)
 }
