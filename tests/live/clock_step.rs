@@ -169,8 +169,11 @@ fn wall_clock_steps_of_120_s_change_nothing_the_daemon_decides() {
         "steps at {back_at_s:.1} s (-120 s) and {fwd_at_s:.1} s (+120 s); longest VPE gap \
          {vpe_gap:.2} s, HEARTBEAT gap {hb_gap:.2} s; 42007 at {sw:?}"
     );
+    // a daemon that read the wall clock would stop for the step (120 s) or stall its timers by
+    // seconds; on a loaded 2-core machine the Python judge itself has stalled 0.5-1.0 s (the
+    // whole suite runs in parallel), so the bound sits between the two
     assert!(
-        vpe_gap < 0.5,
+        vpe_gap < 1.5,
         "the VPE stream stopped for {vpe_gap:.2} s around the wall-clock steps"
     );
     assert!(
