@@ -173,6 +173,10 @@ pub struct RateMeter {
 /// The measuring window of [`RateMeter`], µs.
 pub const RATE_WINDOW_US: u64 = 2_000_000;
 
+/// A request that fails while its message already arrives at this share of the asked rate
+/// counts as streaming.
+pub const ALREADY_STREAMING_SHARE: f64 = 0.8;
+
 impl RateMeter {
     /// Count one arrival of `message_id` at `t_us`.
     pub fn count(&mut self, t_us: u64, message_id: u32) {
@@ -359,9 +363,34 @@ impl RateRequester {
 
     fn fail(&mut self, i: usize, result: Option<u8>, events: &mut Vec<RateEvent>) {
         let id = self.requests[i].message_id;
+        // unanswered or refused, but already arriving at the rate asked (set by the
+        // autopilot's own stream parameters, or a log replayed without our ACKs): that is
+        // what the request was for, so it stands; falling back would drop a good stream
+        let wanted_hz = self.requests[i].rate_hz * ALREADY_STREAMING_SHARE;
+        let rates = self.meter.rates_hz();
+        let arriving = |m: u32| rates.get(&m).is_some_and(|&hz| hz >= wanted_hz);
+        if arriving(id) {
+            self.requests[i].state = RequestState::Streaming;
+            events.push(RateEvent::Streaming(id));
+            return;
+        }
+        let chain = imu_chain(self.autopilot.unwrap_or(AutopilotKind::Other(0)));
+        if self.requests[i].is_imu {
+            // another IMU message of the chain already arrives at the rate: take that one
+            if let Some(&to) = chain.iter().find(|&&m| m != id && arriving(m)) {
+                events.push(RateEvent::Failed(id, result));
+                events.push(RateEvent::ImuFallback { from: id, to });
+                if let Some(pos) = chain.iter().position(|&m| m == to) {
+                    self.imu_chain_pos = pos;
+                }
+                self.requests[i].message_id = to;
+                self.requests[i].state = RequestState::Streaming;
+                events.push(RateEvent::Streaming(to));
+                return;
+            }
+        }
         events.push(RateEvent::Failed(id, result));
         if self.requests[i].is_imu {
-            let chain = imu_chain(self.autopilot.unwrap_or(AutopilotKind::Other(0)));
             if self.imu_chain_pos + 1 < chain.len() {
                 self.imu_chain_pos += 1;
                 let to = chain[self.imu_chain_pos];
@@ -433,6 +462,16 @@ mod tests {
         })
     }
 
+    fn att() -> Input {
+        Input::Attitude(crate::types::Attitude {
+            boot_t_us: 0,
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            yaw_rad: 0.0,
+            rate_frd_rps: [0.0; 3],
+        })
+    }
+
     fn check_invariants(r: &RateRequester) {
         let outstanding = r
             .requests()
@@ -501,6 +540,52 @@ mod tests {
         assert_eq!(raw, vec![0, 1, 2, 3]);
         assert!(evs.contains(&RateEvent::Failed(27, None)));
         assert!(evs.contains(&RateEvent::ImuFallback { from: 27, to: 26 }));
+    }
+
+    #[test]
+    fn an_unanswered_request_for_a_stream_already_at_its_rate_stands() {
+        // no ACK ever (a replayed ground-station log, or an autopilot without command 511),
+        // but RAW_IMU arrives at 200 Hz and ATTITUDE at 5 Hz (under the 50 Hz asked)
+        let mut script = vec![(0, Input::Tick)];
+        for k in 1..=4000u64 {
+            script.push((k * 5_000, imu(ImuSource::RawImu)));
+            if k % 40 == 0 {
+                script.push((k * 5_000 + 1, att()));
+            }
+        }
+        let (sent, evs, r) = run(AutopilotKind::ArduPilot, &script);
+        assert!(evs.contains(&RateEvent::Streaming(27)), "{evs:?}");
+        assert!(!evs
+            .iter()
+            .any(|e| matches!(e, RateEvent::ImuFallback { .. })));
+        assert!(!evs.contains(&RateEvent::NoImu));
+        assert_eq!(r.requests()[0].message_id, 27);
+        assert_eq!(r.requests()[0].state, RequestState::Streaming);
+        // a stream under the asked rate still fails as before
+        assert!(evs.contains(&RateEvent::Failed(30, None)), "{evs:?}");
+        assert!(
+            sent.iter().filter(|s| s.0 == 27).count() >= 4,
+            "asked, retried"
+        );
+        // the IMU starts only after the first request failed (a log whose ground station
+        // asked for it later): the chain comes back to the message that arrives
+        let mut script = vec![(0, Input::Tick)];
+        for k in 1..=4000u64 {
+            script.push((k * 5_000, Input::Tick));
+            if k > 1000 {
+                script.push((k * 5_000 + 1, imu(ImuSource::RawImu)));
+            }
+        }
+        let (_, evs, r) = run(AutopilotKind::ArduPilot, &script);
+        assert!(evs.contains(&RateEvent::Failed(27, None)), "{evs:?}");
+        assert!(evs.contains(&RateEvent::ImuFallback { from: 27, to: 26 }));
+        assert!(
+            evs.contains(&RateEvent::ImuFallback { from: 26, to: 27 }),
+            "{evs:?}"
+        );
+        assert!(!evs.contains(&RateEvent::NoImu), "{evs:?}");
+        assert_eq!(r.requests()[0].message_id, 27);
+        assert_eq!(r.requests()[0].state, RequestState::Streaming);
     }
 
     #[test]
