@@ -401,9 +401,14 @@ def analyse(gcs, poller, times, params, variant, out_dir):
                                      if vpe_t and vpe_t[-1] > restore else None)
     gn = [(t, f) for t, f, _, _ in gcs.est]
     r["modes"] = [m for _, m in gcs.modes]
-    r["stayed_in_hold"] = all(m == "AUTO.LOITER" for t, m in gcs.modes if cut <= t < end)
+    # up to 1 s before our own NAV_LAND: a mode is stamped with the FC time of the last
+    # message before its HEARTBEAT, so the LAND we command at `end` can carry a stamp at `end`
+    # (seen: 41.38 s after the cut with end at 41.4 s); a failsafe comes at the cut or restore
+    hold_end = end - 1.0
+    r["stayed_in_hold"] = all(m == "AUTO.LOITER" for t, m in gcs.modes if cut <= t < hold_end)
     r["first_mode_change_after_cut_s"] = next(
-        (round(t - cut, 2) for t, m in gcs.modes if cut <= t < end and m != "AUTO.LOITER"), None)
+        (round(t - cut, 2) for t, m in gcs.modes
+         if cut <= t < hold_end and m != "AUTO.LOITER"), None)
     r["dr_untrusted_after_cut_s"] = next(
         (round(t[0] - cut, 2) for t in gcs.texts
          if t[1] == "1/197" and "DR untrusted" in t[3] and t[0] >= cut), None)
