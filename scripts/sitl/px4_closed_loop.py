@@ -275,6 +275,8 @@ def fly(variant, args, out_dir):
         gcs.wait(lambda g: g.mode == "AUTO.LOITER", 30, "AUTO.LOITER after the takeoff")
         times["hold"] = gcs.fc_s()
         gcs.wait_fc(args.cut_at)
+        # the fix can drop (and the daemon see it) while cut_gnss still waits for its answers
+        times["cut_cmd"] = gcs.fc_s()
         cut_gnss(gcs, True)
         times["cut"] = gcs.fc_s()
         gcs.wait_fc(args.outage)
@@ -394,7 +396,7 @@ def analyse(gcs, poller, times, params, variant, out_dir):
     ev_off = [p[0] for p in pol if p[0] > restore and p[2] is False]
     r["cs_ev_pos_off_after_restore_s"] = round(ev_off[0] - restore, 2) if ev_off else None
     r["vpe_on_gcs_link"] = {
-        "tracking": sum(1 for t in vpe_t if times["hold"] <= t < cut),
+        "tracking": sum(1 for t in vpe_t if times["hold"] <= t < times.get("cut_cmd", cut)),
         "outage": sum(1 for t in vpe_t if cut <= t < restore),
         "after": sum(1 for t in vpe_t if restore <= t < end)}
     r["vpe_last_after_restore_s"] = (round(vpe_t[-1] - restore, 2)
