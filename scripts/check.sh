@@ -3,6 +3,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# CI builds once from a clean clone: incremental caches would only take disk (several GB).
+if [ -n "${CI:-}" ]; then export CARGO_INCREMENTAL=0; fi
+disk() { echo "   (disk: $(df -h . | awk 'NR==2 {print $4 " free of " $2}'); target $(du -sh target 2>/dev/null | cut -f1))"; }
+
 echo "== test dependencies (pymavlink, matplotlib) in target/pyenv"
 # the judge tests run, never skip: the same here as in CI. The venv's python3 comes first on
 # PATH, so every test and script that runs python3 gets the pinned packages.
@@ -45,13 +49,16 @@ fi
 echo "== cargo clippy --workspace --all-targets -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
+disk
 echo "== cargo test"
 cargo test --workspace --all-targets --locked
 
+disk
 echo "== training pipeline (feature train): tiny train -> ONNX export -> tract, burn/tract parity"
 cargo clippy --locked --features train --lib --tests -- -D warnings
 cargo test --locked --features train --test models_pipeline --test docs_commands
 
+disk
 echo "== SITL closed loop: the release daemon flying a real ArduCopter 4.5.5 SITL (needs ../shared)"
 # The short case (15 s outage at speed-up 4) everywhere; on a developer machine (CI unset) also
 # the nominal 40 s outage. Skipped, with the reason, where ../shared's SITL or unshare -n is missing.
@@ -90,6 +97,7 @@ echo "== soak, 2 minutes: the release daemon against quadposnet sim (RSS, tlog c
 # scripts/soak.sh fails when a criterion fails; the 1 h figures are in docs/robustness.md
 bash scripts/soak.sh --minutes 2 --out target/soak/ci
 
+disk
 echo "== fuzz, 20 s per target (cargo-fuzz; skipped, with the reason, when it cannot be installed)"
 # new inputs go to target/fuzz-new/, the committed corpus (fuzz/corpus/) is only read
 if command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --locked; then

@@ -46,6 +46,16 @@ seed() {
     esac
 }
 mkdir -p target/fuzz-logs
+# build every target first, in one cargo run (shared dependencies): a build that fails (a full
+# disk, a toolchain) is reported as such, not as a finding of the fuzzer
+echo "== building fuzz targets: ${targets[*]} (sanitizer: $sanitizer)"
+for t in "${targets[@]}"; do
+    if ! cargo fuzz build --sanitizer "$sanitizer" "$t" >target/fuzz-logs/build.log 2>&1; then
+        tail -n 20 target/fuzz-logs/build.log >&2
+        echo "!! building fuzz target $t failed (not a fuzzer finding): see target/fuzz-logs/build.log" >&2
+        exit 1
+    fi
+done
 status=0
 summary=()
 for t in "${targets[@]}"; do
