@@ -97,6 +97,17 @@ echo "== soak, 2 minutes: the release daemon against quadposnet sim (RSS, tlog c
 # scripts/soak.sh fails when a criterion fails; the 1 h figures are in docs/robustness.md
 bash scripts/soak.sh --minutes 2 --out target/soak/ci
 
+echo "== systemd watchdog: the release daemon as a Type=notify service of a real systemd, SIGSTOP, restarted"
+set +e
+SKIP_BUILD=1 bash scripts/watchdog-systemd.sh --out target/watchdog-systemd
+rc=$?
+set -e
+case $rc in
+    0) ;;
+    77) echo "(watchdog check skipped: see the line above)" ;;
+    *) echo "watchdog check failed (rc $rc): see target/watchdog-systemd/" >&2; exit "$rc" ;;
+esac
+
 disk
 echo "== fuzz, 20 s per target (cargo-fuzz; skipped, with the reason, when it cannot be installed)"
 # new inputs go to target/fuzz-new/, the committed corpus (fuzz/corpus/) is only read

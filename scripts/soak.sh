@@ -67,7 +67,18 @@ cleanup() {
 }
 trap cleanup EXIT
 
-"$bin" --log-level info run --link "udpin:127.0.0.1:$port" --imu-rate-hz 200 \
+# The daemon runs at the service's priority (packaging/quadposnet.service: Nice=-5), and the
+# simulator, which stands in for the flight controller (its own processor on a vehicle), with it:
+# on a shared machine, builds at the default priority then cannot stall either of them.
+nice_n=$(sed -n 's/^Nice=//p' packaging/quadposnet.service | tail -n 1)
+prio=()
+if [ -n "$nice_n" ] && nice -n "$nice_n" true 2>/dev/null && [ "$(nice -n "$nice_n" nice)" -lt "$(nice)" ]; then
+    prio=(nice -n "$nice_n")
+    echo "soak: daemon and simulator at the unit's Nice=$nice_n"
+else
+    echo "soak: cannot raise the priority to the unit's Nice=${nice_n:-?} (needs root): both run at niceness $(nice)"
+fi
+"${prio[@]}" "$bin" --log-level info run --link "udpin:127.0.0.1:$port" --imu-rate-hz 200 \
     --record-dir "$out/tlogs" --model "$model" >"$out/daemon.log" 2>&1 &
 daemon=$!
 # the daemon owns the port once it can no longer be bound
@@ -92,7 +103,7 @@ date +%s.%N >"$out/sim_start"
 sampler=$!
 
 echo "soak: ${minutes} min, daemon pid $daemon on udpin:127.0.0.1:$port, outages ${outages[*]}, link drops ${drops[*]}"
-"$bin" sim --udp-out "127.0.0.1:$port" "${sim_args[@]}" >"$out/sim.log" 2>&1 &
+"${prio[@]}" "$bin" sim --udp-out "127.0.0.1:$port" "${sim_args[@]}" >"$out/sim.log" 2>&1 &
 sim=$!
 wait "$sim" || { tail -n 5 "$out/sim.log" >&2; echo "soak.sh: the simulator failed" >&2; exit 1; }
 sim=""
