@@ -199,6 +199,61 @@ fn blend_removes_the_offset_at_bounded_speed_before_switching_back() {
 }
 
 #[test]
+fn while_blending_sigma_is_the_offset_left_not_the_dead_reckonings() {
+    // right while tracking, 0.2 m/s fast in the outage: about 4 m off when GNSS returns,
+    // blended out at 0.5 m/s
+    let inputs = straight_flight(70.0, 3.0, |t| !(10.0..30.0).contains(&t), false);
+    let mut model = ConstantVelocity::new([3.0, 0.0, 0.0]);
+    model.change_after = Some((18, [3.2, 0.0, 0.0]));
+    let r = run(EngineConfig::default(), Some(model), &inputs);
+    let set1_us = source_set_commands(&r)
+        .iter()
+        .rev()
+        .find(|s| s.1 == 1.0)
+        .map(|s| s.0)
+        .expect("set 1 selected again");
+    let sigma = |v: &VisionEstimate| f64::from(v.covariance[0]).sqrt();
+    let v = vpes(&r);
+    let dr_end = v
+        .iter()
+        .filter(|(t, _)| *t < T0 + 30_000_000)
+        .map(|(_, e)| sigma(e))
+        .last()
+        .unwrap();
+    // the blend: from GNSS healthy again (30 s + the 3 s hold) to the switch back
+    let blend: Vec<f64> = v
+        .iter()
+        .filter(|(t, _)| *t > T0 + 33_500_000 && *t < set1_us)
+        .map(|(_, e)| sigma(e))
+        .collect();
+    assert!(blend.len() > 30, "{} VPEs while blending", blend.len());
+    // the offset left can grow a little while the estimate keeps drifting, then falls to 0
+    let max = blend.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        max <= blend[0] + 0.5,
+        "σ grew while blending: {} -> {max}",
+        blend[0]
+    );
+    // about the 4 m left at the start (honest: dead reckoning's own σ said 0.6 m here, and in
+    // a long outage it says more than the 10 m that stop a trajectory), nothing at the end
+    assert!(
+        (3.0..=5.0).contains(&blend[0]),
+        "σ at the blend's start {} (4 m offset)",
+        blend[0]
+    );
+    assert!(
+        *blend.last().unwrap() < 1.0,
+        "σ at the blend's end {}",
+        blend.last().unwrap()
+    );
+    eprintln!(
+        "σ: DR end {dr_end:.2} m, blend {:.2} -> max {max:.2} -> {:.2} m",
+        blend[0],
+        blend.last().unwrap()
+    );
+}
+
+#[test]
 fn without_a_model_loss_is_critical_and_no_switch_is_sent() {
     let inputs = straight_flight(20.0, 2.0, |t| t < 10.0, false);
     let r = run(EngineConfig::default(), None, &inputs);

@@ -26,7 +26,7 @@ impl Navigator {
         let Some(own) = self.own_position_ne(t_us) else {
             return false;
         };
-        let sigma_m = self.sigma_h_m(t_us);
+        let sigma_m = self.own_sigma_h_m(t_us);
         let tracking = self.mode == NavMode::Tracking;
         // the first fix defines the reference: its offset is the one it has now
         let c = self.gnss_check.get_or_insert(GnssCheck {

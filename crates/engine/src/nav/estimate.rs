@@ -58,6 +58,20 @@ impl Navigator {
 
     /// Horizontal 1σ of what we would send at `t_us`, m.
     pub fn sigma_h_m(&self, t_us: u64) -> f64 {
+        if self.mode == NavMode::Blending {
+            // GNSS is trusted again and the VPE is the GNSS-derived position plus the part of
+            // the offset not yet removed (`vision_estimate`): its error is that part (known)
+            // and the fix's own, not the dead reckoning's, which kept growing and stopped a
+            // trajectory mid-blend as if the estimate had failed
+            let left_m = self.blend_offset_m[0].hypot(self.blend_offset_m[1]);
+            return self.cfg.error.anchor_sigma_m.hypot(left_m);
+        }
+        self.own_sigma_h_m(t_us)
+    }
+
+    /// Horizontal 1σ of our own estimate at `t_us` (`own_position_ne`: the dead-reckoned one
+    /// while blending too), m.
+    pub(super) fn own_sigma_h_m(&self, t_us: u64) -> f64 {
         let mut em = self.cfg.error;
         if self.residuals.len() >= 10 {
             let r = self.debiased_residual_rms_m().or(self.residuals.rms());
@@ -72,7 +86,7 @@ impl Navigator {
         }
         match self.mode {
             NavMode::Tracking => em.anchor_sigma_m,
-            _ => {
+            NavMode::DeadReckoning | NavMode::Blending => {
                 let extra_s = self.stats.dr_missing_s
                     + self
                         .last_est_us
