@@ -254,6 +254,101 @@ fn while_blending_sigma_is_the_offset_left_not_the_dead_reckonings() {
 }
 
 #[test]
+fn the_plan_moves_with_the_blend_so_the_vehicle_keeps_its_place() {
+    use quadposnet::engine::flight::FlightConfig;
+    use quadposnet::engine::types::CommandIn;
+    // flying the trajectory (started by the ground station at 2 s) through a 10–30 s outage
+    // in which the model runs 0.2 m/s fast: about 4 m north of the truth when GNSS returns
+    let fly = |outage: bool| {
+        let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
+        let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
+        inputs.push((
+            T0 + 2_000_000,
+            Input::Command(CommandIn {
+                from_system: 255,
+                from_component: 190,
+                command: 31011,
+                params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                signed: false,
+            }),
+        ));
+        inputs.sort_by_key(|(t, _)| *t);
+        let cfg = EngineConfig {
+            flight: FlightConfig {
+                enabled: true,
+                ..FlightConfig::default()
+            },
+            ..EngineConfig::default()
+        };
+        let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
+        model.change_after = Some((18, [0.7, 0.0, 0.0]));
+        run(cfg, Some(model), &inputs)
+    };
+    let setpoints = |r: &Run| -> Vec<(u64, [f64; 3])> {
+        r.outputs
+            .iter()
+            .filter_map(|(t, o)| match o {
+                Output::Setpoint(s) => Some((*t, s.pos_ned_m.map(f64::from))),
+                _ => None,
+            })
+            .collect()
+    };
+    let (plain, blended) = (fly(false), fly(true));
+    let ofs_m: f64 = texts(&blended)
+        .iter()
+        .find_map(|(_, t)| {
+            t.strip_prefix("QPN: GNSS back, ofs ")
+                .and_then(|r| r.strip_suffix("m blend"))
+                .and_then(|v| v.parse().ok())
+        })
+        .expect("a blend");
+    assert!((2.0..5.0).contains(&ofs_m), "offset {ofs_m} m");
+    let (a, b) = (setpoints(&plain), setpoints(&blended));
+    assert!(
+        a.len() > 500 && a.len() == b.len(),
+        "{} / {}",
+        a.len(),
+        b.len()
+    );
+    // the plan itself is time-based: the difference is the shift the blend gave it
+    let diff: Vec<(f64, [f64; 2])> = a
+        .iter()
+        .zip(&b)
+        .map(|((t, p), (_, q))| ((*t - T0) as f64 * 1e-6, [q[0] - p[0], q[1] - p[1]]))
+        .collect();
+    for (t, d) in &diff {
+        if *t < 33.0 {
+            assert!(
+                d[0].abs() < 1e-3 && d[1].abs() < 1e-3,
+                "moved at {t} s: {d:?}"
+            );
+        }
+    }
+    let end = diff.last().unwrap().1;
+    // moved south by the offset removed (the VPE was north of the truth), never east
+    assert!(
+        (end[0] + ofs_m).abs() < 0.3,
+        "shift {end:?} for a {ofs_m} m offset"
+    );
+    assert!(end[1].abs() < 0.05, "{end:?}");
+    // smoothly: at most the blend's pace between two 20 Hz setpoints (≤ 5 m in ≥ 4 s), but
+    // for the last step, the offset under `blend_done_m` that ends the blend (as in the VPE)
+    let steps: Vec<f64> = diff
+        .windows(2)
+        .map(|w| (w[1].1[0] - w[0].1[0]).hypot(w[1].1[1] - w[0].1[1]))
+        .filter(|s| *s > 1e-4)
+        .collect();
+    let (last, rest) = steps.split_last().unwrap();
+    assert!(rest.len() > 40, "{} steps", rest.len());
+    assert!(rest.iter().all(|s| *s < 0.15), "{rest:?}");
+    let done_m = EngineConfig::default().nav.blend_done_m;
+    assert!(
+        *last <= done_m + 0.15,
+        "last step {last} m (blend done under {done_m} m)"
+    );
+}
+
+#[test]
 fn without_a_model_loss_is_critical_and_no_switch_is_sent() {
     let inputs = straight_flight(20.0, 2.0, |t| t < 10.0, false);
     let r = run(EngineConfig::default(), None, &inputs);

@@ -264,6 +264,24 @@ impl FlightRunner {
         )
     }
 
+    /// The VPE's known error changed by `d_ne_m` (north, east), m, while the autopilot flies
+    /// on it (the blend back to GNSS removes it): the plan, or the hold point, moves with it,
+    /// so the vehicle keeps its place and pattern instead of flying the correction at the
+    /// blend's speed on top of the plan's.
+    pub fn shift_plan_ne(&mut self, d_ne_m: [f64; 2]) {
+        if !d_ne_m.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        match &mut self.state {
+            FlightState::Running { trajectory, .. } => trajectory.shift_ne(d_ne_m),
+            FlightState::Priming { hold_ned_m, .. } => {
+                hold_ned_m[0] += d_ne_m[0];
+                hold_ned_m[1] += d_ne_m[1];
+            }
+            FlightState::Idle | FlightState::Commanded => {}
+        }
+    }
+
     /// The CLI's `--fly`: start as soon as the conditions hold.
     pub fn command_from_cli(&mut self) {
         if self.cfg.enabled && self.state == FlightState::Idle {
@@ -503,6 +521,45 @@ mod tests {
             enabled: true,
             ..FlightConfig::default()
         })
+    }
+
+    #[test]
+    fn a_shifted_plan_streams_shifted_setpoints_and_judges_the_envelope_there() {
+        let g = hb(4, true);
+        let run = |shift: Option<[f64; 2]>| {
+            let mut r = enabled();
+            let mut out = Vec::new();
+            r.command_start(&ctx(0, Some(&g), [0.0, 0.0, -10.0]), &mut out);
+            if let Some(d) = shift {
+                r.shift_plan_ne(d);
+                r.shift_plan_ne([f64::NAN, 1.0]); // ignored
+            }
+            out.clear();
+            // the vehicle is where the shifted plan starts: still inside its envelope
+            let at = shift.unwrap_or([0.0; 2]);
+            for k in 0..50u64 {
+                r.step(&ctx(k * 10_000, Some(&g), [at[0], at[1], -10.0]), &mut out);
+            }
+            let sps: Vec<[f64; 3]> = out
+                .iter()
+                .filter_map(|o| match o {
+                    FlightOutput::Setpoint(s) => Some(s.pos_ned_m.map(f64::from)),
+                    _ => None,
+                })
+                .collect();
+            assert!(
+                !out.iter().any(|o| matches!(o, FlightOutput::Stopped(_))),
+                "{out:?}"
+            );
+            sps
+        };
+        let (plain, shifted) = (run(None), run(Some([3.0, -4.0])));
+        assert_eq!(plain.len(), shifted.len());
+        assert!(plain.len() > 5);
+        for (a, b) in plain.iter().zip(&shifted) {
+            assert!((b[0] - a[0] - 3.0).abs() < 1e-4 && (b[1] - a[1] + 4.0).abs() < 1e-4);
+            assert!((b[2] - a[2]).abs() < 1e-6, "{a:?} {b:?}");
+        }
     }
 
     #[test]

@@ -113,7 +113,18 @@ impl Engine {
             .gnss
             .last_good_fix()
             .and_then(|f| self.nav.gnss_offset(t_us, &f.1));
-        if self.nav.advance_blend(dt_s, live) {
+        // the VPE is the GNSS position plus the offset left (its known error), and the
+        // autopilot flies the plan on it: the plan moves as that offset does
+        let left0 = self.nav.blend_left_ne_m();
+        let done = self.nav.advance_blend(dt_s, live);
+        let left1 = if done {
+            [0.0; 2]
+        } else {
+            self.nav.blend_left_ne_m()
+        };
+        self.flight
+            .shift_plan_ne([left1[0] - left0[0], left1[1] - left0[1]]);
+        if done {
             self.nav.finish_recovery();
             self.end_dead_reckoning(t_us, out);
         }

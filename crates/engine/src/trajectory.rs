@@ -327,6 +327,15 @@ impl Trajectory {
         self.origin_ned_m
     }
 
+    /// Move the whole plan (and its envelope) horizontally by `d_ne_m` (north, east), m: the
+    /// frame the vehicle flies in moved under it. A non-finite shift is ignored.
+    pub fn shift_ne(&mut self, d_ne_m: [f64; 2]) {
+        if d_ne_m.iter().all(|v| v.is_finite()) {
+            self.origin_ned_m[0] += d_ne_m[0];
+            self.origin_ned_m[1] += d_ne_m[1];
+        }
+    }
+
     /// Along-track coordinate and its derivatives (x, ẋ, ẍ, x⃛) within a leg at `tau` s.
     fn leg_profile(&self, tau: f64) -> [f64; 4] {
         let v = if self.leg_s == 2.0 * self.ramp_s {

@@ -131,6 +131,16 @@ impl Navigator {
         self.blend_offset_m[0].hypot(self.blend_offset_m[1])
     }
 
+    /// The offset still in the VPE (north, east), m: its known error while blending, 0
+    /// otherwise.
+    pub fn blend_left_ne_m(&self) -> [f64; 2] {
+        if self.mode == NavMode::Blending {
+            self.blend_offset_m
+        } else {
+            [0.0; 2]
+        }
+    }
+
     pub(super) fn blend_removed_m(&self) -> [f64; 2] {
         // of the live offset, the part no longer in the VPE
         [
