@@ -468,6 +468,9 @@ def analyse(gcs, times, variant, out_dir, plan_max_speed):
         aft = [s for s in truth if t_sw <= s[0] <= t_sw + 15.0]
         res["speed_after_switch_back_mps"] = max((math.hypot(s[3], s[4]) for s in aft),
                                                  default=0.0)
+        # the whole return: the blend back to GNSS (before the switch) included
+        ret = [s for s in truth if t_res <= s[0] <= t_sw + 15.0]
+        res["max_speed_return_mps"] = max((math.hypot(s[3], s[4]) for s in ret), default=0.0)
     again = [t for t, x in dtexts if "lost again" in x and t >= t_res]
     res["lost_again_after_return"] = len(again)
     untrusted = [t for t, x in dtexts if "DR untrusted" in x and t <= t_res]
@@ -549,6 +552,7 @@ def table(results, case):
                          ("t_set1_confirmed", "EKF on GPS confirmed, after the restore"),
                          ("switch_back_step_m", "EKF step at switch-back, m"),
                          ("speed_after_switch_back_mps", "max speed 15 s after switch-back, m/s"),
+                         ("max_speed_return_mps", "max speed from the restore to 15 s after switch-back, m/s"),
                          ("lost_again_after_return", "'GNSS lost again' after the return"),
                          ("vpe_end_m", "VPE error at end of outage, m"),
                          ("vpe_rmse_m", "VPE RMSE over the outage, m"),

@@ -216,9 +216,8 @@ fn while_blending_sigma_is_the_offset_left_not_the_dead_reckonings() {
     let v = vpes(&r);
     let dr_end = v
         .iter()
-        .filter(|(t, _)| *t < T0 + 30_000_000)
+        .rfind(|(t, _)| *t < T0 + 30_000_000)
         .map(|(_, e)| sigma(e))
-        .last()
         .unwrap();
     // the blend: from GNSS healthy again (30 s + the 3 s hold) to the switch back
     let blend: Vec<f64> = v
@@ -255,67 +254,13 @@ fn while_blending_sigma_is_the_offset_left_not_the_dead_reckonings() {
 
 #[test]
 fn the_plan_moves_with_the_blend_so_the_vehicle_keeps_its_place() {
-    use quadposnet::engine::flight::FlightConfig;
-    use quadposnet::engine::types::CommandIn;
     // flying the trajectory (started by the ground station at 2 s) through a 10–30 s outage
     // in which the model runs 0.2 m/s fast: about 4 m north of the truth when GNSS returns
-    let fly = |outage: bool| {
-        let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
-        let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
-        inputs.push((
-            T0 + 2_000_000,
-            Input::Command(CommandIn {
-                from_system: 255,
-                from_component: 190,
-                command: 31011,
-                params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                signed: false,
-            }),
-        ));
-        inputs.sort_by_key(|(t, _)| *t);
-        let cfg = EngineConfig {
-            flight: FlightConfig {
-                enabled: true,
-                ..FlightConfig::default()
-            },
-            ..EngineConfig::default()
-        };
-        let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
-        model.change_after = Some((18, [0.7, 0.0, 0.0]));
-        run(cfg, Some(model), &inputs)
-    };
-    let setpoints = |r: &Run| -> Vec<(u64, [f64; 3])> {
-        r.outputs
-            .iter()
-            .filter_map(|(t, o)| match o {
-                Output::Setpoint(s) => Some((*t, s.pos_ned_m.map(f64::from))),
-                _ => None,
-            })
-            .collect()
-    };
+    let fly = |outage: bool| fly_through_an_outage(outage, 0.7);
     let (plain, blended) = (fly(false), fly(true));
-    let ofs_m: f64 = texts(&blended)
-        .iter()
-        .find_map(|(_, t)| {
-            t.strip_prefix("QPN: GNSS back, ofs ")
-                .and_then(|r| r.strip_suffix("m blend"))
-                .and_then(|v| v.parse().ok())
-        })
-        .expect("a blend");
+    let ofs_m = return_offset_m(&blended, "blend");
     assert!((2.0..5.0).contains(&ofs_m), "offset {ofs_m} m");
-    let (a, b) = (setpoints(&plain), setpoints(&blended));
-    assert!(
-        a.len() > 500 && a.len() == b.len(),
-        "{} / {}",
-        a.len(),
-        b.len()
-    );
-    // the plan itself is time-based: the difference is the shift the blend gave it
-    let diff: Vec<(f64, [f64; 2])> = a
-        .iter()
-        .zip(&b)
-        .map(|((t, p), (_, q))| ((*t - T0) as f64 * 1e-6, [q[0] - p[0], q[1] - p[1]]))
-        .collect();
+    let diff = plan_shift(&plain, &blended);
     for (t, d) in &diff {
         if *t < 33.0 {
             assert!(
@@ -346,6 +291,100 @@ fn the_plan_moves_with_the_blend_so_the_vehicle_keeps_its_place() {
         *last <= done_m + 0.15,
         "last step {last} m (blend done under {done_m} m)"
     );
+}
+
+#[test]
+fn the_plan_steps_with_an_immediate_switch_back() {
+    // 1 m/s fast in the outage: far over the 5 m blend bound, switched at once
+    let (plain, switched) = (
+        fly_through_an_outage(false, 1.5),
+        fly_through_an_outage(true, 1.5),
+    );
+    let ofs_m = return_offset_m(&switched, "switch");
+    assert!(ofs_m > 8.0, "offset {ofs_m} m");
+    let diff = plan_shift(&plain, &switched);
+    let moved: Vec<&(f64, [f64; 2])> = diff.iter().filter(|(_, d)| d[0].abs() > 1e-3).collect();
+    let (t_step, d) = *moved.first().expect("the plan moved");
+    assert!((30.0..34.0).contains(t_step), "moved at {t_step} s");
+    assert!(
+        (d[0] + ofs_m).abs() < 0.1 && d[1].abs() < 0.05,
+        "{d:?} for {ofs_m} m"
+    );
+    // in one step, then no more
+    assert!(
+        moved.iter().all(|(_, e)| (e[0] - d[0]).abs() < 1e-3),
+        "{moved:?}"
+    );
+}
+
+/// The trajectory (started by the ground station at 2 s) flown through a 10–30 s outage
+/// (or none) in which the model runs `fast_mps` instead of the true 0.5 m/s north.
+fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
+    use quadposnet::engine::flight::FlightConfig;
+    use quadposnet::engine::types::CommandIn;
+    {
+        let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
+        let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
+        inputs.push((
+            T0 + 2_000_000,
+            Input::Command(CommandIn {
+                from_system: 255,
+                from_component: 190,
+                command: 31011,
+                params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                signed: false,
+            }),
+        ));
+        inputs.sort_by_key(|(t, _)| *t);
+        let cfg = EngineConfig {
+            flight: FlightConfig {
+                enabled: true,
+                ..FlightConfig::default()
+            },
+            ..EngineConfig::default()
+        };
+        let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
+        model.change_after = Some((18, [fast_mps, 0.0, 0.0]));
+        run(cfg, Some(model), &inputs)
+    }
+}
+
+/// The offset said at GNSS return (`QPN: GNSS back, ofs 4.1m blend`), m.
+fn return_offset_m(r: &Run, how: &str) -> f64 {
+    let suffix = format!("m {how}");
+    texts(r)
+        .iter()
+        .find_map(|(_, t)| {
+            t.strip_prefix("QPN: GNSS back, ofs ")
+                .and_then(|r| r.strip_suffix(suffix.as_str()))
+                .and_then(|v| v.parse().ok())
+        })
+        .unwrap_or_else(|| panic!("no '{how}' at GNSS return: {:?}", texts(r)))
+}
+
+/// Setpoint by setpoint, (s, north/east difference) between two runs of one time-based plan:
+/// the shift the second one's plan was given.
+fn plan_shift(a: &Run, b: &Run) -> Vec<(f64, [f64; 2])> {
+    let setpoints = |r: &Run| -> Vec<(u64, [f64; 3])> {
+        r.outputs
+            .iter()
+            .filter_map(|(t, o)| match o {
+                Output::Setpoint(s) => Some((*t, s.pos_ned_m.map(f64::from))),
+                _ => None,
+            })
+            .collect()
+    };
+    let (a, b) = (setpoints(a), setpoints(b));
+    assert!(
+        a.len() > 500 && a.len() == b.len(),
+        "{} / {}",
+        a.len(),
+        b.len()
+    );
+    a.iter()
+        .zip(&b)
+        .map(|((t, p), (_, q))| ((*t - T0) as f64 * 1e-6, [q[0] - p[0], q[1] - p[1]]))
+        .collect()
 }
 
 #[test]

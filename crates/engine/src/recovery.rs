@@ -87,7 +87,13 @@ impl Engine {
         let Some(fix) = self.gnss.last_good_fix().map(|f| f.1) else {
             return;
         };
+        let offset_ne_m = self.nav.gnss_offset(t_us, &fix);
         let ofs = self.nav.start_recovery(t_us, &fix, immediate);
+        if let (NavMode::Tracking, Some(o)) = (self.nav.mode(), offset_ne_m) {
+            // switched at once: the EKF steps by the whole offset within about 0.1 s of the
+            // command, and the plan steps with it (as it moves with a blend)
+            self.flight.shift_plan_ne([-o[0], -o[1]]);
+        }
         self.say(
             Severity::Warning,
             format!(
