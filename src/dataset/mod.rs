@@ -18,7 +18,7 @@ pub use window::{make_windows, Windows};
 use std::path::PathBuf;
 
 /// Standard gravity, m/s², used to convert accelerometers that report in g.
-pub const G0_MPS2: f64 = 9.806_65;
+pub const G0_MPS2: f64 = crate::engine::geo::STANDARD_GRAVITY_MPS2;
 
 /// Why a dataset could not be loaded.
 #[derive(Debug, thiserror::Error)]

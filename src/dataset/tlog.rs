@@ -73,11 +73,7 @@ fn lerp_at<const N: usize>(ts: &[u64], vs: &[[f64; N]], t: u64, j: &mut usize) -
     } else {
         0.0
     };
-    let mut out = [0.0; N];
-    for k in 0..N {
-        out[k] = vs[*j][k] + f * (vs[*j + 1][k] - vs[*j][k]);
-    }
-    Some(out)
+    Some(crate::engine::interp::lerp(vs[*j], vs[*j + 1], f))
 }
 
 /// Loads one tlog into zero or more trajectories named `<file stem>#<k>`.

@@ -91,7 +91,7 @@ impl FcClock {
             .clamp(1, pairs.len() - 1);
         let (a, b) = (&pairs[i - 1], &pairs[i]);
         let w = (x - key(a)) / (key(b) - key(a)).max(1.0);
-        val(a) + (val(b) - val(a)) * w
+        crate::engine::interp::lerp([val(a)], [val(b)], w)[0]
     }
 
     /// FC seconds at record time `t_us`.
@@ -190,7 +190,7 @@ pub fn plan_flight(
     if !any_loss {
         if let Some((a, b)) = usable {
             for f in &rule.start_fractions {
-                let s = a + f * (b - a);
+                let s = crate::engine::interp::lerp([a], [b], *f)[0];
                 for &d in &rule.durations_s {
                     if s + d <= b {
                         outages.push(PlannedOutage {

@@ -19,7 +19,7 @@ use crate::engine::types::{
 use mavlink::dialects::ardupilotmega::{self as apm, MavAutopilot, MavMessage};
 
 /// Standard gravity used by ArduPilot to scale milli-g (GRAVITY_MSS), m/s².
-pub const GRAVITY_MPS2: f64 = 9.80665;
+pub const GRAVITY_MPS2: f64 = crate::engine::geo::STANDARD_GRAVITY_MPS2;
 /// milli-g → m/s².
 pub const MG_TO_MPS2: f64 = GRAVITY_MPS2 / 1000.0;
 /// mrad/s → rad/s.

@@ -10,6 +10,7 @@
 //! NED origin is the take-off point: z = Down − h₀.
 
 use super::TruthState;
+use crate::engine::interp::lerp;
 use std::path::{Path, PathBuf};
 
 /// ANSFL IMU sample rate, Hz.
@@ -270,14 +271,6 @@ pub struct Dataset {
     pub gt_vel_ned_mps: Vec<[f64; 3]>,
 }
 
-fn lerp3(a: [f64; 3], b: [f64; 3], w: f64) -> [f64; 3] {
-    [
-        a[0] + (b[0] - a[0]) * w,
-        a[1] + (b[1] - a[1]) * w,
-        a[2] + (b[2] - a[2]) * w,
-    ]
-}
-
 fn wrap_pi(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
 }
@@ -345,8 +338,8 @@ impl Dataset {
         let w = (x - i as f64).clamp(0.0, 1.0);
         let (a, b) = (&self.imu[i], &self.imu[j]);
         (
-            lerp3(a.acc_frd_mps2, b.acc_frd_mps2, w),
-            lerp3(a.gyro_frd_rps, b.gyro_frd_rps, w),
+            lerp(a.acc_frd_mps2, b.acc_frd_mps2, w),
+            lerp(a.gyro_frd_rps, b.gyro_frd_rps, w),
         )
     }
 
@@ -358,13 +351,13 @@ impl Dataset {
         let j = g.partition_point(|r| r.t_s <= t).clamp(1, g.len() - 1);
         let i = j - 1;
         let w = ((t - g[i].t_s) / (g[j].t_s - g[i].t_s)).clamp(0.0, 1.0);
-        let mut rpy = lerp3(g[i].rpy_rad, g[j].rpy_rad, w);
+        let mut rpy = lerp(g[i].rpy_rad, g[j].rpy_rad, w);
         rpy[2] = wrap_pi(rpy[2]);
         let (acc, gyro) = self.imu_at(t_s);
         TruthState {
             t_us: (t_s.max(0.0) * 1e6).round() as u64,
-            pos_ned_m: lerp3(g[i].pos_ned_m, g[j].pos_ned_m, w),
-            vel_ned_mps: lerp3(self.gt_vel_ned_mps[i], self.gt_vel_ned_mps[j], w),
+            pos_ned_m: lerp(g[i].pos_ned_m, g[j].pos_ned_m, w),
+            vel_ned_mps: lerp(self.gt_vel_ned_mps[i], self.gt_vel_ned_mps[j], w),
             rpy_rad: rpy,
             rate_frd_rps: gyro,
             specific_force_frd_mps2: acc,

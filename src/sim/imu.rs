@@ -9,7 +9,7 @@ use super::rng::SimRng;
 use mavlink::dialects::ardupilotmega::{HighresImuUpdatedFlags, HIGHRES_IMU_DATA, RAW_IMU_DATA};
 
 /// Standard gravity used for milli-g, m/s².
-pub const GRAVITY_MPS2: f64 = 9.80665;
+pub const GRAVITY_MPS2: f64 = crate::engine::geo::STANDARD_GRAVITY_MPS2;
 
 /// Noise and bias of the synthetic IMU (defaults: a typical MEMS IMU in a Pixhawk).
 #[derive(Debug, Clone, Copy, PartialEq)]

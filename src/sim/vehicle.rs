@@ -11,7 +11,7 @@ use super::TruthState;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 /// Standard gravity, m/s² (ArduPilot GRAVITY_MSS).
-pub const GRAVITY_MPS2: f64 = 9.80665;
+pub const GRAVITY_MPS2: f64 = crate::engine::geo::STANDARD_GRAVITY_MPS2;
 
 /// Limits of the airframe and its position controller.
 #[derive(Debug, Clone, Copy, PartialEq)]

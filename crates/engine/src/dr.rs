@@ -168,7 +168,7 @@ impl Track {
         } else {
             0.0
         };
-        Some([0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * w))
+        Some(crate::interp::lerp(a, b, w))
     }
 }
 

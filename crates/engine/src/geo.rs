@@ -1,8 +1,12 @@
-//! Geodesy, once: the Earth radius and the flat-earth conversions between latitude/longitude
-//! and north/east metres that the navigator, the scorer and the simulator share.
+//! Geodesy, once: the Earth radius, standard gravity and the flat-earth conversions between
+//! latitude/longitude and north/east metres that the navigator, the scorer and the simulator
+//! share.
 
 /// WGS-84 equatorial radius, m.
 pub const EARTH_RADIUS_M: f64 = 6_378_137.0;
+
+/// Standard gravity g₀, m/s² (the IMU scales, the simulator and the strapdown baselines).
+pub const STANDARD_GRAVITY_MPS2: f64 = 9.806_65;
 
 /// North/east metres from (`lat0_deg`, `lon0_deg`) to (`lat_deg`, `lon_deg`): flat earth,
 /// fine over kilometres.

@@ -26,6 +26,7 @@ pub mod flight;
 mod flying;
 pub mod geo;
 pub mod gnss;
+pub mod interp;
 pub mod model_fit;
 pub mod nav;
 pub mod ood;

@@ -182,9 +182,9 @@ impl Windower {
     fn emit_grid_point_at(&mut self, g: f64, a: &ImuSample, b: &ImuSample) -> Option<TimedWindow> {
         let (ta, tb) = (a.sensor_t_us as f64, b.sensor_t_us as f64);
         let w = if tb > ta { (g - ta) / (tb - ta) } else { 0.0 };
-        let lerp = |x: f64, y: f64| (x + (y - x) * w) as f32;
-        let acc = [0, 1, 2].map(|i| lerp(a.acc_frd_mps2[i], b.acc_frd_mps2[i]));
-        let gyro = [0, 1, 2].map(|i| lerp(a.gyro_frd_rps[i], b.gyro_frd_rps[i]));
+        let lerp = |x, y| crate::interp::lerp(x, y, w).map(|v| v as f32);
+        let acc = lerp(a.acc_frd_mps2, b.acc_frd_mps2);
+        let gyro = lerp(a.gyro_frd_rps, b.gyro_frd_rps);
         self.buf.push_back((g.round() as u64, acc, gyro));
         if self.buf.len() > self.spec.len {
             self.buf.pop_front();
