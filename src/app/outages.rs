@@ -3,7 +3,7 @@
 //! feeder, exactly as `replay` runs it), scored with `replay`'s scorer, next to the baselines;
 //! the rule, the baselines and the table are [`crate::eval::outages`].
 
-use crate::app::replay::{detect_vehicle_system_id, replay_file, ReplayOptions};
+use crate::app::replay::{detect_vehicle_system_id, replay_log, ReplayOptions};
 use crate::app::score::{collect_reference, normalised_errors, score, PosSample, TruthSource};
 use crate::app::Error;
 use crate::config::{Config, UntrustedName};
@@ -11,6 +11,7 @@ use crate::eval::outages::{
     coverage_markdown, hold_baselines, outages_markdown, plan_flight, summarise, summary_markdown,
     FcClock, OutageKind, OutageResult, OutageRule, SetSummary,
 };
+use crate::io::tlog::TlogFile;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -127,9 +128,9 @@ pub fn manifest_flights(
 /// The VPEs of one replay: positions, and the per-axis horizontal 1σ of their covariance.
 type VpeTrack = (Vec<PosSample>, Vec<(u64, f64)>);
 
-/// Replay `path` through a fresh engine (GNSS denied over `deny_s` seconds after the log's
+/// Replay `log` through a fresh engine (GNSS denied over `deny_s` seconds after the log's
 /// start when given) and return its VPEs.
-fn run_engine(path: &Path, cfg: &Config, deny_s: Option<(f64, f64)>) -> Result<VpeTrack, Error> {
+fn run_engine(log: &TlogFile, cfg: &Config, deny_s: Option<(f64, f64)>) -> Result<VpeTrack, Error> {
     let mut cfg = cfg.clone();
     cfg.vision.on_untrusted = UntrustedName::Continue;
     if let Some((from, until)) = deny_s {
@@ -141,8 +142,8 @@ fn run_engine(path: &Path, cfg: &Config, deny_s: Option<(f64, f64)>) -> Result<V
     let engine = crate::engine::Engine::new(cfg.engine_config(), regressor);
     let mut vpe: Vec<PosSample> = Vec::new();
     let mut sigma: Vec<(u64, f64)> = Vec::new();
-    replay_file(
-        path,
+    replay_log(
+        log,
         &ReplayOptions::from_config(&cfg),
         engine,
         &mut |t, o| {
@@ -180,17 +181,13 @@ pub fn evaluate_flight(
         n.skipped = Some(why.to_string());
         Ok((n, Vec::new()))
     };
-    let Some(vehicle) = detect_vehicle_system_id(path).map_err(Error::Reference)? else {
+    // read once: the reference and every outage's replay share it
+    let log = TlogFile::read(path).map_err(Error::Reference)?;
+    let Some(vehicle) = detect_vehicle_system_id(&log) else {
         return skip(note, "no vehicle HEARTBEAT");
     };
     let opts = ReplayOptions::from_config(cfg);
-    let ids = crate::mav::decode::Addressing {
-        vehicle_system_id: vehicle,
-        vehicle_component_id: opts.vehicle_component_id,
-        our_system_id: opts.our_system_id,
-        our_component_id: opts.our_component_id,
-    };
-    let r = collect_reference(path, &ids).map_err(Error::Reference)?;
+    let r = collect_reference(&log, &opts.addressing(vehicle));
     if r.truth_source != Some(TruthSource::SimState) {
         return skip(note, "no SIM_STATE truth");
     }
@@ -228,7 +225,7 @@ pub fn evaluate_flight(
                 Some((from, until))
             }
         };
-        let (vpe, sigma) = run_engine(path, cfg, deny)?;
+        let (vpe, sigma) = run_engine(&log, cfg, deny)?;
         for o in group {
             let (from_us, until_us) = (
                 clock.record_us(o.start_fc_s),

@@ -1,8 +1,9 @@
 //! The `replay` subcommand's driver, clap-free: a [`ReplayRequest`] in, outputs to `--outputs`
 //! and the summary (text or JSON) out. The flags are parsed in `quadposnet::cli::replay`.
 
-use crate::app::replay::{output_jsonl, replay_file, ReplayError, ReplayOptions, ReplaySummary};
+use crate::app::replay::{output_jsonl, replay_log, ReplayError, ReplayOptions, ReplaySummary};
 use crate::engine::Engine;
+use crate::io::tlog::TlogFile;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -75,10 +76,12 @@ impl ReplayRequest {
     }
 }
 
-/// Run `replay` into `engine` (built by the caller from the configuration, exactly as live
-/// mode builds it): outputs to `--outputs` (if given), the summary to `out` (text or JSON).
+/// Run `replay` of `log` (`args.file`, read once by the caller) into `engine` (built by the
+/// caller from the configuration, exactly as live mode builds it): outputs to `--outputs` (if
+/// given), the summary to `out` (text or JSON).
 pub fn run(
     args: &ReplayRequest,
+    log: &TlogFile,
     cfg: &crate::config::Config,
     engine: Engine,
     out: &mut dyn Write,
@@ -101,7 +104,7 @@ pub fn run(
         None => None,
     };
     let mut write_err: Option<ReplayError> = None;
-    let summary = replay_file(&args.file, &opts, engine, &mut |t_us, o| {
+    let summary = replay_log(log, &opts, engine, &mut |t_us, o| {
         observer(t_us, o);
         if let Some((p, w)) = jsonl.as_mut() {
             if write_err.is_none() {

@@ -46,7 +46,10 @@ fn the_real_outage_is_scored_with_every_baseline() {
         our_system_id: Config::default().mavlink.system_id,
         our_component_id: Config::default().mavlink.component_id,
     };
-    let reference = collect_reference(&fixture(), &ids).unwrap();
+    let reference = collect_reference(
+        &quadposnet::io::tlog::TlogFile::read(fixture()).unwrap(),
+        &ids,
+    );
     assert_eq!(reference.truth_source, Some(TruthSource::SimState));
     let first = reference.first_t_us.unwrap();
     let lost: Vec<u64> = reference

@@ -205,7 +205,10 @@ fn deny_time_fc_takes_flight_controller_seconds_on_a_sped_up_log() {
         our_system_id: Config::default().mavlink.system_id,
         our_component_id: Config::default().mavlink.component_id,
     };
-    let r = quadposnet::app::score::collect_reference(&log, &ids).unwrap();
+    let r = quadposnet::app::score::collect_reference(
+        &quadposnet::io::tlog::TlogFile::read(&log).unwrap(),
+        &ids,
+    );
     assert_eq!(r.first_t_us, Some(first_t_us));
     let clock = quadposnet::eval::outages::FcClock::new(&r.fc_clock).expect("a clock");
     let (from_log_s, until_log_s) = quadposnet::app::replay::denial_fc_to_log_s(
