@@ -26,34 +26,43 @@
 //! HEARTBEAT goes out meanwhile) and link up/down events; across those live and replay can
 //! differ.
 //!
+//! The parts: this file wires a session (options, the tasks, shutdown); `engine_task.rs` is
+//! the task that owns the feeder (stepping, encoding, the tick timer); `counters.rs` the
+//! shell's counters and the periodic stats line. Their log lines keep this module's target.
+//!
 //! Shutdown: the [`CancellationToken`] stops the link and engine tasks (the engine task also
 //! fires it when it ends on its own, e.g. after a panic, so the session ends with it). This
 //! module decides nothing: all decisions are the engine's and the feeder's, all unit
 //! conversions `mav`'s.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+mod counters;
+mod engine_task;
+
+pub use counters::{ShellCounters, ShellCountersSnapshot};
+
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use std::time::Duration;
 
 use tokio::sync::mpsc;
-use tokio::time::{Instant, MissedTickBehavior};
 use tokio_util::sync::CancellationToken;
-use tracing::{debug, info, warn};
+use tracing::{info, warn};
 
 use crate::config::Config;
 use crate::engine::regressor::Regressor;
-use crate::engine::types::{Input, LinkEvent, Output};
-use crate::engine::{Engine, EngineConfig};
-use crate::feed::{FeedConfig, FeedCounters, Feeder, TICK_PERIOD_US};
-use crate::io::clock;
+use crate::engine::types::{Input, Output};
+use crate::engine::EngineConfig;
+use crate::feed::TICK_PERIOD_US;
 use crate::io::link::{AddressError, LinkAddress};
 use crate::io::reconnect::{
     run_link, FrameSink, LinkCounters, LinkCountersSnapshot, LinkRx, LinkSettings, LinkWiring,
 };
 use crate::io::recorder::{spawn_dir_recorder, RecorderHandle, RecorderSettings, RecorderStats};
 use crate::mav::decode::Addressing;
-use crate::mav::encode::encode;
-use crate::mav::frame::{encode_v2, FrameEvent};
+use counters::stats_task;
+use engine_task::{engine_task, EngineSpec};
+
+/// The target of this module's log lines, kept by its parts (`RUST_LOG` filters name it).
+const LOG_TARGET: &str = "quadposnet::app::live";
 
 /// Capacity of the engine's input queue, link to engine task (the link waits when it is full).
 pub const ENGINE_QUEUE_LEN: usize = 256;
@@ -159,127 +168,6 @@ impl LiveOptions {
             require_signing: cfg.mavlink.require_signing,
         })
     }
-}
-
-/// Counters of the live shell (the link keeps its own in [`LinkCounters`]).
-#[derive(Debug, Default)]
-pub struct ShellCounters {
-    /// Inputs handed to the engine (frames, link events, ticks).
-    pub engine_inputs: AtomicU64,
-    /// Times the engine task found its input queue full (the link was waiting on it).
-    pub engine_queue_full: AtomicU64,
-    /// Highest engine input queue depth seen.
-    pub engine_queue_high_water: AtomicU64,
-    /// Ticks sent (periods with no other input).
-    pub ticks: AtomicU64,
-    /// Frames from systems other than the vehicle (counted and ignored).
-    pub other_system: AtomicU64,
-    /// Commands/acks addressed to someone else.
-    pub not_for_us: AtomicU64,
-    /// Message types the engine does not use.
-    pub unused: AtomicU64,
-    /// Messages with invalid content (e.g. HIGHRES_IMU without its accel/gyro bits).
-    pub invalid: AtomicU64,
-    /// Frames whose payload would not parse.
-    pub decode_errors: AtomicU64,
-    /// Vehicle (autopilot) HEARTBEATs handed to the engine.
-    pub vehicle_heartbeats: AtomicU64,
-    /// Frames dropped for their signature.
-    pub signature_refused: AtomicU64,
-    /// Frames with a valid signature.
-    pub signed_valid: AtomicU64,
-    /// Outputs the engine produced.
-    pub outputs: AtomicU64,
-    /// Outputs dropped because the tx queue was full.
-    pub outputs_dropped: AtomicU64,
-    /// Outputs with no MAVLink encoding.
-    pub outputs_unencodable: AtomicU64,
-    /// Frames encoded and handed to the link.
-    pub frames_encoded: AtomicU64,
-}
-
-/// A plain copy of [`ShellCounters`].
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ShellCountersSnapshot {
-    /// Inputs handed to the engine.
-    pub engine_inputs: u64,
-    /// Engine queue full events.
-    pub engine_queue_full: u64,
-    /// Engine queue high-water mark.
-    pub engine_queue_high_water: u64,
-    /// Ticks sent.
-    pub ticks: u64,
-    /// Other-system frames ignored.
-    pub other_system: u64,
-    /// Not addressed to us.
-    pub not_for_us: u64,
-    /// Unused message types.
-    pub unused: u64,
-    /// Invalid content.
-    pub invalid: u64,
-    /// Unparseable payloads.
-    pub decode_errors: u64,
-    /// Vehicle HEARTBEATs.
-    pub vehicle_heartbeats: u64,
-    /// Dropped for their signature.
-    pub signature_refused: u64,
-    /// Validly signed.
-    pub signed_valid: u64,
-    /// Engine outputs.
-    pub outputs: u64,
-    /// Outputs dropped (tx queue full).
-    pub outputs_dropped: u64,
-    /// Outputs that are not messages.
-    pub outputs_unencodable: u64,
-    /// Frames encoded.
-    pub frames_encoded: u64,
-}
-
-impl ShellCounters {
-    /// Read all counters.
-    pub fn snapshot(&self) -> ShellCountersSnapshot {
-        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        ShellCountersSnapshot {
-            engine_inputs: g(&self.engine_inputs),
-            engine_queue_full: g(&self.engine_queue_full),
-            engine_queue_high_water: g(&self.engine_queue_high_water),
-            ticks: g(&self.ticks),
-            other_system: g(&self.other_system),
-            not_for_us: g(&self.not_for_us),
-            unused: g(&self.unused),
-            invalid: g(&self.invalid),
-            decode_errors: g(&self.decode_errors),
-            vehicle_heartbeats: g(&self.vehicle_heartbeats),
-            signature_refused: g(&self.signature_refused),
-            signed_valid: g(&self.signed_valid),
-            outputs: g(&self.outputs),
-            outputs_dropped: g(&self.outputs_dropped),
-            outputs_unencodable: g(&self.outputs_unencodable),
-            frames_encoded: g(&self.frames_encoded),
-        }
-    }
-}
-
-impl ShellCounters {
-    /// Copy the feeder's counters (the feeder is the one place that counts them).
-    fn sync(&self, c: &FeedCounters) {
-        let set = |a: &AtomicU64, v: u64| a.store(v, Ordering::Relaxed);
-        set(&self.engine_inputs, c.inputs_total());
-        set(&self.ticks, c.ticks());
-        set(&self.other_system, c.other_system);
-        set(&self.not_for_us, c.not_for_us);
-        set(&self.unused, c.unused);
-        set(&self.invalid, c.invalid);
-        set(&self.decode_errors, c.decode_errors);
-        set(&self.signature_refused, c.signature_refused);
-        set(&self.vehicle_heartbeats, c.heartbeats());
-        set(&self.signed_valid, c.signed_valid);
-        set(&self.outputs, c.outputs_total());
-    }
-}
-
-fn bump(a: &AtomicU64) {
-    a.fetch_add(1, Ordering::Relaxed);
 }
 
 /// What a live session did, returned after shutdown.
@@ -488,278 +376,4 @@ pub async fn run_live(
         "live mode stopped"
     );
     Ok(summary)
-}
-
-/// What the engine task needs besides its channels.
-struct EngineSpec {
-    cfg: EngineConfig,
-    regressor: Option<Box<dyn Regressor>>,
-    ids: Addressing,
-    tick_period_us: u64,
-    signing: Option<crate::mav::signing::Signing>,
-    require_signing: bool,
-}
-
-/// The feeder and what goes around each call: taps, counters, event logging, encoding.
-struct Stepper {
-    feeder: Feeder,
-    fed: Vec<(u64, Output)>,
-    frames_tx: mpsc::Sender<Vec<u8>>,
-    ids: Addressing,
-    shell: Arc<ShellCounters>,
-    taps: LiveTaps,
-    started: Instant,
-    sequence: u8,
-    warned_full: bool,
-    /// The link came up: stepped at the receive stamp of the frame that brought it up (the
-    /// link sends `Up` just before that frame), so that frame's time is not clamped to ours.
-    up_pending: bool,
-}
-
-impl Stepper {
-    /// Hand one link event to the feeder and queue what the engine produced to the link.
-    fn handle(&mut self, ev: LinkRx) {
-        match ev {
-            LinkRx::Opened { local } => {
-                debug!(?local, "link opened");
-                if let Some(t) = &self.taps.opened {
-                    let _ = t.send(local);
-                }
-                return;
-            }
-            LinkRx::Up => {
-                self.up_pending = true;
-                return;
-            }
-            LinkRx::Down(_) => {
-                self.up_pending = false;
-                self.feeder
-                    .on_link(clock::now_us(), LinkEvent::Down, &mut self.fed);
-            }
-            LinkRx::Frame { rx_t_us, event } => {
-                if std::mem::take(&mut self.up_pending) {
-                    self.feeder.on_link(rx_t_us, LinkEvent::Up, &mut self.fed);
-                }
-                match event {
-                    // unknown message ids are counted by the link; they still show time passed
-                    FrameEvent::Unknown(_) => self.feeder.idle(rx_t_us, &mut self.fed),
-                    FrameEvent::Frame(frame) => {
-                        self.feeder.on_frame(rx_t_us, &frame, &mut self.fed);
-                    }
-                }
-            }
-        }
-        self.flush();
-    }
-
-    /// Nothing stamped before `now_us` is still to come: the ticks due go out.
-    fn idle(&mut self, now_us: u64) {
-        self.feeder.idle(now_us, &mut self.fed);
-        self.flush();
-    }
-
-    fn flush(&mut self) {
-        self.shell.sync(self.feeder.counters());
-        if let Some(tap) = &self.taps.inputs {
-            for i in self.feeder.take_inputs() {
-                let _ = tap.send(i);
-            }
-        }
-        let mut fed = std::mem::take(&mut self.fed);
-        for (t_us, o) in fed.drain(..) {
-            self.emit(t_us, o);
-        }
-        self.fed = fed;
-    }
-
-    fn emit(&mut self, t_us: u64, o: Output) {
-        if let Some(tap) = &self.taps.outputs {
-            let _ = tap.send((t_us, o.clone()));
-        }
-        // the engine never logs: its events (and what the ground station hears) are logged here
-        crate::app::journal::log_output(&o);
-        if let Output::Event(_) = &o {
-            return;
-        }
-        let boot_t_ms = self.started.elapsed().as_millis() as u32;
-        let Some(msg) = encode(&o, &self.ids, boot_t_ms) else {
-            bump(&self.shell.outputs_unencodable);
-            return;
-        };
-        let mut frame = encode_v2(
-            self.ids.our_system_id,
-            self.ids.our_component_id,
-            self.sequence,
-            &msg,
-        );
-        self.feeder.sign(&mut frame, clock::now_us());
-        match self.frames_tx.try_send(frame) {
-            Ok(()) => {
-                self.sequence = self.sequence.wrapping_add(1);
-                bump(&self.shell.frames_encoded);
-                self.warned_full = false;
-            }
-            Err(mpsc::error::TrySendError::Full(_)) => {
-                bump(&self.shell.outputs_dropped);
-                if !self.warned_full {
-                    warn!("link tx queue full: dropping engine outputs");
-                    self.warned_full = true;
-                }
-            }
-            Err(mpsc::error::TrySendError::Closed(_)) => {}
-        }
-    }
-}
-
-/// The engine task: the only owner of the [`Feeder`] (and so of the [`Engine`]). Hands it
-/// link events and the passing of time, and queues the outputs to the link. Cancels `cancel`
-/// when it ends, so an engine panic ends the whole session.
-async fn engine_task(
-    mut link_rx: mpsc::Receiver<LinkRx>,
-    frames_tx: mpsc::Sender<Vec<u8>>,
-    spec: EngineSpec,
-    shell: Arc<ShellCounters>,
-    taps: LiveTaps,
-    cancel: CancellationToken,
-) {
-    let _end_session = cancel.clone().drop_guard();
-    let mut feeder = Feeder::new(
-        Engine::new(spec.cfg, spec.regressor),
-        FeedConfig {
-            ids: spec.ids,
-            tick_period_us: spec.tick_period_us,
-        },
-    );
-    feeder.keep_inputs(taps.inputs.is_some());
-    feeder.set_signing(spec.signing, spec.require_signing);
-    // our HEARTBEAT goes out before the vehicle is heard: ticks count from now
-    feeder.start(clock::now_us());
-    let mut st = Stepper {
-        feeder,
-        fed: Vec::with_capacity(16),
-        frames_tx,
-        ids: spec.ids,
-        shell,
-        taps,
-        started: Instant::now(),
-        sequence: 0,
-        warned_full: false,
-        up_pending: false,
-    };
-    // the timer fires TICK_GRACE_US after the feeder's next tick deadline
-    let tick_deadline = |feeder: &Feeder| {
-        let due_us = feeder.next_tick_us().unwrap_or(0) + TICK_GRACE_US;
-        Instant::from_std(clock::process_clock().instant_at(due_us))
-    };
-    // One timer, re-armed only when it fires early (inputs moved the deadline meanwhile), not
-    // on every input: the timer wheel is touched about once per tick period.
-    let timer = tokio::time::sleep_until(tick_deadline(&st.feeder));
-    tokio::pin!(timer);
-    // one cancellation future for the whole loop (a fresh one per input costs a lock twice)
-    let cancelled = cancel.cancelled();
-    tokio::pin!(cancelled);
-    loop {
-        let ev = tokio::select! {
-            biased;
-            _ = &mut cancelled => break,
-            ev = link_rx.recv() => match ev { Some(ev) => Some(ev), None => break },
-            _ = &mut timer => None,
-        };
-        match ev {
-            Some(ev) => {
-                // the depth behind this event: the engine's input queue
-                let depth = link_rx.len() as u64 + 1;
-                if depth >= ENGINE_QUEUE_LEN as u64 {
-                    bump(&st.shell.engine_queue_full);
-                }
-                st.shell
-                    .engine_queue_high_water
-                    .fetch_max(depth, Ordering::Relaxed);
-                st.handle(ev);
-            }
-            None => {
-                let now_us = clock::now_us();
-                let due_us = st.feeder.next_tick_us().unwrap_or(0);
-                if now_us < due_us + TICK_GRACE_US {
-                    // inputs came since the timer was set: not due yet
-                    timer.as_mut().reset(tick_deadline(&st.feeder));
-                    continue;
-                }
-                // a tick is due: first take whatever the link already delivered (stamped
-                // before now), then tell the feeder how far time has surely passed
-                while let Ok(ev) = link_rx.try_recv() {
-                    st.handle(ev);
-                }
-                st.idle(now_us - TICK_GRACE_US);
-                timer.as_mut().reset(tick_deadline(&st.feeder));
-            }
-        }
-    }
-}
-
-async fn stats_task(
-    (address, ids): (String, Addressing),
-    interval_ms: u64,
-    link: Arc<LinkCounters>,
-    shell: Arc<ShellCounters>,
-    recorder: Option<RecorderHandle>,
-    cancel: CancellationToken,
-) {
-    if interval_ms == 0 {
-        return;
-    }
-    let mut every = tokio::time::interval(Duration::from_millis(interval_ms));
-    every.set_missed_tick_behavior(MissedTickBehavior::Skip);
-    every.tick().await;
-    loop {
-        tokio::select! {
-            biased;
-            _ = cancel.cancelled() => break,
-            _ = every.tick() => {}
-        }
-        let l = link.snapshot();
-        let s = shell.snapshot();
-        if s.vehicle_heartbeats == 0 {
-            warn!(
-                address = %address,
-                vehicle_sysid = ids.vehicle_system_id,
-                vehicle_compid = ids.vehicle_component_id,
-                rx_frames = l.rx_frames,
-                "waiting for a HEARTBEAT from the autopilot (system {}, component {}) on {address}: \
-                 check the link and [mavlink] vehicle_system_id / vehicle_component_id",
-                ids.vehicle_system_id,
-                ids.vehicle_component_id
-            );
-        }
-        info!(
-            rx_frames = l.rx_frames,
-            rx_bytes = l.rx_bytes,
-            garbage_bytes = l.rx_garbage_bytes,
-            bad_crc = l.rx_bad_crc,
-            unknown_id = l.rx_unknown,
-            other_system = s.other_system,
-            not_for_us = s.not_for_us,
-            signature_refused = s.signature_refused,
-            signed_valid = s.signed_valid,
-            tx_frames = l.tx_frames,
-            tx_dropped_no_peer = l.tx_dropped_no_peer,
-            tx_dropped_down = l.tx_dropped_down,
-            outputs_dropped = s.outputs_dropped,
-            engine_queue_high_water = s.engine_queue_high_water,
-            engine_queue_full = s.engine_queue_full,
-            link_ups = l.ups,
-            link_downs = l.downs,
-            "stats"
-        );
-        if let Some(r) = recorder.as_ref().map(RecorderHandle::stats) {
-            info!(
-                frames_written = r.frames_written,
-                dropped_queue_full = r.dropped_queue_full,
-                dropped_write_error = r.dropped_write_error,
-                write_errors = r.write_errors,
-                file = ?r.current_file,
-                "recorder stats"
-            );
-        }
-    }
 }
