@@ -9,6 +9,7 @@
 //! two seconds. At the end it prints the dead-reckoning error at the end of the outage next to
 //! what no aiding would have given, and writes a CSV and two SVG plots.
 
+use crate::app::score::{horizontal_m, ErrorStats};
 use crate::config::Config;
 use crate::engine::regressor::Regressor;
 use crate::engine::Engine;
@@ -76,17 +77,6 @@ pub enum DemoError {
     /// The run did not do what the demo is for (a bug, reported instead of hidden).
     #[error("demo: {0}")]
     Failed(String),
-}
-
-/// Error figures of one estimate over the outage.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ErrorStats {
-    /// Horizontal error at the end of the outage, m.
-    pub final_m: f64,
-    /// RMS horizontal error over the outage, m.
-    pub rmse_m: f64,
-    /// Largest horizontal error over the outage, m.
-    pub max_m: f64,
 }
 
 /// What the demo measured.
@@ -161,38 +151,27 @@ pub fn resolve_model(flag: Option<&Path>) -> Result<PathBuf, DemoError> {
     )))
 }
 
-fn h(a: [f64; 3], b: [f64; 3]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
-}
-
+/// The figures of `errs`; without any, a NaN final error.
 fn stats(errs: &[f64]) -> ErrorStats {
-    let n = errs.len().max(1) as f64;
-    ErrorStats {
-        final_m: errs.last().copied().unwrap_or(f64::NAN),
-        rmse_m: (errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
-        max_m: errs.iter().copied().fold(0.0, f64::max),
-    }
+    ErrorStats::of(errs).unwrap_or(ErrorStats {
+        final_m: f64::NAN,
+        rmse_m: 0.0,
+        max_m: 0.0,
+    })
 }
 
 /// Pure IMU integration (strapdown INS, flat-earth NED, no Earth rate) of the replayed IMU
 /// from `t0_s`, started from truth: position, velocity and attitude at `t0_s`. Positions at
 /// every IMU row from `t0_s` on, with their times.
 pub fn strapdown(d: &Dataset, t0_s: f64, t1_s: f64) -> Vec<(f64, [f64; 3])> {
-    use nalgebra::{UnitQuaternion, Vector3};
     let start = d.truth_at(t0_s);
-    let [r, p, y] = start.rpy_rad;
-    let mut q = UnitQuaternion::from_euler_angles(r, p, y);
-    let mut v = Vector3::from(start.vel_ned_mps);
-    let mut pos = Vector3::from(start.pos_ned_m);
-    let g = Vector3::new(0.0, 0.0, crate::sim::imu::GRAVITY_MPS2);
+    let mut ins =
+        crate::eval::ins::Strapdown::new(start.rpy_rad, start.vel_ned_mps, start.pos_ned_m);
     let dt = 1.0 / crate::sim::dataset::ANSFL_IMU_RATE_HZ;
     let mut out = Vec::new();
     for row in d.imu.iter().filter(|r| r.t_s >= t0_s && r.t_s <= t1_s) {
-        out.push((row.t_s, [pos.x, pos.y, pos.z]));
-        let a_n = q * Vector3::from(row.acc_frd_mps2) + g;
-        pos += v * dt + a_n * (0.5 * dt * dt);
-        v += a_n * dt;
-        q *= UnitQuaternion::from_scaled_axis(Vector3::from(row.gyro_frd_rps) * dt);
+        out.push((row.t_s, ins.pos_ned_m()));
+        ins.step(row.acc_frd_mps2, row.gyro_frd_rps, dt);
     }
     out
 }
@@ -224,16 +203,19 @@ fn score(r: &SimReport, d: &Dataset, outage: Interval) -> Result<ScoreRows, Demo
             .vpe_ned_m
             .ok_or_else(|| DemoError::Failed("no VPE reached the autopilot".into()))?;
         out.t_s.push(s.t_s);
-        out.vpe.push(h(vpe, s.truth_ned_m));
-        out.ekf.push(h(s.ekf_ned_m, s.truth_ned_m));
-        out.unaided
-            .push(s.unaided_ned_m.map(|u| h(u, s.truth_ned_m)).unwrap_or(0.0));
-        out.cv.push(h(cv, s.truth_ned_m));
+        out.vpe.push(horizontal_m(vpe, s.truth_ned_m));
+        out.ekf.push(horizontal_m(s.ekf_ned_m, s.truth_ned_m));
+        out.unaided.push(
+            s.unaided_ned_m
+                .map(|u| horizontal_m(u, s.truth_ned_m))
+                .unwrap_or(0.0),
+        );
+        out.cv.push(horizontal_m(cv, s.truth_ned_m));
         out.cv_track.push(cv);
         let ip = ins_at(s.t_s);
-        out.ins.push(h(ip, s.truth_ned_m));
+        out.ins.push(horizontal_m(ip, s.truth_ned_m));
         out.ins_track.push(ip);
-        out.distance_m += h(s.truth_ned_m, prev);
+        out.distance_m += horizontal_m(s.truth_ned_m, prev);
         prev = s.truth_ned_m;
     }
     Ok(out)

@@ -17,26 +17,50 @@ pub fn initial_velocity(t: &Trajectory) -> [f64; 3] {
     [(b[0] - a[0]) / dt, (b[1] - a[1]) / dt, (b[2] - a[2]) / dt]
 }
 
+/// The strapdown state: attitude (body FRD to NED), velocity and position, integrated from
+/// the IMU alone with flat-Earth NED gravity g₀ and no Earth rate. The paper's baseline here
+/// and the demo's (`crate::app::demo`) both step it.
+#[derive(Debug, Clone, Copy)]
+pub struct Strapdown {
+    q: UnitQuaternion<f64>,
+    v: Vector3<f64>,
+    pos: Vector3<f64>,
+}
+
+impl Strapdown {
+    /// Starting at attitude `rpy_rad` (roll, pitch, yaw), velocity and position (NED).
+    pub fn new(rpy_rad: [f64; 3], vel_ned_mps: [f64; 3], pos_ned_m: [f64; 3]) -> Self {
+        let [r, p, y] = rpy_rad;
+        Self {
+            q: UnitQuaternion::from_euler_angles(r, p, y),
+            v: Vector3::from(vel_ned_mps),
+            pos: Vector3::from(pos_ned_m),
+        }
+    }
+
+    /// The position now, m NED.
+    pub fn pos_ned_m(&self) -> [f64; 3] {
+        [self.pos.x, self.pos.y, self.pos.z]
+    }
+
+    /// One IMU sample held for `dt` s: specific force (m/s²) and rate (rad/s), body FRD.
+    pub fn step(&mut self, acc_frd_mps2: [f64; 3], gyro_frd_rps: [f64; 3], dt: f64) {
+        let a_n = self.q * Vector3::from(acc_frd_mps2) + Vector3::new(0.0, 0.0, G0_MPS2);
+        self.pos += self.v * dt + a_n * (0.5 * dt * dt);
+        self.v += a_n * dt;
+        self.q *= UnitQuaternion::from_scaled_axis(Vector3::from(gyro_frd_rps) * dt);
+    }
+}
+
 /// Strapdown position at every sample (index `i` is the position at the time of sample `i`).
 pub fn strapdown(t: &Trajectory) -> Vec<[f64; 3]> {
     let dt = 1.0 / t.rate_hz;
-    let [r, p, y] = t.att0_rpy_rad;
-    let mut q = UnitQuaternion::from_euler_angles(r, p, y);
-    let v0 = initial_velocity(t);
-    let mut v = Vector3::new(v0[0], v0[1], v0[2]);
     let p0 = t.pos_ned_m.first().copied().unwrap_or([0.0; 3]);
-    let mut pos = Vector3::new(p0[0], p0[1], p0[2]);
-    let g = Vector3::new(0.0, 0.0, G0_MPS2);
+    let mut ins = Strapdown::new(t.att0_rpy_rad, initial_velocity(t), p0);
     let mut out = Vec::with_capacity(t.len());
     for (f, w) in t.acc_frd_mps2.iter().zip(&t.gyro_frd_rps) {
-        out.push([pos.x, pos.y, pos.z]);
-        let f_b = Vector3::new(f[0] as f64, f[1] as f64, f[2] as f64);
-        let a_n = q * f_b + g;
-        pos += v * dt + a_n * (0.5 * dt * dt);
-        v += a_n * dt;
-        q *= UnitQuaternion::from_scaled_axis(
-            Vector3::new(w[0] as f64, w[1] as f64, w[2] as f64) * dt,
-        );
+        out.push(ins.pos_ned_m());
+        ins.step(f.map(f64::from), w.map(f64::from), dt);
     }
     out
 }
