@@ -10,14 +10,18 @@ use crate::engine::event::{Event, EventLevel};
 use crate::engine::types::{Output, Severity};
 
 /// Log at a level chosen at run time (tracing's macros want it fixed).
+/// Engine events go to the `quadposnet::engine` target unless another is named.
 macro_rules! at_level {
-    ($level:expr, $($arg:tt)+) => {
+    (target: $target:expr, $level:expr, $($arg:tt)+) => {
         match $level {
-            EventLevel::Debug => tracing::debug!(target: "quadposnet::engine", $($arg)+),
-            EventLevel::Info => tracing::info!(target: "quadposnet::engine", $($arg)+),
-            EventLevel::Warn => tracing::warn!(target: "quadposnet::engine", $($arg)+),
-            EventLevel::Error => tracing::error!(target: "quadposnet::engine", $($arg)+),
+            EventLevel::Debug => tracing::debug!(target: $target, $($arg)+),
+            EventLevel::Info => tracing::info!(target: $target, $($arg)+),
+            EventLevel::Warn => tracing::warn!(target: $target, $($arg)+),
+            EventLevel::Error => tracing::error!(target: $target, $($arg)+),
         }
+    };
+    ($level:expr, $($arg:tt)+) => {
+        at_level!(target: "quadposnet::engine", $level, $($arg)+)
     };
 }
 
@@ -39,20 +43,12 @@ pub fn log_output(output: &Output) {
         Output::Event(ev) => log_event(ev),
         Output::StatusText { severity, text } => {
             let severity_name = format!("{severity:?}").to_uppercase();
-            match severity_level(*severity) {
-                EventLevel::Debug => {
-                    tracing::debug!(target: "quadposnet::statustext", severity = %severity_name, "{text}")
-                }
-                EventLevel::Info => {
-                    tracing::info!(target: "quadposnet::statustext", severity = %severity_name, "{text}")
-                }
-                EventLevel::Warn => {
-                    tracing::warn!(target: "quadposnet::statustext", severity = %severity_name, "{text}")
-                }
-                EventLevel::Error => {
-                    tracing::error!(target: "quadposnet::statustext", severity = %severity_name, "{text}")
-                }
-            }
+            at_level!(
+                target: "quadposnet::statustext",
+                severity_level(*severity),
+                severity = %severity_name,
+                "{text}"
+            )
         }
         _ => {}
     }
@@ -151,32 +147,37 @@ pub fn log_event(ev: &Event) {
             value,
             from_system,
             from_component,
-        } => at_level!(
-            level,
-            event,
-            param = %name,
-            value,
-            from_system,
-            from_component,
-            "{ev}"
-        ),
+        } => log_param(ev, name, *value, (*from_system, *from_component), None),
         Event::ParamRefused {
             name,
             value,
             from_system,
             from_component,
             reason,
-        } => at_level!(
-            level,
-            event,
-            param = %name,
-            value,
-            from_system,
-            from_component,
-            reason = %reason,
-            "{ev}"
+        } => log_param(
+            ev,
+            name,
+            *value,
+            (*from_system, *from_component),
+            Some(reason),
         ),
     }
+}
+
+/// A parameter write, taken or (with its reason) refused.
+fn log_param(ev: &Event, name: &str, value: f32, from: (u8, u8), reason: Option<&String>) {
+    let (level, event) = (ev.level(), ev.name());
+    let (from_system, from_component) = from;
+    at_level!(
+        level,
+        event,
+        param = %name,
+        value,
+        from_system,
+        from_component,
+        reason = reason.map(tracing::field::display),
+        "{ev}"
+    )
 }
 
 #[cfg(test)]

@@ -39,15 +39,7 @@ pub fn load_model(
             source,
         })?;
         for m in e.members() {
-            let meta = m.meta();
-            tracing::info!(
-                path = %m.path().display(),
-                arch = %meta.arch,
-                seed = meta.seed,
-                git_commit = %meta.git_commit,
-                onnx_sha256 = %meta.onnx_sha256,
-                "ensemble member loaded"
-            );
+            log_model(m, "ensemble member loaded");
         }
         return Ok(Some(Box::new(e)));
     }
@@ -56,10 +48,15 @@ pub fn load_model(
             path: cfg.model.path.clone(),
             source,
         })?;
+    log_model(&r, "model loaded");
+    Ok(Some(Box::new(r)))
+}
+
+/// Which model, trained on what, from which commit: the first thing to check in a log.
+fn log_model(r: &crate::nn::TractRegressor, what: &str) {
     let m = r.meta();
-    // which model, trained on what, from which commit: the first thing to check in a log
     tracing::info!(
-        path = %cfg.model.path.display(),
+        path = %r.path().display(),
         arch = %m.arch,
         dataset = %m.dataset,
         imu = %m.imu,
@@ -68,9 +65,8 @@ pub fn load_model(
         seed = m.seed,
         git_commit = %m.git_commit,
         onnx_sha256 = %m.onnx_sha256,
-        "model loaded"
+        "{what}"
     );
-    Ok(Some(Box::new(r)))
 }
 
 /// MAVLink 2 signing from `[mavlink]`: None without a key file.
