@@ -1,4 +1,4 @@
-//! The simulator's models and the feeder stay pure: no clocks, sockets, files, threads or tokio in the vehicle, IMU, autopilot, RNG and lock-step modules or in `src/feed.rs` (time is an input, randomness is seeded).
+//! The simulator's models and the feeder stay pure: no clocks, sockets, files, threads or tokio in the vehicle, IMU, autopilot, RNG and lock-step modules or in `src/feed/` (time is an input, randomness is seeded).
 
 #[test]
 fn sim_models_use_no_clocks_sockets_or_files() {
@@ -41,8 +41,7 @@ fn sim_models_use_no_clocks_sockets_or_files() {
 /// (live mode passes its clock in; replay passes record time).
 #[test]
 fn the_feeder_uses_no_clocks_sockets_or_files() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/feed.rs");
-    let text = std::fs::read_to_string(&path).unwrap();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/feed");
     let banned = [
         "std::net",
         "std::fs",
@@ -53,19 +52,31 @@ fn the_feeder_uses_no_clocks_sockets_or_files() {
         "tokio",
         "unix_time_us",
     ];
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    let texts: Vec<String> = files
+        .iter()
+        .map(|p| std::fs::read_to_string(p).unwrap())
+        .collect();
     assert!(
-        text.contains("pub struct Feeder"),
+        texts.iter().any(|t| t.contains("pub struct Feeder")),
         "{} moved?",
-        path.display()
+        dir.display()
     );
-    for (i, line) in text.lines().enumerate() {
-        let code = line.split("//").next().unwrap_or("");
-        for b in banned {
-            assert!(
-                !code.contains(b),
-                "src/feed.rs:{}: `{b}` in the feeder",
-                i + 1
-            );
+    for (path, text) in files.iter().zip(&texts) {
+        for (i, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            for b in banned {
+                assert!(
+                    !code.contains(b),
+                    "{}:{}: `{b}` in the feeder",
+                    path.display(),
+                    i + 1
+                );
+            }
         }
     }
 }
