@@ -11,7 +11,7 @@ use crate::eval::outages::{
     coverage_markdown, hold_baselines, outages_markdown, plan_flight, summarise, summary_markdown,
     FcClock, OutageKind, OutageResult, OutageRule, SetSummary,
 };
-use crate::io::tlog::TlogFile;
+use crate::io::tlog::DecodedTlog;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -130,7 +130,11 @@ type VpeTrack = (Vec<PosSample>, Vec<(u64, f64)>);
 
 /// Replay `log` through a fresh engine (GNSS denied over `deny_s` seconds after the log's
 /// start when given) and return its VPEs.
-fn run_engine(log: &TlogFile, cfg: &Config, deny_s: Option<(f64, f64)>) -> Result<VpeTrack, Error> {
+fn run_engine(
+    log: &DecodedTlog,
+    cfg: &Config,
+    deny_s: Option<(f64, f64)>,
+) -> Result<VpeTrack, Error> {
     let mut cfg = cfg.clone();
     cfg.vision.on_untrusted = UntrustedName::Continue;
     if let Some((from, until)) = deny_s {
@@ -182,7 +186,7 @@ pub fn evaluate_flight(
         Ok((n, Vec::new()))
     };
     // read once: the reference and every outage's replay share it
-    let log = TlogFile::read(path).map_err(Error::Reference)?;
+    let log = DecodedTlog::read(path).map_err(Error::Reference)?;
     let Some(vehicle) = detect_vehicle_system_id(&log) else {
         return skip(note, "no vehicle HEARTBEAT");
     };

@@ -3,7 +3,7 @@
 
 use crate::app::replay::{output_jsonl, replay_log, ReplayError, ReplayOptions, ReplaySummary};
 use crate::engine::Engine;
-use crate::io::tlog::TlogFile;
+use crate::io::tlog::DecodedTlog;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -81,7 +81,7 @@ impl ReplayRequest {
 /// given), the summary to `out` (text or JSON).
 pub fn run(
     args: &ReplayRequest,
-    log: &TlogFile,
+    log: &DecodedTlog,
     cfg: &crate::config::Config,
     engine: Engine,
     out: &mut dyn Write,

@@ -47,7 +47,7 @@ fn the_real_outage_is_scored_with_every_baseline() {
         our_component_id: Config::default().mavlink.component_id,
     };
     let reference = collect_reference(
-        &quadposnet::io::tlog::TlogFile::read(fixture()).unwrap(),
+        &quadposnet::io::tlog::DecodedTlog::read(fixture()).unwrap(),
         &ids,
     );
     assert_eq!(reference.truth_source, Some(TruthSource::SimState));

@@ -206,7 +206,7 @@ fn deny_time_fc_takes_flight_controller_seconds_on_a_sped_up_log() {
         our_component_id: Config::default().mavlink.component_id,
     };
     let r = quadposnet::app::score::collect_reference(
-        &quadposnet::io::tlog::TlogFile::read(&log).unwrap(),
+        &quadposnet::io::tlog::DecodedTlog::read(&log).unwrap(),
         &ids,
     );
     assert_eq!(r.first_t_us, Some(first_t_us));

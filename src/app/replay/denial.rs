@@ -3,13 +3,13 @@
 
 use super::ReplayError;
 use crate::eval::outages::FcClock;
-use crate::io::tlog::TlogFile;
+use crate::io::tlog::DecodedTlog;
 use std::path::Path;
 
 /// `--deny-gnss-from FROM [--until UNTIL]` (seconds after the log's first record) must lie
 /// inside the log, else nothing would be denied and nothing scored.
 pub fn check_denial_inside(
-    log: &TlogFile,
+    log: &DecodedTlog,
     from_s: f64,
     until_s: Option<f64>,
 ) -> Result<(), ReplayError> {

@@ -10,7 +10,7 @@
 //! Replay runs as fast as possible unless a speed factor paces it by record time; pacing never
 //! changes results.
 //!
-//! The file is read and decoded once ([`TlogFile`]); finding the vehicle, the denial check,
+//! The file is read and decoded once ([`DecodedTlog`]); finding the vehicle, the denial check,
 //! the replay and the scorer's reference all take that one buffer.
 //!
 //! The parts: [`feeding`] (the [`Replayer`]: records to the feeder), [`inspect`] (what the
@@ -33,7 +33,7 @@ pub use text::output_jsonl;
 
 use crate::engine::types::Output;
 use crate::engine::Engine;
-use crate::io::tlog::{TlogError, TlogEvent, TlogFile};
+use crate::io::tlog::{DecodedTlog, TlogError, TlogEvent};
 use crate::mav::decode::Addressing;
 use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage};
 use std::path::{Path, PathBuf};
@@ -128,7 +128,7 @@ pub enum ReplayError {
 }
 
 /// Find the vehicle: the system id of the first HEARTBEAT whose autopilot is not INVALID.
-pub fn detect_vehicle_system_id(log: &TlogFile) -> Option<u8> {
+pub fn detect_vehicle_system_id(log: &DecodedTlog) -> Option<u8> {
     log.events.iter().find_map(|ev| {
         let TlogEvent::Record(r) = ev else {
             return None;
@@ -165,13 +165,13 @@ pub fn replay_file(
     on_output: &mut dyn FnMut(u64, &Output),
 ) -> Result<ReplaySummary, ReplayError> {
     check_speed(opts)?;
-    replay_log(&TlogFile::read(path)?, opts, engine, on_output)
+    replay_log(&DecodedTlog::read(path)?, opts, engine, on_output)
 }
 
 /// Replay a tlog read once into `engine`: every output goes to `on_output` with its engine
 /// time. This is the entry point the `replay` subcommand uses.
 pub fn replay_log(
-    log: &TlogFile,
+    log: &DecodedTlog,
     opts: &ReplayOptions,
     engine: Engine,
     on_output: &mut dyn FnMut(u64, &Output),

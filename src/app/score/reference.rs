@@ -39,7 +39,7 @@ pub struct Reference {
 /// Truth, EKF positions and GNSS states of a tlog read once (record time is engine time),
 /// frames classified by the feeder's [`crate::feed::classify`] with the replay's addressing.
 pub fn collect_reference(
-    log: &crate::io::tlog::TlogFile,
+    log: &crate::io::tlog::DecodedTlog,
     ids: &crate::mav::decode::Addressing,
 ) -> Reference {
     use crate::engine::types::Input;

@@ -18,7 +18,7 @@ pub fn replay_scored(
     use crate::engine::types::Output;
     let mut cfg = cfg.clone();
     // the one read of the file: the denial check, the replay and the reference share it
-    let log = crate::io::tlog::TlogFile::read(&args.file)
+    let log = crate::io::tlog::DecodedTlog::read(&args.file)
         .map_err(crate::app::replay::ReplayError::from)?;
     // the replay's own addressing (the vehicle as given or as the replay will find it)
     let addressing = |cfg: &crate::config::Config, vehicle_system_id: u8| {
@@ -240,7 +240,7 @@ fn truth_from(
     (first_t_us, last_t_us): (u64, u64),
 ) -> Result<Reference, crate::app::Error> {
     use crate::app::Error;
-    let other = crate::io::tlog::TlogFile::read(path).map_err(Error::Reference)?;
+    let other = crate::io::tlog::DecodedTlog::read(path).map_err(Error::Reference)?;
     let other = collect_reference(&other, ids);
     if other.truth_source != Some(TruthSource::SimState) {
         return Err(Error::Usage(format!(

@@ -1,5 +1,5 @@
 //! Telemetry logs (`.tlog`): the format's types and limits here; the sans-IO record decoder
-//! in `decoder.rs`, the sync/async readers and the read-once [`TlogFile`] in `reader.rs`,
+//! in `decoder.rs`, the sync/async readers and the read-once [`DecodedTlog`] in `reader.rs`,
 //! the writers in `writer.rs`.
 //!
 //! A tlog is a plain sequence of records: an 8-byte big-endian UNIX time in µs (when the
@@ -32,7 +32,7 @@ mod reader;
 mod writer;
 
 pub use decoder::{decode_all, TlogDecoder};
-pub use reader::{AsyncTlogReader, TlogFile, TlogReader};
+pub use reader::{AsyncTlogReader, DecodedTlog, TlogReader};
 pub use writer::{encode_record, is_complete_frame, AsyncTlogWriter, TlogWriter};
 
 use crate::mav::frame::{RawFrame, STX_V1, STX_V2};

@@ -1,4 +1,4 @@
-//! Readers: [`TlogReader`] (blocking, an iterator), [`AsyncTlogReader`] and [`TlogFile`] (a
+//! Readers: [`TlogReader`] (blocking, an iterator), [`AsyncTlogReader`] and [`DecodedTlog`] (a
 //! whole file read once). Both readers hand their chunks to one [`ReadRule`], so the rules of
 //! a stream's start (no record in the first [`SNIFF_LEN`] bytes) and of its end (records held
 //! for a witness released, a truncated tail counted) are written once.
@@ -202,7 +202,7 @@ impl<R: AsyncRead + Unpin> AsyncTlogReader<R> {
 /// replay, the scorer's reference) share it instead of each reading the file again. Memory is
 /// about twice the file (one [`TlogEvent`] and its frame bytes a record).
 #[derive(Debug, Clone, Default)]
-pub struct TlogFile {
+pub struct DecodedTlog {
     /// The file.
     pub path: PathBuf,
     /// Every record, as [`TlogReader`] yields them.
@@ -213,7 +213,7 @@ pub struct TlogFile {
     pub bytes_read: u64,
 }
 
-impl TlogFile {
+impl DecodedTlog {
     /// Read and decode `path` (the rules and errors of [`TlogReader`]).
     pub fn read(path: impl AsRef<Path>) -> Result<Self, TlogError> {
         let path = path.as_ref();
