@@ -30,6 +30,8 @@ enum Step {
 struct ReadRule {
     path: PathBuf,
     dec: TlogDecoder,
+    /// Where the reader reads the next chunk.
+    chunk: Vec<u8>,
     read_bytes: u64,
     /// End of stream seen and the decoder finished.
     finished: bool,
@@ -42,6 +44,7 @@ impl ReadRule {
         Self {
             path,
             dec: TlogDecoder::new(),
+            chunk: vec![0; CHUNK_LEN],
             read_bytes: 0,
             finished: false,
             done: false,
@@ -72,15 +75,25 @@ impl ReadRule {
         Step::Read
     }
 
-    /// `chunk` was read; an empty one is the end of the stream.
-    fn pushed(&mut self, chunk: &[u8]) {
-        if chunk.is_empty() {
+    /// `n` bytes were read into the chunk; none is the end of the stream.
+    fn pushed(&mut self, n: usize) {
+        if n == 0 {
             self.dec.finish();
             self.finished = true;
         } else {
-            self.read_bytes += chunk.len() as u64;
-            self.dec.push(chunk);
+            self.read_bytes += n as u64;
+            self.dec.push(&self.chunk[..n]);
         }
+    }
+
+    /// What a read returned.
+    fn read(&mut self, read: std::io::Result<usize>) -> Option<TlogError> {
+        match read {
+            Ok(n) => self.pushed(n),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Some(self.failed(e)),
+        }
+        None
     }
 
     /// Reading failed: the stream is over.
@@ -102,7 +115,6 @@ impl ReadRule {
 pub struct TlogReader<R> {
     inner: R,
     rule: ReadRule,
-    chunk: Vec<u8>,
 }
 
 impl TlogReader<std::io::BufReader<std::fs::File>> {
@@ -121,11 +133,8 @@ impl TlogReader<std::io::BufReader<std::fs::File>> {
 impl<R: Read> TlogReader<R> {
     /// Wrap a reader; `path` names it in errors.
     pub fn new(inner: R, path: impl Into<PathBuf>) -> Self {
-        Self {
-            inner,
-            rule: ReadRule::new(path.into()),
-            chunk: vec![0; CHUNK_LEN],
-        }
+        let rule = ReadRule::new(path.into());
+        Self { inner, rule }
     }
 
     /// Decoder counters so far.
@@ -148,11 +157,12 @@ impl<R: Read> Iterator for TlogReader<R> {
                 Step::Event(ev) => return Some(Ok(ev)),
                 Step::End => return None,
                 Step::Fail(e) => return Some(Err(e)),
-                Step::Read => match self.inner.read(&mut self.chunk) {
-                    Ok(n) => self.rule.pushed(&self.chunk[..n]),
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => return Some(Err(self.rule.failed(e))),
-                },
+                Step::Read => {
+                    let read = self.inner.read(&mut self.rule.chunk);
+                    if let Some(e) = self.rule.read(read) {
+                        return Some(Err(e));
+                    }
+                }
             }
         }
     }
@@ -162,17 +172,13 @@ impl<R: Read> Iterator for TlogReader<R> {
 pub struct AsyncTlogReader<R> {
     inner: R,
     rule: ReadRule,
-    chunk: Vec<u8>,
 }
 
 impl<R: AsyncRead + Unpin> AsyncTlogReader<R> {
     /// Wrap a reader; `path` names it in errors.
     pub fn new(inner: R, path: impl Into<PathBuf>) -> Self {
-        Self {
-            inner,
-            rule: ReadRule::new(path.into()),
-            chunk: vec![0; CHUNK_LEN],
-        }
+        let rule = ReadRule::new(path.into());
+        Self { inner, rule }
     }
 
     /// Decoder counters so far.
@@ -187,11 +193,12 @@ impl<R: AsyncRead + Unpin> AsyncTlogReader<R> {
                 Step::Event(ev) => return Ok(Some(ev)),
                 Step::End => return Ok(None),
                 Step::Fail(e) => return Err(e),
-                Step::Read => match self.inner.read(&mut self.chunk).await {
-                    Ok(n) => self.rule.pushed(&self.chunk[..n]),
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                    Err(e) => return Err(self.rule.failed(e)),
-                },
+                Step::Read => {
+                    let read = self.inner.read(&mut self.rule.chunk).await;
+                    if let Some(e) = self.rule.read(read) {
+                        return Err(e);
+                    }
+                }
             }
         }
     }

@@ -210,32 +210,30 @@ pub fn decode(
             return decode_ack(a, system_id, component_id, &ack);
         }
         MavMessage::COMMAND_LONG(d) => {
-            if d.target_system != a.our_system_id || d.target_component != a.our_component_id {
-                return Err(Ignored::NotForUs);
-            }
-            return Ok(Input::Command(CommandIn {
-                from_system: system_id,
-                from_component: component_id,
-                command: d.command as u32 as u16,
-                params: [
-                    d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
-                ],
-                signed: false,
-            }));
+            let params = [
+                d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
+            ];
+            let target = (d.target_system, d.target_component);
+            return command_in(
+                a,
+                (system_id, component_id),
+                target,
+                d.command as u32,
+                params,
+            );
         }
         MavMessage::COMMAND_INT(d) => {
-            if d.target_system != a.our_system_id || d.target_component != a.our_component_id {
-                return Err(Ignored::NotForUs);
-            }
-            return Ok(Input::Command(CommandIn {
-                from_system: system_id,
-                from_component: component_id,
-                command: d.command as u32 as u16,
-                params: [
-                    d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
-                ],
-                signed: false,
-            }));
+            let params = [
+                d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
+            ];
+            let target = (d.target_system, d.target_component);
+            return command_in(
+                a,
+                (system_id, component_id),
+                target,
+                d.command as u32,
+                params,
+            );
         }
         MavMessage::PARAM_REQUEST_LIST(d) => {
             // to every component (0) of our system, or to us
@@ -452,6 +450,27 @@ fn sim_truth(d: &apm::SIM_STATE_DATA) -> SimTruth {
         alt_m: d.alt as f64,
         vel_ned_mps: [d.vn as f64, d.ve as f64, d.vd as f64],
     }
+}
+
+/// A COMMAND_LONG / COMMAND_INT from `from` (system, component) to `target`: ours, or
+/// [`Ignored::NotForUs`].
+fn command_in(
+    a: &Addressing,
+    (from_system, from_component): (u8, u8),
+    target: (u8, u8),
+    command: u32,
+    params: [f32; 7],
+) -> Result<Input, Ignored> {
+    if target != (a.our_system_id, a.our_component_id) {
+        return Err(Ignored::NotForUs);
+    }
+    Ok(Input::Command(CommandIn {
+        from_system,
+        from_component,
+        command: command as u16,
+        params,
+        signed: false,
+    }))
 }
 
 #[cfg(test)]

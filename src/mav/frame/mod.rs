@@ -370,24 +370,22 @@ impl FrameDecoder {
 /// Serialise `msg` as a MAVLink 2 frame from (`system_id`, `component_id`) with `sequence`.
 pub fn encode_v2(system_id: u8, component_id: u8, sequence: u8, msg: &MavMessage) -> Vec<u8> {
     let mut raw = mavlink::MAVLinkV2MessageRaw::new();
-    let header = mavlink::MavHeader {
+    raw.serialize_message(header(system_id, component_id, sequence), msg);
+    raw.raw_bytes().to_vec()
+}
+
+fn header(system_id: u8, component_id: u8, sequence: u8) -> mavlink::MavHeader {
+    mavlink::MavHeader {
         system_id: system_id.into(),
         component_id,
         sequence,
-    };
-    raw.serialize_message(header, msg);
-    raw.raw_bytes().to_vec()
+    }
 }
 
 /// Serialise `msg` as a MAVLink 1 frame (for tests and for replaying to v1-only peers).
 pub fn encode_v1(system_id: u8, component_id: u8, sequence: u8, msg: &MavMessage) -> Vec<u8> {
     let mut raw = mavlink::MAVLinkV1MessageRaw::new();
-    let header = mavlink::MavHeader {
-        system_id: system_id.into(),
-        component_id,
-        sequence,
-    };
-    raw.serialize_message(header, msg);
+    raw.serialize_message(header(system_id, component_id, sequence), msg);
     raw.raw_bytes().to_vec()
 }
 
