@@ -210,30 +210,18 @@ pub fn decode(
             return decode_ack(a, system_id, component_id, &ack);
         }
         MavMessage::COMMAND_LONG(d) => {
-            let params = [
+            let p = [
                 d.param1, d.param2, d.param3, d.param4, d.param5, d.param6, d.param7,
             ];
-            let target = (d.target_system, d.target_component);
-            return command_in(
-                a,
-                (system_id, component_id),
-                target,
-                d.command as u32,
-                params,
-            );
+            let to = (d.target_system, d.target_component);
+            return command_in(a, (system_id, component_id), to, d.command as u32, p);
         }
         MavMessage::COMMAND_INT(d) => {
-            let params = [
+            let p = [
                 d.param1, d.param2, d.param3, d.param4, d.x as f32, d.y as f32, d.z,
             ];
-            let target = (d.target_system, d.target_component);
-            return command_in(
-                a,
-                (system_id, component_id),
-                target,
-                d.command as u32,
-                params,
-            );
+            let to = (d.target_system, d.target_component);
+            return command_in(a, (system_id, component_id), to, d.command as u32, p);
         }
         MavMessage::PARAM_REQUEST_LIST(d) => {
             // to every component (0) of our system, or to us
