@@ -46,6 +46,7 @@ fn hyper() -> Hyper {
         lr: 1e-3,
         progress: false,
         fit_stride: None,
+        nll: false,
     }
 }
 
@@ -158,4 +159,99 @@ fn dist_down_output_is_refused_for_quadposnet() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("QuadNet"), "{e}");
+}
+
+/// The learned-uncertainty head: the export carries the log-variance as a second output,
+/// tract matches burn on both (the parity of `train_on` covers every output value), `model
+/// check` reports it, and the engine seam fills `sigma_m` from it. The same network without
+/// the head (same seed) loads as before with no σ, and its Δp is the head model's: the head
+/// sees detached features, so the mean's fit is unchanged.
+#[test]
+fn nll_head_is_the_optional_second_output_and_fills_sigma() {
+    let (fit, val) = ansfl_fixture();
+    let dir = tempfile::tempdir().unwrap();
+    let train = |nll: bool, name: &str| {
+        let out = dir.path().join(name);
+        let r = train_on(
+            Arch::Mh,
+            OutputKind::DpHeading,
+            &base(120, 60, 120.0),
+            &Hyper { nll, ..hyper() },
+            std::slice::from_ref(&fit),
+            std::slice::from_ref(&val),
+            std::slice::from_ref(&fit),
+            &out,
+        )
+        .unwrap();
+        (out, r)
+    };
+    let (with, rw) = train(true, "fx-nll.onnx");
+    let (without, ro) = train(false, "fx-plain.onnx");
+    assert_eq!(rw.meta.outputs.len(), 2, "{:?}", rw.meta.outputs);
+    assert_eq!(
+        rw.meta.outputs[1].channels,
+        [
+            "log_var_dx_fwd_m2",
+            "log_var_dy_right_m2",
+            "log_var_dz_down_m2"
+        ]
+    );
+    assert_eq!(ro.meta.outputs.len(), 1);
+    let t = rw.meta.training.clone().unwrap();
+    assert!(t.nll && t.log_var_val_offset.len() == 3, "{t:?}");
+    let parity = rw.meta.metrics.clone().unwrap().parity_max_abs_diff;
+    assert!(
+        parity < 1e-4,
+        "burn vs tract (both outputs) differ by {parity}"
+    );
+    let rep = model_check(&with).unwrap();
+    assert!(
+        rep.lines
+            .iter()
+            .any(|l| l.contains("log-variance output") && l.contains("present")),
+        "{:?}",
+        rep.lines
+    );
+    assert!(
+        rep.lines.iter().any(|l| l.contains("→ σ")),
+        "{:?}",
+        rep.lines
+    );
+    let rep = model_check(&without).unwrap();
+    assert!(
+        rep.lines
+            .iter()
+            .any(|l| l.contains("no log-variance output")),
+        "{:?}",
+        rep.lines
+    );
+    let w = ImuWindow {
+        acc_frd_mps2: val.acc_frd_mps2[240..360].to_vec(),
+        gyro_frd_rps: val.gyro_frd_rps[240..360].to_vec(),
+    };
+    let mut a = TractRegressor::load(&with).unwrap();
+    let mut b = TractRegressor::load(&without).unwrap();
+    let (pa, pb) = (a.predict(&w).unwrap(), b.predict(&w).unwrap());
+    let s = pa.sigma_m.expect("the head model carries its own σ");
+    assert!(s.iter().all(|v| v.is_finite() && *v > 0.0), "{s:?}");
+    let (_, lv) = a
+        .run_raw_both(&quadposnet::nn::tract::window_to_channels(&w))
+        .unwrap();
+    let lv = lv.unwrap();
+    assert!((s[0] - (0.5 * lv[0] as f64).exp()).abs() < 1e-9);
+    assert_eq!(pb.sigma_m, None, "a model without the output has no σ");
+    for k in 0..3 {
+        assert!(
+            (pa.dp_m[k] - pb.dp_m[k]).abs() < 1e-4,
+            "the head changed the mean: {:?} vs {:?}",
+            pa.dp_m,
+            pb.dp_m
+        );
+    }
+    // a seed ensemble of head models: σ² = mean own σ² + spread² (here two identical members)
+    let mut e = quadposnet::nn::ensemble::Ensemble::load(&[with.clone(), with]).unwrap();
+    let pe = e.predict(&w).unwrap();
+    for k in 0..3 {
+        assert!((pe.sigma_m.unwrap()[k] - s[k]).abs() < 1e-9);
+    }
 }

@@ -1,10 +1,13 @@
 //! Evaluation as in §IV of the paper: per test trajectory, chain the predicted Δp from the GT
 //! start point over non-overlapping windows, compare with GT at the window ends (3D RMSE),
-//! average over test trajectories, then mean ± std over seeds; Markdown table and SVG plots.
+//! average over test trajectories, then mean ± std over seeds; the paired per-trajectory
+//! comparison of methods ([`stats`]), the calibration of a learned σ, the mean over a
+//! session's IMUs (`+imus` methods); Markdown table and SVG plots.
 
 pub mod ins;
 pub mod outages;
 pub mod plot;
+pub mod stats;
 
 use std::path::{Path, PathBuf};
 
@@ -54,12 +57,19 @@ impl Arch {
     }
 }
 
-/// A row of the table: an architecture and, for SH/MH, the output frame it was trained in.
+/// A row of the table: an architecture and, for SH/MH, the output frame it was trained in;
+/// whether it has the learned-σ head (`-nll` models); whether its predictions on each of
+/// the session's IMUs are averaged (`+imus`, an evaluation mode of the same models).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Method {
     pub arch: Arch,
     /// Trained on heading-frame Δp (`-heading` models) instead of NED Δp (the paper's).
     pub heading: bool,
+    /// Trained with the log-variance head (`-nll` models, `train --nll`).
+    pub nll: bool,
+    /// Run on every IMU the test trajectory has (ANSFL: up to 4 DOTs) and average the NED Δp
+    /// of each window (`+imus`); the models are the single-IMU (`IMU_1`) ones.
+    pub fuse_imus: bool,
 }
 
 impl Method {
@@ -68,36 +78,64 @@ impl Method {
         Method {
             arch,
             heading: false,
+            nll: false,
+            fuse_imus: false,
         }
     }
-    /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`.
+    /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`, each optionally followed by
+    /// `-nll` and then `+imus` (e.g. `mh-heading-nll+imus`).
     pub fn parse(s: &str) -> Option<Self> {
         let s = s.trim().to_ascii_lowercase();
-        match s.strip_suffix("-heading") {
+        let (s, fuse_imus) = match s.strip_suffix("+imus") {
+            Some(a) => (a, true),
+            None => (s.as_str(), false),
+        };
+        let (s, nll) = match s.strip_suffix("-nll") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
+        let mut m = match s.strip_suffix("-heading") {
             Some(a) => match Arch::parse(a)? {
-                Arch::QuadNet => None,
-                arch => Some(Method {
-                    arch,
+                Arch::QuadNet => return None,
+                arch => Method {
                     heading: true,
-                }),
+                    ..Method::ned(arch)
+                },
             },
-            None => Arch::parse(&s).map(Method::ned),
-        }
+            None => Arch::parse(s).map(Method::ned)?,
+        };
+        m.nll = nll;
+        m.fuse_imus = fuse_imus;
+        Some(m)
     }
-    /// File-name form, e.g. `mh` or `mh-heading`.
+    /// File-name form, e.g. `mh`, `mh-heading` or `mh-heading-nll` (`+imus` uses the same
+    /// files).
     pub fn stem(self) -> String {
+        let mut s = self.arch.as_str().to_string();
         if self.heading {
-            format!("{}-heading", self.arch.as_str())
-        } else {
-            self.arch.as_str().to_string()
+            s += "-heading";
         }
+        if self.nll {
+            s += "-nll";
+        }
+        s
     }
     /// Table label.
     pub fn label(self) -> String {
+        let mut parts = Vec::new();
         if self.heading {
-            format!("{} (heading frame)", self.arch.label())
-        } else {
+            parts.push("heading frame");
+        }
+        if self.nll {
+            parts.push("σ head");
+        }
+        if self.fuse_imus {
+            parts.push("mean over IMUs");
+        }
+        if parts.is_empty() {
             self.arch.label().to_string()
+        } else {
+            format!("{} ({})", self.arch.label(), parts.join(", "))
         }
     }
 }
@@ -138,6 +176,8 @@ pub struct TrajResult {
     pub gt_ned_m: Vec<[f64; 3]>,
     /// Predicted NED position at the start (= GT) and at each window end.
     pub pred_ned_m: Vec<[f64; 3]>,
+    /// The model's own σ of each window's Δp, marginal per NED axis, m (empty without one).
+    pub sigma_ned_m: Vec<[f64; 3]>,
 }
 
 /// RMSE of the 3D distance between two tracks, skipping the shared start point.
@@ -157,33 +197,73 @@ pub fn evaluate_regressor(
     reg: &mut TractRegressor,
     trajs: &[Trajectory],
 ) -> Result<Vec<TrajResult>, EvalError> {
+    trajs.iter().map(|t| evaluate_imus(reg, &[t])).collect()
+}
+
+/// One trajectory recorded by several IMUs (the same flight, same samples; the first is the
+/// reference for GT): each window's NED Δp is the mean over the IMUs, its σ combined as
+/// a seed ensemble's ([`crate::nn::ensemble::combine`]: the mean own σ² plus the spread²;
+/// the spread alone for models without σ, none for one plain IMU).
+pub fn evaluate_imus(
+    reg: &mut TractRegressor,
+    imus: &[&Trajectory],
+) -> Result<TrajResult, EvalError> {
     let len = reg.meta().window;
     let kind = reg.meta().output;
-    let mut out = Vec::new();
-    for t in trajs {
-        let w = make_windows(&[t], len, len);
-        let mut p = t.pos_ned_m[0];
-        let mut gt = vec![p];
-        let mut pred = vec![p];
-        for i in 0..w.count() {
-            let raw = reg
-                .run_raw(w.input(i))
-                .map_err(|e| EvalError::Predict(t.name.clone(), e))?;
-            let d = raw_to_ned(kind, &raw, w.yaw0_rad[i]);
-            for c in 0..3 {
-                p[c] += d[c];
+    let Some(t) = imus.first() else {
+        return Err(EvalError::Predict(
+            String::new(),
+            RegressorError::Backend("no trajectory".into()),
+        ));
+    };
+    let ws: Vec<_> = imus.iter().map(|t| make_windows(&[t], len, len)).collect();
+    let mut p = t.pos_ned_m[0];
+    let mut gt = vec![p];
+    let mut pred = vec![p];
+    let mut sigma = Vec::new();
+    for i in 0..ws[0].count() {
+        let mut preds = Vec::with_capacity(imus.len());
+        for w in &ws {
+            if i >= w.count() {
+                continue;
             }
-            pred.push(p);
-            gt.push(t.pos_ned_m[w.start[i] + len]);
+            let (raw, lv) = reg
+                .run_raw_both(w.input(i))
+                .map_err(|e| EvalError::Predict(t.name.clone(), e))?;
+            let yaw = w.yaw0_rad[i];
+            let s = lv.map(|lv| {
+                let s = TractRegressor::sigma_from_log_var(kind, &lv);
+                match kind {
+                    crate::nn::OutputKind::DpNed => s,
+                    _ => stats::sigma_heading_to_ned(s, yaw),
+                }
+            });
+            preds.push(crate::engine::regressor::Prediction {
+                dp_m: raw_to_ned(kind, &raw, yaw),
+                sigma_m: s,
+            });
         }
-        out.push(TrajResult {
-            name: t.name.clone(),
-            rmse_m: rmse_3d(&gt, &pred),
-            gt_ned_m: gt,
-            pred_ned_m: pred,
-        });
+        let c = crate::nn::ensemble::combine(&preds)
+            .ok_or_else(|| EvalError::Predict(t.name.clone(), RegressorError::NonFinite))?;
+        for k in 0..3 {
+            p[k] += c.dp_m[k];
+        }
+        if let Some(s) = c.sigma_m {
+            sigma.push(s);
+        }
+        pred.push(p);
+        gt.push(t.pos_ned_m[ws[0].start[i] + len]);
     }
-    Ok(out)
+    if sigma.len() != pred.len() - 1 {
+        sigma.clear();
+    }
+    Ok(TrajResult {
+        name: t.name.clone(),
+        rmse_m: rmse_3d(&gt, &pred),
+        gt_ned_m: gt,
+        pred_ned_m: pred,
+        sigma_ned_m: sigma,
+    })
 }
 
 /// Strapdown INS sampled at the same window ends as the networks.
@@ -204,6 +284,7 @@ pub fn evaluate_ins(trajs: &[Trajectory], len: usize) -> Vec<TrajResult> {
                 rmse_m: rmse_3d(&gt, &pred),
                 gt_ned_m: gt,
                 pred_ned_m: pred,
+                sigma_ned_m: Vec::new(),
             }
         })
         .collect()
@@ -214,6 +295,8 @@ pub fn evaluate_ins(trajs: &[Trajectory], len: usize) -> Vec<TrajResult> {
 pub struct EvalArgs {
     pub datasets: Vec<DatasetId>,
     pub archs: Vec<Method>,
+    /// Seeds 0..seeds are used where their model files exist (seed 0 must); each row says
+    /// how many it has.
     pub seeds: u64,
     /// Folder holding `<dataset>-<arch>-s<seed>.onnx` and `split.toml`.
     pub models_dir: PathBuf,
@@ -236,6 +319,11 @@ pub struct Row {
     pub std_m: f64,
     /// Per test trajectory, mean over seeds.
     pub per_traj_m: Vec<(String, f64)>,
+    /// Per test trajectory, one RMSE per seed (`[trajectory][seed]`).
+    pub per_traj_seed_m: Vec<Vec<f64>>,
+    /// Calibration of the models' own σ, pooled over seeds and test trajectories (`None`
+    /// when the models have none).
+    pub calibration: Option<stats::Calibration>,
 }
 
 /// What [`eval`] produced.
@@ -251,18 +339,52 @@ pub fn model_path(dir: &Path, ds: DatasetId, method: Method, seed: u64) -> PathB
     dir.join(format!("{}-{}-s{seed}.onnx", ds.as_str(), method.stem()))
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
+/// The seeds of `0..max` whose model file exists; seed 0 is always listed (so that a
+/// missing model is reported by the loader).
+pub fn seeds_present(dir: &Path, ds: DatasetId, method: Method, max: u64) -> Vec<u64> {
+    (0..max.max(1))
+        .filter(|&s| s == 0 || model_path(dir, ds, method, s).is_file())
+        .collect()
+}
+
+/// Loads `names` with each IMU the trajectory has (`IMU_1` first; ANSFL `IMU_2..4` when the
+/// file exists; the Crazyflie has one IMU).
+fn load_all_imus(
+    data_root: &Path,
+    ds: DatasetId,
+    split: &crate::dataset::split::Split,
+    names: &[String],
+) -> Result<Vec<Vec<Trajectory>>, EvalError> {
+    let mut out = Vec::new();
+    for n in names {
+        let mut v = load_trajectories(
+            data_root,
+            ds,
+            split,
+            std::slice::from_ref(n),
+            ImuIndex::default(),
+        )?;
+        if matches!(ds, DatasetId::D2 | DatasetId::D3) {
+            for k in 2..=4u8 {
+                let imu = ImuIndex(k);
+                let f = data_root
+                    .join(&split.root)
+                    .join(n)
+                    .join(format!("{}.csv", imu.file_stem()));
+                if f.is_file() {
+                    v.extend(load_trajectories(
+                        data_root,
+                        ds,
+                        split,
+                        std::slice::from_ref(n),
+                        imu,
+                    )?);
+                }
+            }
+        }
+        out.push(v);
     }
-    let m = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
-    (m, var.sqrt())
+    Ok(out)
 }
 
 /// Evaluates the committed models (tract on the ONNX files) and writes table and plots.
@@ -283,22 +405,44 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
             .cloned()
             .collect();
         let test = load_trajectories(&args.data_root, ds, split, &names, ImuIndex::default())?;
+        let all_imus = if args.archs.iter().any(|m| m.fuse_imus) {
+            load_all_imus(&args.data_root, ds, split, &names)?
+        } else {
+            Vec::new()
+        };
         let mut tracks: Vec<(String, Vec<TrajResult>)> = Vec::new();
         for &arch in &args.archs {
+            let seeds = seeds_present(&args.models_dir, ds, arch, args.seeds);
             let mut per_seed = Vec::new();
-            let mut per_traj = vec![0.0; test.len()];
-            for seed in 0..args.seeds {
+            let mut per_traj_seed = vec![Vec::new(); test.len()];
+            let mut calib: Option<stats::Calibration> = None;
+            for &seed in &seeds {
                 let mut reg = TractRegressor::load(&model_path(&args.models_dir, ds, arch, seed))?;
-                let res = evaluate_regressor(&mut reg, &test)?;
-                for (a, r) in per_traj.iter_mut().zip(&res) {
-                    *a += r.rmse_m / args.seeds as f64;
+                let res = if arch.fuse_imus {
+                    all_imus
+                        .iter()
+                        .map(|v| evaluate_imus(&mut reg, &v.iter().collect::<Vec<_>>()))
+                        .collect::<Result<Vec<_>, _>>()?
+                } else {
+                    evaluate_regressor(&mut reg, &test)?
+                };
+                for (a, r) in per_traj_seed.iter_mut().zip(&res) {
+                    a.push(r.rmse_m);
+                    if !r.sigma_ned_m.is_empty() {
+                        calib.get_or_insert_with(Default::default).add(
+                            &r.gt_ned_m,
+                            &r.pred_ned_m,
+                            &r.sigma_ned_m,
+                        );
+                    }
                 }
                 per_seed.push(res.iter().map(|r| r.rmse_m).sum::<f64>() / res.len().max(1) as f64);
                 if seed == 0 {
                     tracks.push((arch.label(), res));
                 }
             }
-            let (mean_m, std_m) = mean_std(&per_seed);
+            let (mean_m, std_m) = stats::mean_std(&per_seed);
+            let per_traj: Vec<f64> = per_traj_seed.iter().map(|v| stats::mean_std(v).0).collect();
             rows.push(Row {
                 dataset: ds,
                 arch: Some(arch),
@@ -306,6 +450,8 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
                 mean_m,
                 std_m,
                 per_traj_m: names.iter().cloned().zip(per_traj).collect(),
+                per_traj_seed_m: per_traj_seed,
+                calibration: calib,
             });
         }
         let ins = evaluate_ins(&test, split.window);
@@ -317,7 +463,9 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
             rmse_per_seed_m: vec![m],
             mean_m: m,
             std_m: 0.0,
+            per_traj_seed_m: r.iter().map(|v| vec![*v]).collect(),
             per_traj_m: names.iter().cloned().zip(r).collect(),
+            calibration: None,
         });
         for (k, name) in names.iter().enumerate() {
             let gt = tracks
@@ -345,7 +493,7 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
             files.push(file);
         }
     }
-    let markdown = markdown_table(&rows, args.seeds);
+    let markdown = markdown_table(&rows);
     let md = args.out_dir.join("results.md");
     std::fs::write(&md, &markdown).map_err(|e| EvalError::Output {
         path: md.clone(),
@@ -359,42 +507,58 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
     })
 }
 
-/// The table in the paper's form, plus seeds and per-trajectory detail.
-pub fn markdown_table(rows: &[Row], seeds: u64) -> String {
-    let mut s = format!(
-        "| Dataset | Method | RMSE [m], mean ± std over {seeds} seeds | Improvement over QuadNet [%] | per seed [m] |\n|---|---|---|---|---|\n"
+fn join_f(v: &[f64], prec: usize) -> String {
+    v.iter()
+        .map(|x| format!("{x:.prec$}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The table in the paper's form (mean ± sample std over the seeds each row has, min–max),
+/// per-trajectory detail, the paired comparisons, and the calibration of learned σ.
+pub fn markdown_table(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "| Dataset | Method | seeds | RMSE [m], mean ± std over seeds | min – max [m] | Improvement over QuadNet [%] | per seed [m] |\n|---|---|---|---|---|---|---|\n",
     );
+    let baseline = |ds: DatasetId| {
+        rows.iter()
+            .find(|b| b.dataset == ds && b.arch == Some(Method::ned(Arch::QuadNet)))
+    };
     for r in rows {
-        let base = rows
-            .iter()
-            .find(|b| b.dataset == r.dataset && b.arch == Some(Method::ned(Arch::QuadNet)))
-            .map(|b| b.mean_m);
+        let base = baseline(r.dataset).map(|b| b.mean_m);
         let imp = match (r.arch, base) {
-            (Some(m), Some(b)) if m.arch != Arch::QuadNet && b > 0.0 => {
+            (Some(m), Some(b)) if m != Method::ned(Arch::QuadNet) && b > 0.0 => {
                 format!("{:.1}", 100.0 * (b - r.mean_m) / b)
             }
             _ => "–".to_string(),
         };
-        let (label, rmse, seeds_s) = match r.arch {
-            Some(a) => (
-                a.label(),
-                format!("{:.2} ± {:.2}", r.mean_m, r.std_m),
-                r.rmse_per_seed_m
+        let row = match r.arch {
+            Some(a) => {
+                let lo = r
+                    .rmse_per_seed_m
                     .iter()
-                    .map(|v| format!("{v:.2}"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            ),
-            None => (
-                "Strapdown INS (context)".to_string(),
-                format!("{:.1}", r.mean_m),
-                "deterministic".to_string(),
+                    .copied()
+                    .fold(f64::INFINITY, f64::min);
+                let hi = r
+                    .rmse_per_seed_m
+                    .iter()
+                    .copied()
+                    .fold(f64::NEG_INFINITY, f64::max);
+                format!(
+                    "{} | {} | {:.2} ± {:.2} | {lo:.2} – {hi:.2} | {imp} | {}",
+                    a.label(),
+                    r.rmse_per_seed_m.len(),
+                    r.mean_m,
+                    r.std_m,
+                    join_f(&r.rmse_per_seed_m, 2)
+                )
+            }
+            None => format!(
+                "Strapdown INS (context) | – | {:.1} | – | {imp} | deterministic",
+                r.mean_m
             ),
         };
-        s += &format!(
-            "| {} | {label} | {rmse} | {imp} | {seeds_s} |\n",
-            r.dataset.as_str().to_uppercase()
-        );
+        s += &format!("| {} | {row} |\n", r.dataset.as_str().to_uppercase());
     }
     let mut out = String::new();
     for ds in DatasetId::ALL {
@@ -412,18 +576,144 @@ pub fn markdown_table(rows: &[Row], seeds: u64) -> String {
             "---|".repeat(first.per_traj_m.len())
         );
         for r in dr {
+            let cells: Vec<String> = r
+                .per_traj_seed_m
+                .iter()
+                .map(|v| {
+                    let (m, sd) = stats::mean_std(v);
+                    if r.arch.is_some() && v.len() > 1 {
+                        format!("{m:.2} ± {sd:.2}")
+                    } else {
+                        format!("{m:.2}")
+                    }
+                })
+                .collect();
             out += &format!(
                 "| {} | {} |\n",
                 r.arch.map_or("Strapdown INS".to_string(), |a| a.label()),
-                r.per_traj_m
-                    .iter()
-                    .map(|(_, v)| format!("{v:.2}"))
-                    .collect::<Vec<_>>()
-                    .join(" | ")
+                cells.join(" | ")
             );
         }
     }
-    s + "\nPer test trajectory (mean over seeds), RMSE [m]:\n" + &out
+    s + "\nPer test trajectory, RMSE [m], mean ± std over seeds:\n"
+        + &out
+        + &paired_table(rows)
+        + &calibration_table(rows)
+}
+
+/// The pairs compared: every method against QuadNet, and every method against the one
+/// listed before it.
+fn pairs(dr: &[&Row]) -> Vec<(usize, usize)> {
+    let nets: Vec<usize> = (0..dr.len()).filter(|&i| dr[i].arch.is_some()).collect();
+    let base = nets
+        .iter()
+        .copied()
+        .find(|&i| dr[i].arch == Some(Method::ned(Arch::QuadNet)));
+    let mut v = Vec::new();
+    for (k, &i) in nets.iter().enumerate() {
+        if let Some(b) = base.filter(|&b| b != i) {
+            v.push((i, b));
+        }
+        if k > 0 {
+            let j = nets[k - 1];
+            if Some(j) != base && !v.contains(&(i, j)) {
+                v.push((i, j));
+            }
+        }
+    }
+    v
+}
+
+/// Paired comparison: per pair the difference of the mean RMSE with its standard error from
+/// the seed spreads, and per test trajectory the difference of the seed means.
+fn paired_table(rows: &[Row]) -> String {
+    let mut s = String::from(
+        "\nPaired comparison (A − B; negative: A better). SE from the seed spreads,          √(s_A²/n_A + s_B²/n_B); \"exceeds\" when |Δ| > 2 SE. Per trajectory: Δ of the          seed means, * where it exceeds 2 SE of that trajectory's seeds.\n\n\
+         | Dataset | A | B | Δ RMSE [m] | SE [m] | exceeds the seed spread | per trajectory Δ [m] | A better on |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
+    let mut any = false;
+    for ds in DatasetId::ALL {
+        let dr: Vec<&Row> = rows.iter().filter(|r| r.dataset == ds).collect();
+        for (i, j) in pairs(&dr) {
+            let (a, b) = (dr[i], dr[j]);
+            let (Some(ma), Some(mb)) = (a.arch, b.arch) else {
+                continue;
+            };
+            any = true;
+            let d = stats::Diff::of(&a.rmse_per_seed_m, &b.rmse_per_seed_m);
+            let per: Vec<stats::Diff> = a
+                .per_traj_seed_m
+                .iter()
+                .zip(&b.per_traj_seed_m)
+                .map(|(x, y)| stats::Diff::of(x, y))
+                .collect();
+            let cells: Vec<String> = per
+                .iter()
+                .map(|d| {
+                    format!(
+                        "{:+.2}{}",
+                        d.delta_m,
+                        if d.exceeds_spread() { "*" } else { "" }
+                    )
+                })
+                .collect();
+            let better = per.iter().filter(|d| d.delta_m < 0.0).count();
+            let sig = per
+                .iter()
+                .filter(|d| d.delta_m < 0.0 && d.exceeds_spread())
+                .count();
+            let worse_sig = per
+                .iter()
+                .filter(|d| d.delta_m > 0.0 && d.exceeds_spread())
+                .count();
+            s += &format!(
+                "| {} | {} | {} | {:+.2} | {:.2} | {} | {} | {better} of {} ({sig} beyond, {worse_sig} worse beyond 2 SE) |\n",
+                ds.as_str().to_uppercase(),
+                ma.label(),
+                mb.label(),
+                d.delta_m,
+                d.se_m,
+                if d.exceeds_spread() { "yes" } else { "no" },
+                cells.join(", "),
+                per.len()
+            );
+        }
+    }
+    if any {
+        s
+    } else {
+        String::new()
+    }
+}
+
+/// Calibration of the rows whose models predict their own σ.
+fn calibration_table(rows: &[Row]) -> String {
+    let cal: Vec<(&Row, &stats::Calibration)> = rows
+        .iter()
+        .filter_map(|r| r.calibration.as_ref().map(|c| (r, c)))
+        .collect();
+    if cal.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "\nCalibration of the predicted σ (per NED axis, pooled over seeds and test          trajectories; Gaussian: 68.3 % within 1σ, 95.4 % within 2σ). Per window: the          window's Δp error against its σ. Over the trajectory: the position error at each          window end against √Σσ² of the windows so far (independent windows assumed).\n\n\
+         | Dataset | Method | seeds | windows × axes | per window within 1σ / 2σ [%] | over the trajectory within 1σ / 2σ [%] | mean σ / RMS error per window [m] |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    for (r, c) in cal {
+        let (w1, w2) = c.window_pct();
+        let (t1, t2) = c.track_pct();
+        let (ms, rms) = c.mean_sigma_and_rms_m();
+        s += &format!(
+            "| {} | {} | {} | {} | {w1:.1} / {w2:.1} | {t1:.1} / {t2:.1} | {ms:.3} / {rms:.3} |\n",
+            r.dataset.as_str().to_uppercase(),
+            r.arch.map_or(String::new(), |a| a.label()),
+            r.rmse_per_seed_m.len(),
+            c.windows
+        );
+    }
+    s
 }
 
 #[cfg(test)]
@@ -447,21 +737,64 @@ mod tests {
             mean_m: m,
             std_m: 0.0,
             per_traj_m: vec![("a".into(), m)],
+            per_traj_seed_m: vec![vec![m]],
+            calibration: None,
         };
         let rows = vec![
             row(Some(Method::ned(Arch::QuadNet)), 20.0),
             row(Some(Method::ned(Arch::Mh)), 15.0),
             row(None, 900.0),
         ];
-        let t = markdown_table(&rows, 1);
+        let t = markdown_table(&rows);
         assert!(
-            t.contains("| D3 | MH-QuadPosNet | 15.00 ± 0.00 | 25.0 |"),
+            t.contains("| D3 | MH-QuadPosNet | 1 | 15.00 ± 0.00 | 15.00 – 15.00 | 25.0 |"),
             "{t}"
         );
         assert!(
-            t.contains("| D3 | Strapdown INS (context) | 900.0 | – |"),
+            t.contains("| D3 | Strapdown INS (context) | – | 900.0 | – | – |"),
             "{t}"
         );
+        // one seed each: a difference, but no spread to judge it by
+        assert!(
+            t.contains("| D3 | MH-QuadPosNet | QuadNet (baseline) | -5.00 | 0.00 | no | -5.00 | 1 of 1 (0 beyond, 0 worse beyond 2 SE) |"),
+            "{t}"
+        );
+        assert!(!t.contains("Calibration"), "{t}");
+    }
+
+    #[test]
+    fn paired_comparison_says_when_a_difference_exceeds_the_seed_spread() {
+        let row = |arch: Method, seeds: Vec<f64>, traj: Vec<Vec<f64>>| {
+            let (m, sd) = stats::mean_std(&seeds);
+            Row {
+                dataset: DatasetId::D2,
+                arch: Some(arch),
+                rmse_per_seed_m: seeds,
+                mean_m: m,
+                std_m: sd,
+                per_traj_m: vec![("a".into(), 0.0), ("b".into(), 0.0)],
+                per_traj_seed_m: traj,
+                calibration: Some(stats::Calibration::default()),
+            }
+        };
+        let rows = vec![
+            row(
+                Method::ned(Arch::QuadNet),
+                vec![20.0, 21.0, 22.0],
+                vec![vec![20.0, 21.0, 22.0], vec![20.0, 21.0, 22.0]],
+            ),
+            row(
+                Method::ned(Arch::Mh),
+                vec![10.0, 11.0, 12.0],
+                vec![vec![10.0, 11.0, 12.0], vec![15.0, 25.0, 35.0]],
+            ),
+        ];
+        let t = markdown_table(&rows);
+        assert!(
+            t.contains("| D2 | MH-QuadPosNet | QuadNet (baseline) | -10.00 | 0.82 | yes | -10.00*, +4.00 | 1 of 2 (1 beyond, 0 worse beyond 2 SE) |"),
+            "{t}"
+        );
+        assert!(t.contains("Calibration"), "{t}");
     }
 
     #[test]
@@ -469,6 +802,14 @@ mod tests {
         let m = Method::parse("mh-heading").unwrap();
         assert_eq!(m.stem(), "mh-heading");
         assert!(Method::parse("quadnet-heading").is_none());
+        let f = Method::parse("mh-heading-nll+imus").unwrap();
+        assert!(f.heading && f.nll && f.fuse_imus);
+        assert_eq!(f.stem(), "mh-heading-nll");
+        assert_eq!(
+            f.label(),
+            "MH-QuadPosNet (heading frame, σ head, mean over IMUs)"
+        );
+        assert_eq!(Method::parse("quadnet+imus").unwrap().stem(), "quadnet");
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
     }

@@ -106,6 +106,13 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
     ));
     let mut reg = TractRegressor::load_with_meta(onnx, meta.clone())?;
     lines.push("tract: loaded and optimised at batch 1; IO matches the sidecar".to_string());
+    lines.push(match meta.outputs.get(1) {
+        Some(o) => format!(
+            "uncertainty: log-variance output {:?} {:?} present: predictions carry the model's own σ",
+            o.name, o.channels
+        ),
+        None => "uncertainty: no log-variance output (optional): predictions carry no σ".into(),
+    });
     let n = meta.window;
     let hover = ImuWindow {
         acc_frd_mps2: vec![[0.0, 0.0, -9.81]; n],
@@ -134,7 +141,7 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
     let mut hover_speed_mps = 0.0;
     for (label, w) in [("hover", &hover), ("moving", &moving)] {
         let x = super::tract::window_to_channels(w);
-        let raw = reg.run_raw(&x).map_err(|e| ModelError::Tract {
+        let (raw, log_var) = reg.run_raw_both(&x).map_err(|e| ModelError::Tract {
             path: onnx.to_path_buf(),
             msg: format!("{label} window: {e}"),
         })?;
@@ -147,6 +154,12 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
             p.dp_m,
             reg.output_frame()
         ));
+        if let (Some(lv), Some(s)) = (&log_var, p.sigma_m) {
+            lines.push(format!(
+                "{label} window: log-variance {lv:?} → σ {:?} m",
+                s.map(|v| (v * 1000.0).round() / 1000.0)
+            ));
+        }
         if label == "hover" {
             let window_s = n as f64 / meta.rate_hz;
             hover_speed_mps = p.dp_m[0].hypot(p.dp_m[1]) / window_s;

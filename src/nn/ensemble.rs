@@ -1,6 +1,8 @@
 //! A seed ensemble behind the engine's regressor seam: several models of one contract (same
 //! window, rate, frame and IMU) run on every window; the answer is their mean, and their
-//! spread is the prediction's own σ (issue 12 item 3).
+//! spread is the prediction's own σ (issue 12 item 3). Members with a learned σ (the optional
+//! log-variance output) add it: σ² = mean of the members' σ² + spread² (the law of total
+//! variance over an equally weighted mixture).
 //!
 //! Members are loaded and checked like any model; they must agree on everything the engine
 //! relies on, else loading fails naming the member that differs.
@@ -102,6 +104,26 @@ pub fn mean_and_spread(dps: &[[f64; 3]]) -> Option<([f64; 3], [f64; 3])> {
     Some((mean, sd))
 }
 
+/// The combined prediction of several members (or of one model on several IMUs): the mean
+/// Δp, and σ² = mean of the members' own σ² (when every member has one) + their spread².
+/// A single member without its own σ gives none.
+pub fn combine(preds: &[Prediction]) -> Option<Prediction> {
+    let dps: Vec<[f64; 3]> = preds.iter().map(|p| p.dp_m).collect();
+    let (mean, sd) = mean_and_spread(&dps)?;
+    let own: Option<Vec<[f64; 3]>> = preds.iter().map(|p| p.sigma_m).collect();
+    let n = preds.len() as f64;
+    let sigma_m = match own {
+        Some(s) => Some(std::array::from_fn(|k| {
+            (s.iter().map(|v| v[k] * v[k]).sum::<f64>() / n + sd[k] * sd[k]).sqrt()
+        })),
+        None => (preds.len() > 1).then_some(sd),
+    };
+    Some(Prediction {
+        dp_m: mean,
+        sigma_m,
+    })
+}
+
 impl Regressor for Ensemble {
     fn spec(&self) -> WindowSpec {
         self.members[0].spec()
@@ -112,18 +134,20 @@ impl Regressor for Ensemble {
     }
 
     fn predict(&mut self, window: &ImuWindow) -> Result<Prediction, RegressorError> {
-        let mut dps = Vec::with_capacity(self.members.len());
+        let mut preds = Vec::with_capacity(self.members.len());
         for m in &mut self.members {
-            dps.push(m.predict(window)?.dp_m);
+            preds.push(m.predict(window)?);
         }
-        let (mean, sd) = mean_and_spread(&dps).ok_or(RegressorError::NonFinite)?;
-        if !mean.iter().chain(&sd).all(|v| v.is_finite()) {
+        let p = combine(&preds).ok_or(RegressorError::NonFinite)?;
+        if !p
+            .dp_m
+            .iter()
+            .chain(p.sigma_m.iter().flatten())
+            .all(|v| v.is_finite())
+        {
             return Err(RegressorError::NonFinite);
         }
-        Ok(Prediction {
-            dp_m: mean,
-            sigma_m: (dps.len() > 1).then_some(sd),
-        })
+        Ok(p)
     }
 
     fn trained_on(&self) -> Option<TrainedOn> {
@@ -147,5 +171,27 @@ mod tests {
         assert!((s[1] - 2.0f64.sqrt()).abs() < 1e-12);
         assert_eq!(s[2], 0.0);
         assert!(mean_and_spread(&[]).is_none());
+    }
+
+    #[test]
+    fn combine_adds_own_sigma_to_the_spread_only_when_every_member_has_one() {
+        let p = |x: f64, s: Option<f64>| Prediction {
+            dp_m: [x, 0.0, 0.0],
+            sigma_m: s.map(|s| [s; 3]),
+        };
+        // spread 1 (population), own σ 3 and 3 → sqrt(9 + 1)
+        let c = combine(&[p(1.0, Some(3.0)), p(3.0, Some(3.0))]).unwrap();
+        assert_eq!(c.dp_m[0], 2.0);
+        assert!((c.sigma_m.unwrap()[0] - 10f64.sqrt()).abs() < 1e-12);
+        assert!((c.sigma_m.unwrap()[1] - 3.0).abs() < 1e-12);
+        // one member without its own σ: the spread only
+        let c = combine(&[p(1.0, Some(3.0)), p(3.0, None)]).unwrap();
+        assert!((c.sigma_m.unwrap()[0] - 1.0).abs() < 1e-12);
+        // a single plain model: no σ; a single model with its own: that σ
+        assert_eq!(combine(&[p(1.0, None)]).unwrap().sigma_m, None);
+        assert_eq!(
+            combine(&[p(1.0, Some(2.0))]).unwrap().sigma_m,
+            Some([2.0; 3])
+        );
     }
 }

@@ -65,6 +65,14 @@ impl OutputKind {
         };
         v.iter().map(|s| s.to_string()).collect()
     }
+    /// Component names of the optional second output, the log-variance of each component
+    /// (natural log of m²): `log_var_` + the component name + `2`, e.g. `log_var_dn_m2`.
+    pub fn log_var_components(self) -> Vec<String> {
+        self.components()
+            .iter()
+            .map(|c| format!("log_var_{c}2"))
+            .collect()
+    }
     /// Parses `ned`, `heading`, `dist_down`.
     pub fn parse(s: &str) -> Option<Self> {
         match s {
@@ -110,6 +118,13 @@ pub struct TrainingInfo {
     pub params: usize,
     pub threads: usize,
     pub backend: String,
+    /// Trained with the log-variance head (Gaussian NLL), exported as the second output.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub nll: bool,
+    /// ln m² added per component to the head's bias so that the validation windows' mean
+    /// normalised squared error is 1 (post-hoc calibration on validation, never on test).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub log_var_val_offset: Vec<f64>,
 }
 
 /// Test-set metrics measured after export, with tract on the ONNX file (informative).
@@ -152,7 +167,8 @@ pub struct ModelMeta {
     pub output: OutputKind,
     /// ONNX inputs, in graph order.
     pub inputs: Vec<TensorSpec>,
-    /// ONNX outputs (exactly one).
+    /// ONNX outputs: the output, then optionally its log-variance (same shape, components
+    /// [`OutputKind::log_var_components`]).
     pub outputs: Vec<TensorSpec>,
     #[serde(default)]
     pub seed: u64,
@@ -336,20 +352,38 @@ impl ModelMeta {
                 ));
             }
         }
-        if self.outputs.len() != 1 {
-            return Err(format!("{} outputs, expected 1", self.outputs.len()));
-        }
-        let o = &self.outputs[0];
-        if o.shape != [1, self.output.dim()] {
+        if !(1..=2).contains(&self.outputs.len()) {
             return Err(format!(
-                "output {}: shape {:?}, expected [1, {}] for {:?}",
-                o.name,
-                o.shape,
-                self.output.dim(),
-                self.output
+                "{} outputs, expected 1 (the output) or 2 (the output and its log-variance)",
+                self.outputs.len()
             ));
         }
+        for o in &self.outputs {
+            if o.shape != [1, self.output.dim()] {
+                return Err(format!(
+                    "output {}: shape {:?}, expected [1, {}] for {:?}",
+                    o.name,
+                    o.shape,
+                    self.output.dim(),
+                    self.output
+                ));
+            }
+        }
+        if let Some(o) = self.outputs.get(1) {
+            let want = self.output.log_var_components();
+            if o.channels != want {
+                return Err(format!(
+                    "output 2 ({}): components {:?}, expected the log-variances {want:?}",
+                    o.name, o.channels
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The model has the optional log-variance output.
+    pub fn has_log_var(&self) -> bool {
+        self.outputs.len() == 2
     }
 }
 

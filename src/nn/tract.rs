@@ -120,17 +120,30 @@ pub fn check_io_against_meta(proto: &pb::ModelProto, meta: &ModelMeta) -> Result
         }
         check_dims(&format!("input {name:?}"), dims, &spec.shape)?;
     }
-    if outs.len() != 1 {
-        return Err(format!("ONNX has {} outputs, expected 1", outs.len()));
-    }
-    let (name, dims) = &outs[0];
-    if *name != meta.outputs[0].name {
+    if outs.len() != meta.outputs.len() {
         return Err(format!(
-            "output is named {name:?} in ONNX, {:?} in metadata",
-            meta.outputs[0].name
+            "ONNX has {} outputs {:?}, metadata declares {} {:?}",
+            outs.len(),
+            outs.iter().map(|o| &o.0).collect::<Vec<_>>(),
+            meta.outputs.len(),
+            meta.outputs.iter().map(|o| &o.name).collect::<Vec<_>>()
         ));
     }
-    check_dims(&format!("output {name:?}"), dims, &meta.outputs[0].shape)
+    for (k, ((name, dims), spec)) in outs.iter().zip(&meta.outputs).enumerate() {
+        if *name != spec.name {
+            let what = if k == 0 {
+                "output"
+            } else {
+                "log-variance output"
+            };
+            return Err(format!(
+                "{what} is named {name:?} in ONNX, {:?} in metadata",
+                spec.name
+            ));
+        }
+        check_dims(&format!("output {name:?}"), dims, &spec.shape)?;
+    }
+    Ok(())
 }
 
 fn check_dims(what: &str, dims: &[Option<i64>], want: &[usize]) -> Result<(), String> {
@@ -319,25 +332,31 @@ impl TractRegressor {
         let typed = knobs
             .enter(|| typed.into_optimized())
             .map_err(|e| tract_err(&path, e))?;
-        let out_fact = typed.output_fact(0).map_err(|e| tract_err(&path, e))?;
-        let want = &meta.outputs[0].shape;
-        match out_fact.shape.as_concrete() {
-            Some(s) if s == want.as_slice() => {}
-            other => {
+        for (k, spec) in meta.outputs.iter().enumerate() {
+            let out_fact = typed.output_fact(k).map_err(|e| tract_err(&path, e))?;
+            let want = &spec.shape;
+            match out_fact.shape.as_concrete() {
+                Some(s) if s == want.as_slice() => {}
+                other => {
+                    return Err(ModelError::Mismatch {
+                        path,
+                        msg: format!(
+                            "output {} shape at batch 1 is {:?}, metadata says {want:?}",
+                            spec.name,
+                            other.map(|s| s.to_vec())
+                        ),
+                    })
+                }
+            }
+            if out_fact.datum_type != f32::datum_type() {
                 return Err(ModelError::Mismatch {
                     path,
                     msg: format!(
-                        "output shape at batch 1 is {:?}, metadata says {want:?}",
-                        other.map(|s| s.to_vec())
+                        "output {} type {:?}, expected f32",
+                        spec.name, out_fact.datum_type
                     ),
-                })
+                });
             }
-        }
-        if out_fact.datum_type != f32::datum_type() {
-            return Err(ModelError::Mismatch {
-                path,
-                msg: format!("output type {:?}, expected f32", out_fact.datum_type),
-            });
         }
         let state = knobs
             .enter(|| typed.into_runnable()?.spawn())
@@ -371,6 +390,16 @@ impl TractRegressor {
     /// Runs the network on one window in the canonical layout (6 × len, channel-major, SI,
     /// body FRD, not normalised) and returns the raw output components.
     pub fn run_raw(&mut self, x_6xlen: &[f32]) -> Result<Vec<f32>, RegressorError> {
+        Ok(self.run_raw_both(x_6xlen)?.0)
+    }
+
+    /// [`Self::run_raw`], and the raw log-variance components (ln m²) when the model has
+    /// the optional second output.
+    #[allow(clippy::type_complexity)]
+    pub fn run_raw_both(
+        &mut self,
+        x_6xlen: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), RegressorError> {
         let len = self.meta.window;
         if x_6xlen.len() != 6 * len {
             return Err(RegressorError::WrongLength {
@@ -405,21 +434,40 @@ impl TractRegressor {
             .state
             .run(inputs)
             .map_err(|e| RegressorError::Backend(format!("{}: {e:#}", self.path.display())))?;
-        let v: Vec<f32> = out[0]
-            .try_as_plain_ram()
-            .and_then(|p| Ok(p.as_slice::<f32>()?.to_vec()))
-            .map_err(backend)?;
-        if v.len() != self.meta.output.dim() {
-            return Err(RegressorError::Backend(format!(
-                "output has {} values, expected {}",
-                v.len(),
-                self.meta.output.dim()
-            )));
+        let mut vs = Vec::with_capacity(out.len());
+        for o in out.iter().take(self.meta.outputs.len()) {
+            let v: Vec<f32> = o
+                .try_as_plain_ram()
+                .and_then(|p| Ok(p.as_slice::<f32>()?.to_vec()))
+                .map_err(backend)?;
+            if v.len() != self.meta.output.dim() {
+                return Err(RegressorError::Backend(format!(
+                    "output has {} values, expected {}",
+                    v.len(),
+                    self.meta.output.dim()
+                )));
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(RegressorError::NonFinite);
+            }
+            vs.push(v);
         }
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(RegressorError::NonFinite);
+        let lv = (vs.len() == 2).then(|| vs.swap_remove(1));
+        let v = vs
+            .into_iter()
+            .next()
+            .ok_or_else(|| RegressorError::Backend("the model returned no output".to_string()))?;
+        Ok((v, lv))
+    }
+
+    /// One-sigma per component (m) from raw log-variances (ln m²), in the prediction's layout
+    /// (QuadNet's (distance, down) → [distance, 0, down]); log-variances are clamped to ±30.
+    pub fn sigma_from_log_var(kind: OutputKind, log_var: &[f32]) -> [f64; 3] {
+        let s = |k: usize| (0.5 * f64::from(log_var[k]).clamp(-30.0, 30.0)).exp();
+        match kind {
+            OutputKind::DpNed | OutputKind::DpHeading => [s(0), s(1), s(2)],
+            OutputKind::DistDown => [s(0), 0.0, s(1)],
         }
-        Ok(v)
     }
 
     /// Maps raw output components to a prediction in [`Regressor::output_frame`].
@@ -510,9 +558,14 @@ impl Regressor for TractRegressor {
         }
         let mut x = std::mem::take(&mut self.channels);
         window_to_channels_into(window, &mut x);
-        let raw = self.run_raw(&x);
+        let raw = self.run_raw_both(&x);
         self.channels = x;
-        Ok(Self::to_prediction(self.meta.output, &raw?))
+        let (raw, lv) = raw?;
+        let mut p = Self::to_prediction(self.meta.output, &raw);
+        // the optional second output: the model's own σ, which the engine adds to the
+        // window's σ (`engine::nav`, the same path as a seed ensemble's spread)
+        p.sigma_m = lv.map(|lv| Self::sigma_from_log_var(self.meta.output, &lv));
+        Ok(p)
     }
 
     fn input_stats(&self) -> Option<crate::engine::ood::InputStats> {

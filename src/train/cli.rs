@@ -67,6 +67,10 @@ pub struct TrainCli {
     /// label − model velocity, and subtracts it). 0 = labels as logged.
     #[arg(long, default_value_t = 0)]
     pub debias_passes: usize,
+    /// Learned uncertainty: add a log-variance head (Gaussian NLL on the detached residual),
+    /// recalibrated on the validation windows and exported as the optional second ONNX output.
+    #[arg(long)]
+    pub nll: bool,
 }
 
 impl TrainCli {
@@ -93,6 +97,7 @@ impl TrainCli {
                 lr: self.lr,
                 progress: !self.quiet,
                 fit_stride: self.fit_stride,
+                nll: self.nll,
             },
         })
     }
@@ -148,6 +153,7 @@ impl TrainCli {
             lr: self.lr,
             progress: !self.quiet,
             fit_stride: self.fit_stride,
+            nll: self.nll,
         };
         let mut label_wind = Vec::new();
         let mut cum = vec![[0.0f64; 2]; fit.len()];

@@ -70,6 +70,10 @@ pub struct Hyper {
     /// Stride between training windows, samples (None: the model's own stride). A smaller
     /// stride gives more, overlapping training windows; the model still runs at its stride.
     pub fit_stride: Option<usize>,
+    /// Add the log-variance head (Gaussian NLL on detached features and mean, so the Δp fit
+    /// is the MSE fit), recalibrate it on the validation windows, and export it as the
+    /// optional second ONNX output.
+    pub nll: bool,
 }
 
 impl Default for Hyper {
@@ -81,6 +85,7 @@ impl Default for Hyper {
             lr: 1e-3,
             progress: true,
             fit_stride: None,
+            nll: false,
         }
     }
 }
@@ -236,6 +241,49 @@ impl Data {
     }
 }
 
+/// Log-variances are clamped to ±this in the NLL loss (ln m²; e^±12 spans 2.5 mm to 400 m σ).
+pub const LOG_VAR_CLAMP: f64 = 12.0;
+
+/// Per-component scale of the log-variance head on `d`: `ln mean(e² / σ²)`. Added to the
+/// head's bias it makes the mean normalised squared error 1 on these windows.
+fn log_var_offset<M: PosNet>(model: &M, d: &Data, device: &Device) -> Vec<f64> {
+    let idx: Vec<usize> = (0..d.count).collect();
+    let mut sum = vec![0f64; d.dim];
+    for chunk in idx.chunks(256) {
+        let (x, y) = d.batch(chunk, device);
+        let (mu, lv) = model.forward6_both(x, false);
+        let Some(lv) = lv else {
+            return vec![0.0; d.dim];
+        };
+        let z = (mu - y).powi_scalar(2) * lv.clamp(-LOG_VAR_CLAMP, LOG_VAR_CLAMP).neg().exp();
+        let v = z
+            .sum_dim(0)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap_or_default();
+        for (s, x) in sum.iter_mut().zip(v) {
+            *s += x as f64;
+        }
+    }
+    sum.iter()
+        .map(|s| (s / d.count.max(1) as f64).max(1e-12).ln())
+        .collect()
+}
+
+/// Adds `offset` (per component, ln m²) to the log-variance head's bias.
+fn shift_log_var<M: PosNet>(model: &mut M, offset: &[f64], device: &Device) {
+    if let Some(l) = model.fc_mut().log_var.as_mut() {
+        let add = Tensor::<1>::from_data(
+            TensorData::new(
+                offset.iter().map(|v| *v as f32).collect::<Vec<_>>(),
+                [offset.len()],
+            ),
+            device,
+        );
+        l.bias = l.bias.take().map(|b| b.map(|t| t + add));
+    }
+}
+
 fn mse<M: PosNet>(model: &M, d: &Data, device: &Device) -> f64 {
     let idx: Vec<usize> = (0..d.count).collect();
     let mut sum = 0.0;
@@ -289,7 +337,14 @@ fn fit<M: PosNet>(
         let mut run_loss = 0.0;
         for (b, chunk) in order.chunks(hyper.batch).enumerate() {
             let (x, y) = fit_d.batch(chunk, &ad);
-            let loss = (model.forward6(x) - y).powi_scalar(2).mean();
+            let (mu, lv) = model.forward6_both(x, true);
+            let mut loss = (mu.clone() - y.clone()).powi_scalar(2).mean();
+            if let Some(lv) = lv {
+                // Gaussian NLL of the (detached) residual: ½ (ln σ² + e² / σ²)
+                let lv = lv.clamp(-LOG_VAR_CLAMP, LOG_VAR_CLAMP);
+                let e2 = (mu.detach() - y).powi_scalar(2);
+                loss = loss + (lv.clone() + e2 * lv.neg().exp()).mean().mul_scalar(0.5);
+            }
             let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optim.step(hyper.lr, model, grads);
             if b % 8 == 0 || b + 1 == batches {
@@ -319,6 +374,14 @@ fn fit<M: PosNet>(
         }
     }
     pb.finish_and_clear();
+    let mut best_model = best.2;
+    let log_var_offset_v = if hyper.nll {
+        let off = log_var_offset(&best_model, val_d, &plain);
+        shift_log_var(&mut best_model, &off, &plain);
+        off
+    } else {
+        Vec::new()
+    };
     let info = TrainingInfo {
         epochs_run,
         best_epoch: best.1,
@@ -335,9 +398,11 @@ fn fit<M: PosNet>(
         params,
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         backend: "burn 0.22.1 flex (CPU)".into(),
+        nll: hyper.nll,
+        log_var_val_offset: log_var_offset_v,
     };
     Ok(Fitted {
-        model: best.2,
+        model: best_model,
         info,
     })
 }
@@ -403,19 +468,21 @@ pub fn train_on(
         })?;
     }
     // Train, export, and keep a burn forward for the parity check.
+    let nll = hyper.nll;
+    let export_err = |e| TrainError::Export(format!("{e:?}"));
     let (onnx, info, burn_fwd): (Vec<u8>, TrainingInfo, BurnForward) = match arch {
         Arch::Sh => {
-            let f = fit(
-                ShNet::new(n, output.dim(), &ad),
-                &fd,
-                &vd,
-                hyper,
-                base.seed,
-                &label,
-            )?;
-            let onnx = OnnxExporter::new()
-                .export(&f.model, one(6), |m: &ShNet, x| m.forward(x))
-                .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+            let mut net = ShNet::new(n, output.dim(), &ad);
+            if nll {
+                net.fc.add_log_var(&ad);
+            }
+            let f = fit(net, &fd, &vd, hyper, base.seed, &label)?;
+            let onnx = if nll {
+                OnnxExporter::new().export(&f.model, one(6), |m: &ShNet, x| m.forward_nll(x))
+            } else {
+                OnnxExporter::new().export(&f.model, one(6), |m: &ShNet, x| m.forward(x))
+            }
+            .map_err(export_err)?;
             let m = f.model;
             (
                 onnx.into_bytes(),
@@ -424,17 +491,20 @@ pub fn train_on(
             )
         }
         Arch::Mh => {
-            let f = fit(
-                MhNet::new(n, output.dim(), &ad),
-                &fd,
-                &vd,
-                hyper,
-                base.seed,
-                &label,
-            )?;
-            let onnx = OnnxExporter::new()
-                .export(&f.model, (one(3), one(3)), |m: &MhNet, x| m.forward_pair(x))
-                .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+            let mut net = MhNet::new(n, output.dim(), &ad);
+            if nll {
+                net.fc.add_log_var(&ad);
+            }
+            let f = fit(net, &fd, &vd, hyper, base.seed, &label)?;
+            let onnx = if nll {
+                OnnxExporter::new().export(&f.model, (one(3), one(3)), |m: &MhNet, x| {
+                    m.forward_pair_nll(x)
+                })
+            } else {
+                OnnxExporter::new()
+                    .export(&f.model, (one(3), one(3)), |m: &MhNet, x| m.forward_pair(x))
+            }
+            .map_err(export_err)?;
             let m = f.model;
             (
                 onnx.into_bytes(),
@@ -443,10 +513,17 @@ pub fn train_on(
             )
         }
         Arch::QuadNet => {
-            let f = fit(QuadNet::new(n, &ad), &fd, &vd, hyper, base.seed, &label)?;
-            let onnx = OnnxExporter::new()
-                .export(&f.model, one(6), |m: &QuadNet, x| m.forward(x))
-                .map_err(|e| TrainError::Export(format!("{e:?}")))?;
+            let mut net = QuadNet::new(n, &ad);
+            if nll {
+                net.fc.add_log_var(&ad);
+            }
+            let f = fit(net, &fd, &vd, hyper, base.seed, &label)?;
+            let onnx = if nll {
+                OnnxExporter::new().export(&f.model, one(6), |m: &QuadNet, x| m.forward_nll(x))
+            } else {
+                OnnxExporter::new().export(&f.model, one(6), |m: &QuadNet, x| m.forward(x))
+            }
+            .map_err(export_err)?;
             let m = f.model;
             (
                 onnx.into_bytes(),
@@ -483,7 +560,8 @@ pub fn train_on(
         Arch::Mh => vec![chan(0..3), chan(3..6)],
         _ => vec![chan(0..6)],
     };
-    if ins.len() != in_channels.len() || outs.len() != 1 {
+    let n_outs = if nll { 2 } else { 1 };
+    if ins.len() != in_channels.len() || outs.len() != n_outs {
         return Err(TrainError::Export(format!(
             "unexpected exported IO {ins:?} → {outs:?}"
         )));
@@ -510,11 +588,19 @@ pub fn train_on(
                 channels: ch,
             })
             .collect(),
-        outputs: vec![TensorSpec {
-            name: outs[0].0.clone(),
-            shape: vec![1, output.dim()],
-            channels: output.components(),
-        }],
+        outputs: outs
+            .iter()
+            .enumerate()
+            .map(|(k, (name, _))| TensorSpec {
+                name: name.clone(),
+                shape: vec![1, output.dim()],
+                channels: if k == 0 {
+                    output.components()
+                } else {
+                    output.log_var_components()
+                },
+            })
+            .collect(),
         seed: base.seed,
         split_file: base.split_file.clone(),
         split_sha256: base.split_sha256.clone(),
@@ -528,10 +614,18 @@ pub fn train_on(
     let mut reg = TractRegressor::load(out)?;
     let mut parity = 0f64;
     for i in (0..wv.count()).step_by((wv.count() / 16).max(1)) {
-        let t = reg
-            .run_raw(wv.input(i))
+        let (mut t, lv) = reg
+            .run_raw_both(wv.input(i))
             .map_err(|e| TrainError::Invalid(format!("tract: {e}")))?;
+        t.extend(lv.unwrap_or_default());
         let b = burn_fwd(&vd.x[i * 6 * n..(i + 1) * 6 * n]);
+        if t.len() != b.len() {
+            return Err(TrainError::Invalid(format!(
+                "tract gives {} output values, burn {}",
+                t.len(),
+                b.len()
+            )));
+        }
         for (p, q) in t.iter().zip(&b) {
             parity = parity.max((p - q).abs() as f64);
         }
@@ -555,13 +649,16 @@ pub fn train_on(
 /// A trained network's burn forward on one normalised `6 × n` window (for the parity check).
 type BurnForward = Box<dyn Fn(&[f32]) -> Vec<f32>>;
 
-/// burn forward of one normalised `6 × n` window on the plain CPU device.
+/// burn forward of one normalised `6 × n` window on the plain CPU device: the output, then
+/// the log-variance when the network has the head.
 fn burn_run<M: PosNet>(m: &M, x_norm: &[f32], n: usize) -> Vec<f32> {
     let x = Tensor::<3>::from_data(TensorData::new(x_norm.to_vec(), [1, 6, n]), &Device::flex());
-    m.forward6(x)
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap_or_default()
+    let (mu, lv) = m.forward6_both(x, false);
+    let mut v = mu.into_data().try_to_vec::<f32>().unwrap_or_default();
+    if let Some(lv) = lv {
+        v.extend(lv.into_data().try_to_vec::<f32>().unwrap_or_default());
+    }
+    v
 }
 
 /// Parameter counts of the three architectures for a window length (printed by `train`).

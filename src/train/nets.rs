@@ -86,13 +86,17 @@ impl ConvHead {
     }
 }
 
-/// Two hidden FC layers (LeakyReLU + dropout) and a linear output layer.
+/// Two hidden FC layers (LeakyReLU + dropout) and a linear output layer; optionally a second
+/// linear layer on the same hidden features that predicts the log-variance of each output
+/// (the learned-uncertainty head, trained with Gaussian NLL, see `train::fit`).
 #[derive(Module, Debug)]
 pub struct FcHead {
     pub fc1: Linear,
     pub fc2: Linear,
     pub out: Linear,
     pub dropout: Dropout,
+    /// Log-variance head (ln m²), `None` for a plain MSE network.
+    pub log_var: Option<Linear>,
 }
 
 impl FcHead {
@@ -102,12 +106,32 @@ impl FcHead {
             fc2: LinearConfig::new(FC[0], FC[1]).init(device),
             out: LinearConfig::new(FC[1], outputs).init(device),
             dropout: DropoutConfig::new(DROPOUT).init(),
+            log_var: None,
         }
     }
+    /// Adds the log-variance head. Call it after building the network: initialised after
+    /// every other layer, a network with the head starts from the same weights (same seed) as
+    /// one without.
+    pub fn add_log_var(&mut self, device: &Device) {
+        let outputs = self.out.weight.val().dims()[1];
+        self.log_var = Some(LinearConfig::new(FC[1], outputs).init(device));
+    }
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        self.forward_both(x, false).0
+    }
+    /// Output and, with the head, log-variance. `detach`: the log-variance sees the hidden
+    /// features without passing gradient into them, so the mean's fit is the MSE fit.
+    pub fn forward_both(&self, x: Tensor<2>, detach: bool) -> (Tensor<2>, Option<Tensor<2>>) {
         let h = self.dropout.forward(leaky(self.fc1.forward(x)));
         let h = self.dropout.forward(leaky(self.fc2.forward(h)));
-        self.out.forward(h)
+        let lv = self.log_var.as_ref().map(|l| {
+            if detach {
+                l.forward(h.clone().detach())
+            } else {
+                l.forward(h.clone())
+            }
+        });
+        (self.out.forward(h), lv)
     }
 }
 
@@ -129,6 +153,17 @@ impl ShNet {
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
         self.fc.forward(self.conv.forward(x))
     }
+    /// Export form of a network with the log-variance head: (Δp, log-variance).
+    pub fn forward_nll(&self, x: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
+        split_both(self.fc.forward_both(self.conv.forward(x), false))
+    }
+}
+
+/// (output, log-variance) of a head that has the log-variance layer (zeros otherwise, never
+/// exported).
+fn split_both(o: (Tensor<2>, Option<Tensor<2>>)) -> (Tensor<2>, Tensor<2>) {
+    let lv = o.1.unwrap_or_else(|| o.0.zeros_like());
+    (o.0, lv)
 }
 
 /// MH-QuadPosNet: an accelerometer head `[B, 3, n]` and a gyroscope head `[B, 3, n]`,
@@ -150,12 +185,31 @@ impl MhNet {
         }
     }
     pub fn forward2(&self, acc: Tensor<3>, gyro: Tensor<3>) -> Tensor<2> {
+        self.forward2_both(acc, gyro, false).0
+    }
+    fn forward2_both(
+        &self,
+        acc: Tensor<3>,
+        gyro: Tensor<3>,
+        detach: bool,
+    ) -> (Tensor<2>, Option<Tensor<2>>) {
         let h = Tensor::cat(vec![self.acc.forward(acc), self.gyro.forward(gyro)], 1);
-        self.fc.forward(h)
+        self.fc.forward_both(h, detach)
     }
     /// Export form: a tuple of the two inputs.
     pub fn forward_pair(&self, x: (Tensor<3>, Tensor<3>)) -> Tensor<2> {
         self.forward2(x.0, x.1)
+    }
+    /// Export form with the log-variance head: (Δp, log-variance).
+    pub fn forward_pair_nll(&self, x: (Tensor<3>, Tensor<3>)) -> (Tensor<2>, Tensor<2>) {
+        split_both(self.forward2_both(x.0, x.1, false))
+    }
+    fn split6(x: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+        let [b, _, n] = x.dims();
+        (
+            x.clone().slice([0..b, 0..3, 0..n]),
+            x.slice([0..b, 3..6, 0..n]),
+        )
     }
 }
 
@@ -178,31 +232,49 @@ impl QuadNet {
     pub fn forward(&self, x: Tensor<3>) -> Tensor<2> {
         self.fc.forward(self.conv.forward(x))
     }
+    /// Export form with the log-variance head: (output, log-variance).
+    pub fn forward_nll(&self, x: Tensor<3>) -> (Tensor<2>, Tensor<2>) {
+        split_both(self.fc.forward_both(self.conv.forward(x), false))
+    }
 }
 
 /// What the training loop needs from a network.
 pub trait PosNet: Module + Clone + Sized {
     /// `[B, 6, n]` normalised input → `[B, outputs]`.
-    fn forward6(&self, x: Tensor<3>) -> Tensor<2>;
+    fn forward6(&self, x: Tensor<3>) -> Tensor<2> {
+        self.forward6_both(x, false).0
+    }
+    /// Output and, when the network has the head, log-variance (`detach`: see
+    /// [`FcHead::forward_both`]).
+    fn forward6_both(&self, x: Tensor<3>, detach: bool) -> (Tensor<2>, Option<Tensor<2>>);
+    /// The FC head (to add or recalibrate the log-variance layer).
+    fn fc_mut(&mut self) -> &mut FcHead;
 }
 
 impl PosNet for ShNet {
-    fn forward6(&self, x: Tensor<3>) -> Tensor<2> {
-        self.forward(x)
+    fn forward6_both(&self, x: Tensor<3>, detach: bool) -> (Tensor<2>, Option<Tensor<2>>) {
+        self.fc.forward_both(self.conv.forward(x), detach)
+    }
+    fn fc_mut(&mut self) -> &mut FcHead {
+        &mut self.fc
     }
 }
 
 impl PosNet for QuadNet {
-    fn forward6(&self, x: Tensor<3>) -> Tensor<2> {
-        self.forward(x)
+    fn forward6_both(&self, x: Tensor<3>, detach: bool) -> (Tensor<2>, Option<Tensor<2>>) {
+        self.fc.forward_both(self.conv.forward(x), detach)
+    }
+    fn fc_mut(&mut self) -> &mut FcHead {
+        &mut self.fc
     }
 }
 
 impl PosNet for MhNet {
-    fn forward6(&self, x: Tensor<3>) -> Tensor<2> {
-        let [b, _, n] = x.dims();
-        let acc = x.clone().slice([0..b, 0..3, 0..n]);
-        let gyro = x.slice([0..b, 3..6, 0..n]);
-        self.forward2(acc, gyro)
+    fn forward6_both(&self, x: Tensor<3>, detach: bool) -> (Tensor<2>, Option<Tensor<2>>) {
+        let (acc, gyro) = Self::split6(x);
+        self.forward2_both(acc, gyro, detach)
+    }
+    fn fc_mut(&mut self) -> &mut FcHead {
+        &mut self.fc
     }
 }
