@@ -1,13 +1,23 @@
 #!/usr/bin/env bash
-# Reproduces the committed table: evaluates all committed models (tract, release build) on the
-# test split, writes models/results.md and SVG plots to models/plots/, then runs the full
-# reproduction test. Needs the shared data ($QUADPOSNET_SHARED/data, default ../shared/data).
+# Reproduces the committed tables: evaluates all committed models (tract, release build) on the
+# test split, writes models/results.md, results-heading.md, results-beyond.md and SVG plots to
+# models/plots/, then runs the full reproduction test. Needs the shared data ($QUADPOSNET_SHARED/data, default ../shared/data).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release
-target/release/quadposnet eval --dataset d2,d3,cf --arch quadnet,sh,mh --seeds 3 \
+# main table: the paper's three methods and the heading-frame MH, every seed committed (0..4)
+target/release/quadposnet eval --dataset d2,d3,cf --arch quadnet,sh,mh,mh-heading --seeds 5 \
   --out models/plots
 mv models/plots/results.md models/results.md
+# heading-frame SH/MH next to QuadNet
+target/release/quadposnet eval --dataset d2,d3,cf --arch quadnet,sh-heading,mh-heading --seeds 5 \
+  --out models/plots/heading
+mv models/plots/heading/results.md models/results-heading.md
+# issue 17: the mean over the session's IMUs (+imus) and the learned σ (-nll models)
+target/release/quadposnet eval --dataset d2,d3 \
+  --arch quadnet,mh,mh+imus,mh-heading,mh-heading+imus,mh-heading-nll,mh-heading-nll+imus \
+  --seeds 5 --out target/eval-beyond
+mv target/eval-beyond/results.md models/results-beyond.md
 # PNG copies of the SVG plots, when librsvg's converter is installed (apt-get install librsvg2-bin).
 if command -v rsvg-convert >/dev/null; then
   for f in models/plots/*.svg; do rsvg-convert -w 900 "$f" -o "${f%.svg}.png"; done

@@ -70,6 +70,9 @@ pub struct Method {
     /// Run on every IMU the test trajectory has (ANSFL: up to 4 DOTs) and average the NED Δp
     /// of each window (`+imus`); the models are the single-IMU (`IMU_1`) ones.
     pub fuse_imus: bool,
+    /// One seed ensemble of every seed's model (`+ens`): the window's Δp is the mean over the
+    /// seeds, σ their spread (plus their own σ), as `nn::ensemble` runs it in the daemon.
+    pub ensemble: bool,
 }
 
 impl Method {
@@ -80,16 +83,24 @@ impl Method {
             heading: false,
             nll: false,
             fuse_imus: false,
+            ensemble: false,
         }
     }
     /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`, each optionally followed by
-    /// `-nll` and then `+imus` (e.g. `mh-heading-nll+imus`).
+    /// `-nll` and then the modes `+imus`, `+ens` (e.g. `mh-heading-nll+imus+ens`).
     pub fn parse(s: &str) -> Option<Self> {
         let s = s.trim().to_ascii_lowercase();
-        let (s, fuse_imus) = match s.strip_suffix("+imus") {
-            Some(a) => (a, true),
-            None => (s.as_str(), false),
-        };
+        let mut parts = s.split('+');
+        let s = parts.next()?;
+        let (mut fuse_imus, mut ensemble) = (false, false);
+        // `a+b` modes, in any order
+        for p in parts {
+            match p {
+                "imus" => fuse_imus = true,
+                "ens" => ensemble = true,
+                _ => return None,
+            }
+        }
         let (s, nll) = match s.strip_suffix("-nll") {
             Some(a) => (a, true),
             None => (s, false),
@@ -106,10 +117,11 @@ impl Method {
         };
         m.nll = nll;
         m.fuse_imus = fuse_imus;
+        m.ensemble = ensemble;
         Some(m)
     }
-    /// File-name form, e.g. `mh`, `mh-heading` or `mh-heading-nll` (`+imus` uses the same
-    /// files).
+    /// File-name form, e.g. `mh`, `mh-heading` or `mh-heading-nll` (`+imus`, `+ens` use the
+    /// same files).
     pub fn stem(self) -> String {
         let mut s = self.arch.as_str().to_string();
         if self.heading {
@@ -131,6 +143,9 @@ impl Method {
         }
         if self.fuse_imus {
             parts.push("mean over IMUs");
+        }
+        if self.ensemble {
+            parts.push("seed ensemble");
         }
         if parts.is_empty() {
             self.arch.label().to_string()
@@ -208,8 +223,22 @@ pub fn evaluate_imus(
     reg: &mut TractRegressor,
     imus: &[&Trajectory],
 ) -> Result<TrajResult, EvalError> {
-    let len = reg.meta().window;
-    let kind = reg.meta().output;
+    evaluate_members(std::slice::from_mut(reg), imus)
+}
+
+/// [`evaluate_imus`] with several models of one contract (a seed ensemble): each window's
+/// prediction combines every model on every IMU.
+pub fn evaluate_members(
+    regs: &mut [TractRegressor],
+    imus: &[&Trajectory],
+) -> Result<TrajResult, EvalError> {
+    let Some(first) = regs.first() else {
+        return Err(EvalError::Predict(
+            String::new(),
+            RegressorError::Backend("no model".into()),
+        ));
+    };
+    let len = first.meta().window;
     let Some(t) = imus.first() else {
         return Err(EvalError::Predict(
             String::new(),
@@ -222,26 +251,29 @@ pub fn evaluate_imus(
     let mut pred = vec![p];
     let mut sigma = Vec::new();
     for i in 0..ws[0].count() {
-        let mut preds = Vec::with_capacity(imus.len());
-        for w in &ws {
-            if i >= w.count() {
-                continue;
-            }
-            let (raw, lv) = reg
-                .run_raw_both(w.input(i))
-                .map_err(|e| EvalError::Predict(t.name.clone(), e))?;
-            let yaw = w.yaw0_rad[i];
-            let s = lv.map(|lv| {
-                let s = TractRegressor::sigma_from_log_var(kind, &lv);
-                match kind {
-                    crate::nn::OutputKind::DpNed => s,
-                    _ => stats::sigma_heading_to_ned(s, yaw),
+        let mut preds = Vec::with_capacity(imus.len() * regs.len());
+        for reg in regs.iter_mut() {
+            let kind = reg.meta().output;
+            for w in &ws {
+                if i >= w.count() {
+                    continue;
                 }
-            });
-            preds.push(crate::engine::regressor::Prediction {
-                dp_m: raw_to_ned(kind, &raw, yaw),
-                sigma_m: s,
-            });
+                let (raw, lv) = reg
+                    .run_raw_both(w.input(i))
+                    .map_err(|e| EvalError::Predict(t.name.clone(), e))?;
+                let yaw = w.yaw0_rad[i];
+                let s = lv.map(|lv| {
+                    let s = TractRegressor::sigma_from_log_var(kind, &lv);
+                    match kind {
+                        crate::nn::OutputKind::DpNed => s,
+                        _ => stats::sigma_heading_to_ned(s, yaw),
+                    }
+                });
+                preds.push(crate::engine::regressor::Prediction {
+                    dp_m: raw_to_ned(kind, &raw, yaw),
+                    sigma_m: s,
+                });
+            }
         }
         let c = crate::nn::ensemble::combine(&preds)
             .ok_or_else(|| EvalError::Predict(t.name.clone(), RegressorError::NonFinite))?;
@@ -416,15 +448,27 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
             let mut per_seed = Vec::new();
             let mut per_traj_seed = vec![Vec::new(); test.len()];
             let mut calib: Option<stats::Calibration> = None;
-            for &seed in &seeds {
-                let mut reg = TractRegressor::load(&model_path(&args.models_dir, ds, arch, seed))?;
+            // an ensemble is one "seed": all the models at once
+            let groups: Vec<Vec<u64>> = if arch.ensemble {
+                vec![seeds.clone()]
+            } else {
+                seeds.iter().map(|s| vec![*s]).collect()
+            };
+            for group in &groups {
+                let seed = group[0];
+                let mut regs = group
+                    .iter()
+                    .map(|&s| TractRegressor::load(&model_path(&args.models_dir, ds, arch, s)))
+                    .collect::<Result<Vec<_>, _>>()?;
                 let res = if arch.fuse_imus {
                     all_imus
                         .iter()
-                        .map(|v| evaluate_imus(&mut reg, &v.iter().collect::<Vec<_>>()))
+                        .map(|v| evaluate_members(&mut regs, &v.iter().collect::<Vec<_>>()))
                         .collect::<Result<Vec<_>, _>>()?
                 } else {
-                    evaluate_regressor(&mut reg, &test)?
+                    test.iter()
+                        .map(|t| evaluate_members(&mut regs, &[t]))
+                        .collect::<Result<Vec<_>, _>>()?
                 };
                 for (a, r) in per_traj_seed.iter_mut().zip(&res) {
                     a.push(r.rmse_m);
@@ -810,6 +854,9 @@ mod tests {
             "MH-QuadPosNet (heading frame, σ head, mean over IMUs)"
         );
         assert_eq!(Method::parse("quadnet+imus").unwrap().stem(), "quadnet");
+        let e = Method::parse("mh-heading+ens+imus").unwrap();
+        assert!(e.ensemble && e.fuse_imus && !e.nll);
+        assert!(Method::parse("mh+bogus").is_none());
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
     }

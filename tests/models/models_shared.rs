@@ -13,7 +13,9 @@ use std::path::{Path, PathBuf};
 use quadposnet::dataset::ansfl::ImuIndex;
 use quadposnet::dataset::split::{load_trajectories, SplitFile};
 use quadposnet::dataset::DatasetId;
-use quadposnet::eval::{eval, evaluate_regressor, model_path, Arch, EvalArgs, Method};
+use quadposnet::eval::{
+    eval, evaluate_regressor, model_path, seeds_present, Arch, EvalArgs, Method,
+};
 use quadposnet::nn::TractRegressor;
 
 const TOL_M: f64 = 1e-3;
@@ -46,7 +48,7 @@ fn check(data: &Path, seeds: u64, all_trajs: bool) {
         };
         let trajs = load_trajectories(data, ds, split, &names, ImuIndex::default()).unwrap();
         for arch in [Arch::Sh, Arch::Mh, Arch::QuadNet] {
-            for seed in 0..seeds {
+            for seed in seeds_present(&models(), ds, Method::ned(arch), seeds) {
                 let f = model_path(&models(), ds, Method::ned(arch), seed);
                 let mut reg = TractRegressor::load(&f).unwrap_or_else(|e| panic!("{e}"));
                 let m = reg.meta().metrics.clone().expect("sidecar has metrics");
@@ -72,18 +74,29 @@ fn check(data: &Path, seeds: u64, all_trajs: bool) {
     }
 }
 
-/// Every committed heading-frame model (`*-heading-s*.onnx`) against its recorded metrics.
-fn check_heading_models(data: &Path) {
+/// Every other committed D2/D3/Crazyflie model (heading-frame, `-nll`) against its recorded
+/// metrics.
+fn check_other_models(data: &Path) {
     let sf = SplitFile::load(&models().join("split.toml")).unwrap();
     let mut files: Vec<PathBuf> = std::fs::read_dir(models())
         .unwrap()
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
-            p.extension().is_some_and(|x| x == "onnx") && p.to_string_lossy().contains("-heading-s")
+            let name = p
+                .file_name()
+                .unwrap_or_default()
+                .to_string_lossy()
+                .to_string();
+            p.extension().is_some_and(|x| x == "onnx")
+                && ["d2-", "d3-", "cf-"].iter().any(|d| name.starts_with(d))
+                && (name.contains("-heading") || name.contains("-nll"))
         })
         .collect();
     files.sort();
-    assert!(!files.is_empty(), "no heading-frame models committed");
+    assert!(
+        !files.is_empty(),
+        "no heading-frame or -nll models committed"
+    );
     for f in files {
         let mut reg = TractRegressor::load(&f).unwrap_or_else(|e| panic!("{e}"));
         let ds = DatasetId::parse(&reg.meta().dataset).expect("known dataset");
@@ -112,20 +125,20 @@ fn seed0_models_reproduce_recorded_rmse_on_first_test_trajectory() {
 }
 
 #[test]
-#[ignore = "full reproduction (27 models × all test trajectories + table); run scripts/eval.sh"]
+#[ignore = "full reproduction (every committed model × all test trajectories + table); run scripts/eval.sh"]
 fn all_committed_models_reproduce_recorded_rmse_and_table() {
     let Some(d) = shared_data() else { return };
-    check(&d, 3, true);
-    check_heading_models(&d);
+    check(&d, 5, true);
+    check_other_models(&d);
     let out = tempfile::tempdir().unwrap();
+    // the command of scripts/eval.sh that writes models/results.md
     let r = eval(&EvalArgs {
         datasets: DatasetId::ALL.to_vec(),
-        archs: vec![
-            Method::ned(Arch::QuadNet),
-            Method::ned(Arch::Sh),
-            Method::ned(Arch::Mh),
-        ],
-        seeds: 3,
+        archs: ["quadnet", "sh", "mh", "mh-heading"]
+            .iter()
+            .map(|m| Method::parse(m).unwrap())
+            .collect(),
+        seeds: 5,
         models_dir: models(),
         data_root: d,
         out_dir: out.path().to_path_buf(),
