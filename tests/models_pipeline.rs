@@ -240,9 +240,9 @@ fn nll_head_is_the_optional_second_output_and_fills_sigma() {
     let lv = lv.unwrap();
     assert!((s[0] - (0.5 * lv[0] as f64).exp()).abs() < 1e-9);
     assert_eq!(pb.sigma_m, None, "a model without the output has no σ");
-    for k in 0..3 {
+    for (a_m, b_m) in pa.dp_m.iter().zip(pb.dp_m) {
         assert!(
-            (pa.dp_m[k] - pb.dp_m[k]).abs() < 1e-4,
+            (a_m - b_m).abs() < 1e-4,
             "the head changed the mean: {:?} vs {:?}",
             pa.dp_m,
             pb.dp_m
@@ -251,7 +251,7 @@ fn nll_head_is_the_optional_second_output_and_fills_sigma() {
     // a seed ensemble of head models: σ² = mean own σ² + spread² (here two identical members)
     let mut e = quadposnet::nn::ensemble::Ensemble::load(&[with.clone(), with]).unwrap();
     let pe = e.predict(&w).unwrap();
-    for k in 0..3 {
-        assert!((pe.sigma_m.unwrap()[k] - s[k]).abs() < 1e-9);
+    for (se, sk) in pe.sigma_m.unwrap().iter().zip(s) {
+        assert!((se - sk).abs() < 1e-9);
     }
 }

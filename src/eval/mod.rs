@@ -277,8 +277,8 @@ pub fn evaluate_members(
         }
         let c = crate::nn::ensemble::combine(&preds)
             .ok_or_else(|| EvalError::Predict(t.name.clone(), RegressorError::NonFinite))?;
-        for k in 0..3 {
-            p[k] += c.dp_m[k];
+        for (pk, d) in p.iter_mut().zip(c.dp_m) {
+            *pk += d;
         }
         if let Some(s) = c.sigma_m {
             sigma.push(s);
