@@ -672,7 +672,7 @@ fn pairs(dr: &[&Row]) -> Vec<(usize, usize)> {
 /// the seed spreads, and per test trajectory the difference of the seed means.
 fn paired_table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "\nPaired comparison (A − B; negative: A better). SE from the seed spreads,          √(s_A²/n_A + s_B²/n_B); \"exceeds\" when |Δ| > 2 SE. Per trajectory: Δ of the          seed means, * where it exceeds 2 SE of that trajectory's seeds.\n\n\
+ "\nPaired comparison (A − B; negative: A better). SE from the seed spreads, √(s_A²/n_A + s_B²/n_B); \"exceeds\" when |Δ| > 2 SE. Per trajectory: Δ of the seed means, * where it exceeds 2 SE of that trajectory's seeds.\n\n\
          | Dataset | A | B | Δ RMSE [m] | SE [m] | exceeds the seed spread | per trajectory Δ [m] | A better on |\n\
          |---|---|---|---|---|---|---|---|\n",
     );
@@ -741,7 +741,7 @@ fn calibration_table(rows: &[Row]) -> String {
         return String::new();
     }
     let mut s = String::from(
-        "\nCalibration of the predicted σ (per NED axis, pooled over seeds and test          trajectories; Gaussian: 68.3 % within 1σ, 95.4 % within 2σ). Per window: the          window's Δp error against its σ. Over the trajectory: the position error at each          window end against √Σσ² of the windows so far (independent windows assumed).\n\n\
+ "\nCalibration of the predicted σ (per NED axis, pooled over seeds and test trajectories; Gaussian: 68.3 % within 1σ, 95.4 % within 2σ). Per window: the window's Δp error against its σ. Over the trajectory: the position error at each window end against √Σσ² of the windows so far (independent windows assumed).\n\n\
          | Dataset | Method | seeds | windows × axes | per window within 1σ / 2σ [%] | over the trajectory within 1σ / 2σ [%] | mean σ / RMS error per window [m] |\n\
          |---|---|---|---|---|---|---|\n",
     );

@@ -41,7 +41,8 @@ pub struct TrainCli {
     pub data: Option<PathBuf>,
     #[arg(long, default_value = "models/split.toml")]
     pub split: PathBuf,
-    /// IMU_1..IMU_4 (ANSFL only).
+    /// IMU_1..IMU_4 (ANSFL only), or `all`: every IMU each run has, pooled (training and
+    /// validation; the test metrics in the sidecar stay on IMU_1).
     #[arg(long, default_value = "IMU_1")]
     pub imu: String,
     /// ned (paper) or heading (deployable at any heading); QuadNet ignores it.
@@ -87,7 +88,12 @@ impl TrainCli {
                 .clone()
                 .unwrap_or_else(crate::eval::default_data_root),
             split_file: self.split.clone(),
-            imu: ImuIndex::parse(&self.imu).ok_or_else(|| format!("unknown IMU {:?}", self.imu))?,
+            imu: if self.imu == "all" {
+                ImuIndex::default()
+            } else {
+                ImuIndex::parse(&self.imu).ok_or_else(|| format!("unknown IMU {:?}", self.imu))?
+            },
+            all_imus: self.imu == "all",
             output: OutputKind::parse(&self.frame)
                 .ok_or_else(|| format!("unknown frame {:?}", self.frame))?,
             hyper: Hyper {

@@ -53,6 +53,10 @@ pub struct TrainArgs {
     /// The split file (normally `models/split.toml`).
     pub split_file: PathBuf,
     pub imu: ImuIndex,
+    /// ANSFL: train and validate on every IMU each run has (`IMU_1` and, where recorded,
+    /// `IMU_2..4`, pooled as separate trajectories) instead of `imu` alone; the sidecar's
+    /// `imu` is then `IMU_1-4`. Test metrics stay on `IMU_1`.
+    pub all_imus: bool,
     /// Output of SH/MH (`DpNed` as in the paper, or `DpHeading`); QuadNet is always `DistDown`.
     pub output: OutputKind,
     pub hyper: Hyper,
@@ -104,8 +108,34 @@ pub fn train(args: &TrainArgs) -> Result<TrainReport, TrainError> {
     let load = |names: &[String]| {
         load_trajectories(&args.data_root, args.dataset, &split, names, args.imu)
     };
-    let fit = load(&split.fit())?;
-    let val = load(&split.val)?;
+    let load_pooled = |names: &[String]| -> Result<Vec<Trajectory>, DatasetError> {
+        if !args.all_imus || !matches!(args.dataset, DatasetId::D2 | DatasetId::D3) {
+            return load(names);
+        }
+        let mut v = Vec::new();
+        for n in names {
+            for k in 1..=4u8 {
+                let imu = ImuIndex(k);
+                let f = args
+                    .data_root
+                    .join(&split.root)
+                    .join(n)
+                    .join(format!("{}.csv", imu.file_stem()));
+                if k == 1 || f.is_file() {
+                    v.extend(load_trajectories(
+                        &args.data_root,
+                        args.dataset,
+                        &split,
+                        std::slice::from_ref(n),
+                        imu,
+                    )?);
+                }
+            }
+        }
+        Ok(v)
+    };
+    let fit = load_pooled(&split.fit())?;
+    let val = load_pooled(&split.val)?;
     let test = load(&split.test)?;
     let split_bytes = std::fs::read(&args.split_file).map_err(|source| DatasetError::Io {
         path: args.split_file.clone(),
@@ -113,7 +143,11 @@ pub fn train(args: &TrainArgs) -> Result<TrainReport, TrainError> {
     })?;
     let base = BaseMeta {
         dataset: args.dataset.as_str().to_string(),
-        imu: args.imu.file_stem(),
+        imu: if args.all_imus {
+            "IMU_1-4".to_string()
+        } else {
+            args.imu.file_stem()
+        },
         window: split.window,
         stride: split.stride,
         rate_hz: split.rate_hz,

@@ -6,7 +6,7 @@
 
 use burn::module::Module;
 use burn::nn::conv::{Conv1d, Conv1dConfig};
-use burn::nn::{Dropout, DropoutConfig, Linear, LinearConfig};
+use burn::nn::{Dropout, DropoutConfig, Initializer, Linear, LinearConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
@@ -109,12 +109,17 @@ impl FcHead {
             log_var: None,
         }
     }
-    /// Adds the log-variance head. Call it after building the network: initialised after
-    /// every other layer, a network with the head starts from the same weights (same seed) as
-    /// one without.
+    /// Adds the log-variance head, initialised to zero (σ = 1 m to start; it draws nothing
+    /// from the seeded generator). Its input and the residual it is fitted to are detached,
+    /// so the Δp part trains on the MSE gradient alone. (Trainings are not bit-reproducible
+    /// on this backend, so a head model's Δp is a fresh seed of the same recipe, not a copy.)
     pub fn add_log_var(&mut self, device: &Device) {
         let outputs = self.out.weight.val().dims()[1];
-        self.log_var = Some(LinearConfig::new(FC[1], outputs).init(device));
+        self.log_var = Some(
+            LinearConfig::new(FC[1], outputs)
+                .with_initializer(Initializer::Zeros)
+                .init(device),
+        );
     }
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
         self.forward_both(x, false).0
