@@ -67,6 +67,8 @@ pub struct Method {
     pub heading: bool,
     /// Trained with the log-variance head (`-nll` models, `train --nll`).
     pub nll: bool,
+    /// Trained on every IMU of the sessions, pooled (`-allimu` models, `train --imu all`).
+    pub all_imus_trained: bool,
     /// Run on every IMU the test trajectory has (ANSFL: up to 4 DOTs) and average the NED Δp
     /// of each window (`+imus`); the models are the single-IMU (`IMU_1`) ones.
     pub fuse_imus: bool,
@@ -82,12 +84,13 @@ impl Method {
             arch,
             heading: false,
             nll: false,
+            all_imus_trained: false,
             fuse_imus: false,
             ensemble: false,
         }
     }
     /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`, each optionally followed by
-    /// `-nll` and then the modes `+imus`, `+ens` (e.g. `mh-heading-nll+imus+ens`).
+    /// `-nll`, then `-allimu`, then the modes `+imus`, `+ens` (e.g. `mh-heading-nll+imus+ens`).
     pub fn parse(s: &str) -> Option<Self> {
         let s = s.trim().to_ascii_lowercase();
         let mut parts = s.split('+');
@@ -101,6 +104,10 @@ impl Method {
                 _ => return None,
             }
         }
+        let (s, all_imus_trained) = match s.strip_suffix("-allimu") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
         let (s, nll) = match s.strip_suffix("-nll") {
             Some(a) => (a, true),
             None => (s, false),
@@ -116,6 +123,7 @@ impl Method {
             None => Arch::parse(s).map(Method::ned)?,
         };
         m.nll = nll;
+        m.all_imus_trained = all_imus_trained;
         m.fuse_imus = fuse_imus;
         m.ensemble = ensemble;
         Some(m)
@@ -130,6 +138,9 @@ impl Method {
         if self.nll {
             s += "-nll";
         }
+        if self.all_imus_trained {
+            s += "-allimu";
+        }
         s
     }
     /// Table label.
@@ -140,6 +151,9 @@ impl Method {
         }
         if self.nll {
             parts.push("σ head");
+        }
+        if self.all_imus_trained {
+            parts.push("trained on all IMUs");
         }
         if self.fuse_imus {
             parts.push("mean over IMUs");
@@ -857,6 +871,9 @@ mod tests {
         let e = Method::parse("mh-heading+ens+imus").unwrap();
         assert!(e.ensemble && e.fuse_imus && !e.nll);
         assert!(Method::parse("mh+bogus").is_none());
+        let a = Method::parse("mh-heading-allimu+imus").unwrap();
+        assert!(a.all_imus_trained && a.fuse_imus && a.heading);
+        assert_eq!(a.stem(), "mh-heading-allimu");
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
     }
