@@ -13,9 +13,10 @@ mv models/plots/results.md models/results.md
 target/release/quadposnet eval --dataset d2,d3,cf --arch quadnet,sh-heading,mh-heading --seeds 5 \
   --out models/plots/heading
 mv models/plots/heading/results.md models/results-heading.md
-# issue 17: the mean over the session's IMUs (+imus) and the learned σ (-nll models)
+# issue 17: seed ensembles (+ens), the mean over the session's IMUs (+imus), models trained on
+# all IMUs (-allimu) and the learned σ (-nll models, with its calibration)
 target/release/quadposnet eval --dataset d2,d3 \
-  --arch quadnet,mh,mh+imus,mh-heading,mh-heading+imus,mh-heading-nll,mh-heading-nll+imus \
+  --arch quadnet,mh,mh+ens,mh+imus,mh-heading,mh-heading+ens,mh-heading+imus,mh-heading-allimu,mh-heading-allimu+imus,mh-heading-nll,mh-heading-nll+ens \
   --seeds 5 --out target/eval-beyond
 mv target/eval-beyond/results.md models/results-beyond.md
 # PNG copies of the SVG plots, when librsvg's converter is installed (apt-get install librsvg2-bin).
