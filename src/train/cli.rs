@@ -41,7 +41,8 @@ pub struct TrainCli {
     pub data: Option<PathBuf>,
     #[arg(long, default_value = "models/split.toml")]
     pub split: PathBuf,
-    /// IMU_1..IMU_4 (ANSFL only).
+    /// IMU_1..IMU_4 (ANSFL only), or `all`: every IMU each run has, pooled (training and
+    /// validation; the test metrics in the sidecar stay on IMU_1).
     #[arg(long, default_value = "IMU_1")]
     pub imu: String,
     /// ned (paper) or heading (deployable at any heading); QuadNet ignores it.
@@ -67,6 +68,10 @@ pub struct TrainCli {
     /// label − model velocity, and subtracts it). 0 = labels as logged.
     #[arg(long, default_value_t = 0)]
     pub debias_passes: usize,
+    /// Learned uncertainty: add a log-variance head (Gaussian NLL on the detached residual),
+    /// recalibrated on the validation windows and exported as the optional second ONNX output.
+    #[arg(long)]
+    pub nll: bool,
 }
 
 impl TrainCli {
@@ -83,7 +88,12 @@ impl TrainCli {
                 .clone()
                 .unwrap_or_else(crate::eval::default_data_root),
             split_file: self.split.clone(),
-            imu: ImuIndex::parse(&self.imu).ok_or_else(|| format!("unknown IMU {:?}", self.imu))?,
+            imu: if self.imu == "all" {
+                ImuIndex::default()
+            } else {
+                ImuIndex::parse(&self.imu).ok_or_else(|| format!("unknown IMU {:?}", self.imu))?
+            },
+            all_imus: self.imu == "all",
             output: OutputKind::parse(&self.frame)
                 .ok_or_else(|| format!("unknown frame {:?}", self.frame))?,
             hyper: Hyper {
@@ -93,6 +103,7 @@ impl TrainCli {
                 lr: self.lr,
                 progress: !self.quiet,
                 fit_stride: self.fit_stride,
+                nll: self.nll,
             },
         })
     }
@@ -148,6 +159,7 @@ impl TrainCli {
             lr: self.lr,
             progress: !self.quiet,
             fit_stride: self.fit_stride,
+            nll: self.nll,
         };
         let mut label_wind = Vec::new();
         let mut cum = vec![[0.0f64; 2]; fit.len()];
