@@ -321,20 +321,10 @@ fn the_plan_steps_with_an_immediate_switch_back() {
 /// (or none) in which the model runs `fast_mps` instead of the true 0.5 m/s north.
 fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
     use quadposnet::engine::flight::FlightConfig;
-    use quadposnet::engine::types::CommandIn;
     {
         let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
         let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
-        inputs.push((
-            T0 + 2_000_000,
-            Input::Command(CommandIn {
-                from_system: 255,
-                from_component: 190,
-                command: 31011,
-                params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                signed: false,
-            }),
-        ));
+        inputs.push((T0 + 2_000_000, trajectory_command(1.0)));
         inputs.sort_by_key(|(t, _)| *t);
         let cfg = EngineConfig {
             flight: FlightConfig {
@@ -347,6 +337,17 @@ fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
         model.change_after = Some((18, [fast_mps, 0.0, 0.0]));
         run(cfg, Some(model), &inputs)
     }
+}
+
+/// 31011 (start/stop the trajectory, `p1`) from the ground station (255:190).
+fn trajectory_command(p1: f32) -> Input {
+    Input::Command(quadposnet::engine::types::CommandIn {
+        from_system: 255,
+        from_component: 190,
+        command: 31011,
+        params: [p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        signed: false,
+    })
 }
 
 /// The offset said at GNSS return (`QPN: GNSS back, ofs 4.1m blend`), m.
@@ -683,16 +684,8 @@ fn autopilot_reboot_mid_dr_keeps_the_frame_and_reselects_extnav_once_the_ekf_run
 #[test]
 fn trajectory_by_gcs_command_streams_and_aborts_on_mode_change() {
     use quadposnet::engine::flight::FlightConfig;
-    use quadposnet::engine::types::{AutopilotKind, CommandIn, VehicleHeartbeat};
-    let cmd = |p1: f32| {
-        Input::Command(CommandIn {
-            from_system: 255,
-            from_component: 190,
-            command: 31011,
-            params: [p1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            signed: false,
-        })
-    };
+    use quadposnet::engine::types::{AutopilotKind, VehicleHeartbeat};
+    let cmd = trajectory_command;
     let mut inputs = straight_flight(12.0, 0.0, |_| true, true);
     inputs.push((T0 + 5_000_000, cmd(1.0)));
     // at 8 s the pilot switches to LOITER (5)
@@ -755,18 +748,8 @@ fn trajectory_by_gcs_command_streams_and_aborts_on_mode_change() {
 
 #[test]
 fn trajectory_refused_when_disabled_with_reason() {
-    use quadposnet::engine::types::CommandIn;
     let mut inputs = straight_flight(3.0, 0.0, |_| true, true);
-    inputs.push((
-        T0 + 2_000_000,
-        Input::Command(CommandIn {
-            from_system: 255,
-            from_component: 190,
-            command: 31011,
-            params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            signed: false,
-        }),
-    ));
+    inputs.push((T0 + 2_000_000, trajectory_command(1.0)));
     inputs.sort_by_key(|(t, _)| *t);
     let r = run(EngineConfig::default(), None, &inputs);
     assert!(!r
