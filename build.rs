@@ -42,9 +42,27 @@ fn main() {
         std::env::var("CARGO_PKG_VERSION").unwrap_or_default()
     );
     println!("cargo:rerun-if-env-changed=QUADPOSNET_GIT_COMMIT");
-    for p in [".git/HEAD", ".git/index", ".git/refs/heads"] {
-        if std::path::Path::new(p).exists() {
-            println!("cargo:rerun-if-changed={p}");
+    // re-stamp when HEAD, the index or a branch moves. Git says where they are: in a worktree
+    // `.git` is a file, and HEAD and the index live in the worktree's own git directory, the
+    // branches in the common one (watching `.git/HEAD` there watched nothing: a stale stamp)
+    let git_path = |what: &str| {
+        std::process::Command::new("git")
+            .args(["rev-parse", what])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| std::path::PathBuf::from(String::from_utf8_lossy(&o.stdout).trim()))
+    };
+    let dir = git_path("--git-dir").unwrap_or_else(|| ".git".into());
+    let common = git_path("--git-common-dir").unwrap_or_else(|| dir.clone());
+    for p in [
+        dir.join("HEAD"),
+        dir.join("index"),
+        common.join("refs/heads"),
+        common.join("packed-refs"),
+    ] {
+        if p.exists() {
+            println!("cargo:rerun-if-changed={}", p.display());
         }
     }
 }
