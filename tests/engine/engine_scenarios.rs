@@ -321,22 +321,20 @@ fn the_plan_steps_with_an_immediate_switch_back() {
 /// (or none) in which the model runs `fast_mps` instead of the true 0.5 m/s north.
 fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
     use quadposnet::engine::flight::FlightConfig;
-    {
-        let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
-        let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
-        inputs.push((T0 + 2_000_000, trajectory_command(1.0)));
-        inputs.sort_by_key(|(t, _)| *t);
-        let cfg = EngineConfig {
-            flight: FlightConfig {
-                enabled: true,
-                ..FlightConfig::default()
-            },
-            ..EngineConfig::default()
-        };
-        let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
-        model.change_after = Some((18, [fast_mps, 0.0, 0.0]));
-        run(cfg, Some(model), &inputs)
-    }
+    let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
+    let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
+    inputs.push((T0 + 2_000_000, trajectory_command(1.0)));
+    inputs.sort_by_key(|(t, _)| *t);
+    let cfg = EngineConfig {
+        flight: FlightConfig {
+            enabled: true,
+            ..FlightConfig::default()
+        },
+        ..EngineConfig::default()
+    };
+    let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
+    model.change_after = Some((18, [fast_mps, 0.0, 0.0]));
+    run(cfg, Some(model), &inputs)
 }
 
 /// 31011 (start/stop the trajectory, `p1`) from the ground station (255:190).

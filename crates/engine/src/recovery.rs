@@ -123,11 +123,8 @@ impl Engine {
         // autopilot flies the plan on it: the plan moves as that offset does
         let left0 = self.nav.blend_left_ne_m();
         let done = self.nav.advance_blend(dt_s, live);
-        let left1 = if done {
-            [0.0; 2]
-        } else {
-            self.nav.blend_left_ne_m()
-        };
+        // a finished blend has nothing left (`advance_blend` zeroes it)
+        let left1 = self.nav.blend_left_ne_m();
         self.flight
             .shift_plan_ne([left1[0] - left0[0], left1[1] - left0[1]]);
         if done {

@@ -63,8 +63,7 @@ impl Navigator {
             // the offset not yet removed (`vision_estimate`): its error is that part (known)
             // and the fix's own, not the dead reckoning's, which kept growing and stopped a
             // trajectory mid-blend as if the estimate had failed
-            let left_m = self.blend_offset_m[0].hypot(self.blend_offset_m[1]);
-            return self.cfg.error.anchor_sigma_m.hypot(left_m);
+            return self.cfg.error.anchor_sigma_m.hypot(self.blend_offset_m());
         }
         self.own_sigma_h_m(t_us)
     }
