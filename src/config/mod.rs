@@ -240,6 +240,7 @@ impl Config {
             velocity_bias_window_s,
             estimator,
             drag,
+            network_sigma_scale,
             untrusted_sigma_m,
             untrusted_windows,
             on_untrusted,
@@ -280,6 +281,7 @@ impl Config {
                 blend_max_m: switching.blend_max_m,
                 bias_window_us: (velocity_bias_window_s * 1e6) as u64,
                 calib: calibration.calib_config(),
+                network_sigma_scale,
                 ood: crate::engine::ood::OodConfig {
                     enabled: input_check,
                     mean_sigmas: input_mean_sigmas,
@@ -401,6 +403,14 @@ mod tests {
             ),
             ("[switching]\nbudget_ms = 0\n", "switching.budget_ms"),
             ("[gnss]\ndeny_after_s = 1e300\n", "gnss.deny_after_s"),
+            (
+                "[vision]\nnetwork_sigma_scale = 0.5\n",
+                "vision.network_sigma_scale",
+            ),
+            (
+                "[vision]\nnetwork_sigma_scale = inf\n",
+                "vision.network_sigma_scale",
+            ),
         ];
         for (text, key) in cases {
             let e = Config::from_toml(text, Path::new("f.toml"))

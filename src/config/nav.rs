@@ -168,6 +168,8 @@ pub struct VisionConfig {
     pub estimator: EstimatorName,
     /// Rotor drag, fitted online while GNSS is good, as a second velocity sensor (filter only).
     pub drag: bool,
+    /// The network's velocity measurements enter the filter with their σ times this (≥ 1).
+    pub network_sigma_scale: f64,
     /// Dead reckoning counts as untrusted above this horizontal σ, m.
     pub untrusted_sigma_m: f64,
     /// ... or after this many consecutive windows disagreeing with the IMU.
@@ -199,6 +201,7 @@ impl Default for VisionConfig {
             velocity_bias_window_s: 20.0,
             estimator: EstimatorName::Filter,
             drag: true,
+            network_sigma_scale: 2.0,
             untrusted_sigma_m: 15.0,
             untrusted_windows: 6,
             on_untrusted: UntrustedName::Stop,
@@ -350,6 +353,7 @@ impl VisionConfig {
             velocity_bias_window_s,
             estimator: _,
             drag: _,
+            network_sigma_scale,
             untrusted_sigma_m,
             untrusted_windows,
             on_untrusted: _,
@@ -358,6 +362,13 @@ impl VisionConfig {
             input_spread_ratio,
             input_unlike_sigma_mps,
         } = *self;
+        let ns = network_sigma_scale;
+        if !(ns.is_finite() && (1.0..=1000.0).contains(&ns)) {
+            return bad(
+                "vision.network_sigma_scale",
+                format!("{ns} must be between 1 and 1000"),
+            );
+        }
         let us = input_unlike_sigma_mps;
         if !(us.is_finite() && (0.0..=10.0).contains(&us)) {
             return bad(

@@ -318,20 +318,22 @@ fn the_plan_steps_with_an_immediate_switch_back() {
 }
 
 /// The trajectory (started by the ground station at 2 s) flown through a 10–30 s outage
-/// (or none) in which the model runs `fast_mps` instead of the true 0.5 m/s north.
+/// (or none) in which the model runs `fast_mps` instead of the true 0.5 m/s north (rotor drag
+/// off, so that the model's error is the offset at the return).
 fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
     use quadposnet::engine::flight::FlightConfig;
     let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
     let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
     inputs.push((T0 + 2_000_000, trajectory_command(1.0)));
     inputs.sort_by_key(|(t, _)| *t);
-    let cfg = EngineConfig {
+    let mut cfg = EngineConfig {
         flight: FlightConfig {
             enabled: true,
             ..FlightConfig::default()
         },
         ..EngineConfig::default()
     };
+    cfg.nav.drag.enabled = false;
     let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
     model.change_after = Some((18, [fast_mps, 0.0, 0.0]));
     run(cfg, Some(model), &inputs)
@@ -816,9 +818,11 @@ fn a_consistent_model_velocity_bias_is_learned_while_tracking_and_removed_in_dr(
     assert!(out.iter().any(|o| matches!(o,
         Output::NamedValue { name, value } if name == "QPN_BIAS" && (value - 1.265).abs() < 0.05)));
 
-    // switched off, the same model drifts by the bias: 1.2 m/s × ~19 s
+    // switched off, the same model drifts by the bias: 1.2 m/s × ~19 s (rotor drag off: in
+    // this flight's IMU, which reads no force at a constant velocity, drag would hold it)
     let mut cfg = EngineConfig::default();
     cfg.nav.bias_window_us = 0;
+    cfg.nav.drag.enabled = false;
     let raw = run(cfg, model(), &inputs);
     let e = dr_north_error(&raw, speed);
     assert!(e > 15.0, "without the correction the error is only {e} m");
@@ -1138,6 +1142,51 @@ fn disarmed_the_ekf_glitch_flag_is_not_a_loss_but_a_lost_fix_is() {
         &inputs(true),
     );
     assert!(source_set_commands(&lost).iter().any(|(_, s)| *s == 2.0));
+}
+
+/// Landed but still armed (ArduCopter disarms a few seconds after LAND touches down), the
+/// EKF's "GPS glitch" flag is not a loss either: the daemon knows the ground from the EKF height
+/// it stood at while disarmed. The same flag in flight is one (the control). Seen in SITL after
+/// the closed-loop harness's LAND: "GNSS lost (EkfGlitch), DR on", then "GNSS back, ofs 5.3m
+/// switch" on the ground.
+#[test]
+fn landed_and_still_armed_the_ekf_glitch_flag_is_not_a_loss() {
+    // disarmed on the ground until 5 s, armed, up to 10 m by 10 s, back down by 20 s; the flag
+    // from `flag_from_s`
+    let inputs = |flag_from_s: f64| {
+        let mut v = straight_flight(40.0, 0.0, |_| true, true);
+        for (t, i) in v.iter_mut() {
+            let ts = t.saturating_sub(T0) as f64 * 1e-6;
+            match i {
+                Input::Heartbeat(h) if ts < 5.0 => h.base_mode = 1,
+                Input::LocalPosition(p) => {
+                    p.pos_ned_m[2] = match ts {
+                        s if s < 5.0 => 0.0,
+                        s if s < 10.0 => -2.0 * (s - 5.0),
+                        s if s < 15.0 => -10.0,
+                        s if s < 20.0 => -10.0 + 2.0 * (s - 15.0),
+                        _ => 0.05,
+                    }
+                }
+                Input::EkfStatus(e) if ts >= flag_from_s => e.flags |= 0x8000,
+                _ => {}
+            }
+        }
+        v
+    };
+    let model = || Some(ConstantVelocity::new([0.0; 3]));
+    let landed = run(EngineConfig::default(), model(), &inputs(25.0));
+    assert!(
+        source_set_commands(&landed).iter().all(|(_, s)| *s != 2.0),
+        "{:?}",
+        texts(&landed)
+    );
+    let flying = run(EngineConfig::default(), model(), &inputs(11.0));
+    assert!(
+        source_set_commands(&flying).iter().any(|(_, s)| *s == 2.0),
+        "{:?}",
+        texts(&flying)
+    );
 }
 
 /// #14 item 5: an accelerometer pinned at ±32 g during dead reckoning (the case that drove the

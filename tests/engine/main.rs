@@ -7,6 +7,7 @@ mod common;
 
 mod config_hostile;
 mod dr_target_shared;
+mod drag_in_flight;
 mod engine_hostile;
 mod engine_params;
 mod engine_scenarios;

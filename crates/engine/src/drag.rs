@@ -13,6 +13,8 @@
 //!
 //! Pure: plain numbers in, plain numbers out.
 
+use nalgebra::{Matrix3, Vector3};
+
 /// Fit settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DragConfig {
@@ -46,34 +48,66 @@ impl Default for DragConfig {
     }
 }
 
-/// The online fit of `g = −μ·v + u` (per north/east axis, shared μ).
+/// The online fit of `g = −μ·v + u` (per north/east axis, shared μ): least squares with
+/// exponential forgetting, regularised by a prior, solved directly each block.
+///
+/// Why not a recursive (RLS) update: the recursive form with forgetting needs its covariance
+/// bounded by hand, and clamping its diagonal without the off-diagonal terms made it settle far
+/// from the least-squares answer (measured on a corpus flight in 4 m/s wind: μ 0.11 /s and a
+/// 6.5 m/s wind where least squares over the same minute gives 0.31 /s and 4.4 m/s, the truth
+/// being 4 m/s; its velocities were then off by 5–10 m/s). The normal equations are 3×3: solving
+/// them every block costs less than the recursive update's bookkeeping.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DragFit {
     cfg: DragConfig,
     /// [μ, u_n, u_e].
     theta: [f64; 3],
-    p: [[f64; 3]; 3],
+    /// Posterior covariance of θ (data at the residual variance, plus the prior).
+    cov: Matrix3<f64>,
+    /// Forgotten sums of the normal equations: Σ h hᵀ, Σ h y, Σ y², Σ 1 (axis samples).
+    hh: Matrix3<f64>,
+    hy: Vector3<f64>,
+    yy: f64,
+    n: f64,
     blocks: u32,
-    /// Exponentially weighted mean squared residual of g, (m/s²)².
+    /// Mean squared residual of g over the memory, (m/s²)².
     res_var: f64,
 }
 
 impl DragFit {
     /// A fit at the prior.
     pub fn new(cfg: DragConfig) -> Self {
-        let s2 = cfg.prior_mu_sigma.powi(2);
-        Self {
+        let mut f = Self {
             cfg,
             theta: [cfg.prior_mu, 0.0, 0.0],
-            p: [[s2, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, 0.0, 4.0]],
+            cov: Matrix3::zeros(),
+            hh: Matrix3::zeros(),
+            hy: Vector3::zeros(),
+            yy: 0.0,
+            n: 0.0,
             blocks: 0,
             res_var: 0.25,
-        }
+        };
+        f.cov = f
+            .prior_information()
+            .try_inverse()
+            .unwrap_or_else(Matrix3::zeros);
+        f
     }
 
     /// Forget everything (another airframe or frame: an autopilot reboot).
     pub fn reset(&mut self) {
         *self = Self::new(self.cfg);
+    }
+
+    /// The prior as information: μ about `prior_mu` with `prior_mu_sigma`, each u = μ·w about 0
+    /// with 2 m/s² (a wind of several m/s).
+    fn prior_information(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal(&Vector3::new(
+            1.0 / self.cfg.prior_mu_sigma.max(1e-3).powi(2),
+            0.25,
+            0.25,
+        ))
     }
 
     /// One block while GNSS is good: mean level-frame horizontal specific force `g_ne` and the
@@ -83,41 +117,45 @@ impl DragFit {
             return;
         }
         let lambda = self.cfg.forgetting;
+        self.hh *= lambda;
+        self.hy *= lambda;
+        self.yy *= lambda;
+        self.n *= lambda;
         for (k, &y) in g_ne.iter().enumerate() {
             let h = if k == 0 {
-                [-v_ne[0], 1.0, 0.0]
+                Vector3::new(-v_ne[0], 1.0, 0.0)
             } else {
-                [-v_ne[1], 0.0, 1.0]
+                Vector3::new(-v_ne[1], 0.0, 1.0)
             };
-            let pred: f64 = (0..3).map(|i| h[i] * self.theta[i]).sum();
-            let e = y - pred;
-            let ph: [f64; 3] = [0, 1, 2].map(|i| (0..3).map(|j| self.p[i][j] * h[j]).sum());
-            let s = self.res_var.max(1e-4) + (0..3).map(|i| h[i] * ph[i]).sum::<f64>();
-            let gain = ph.map(|v| v / s);
-            for (i, g) in gain.iter().enumerate() {
-                self.theta[i] += g * e;
-            }
-            let mut np = self.p;
-            for (i, row) in np.iter_mut().enumerate() {
-                for (j, v) in row.iter_mut().enumerate() {
-                    *v = (self.p[i][j] - gain[i] * ph[j]) / lambda.sqrt();
-                }
-            }
-            // bounded growth under forgetting; keep μ's variance within its prior
-            for (i, row) in np.iter_mut().enumerate() {
-                row[i] = row[i].clamp(
-                    1e-8,
-                    if i == 0 {
-                        self.cfg.prior_mu_sigma.powi(2)
-                    } else {
-                        4.0
-                    },
-                );
-            }
-            self.p = np;
-            self.res_var = 0.98 * self.res_var + 0.02 * e * e;
+            self.hh += h * h.transpose();
+            self.hy += h * y;
+            self.yy += y * y;
+            self.n += 1.0;
         }
         self.blocks = self.blocks.saturating_add(1);
+        self.solve();
+    }
+
+    /// θ from the normal equations and the prior, at the current residual variance; then the
+    /// residual variance of that θ over the memory.
+    fn solve(&mut self) {
+        let r = self.res_var.max(1e-4);
+        let prior = self.prior_information();
+        let theta0 = Vector3::new(self.cfg.prior_mu, 0.0, 0.0);
+        let a = self.hh / r + prior;
+        let Some(cov) = a.try_inverse() else {
+            return;
+        };
+        let theta = cov * (self.hy / r + prior * theta0);
+        if !theta.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        let rss = self.yy - 2.0 * theta.dot(&self.hy) + (theta.transpose() * self.hh * theta)[0];
+        if self.n > 6.0 && rss.is_finite() {
+            self.res_var = (rss.max(0.0) / (self.n - 3.0)).max(1e-4);
+        }
+        self.theta = [theta[0], theta[1], theta[2]];
+        self.cov = cov;
     }
 
     /// True once enough blocks were fitted and μ is usable.
@@ -155,8 +193,8 @@ impl DragFit {
         let air = [v[0] - self.theta[1] / mu, v[1] - self.theta[2] / mu];
         let air_speed = air[0].hypot(air[1]);
         let sigma = (self.res_var / (mu * mu)
-            + self.p[0][0] * (air_speed / mu).powi(2)
-            + (self.p[1][1] + self.p[2][2]) / (2.0 * mu * mu))
+            + self.cov[(0, 0)] * (air_speed / mu).powi(2)
+            + (self.cov[(1, 1)] + self.cov[(2, 2)]) / (2.0 * mu * mu))
             .sqrt();
         Some((v, sigma))
     }
@@ -207,6 +245,53 @@ mod tests {
         let (v, s) = f.velocity([-mu * 6.0, mu * 3.0]).unwrap();
         assert!((v[0] - 6.0).abs() < 0.5 && v[1].abs() < 0.3, "{v:?}");
         assert!(s > 0.0 && s < 1.0, "σ {s}");
+    }
+
+    #[test]
+    fn the_fit_is_the_least_squares_answer_over_its_memory() {
+        // no forgetting and a weak prior: θ must be the plain least-squares solution of the
+        // blocks (the recursive form this replaced settled at μ 0.11 where this says 0.31)
+        let cfg = DragConfig {
+            forgetting: 1.0,
+            prior_mu_sigma: 100.0,
+            ..DragConfig::default()
+        };
+        let mut f = DragFit::new(cfg);
+        let (mu, w) = (0.31, [3.5, -2.6]);
+        let mut x = 7u64;
+        let (mut hh, mut hy) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+        for k in 0..400 {
+            let t = k as f64 * 0.2;
+            let v = [1.5 * (t * 0.4).sin() + 0.5, 2.0 * (t * 0.13).cos()];
+            let g = [
+                -mu * (v[0] - w[0]) + 0.3 * lcg(&mut x),
+                -mu * (v[1] - w[1]) + 0.3 * lcg(&mut x),
+            ];
+            f.observe(g, v);
+            for (h, y) in [
+                (Vector3::new(-v[0], 1.0, 0.0), g[0]),
+                (Vector3::new(-v[1], 0.0, 1.0), g[1]),
+            ] {
+                hh += h * h.transpose();
+                hy += h * y;
+            }
+        }
+        let ls = hh.try_inverse().unwrap() * hy;
+        assert!((f.mu() - ls[0]).abs() < 1e-3, "μ {} vs {}", f.mu(), ls[0]);
+        let wind = f.wind_ne_mps();
+        for k in 0..2 {
+            assert!(
+                (wind[k] - ls[k + 1] / ls[0]).abs() < 1e-2,
+                "{wind:?} vs {ls:?}"
+            );
+        }
+        assert!((f.mu() - mu).abs() < 0.02 && (wind[0] - w[0]).abs() < 0.2);
+        // the residual is the noise's: uniform ±0.15 m/s² has σ 0.087
+        assert!(
+            (f.residual_rms() - 0.087).abs() < 0.01,
+            "{}",
+            f.residual_rms()
+        );
     }
 
     #[test]

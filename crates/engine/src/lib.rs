@@ -310,7 +310,11 @@ impl Engine {
         let mut transitions = self.step_denial(t_us, first);
 
         match input {
-            Input::LocalPosition(p) => self.nav.on_local_position(t_us, p),
+            Input::LocalPosition(p) => {
+                self.nav
+                    .set_armed(self.vehicle.heartbeat().map(|h| h.armed()));
+                self.nav.on_local_position(t_us, p)
+            }
             Input::Attitude(a) => self.nav.on_attitude(t_us, a),
             Input::Imu(s) => {
                 self.plausibility.on_imu(t_us, s);
@@ -344,8 +348,10 @@ impl Engine {
         // the EKF's flags are about GNSS only while it navigates on GNSS, has settled there
         // after a switch back (until then its glitch flag is about our switch), and flies: on
         // the ground after landing ArduCopter SITL switched lanes, reset yaw and flagged "GPS
-        // glitch" every few seconds, and dead reckoning there fed the loop (measured)
-        let armed = self.vehicle.heartbeat().is_none_or(|h| h.armed());
+        // glitch" every few seconds, and dead reckoning there fed the loop (measured; still
+        // armed on the ground after LAND, so "armed" alone was not enough: `airborne` is
+        // also false within a metre of the ground the vehicle stood on while disarmed)
+        let flying = self.vehicle.heartbeat().is_none_or(|h| h.armed()) && self.nav.airborne();
         let settled = self
             .back_on_gps_us
             .is_none_or(|t0| t_us.saturating_sub(t0) >= EKF_SETTLE_US);
@@ -354,7 +360,7 @@ impl Engine {
                 self.switcher.state(),
                 SwitchState::Idle | SwitchState::Confirmed(SourceSet::Gps)
             )
-            && armed
+            && flying
             && settled;
         self.gnss.set_ekf_on_gnss(ekf_on_gnss);
         if let Input::Gnss(f) = input {
@@ -362,7 +368,7 @@ impl Engine {
             // (a jump is a loss), and after a loss that was a jump (it ends when the fixes agree
             // again, or when our own estimate is no longer trusted). After a real outage the
             // returning fix is believed, however far dead reckoning drifted.
-            let check = armed
+            let check = flying
                 && settled
                 && (self.nav.mode() == NavMode::Tracking
                     || (self.gnss.last_reason() == Some(gnss::LossReason::Jump)

@@ -67,6 +67,13 @@ impl Navigator {
         let mean = block.sum_ne.map(|v| v / block.n.max(1) as f64);
         match self.mode {
             NavMode::Tracking => {
+                // on the ground the legs, not drag, hold the vehicle against the wind: such
+                // blocks say "no wind" and pulled μ and the wind far off (a corpus flight in
+                // 4 m/s wind: μ 0.19 /s and 5.8 m/s from the whole log, 0.32 /s and 4.4 m/s
+                // from its airborne part)
+                if !self.airborne() {
+                    return;
+                }
                 if let Some((rx, p)) = self.last_lpn {
                     if te.saturating_sub(rx) < 300_000 {
                         self.drag
@@ -187,6 +194,7 @@ impl Navigator {
                         ),
                         _ => sigma,
                     };
+                    let sigma = sigma * self.cfg.network_sigma_scale.max(1.0);
                     let v = [dp_ned[0] / span_phys_s, dp_ned[1] / span_phys_s];
                     if self.filter.window_update(t0, t1, v, sigma).is_some() {
                         self.stats.disagreement_run = self.filter.disagreement_run();

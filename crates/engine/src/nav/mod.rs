@@ -104,6 +104,11 @@ pub struct NavConfig {
     pub bias_min_mps: f64,
     /// Velocity calibration: the constant bias above, or the online fit.
     pub calib: CalibConfig,
+    /// The network's velocity measurements enter the filter with their σ times this (≥ 1):
+    /// their errors are correlated over many windows (a regime the network misreads stays
+    /// misread), which the filter's white-noise measurement model does not know; rotor drag's
+    /// block errors are closer to white.
+    pub network_sigma_scale: f64,
     /// Windows unlike the model's training inputs ([`crate::ood`]).
     pub ood: OodConfig,
 }
@@ -127,9 +132,13 @@ impl Default for NavConfig {
             bias_min_mps: 0.1,
             calib: CalibConfig::default(),
             ood: OodConfig::default(),
+            network_sigma_scale: 2.0,
         }
     }
 }
+
+/// Height above the ground it stood on (EKF z) under which the vehicle counts as not flying, m.
+pub const AIRBORNE_HEIGHT_M: f64 = 1.0;
 
 /// Counters and figures for telemetry.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -182,6 +191,11 @@ pub struct Navigator {
     /// Our estimates: EKF history up to the anchor, window ends after it.
     est_track: Track,
     last_lpn: Option<(u64, LocalPosition)>,
+    /// The autopilot's armed state at the last EKF position (None: no heartbeat yet).
+    armed: Option<bool>,
+    /// The EKF's z (NED, down) of the ground: the largest z seen while disarmed (None: never
+    /// seen disarmed, e.g. started in flight).
+    ground_z_m: Option<f64>,
     attitudes: VecDeque<(u64, Attitude)>,
     mode: NavMode,
     anchor: Option<Anchor>,
@@ -288,6 +302,8 @@ impl Navigator {
             ekf_track: Track::new(2000),
             est_track: Track::new(2000),
             last_lpn: None,
+            armed: None,
+            ground_z_m: None,
             attitudes: VecDeque::with_capacity(256),
             mode: NavMode::Tracking,
             anchor: None,
@@ -417,6 +433,8 @@ impl Navigator {
         self.ekf_track.clear();
         self.attitudes.clear();
         self.drag_block = None;
+        // the new EKF may have another origin
+        self.ground_z_m = None;
         if self.mode == NavMode::Tracking {
             self.last_lpn = None;
             self.filter.reset();
@@ -427,8 +445,30 @@ impl Navigator {
         // height stays in use until the new EKF reports one)
     }
 
+    /// The autopilot's armed state (from its heartbeat), given before each EKF position.
+    pub fn set_armed(&mut self, armed: Option<bool>) {
+        self.armed = armed;
+    }
+
+    /// Is the vehicle flying (so that rotor drag acts on it)? Not when disarmed, nor within
+    /// [`AIRBORNE_HEIGHT_M`] of the ground it stood on while disarmed. Unknown ground (never
+    /// seen disarmed: the daemon started in flight) counts as flying.
+    pub fn airborne(&self) -> bool {
+        if self.armed == Some(false) {
+            return false;
+        }
+        match (self.ground_z_m, self.last_lpn) {
+            (Some(g), Some((_, p))) => g - p.pos_ned_m[2] > AIRBORNE_HEIGHT_M,
+            _ => true,
+        }
+    }
+
     /// The EKF's position.
     pub fn on_local_position(&mut self, t_us: u64, p: &LocalPosition) {
+        if self.armed == Some(false) && p.pos_ned_m[2].is_finite() {
+            let z = p.pos_ned_m[2];
+            self.ground_z_m = Some(self.ground_z_m.map_or(z, |g| g.max(z)));
+        }
         self.lpn_clock.observe(t_us, p.boot_t_us);
         let te = self.lpn_clock.to_engine(p.boot_t_us).unwrap_or(t_us);
         self.ekf_track.push(te, p.pos_ned_m);
