@@ -196,7 +196,7 @@ impl Default for VisionConfig {
             anchor_sigma_m: 0.2,
             window_sigma_m: 0.5,
             extrapolation_sigma_mps: 1.0,
-            velocity_bias_sigma_mps: 0.12,
+            velocity_bias_sigma_mps: 0.06,
             max_imu_gap_ms: 100,
             velocity_bias_window_s: 20.0,
             estimator: EstimatorName::Filter,
@@ -208,7 +208,7 @@ impl Default for VisionConfig {
             input_check: true,
             input_mean_sigmas: 4.0,
             input_spread_ratio: 3.0,
-            input_unlike_sigma_mps: 1.0,
+            input_unlike_sigma_mps: 0.2,
         }
     }
 }

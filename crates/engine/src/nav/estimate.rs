@@ -98,11 +98,14 @@ impl Navigator {
                 if !self.filtering() {
                     return em.with_bias_growth(chain, dr_s).hypot(unlike);
                 }
-                // the filter's own σ where it is larger (gaps, IMU-only stretches); a network
-                // that keeps disagreeing with the IMU widens it at once
-                let filt = self.filter.position_sigma_m().unwrap_or(0.0);
+                // the filter's own σ: it fuses rotor drag as well as the network, so the chain's
+                // error model (the network's window residual as a random walk) overstated it
+                // 3-9x once drag was fitted right (models/README.md, "Rotor drag fitted in
+                // flight"); the correlated part is the bias growth. A network that keeps
+                // disagreeing with the IMU widens it at once
+                let filt = self.filter.position_sigma_m().unwrap_or(chain);
                 let run = self.stats.disagreement_run.min(10) as f64;
-                em.with_bias_growth(chain.max(filt), dr_s).hypot(unlike) * (1.0 + 0.5 * run)
+                em.with_bias_growth(filt, dr_s).hypot(unlike) * (1.0 + 0.5 * run)
             }
         }
     }
