@@ -1146,9 +1146,10 @@ fn disarmed_the_ekf_glitch_flag_is_not_a_loss_but_a_lost_fix_is() {
 
 /// Landed but still armed (ArduCopter disarms a few seconds after LAND touches down), the
 /// EKF's "GPS glitch" flag is not a loss either: the daemon knows the ground from the EKF height
-/// it stood at while disarmed. The same flag in flight is one (the control). Seen in SITL after
-/// the closed-loop harness's LAND: "GNSS lost (EkfGlitch), DR on", then "GNSS back, ofs 5.3m
-/// switch" on the ground.
+/// it stood at while disarmed, and an EKF height swinging up to 1.8 m on the ground is not a
+/// take-off. The same flag in flight is one (the control). Seen in SITL after the closed-loop
+/// harness's LAND: "GNSS lost (EkfGlitch), DR on", then "GNSS back, ofs 5.3m switch" on the
+/// ground.
 #[test]
 fn landed_and_still_armed_the_ekf_glitch_flag_is_not_a_loss() {
     // disarmed on the ground until 5 s, armed, up to 10 m by 10 s, back down by 20 s; the flag
@@ -1165,6 +1166,8 @@ fn landed_and_still_armed_the_ekf_glitch_flag_is_not_a_loss() {
                         s if s < 10.0 => -2.0 * (s - 5.0),
                         s if s < 15.0 => -10.0,
                         s if s < 20.0 => -10.0 + 2.0 * (s - 15.0),
+                        // on the ground the EKF height swings (SITL after LAND: −1.1 … +5.9 m)
+                        s if (s as u64) % 4 != 0 => -1.8,
                         _ => 0.05,
                     }
                 }

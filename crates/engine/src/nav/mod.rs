@@ -137,8 +137,10 @@ impl Default for NavConfig {
     }
 }
 
-/// Height above the ground it stood on (EKF z) under which the vehicle counts as not flying, m.
+/// Height above the ground it stood on (EKF z) under which the vehicle counts as landed, m.
 pub const AIRBORNE_HEIGHT_M: f64 = 1.0;
+/// Height above that ground over which a landed vehicle counts as flying again, m.
+pub const TAKEOFF_HEIGHT_M: f64 = 2.5;
 
 /// Counters and figures for telemetry.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -196,6 +198,9 @@ pub struct Navigator {
     /// The EKF's z (NED, down) of the ground: the largest z seen while disarmed (None: never
     /// seen disarmed, e.g. started in flight).
     ground_z_m: Option<f64>,
+    /// Flying, with hysteresis: set above [`TAKEOFF_HEIGHT_M`] over the ground, cleared below
+    /// [`AIRBORNE_HEIGHT_M`] (only used once the ground is known).
+    flying: bool,
     attitudes: VecDeque<(u64, Attitude)>,
     mode: NavMode,
     anchor: Option<Anchor>,
@@ -304,6 +309,7 @@ impl Navigator {
             last_lpn: None,
             armed: None,
             ground_z_m: None,
+            flying: false,
             attitudes: VecDeque::with_capacity(256),
             mode: NavMode::Tracking,
             anchor: None,
@@ -435,6 +441,7 @@ impl Navigator {
         self.drag_block = None;
         // the new EKF may have another origin
         self.ground_z_m = None;
+        self.flying = false;
         if self.mode == NavMode::Tracking {
             self.last_lpn = None;
             self.filter.reset();
@@ -450,17 +457,16 @@ impl Navigator {
         self.armed = armed;
     }
 
-    /// Is the vehicle flying (so that rotor drag acts on it)? Not when disarmed, nor within
-    /// [`AIRBORNE_HEIGHT_M`] of the ground it stood on while disarmed. Unknown ground (never
-    /// seen disarmed: the daemon started in flight) counts as flying.
+    /// Is the vehicle flying (so that rotor drag acts on it)? Not when disarmed; with the ground
+    /// it stood on while disarmed known, from climbing [`TAKEOFF_HEIGHT_M`] above it until it
+    /// comes back within [`AIRBORNE_HEIGHT_M`] of it (after touchdown ArduCopter SITL's EKF
+    /// height swung between −1.1 and +5.9 m for a minute: one threshold let it "take off").
+    /// Unknown ground (never seen disarmed: the daemon started in flight) counts as flying.
     pub fn airborne(&self) -> bool {
         if self.armed == Some(false) {
             return false;
         }
-        match (self.ground_z_m, self.last_lpn) {
-            (Some(g), Some((_, p))) => g - p.pos_ned_m[2] > AIRBORNE_HEIGHT_M,
-            _ => true,
-        }
+        self.ground_z_m.is_none() || self.flying
     }
 
     /// The EKF's position.
@@ -468,6 +474,14 @@ impl Navigator {
         if self.armed == Some(false) && p.pos_ned_m[2].is_finite() {
             let z = p.pos_ned_m[2];
             self.ground_z_m = Some(self.ground_z_m.map_or(z, |g| g.max(z)));
+        }
+        if let Some(g) = self.ground_z_m.filter(|_| p.pos_ned_m[2].is_finite()) {
+            let height_m = g - p.pos_ned_m[2];
+            if self.armed == Some(false) || height_m < AIRBORNE_HEIGHT_M {
+                self.flying = false;
+            } else if height_m > TAKEOFF_HEIGHT_M {
+                self.flying = true;
+            }
         }
         self.lpn_clock.observe(t_us, p.boot_t_us);
         let te = self.lpn_clock.to_engine(p.boot_t_us).unwrap_or(t_us);
