@@ -349,8 +349,8 @@ impl Engine {
         // after a switch back (until then its glitch flag is about our switch), and flies: on
         // the ground after landing ArduCopter SITL switched lanes, reset yaw and flagged "GPS
         // glitch" every few seconds, and dead reckoning there fed the loop (measured; still
-        // armed on the ground after LAND, so "armed" alone was not enough: `airborne` is
-        // also false within a metre of the ground the vehicle stood on while disarmed)
+        // armed on the ground after LAND, so "armed" alone was not enough: `Navigator::airborne`
+        // also knows the ground the vehicle stood on while disarmed, with a hysteresis)
         let flying = self.vehicle.heartbeat().is_none_or(|h| h.armed()) && self.nav.airborne();
         let settled = self
             .back_on_gps_us
