@@ -240,6 +240,8 @@ impl Config {
             velocity_bias_window_s,
             estimator,
             drag,
+            drag_prior_mu,
+            drag_prior_beta,
             network_sigma_scale,
             untrusted_sigma_m,
             untrusted_windows,
@@ -263,6 +265,8 @@ impl Config {
                 },
                 drag: crate::engine::drag::DragConfig {
                     enabled: drag,
+                    prior_mu: drag_prior_mu,
+                    prior_beta: drag_prior_beta,
                     ..Default::default()
                 },
                 z_source: match z_source {

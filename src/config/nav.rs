@@ -168,6 +168,12 @@ pub struct VisionConfig {
     pub estimator: EstimatorName,
     /// Rotor drag, fitted online while GNSS is good, as a second velocity sensor (filter only).
     pub drag: bool,
+    /// Prior of the drag fit's momentum-drag coefficient μ, 1/s (1σ 0.15): the airframe's
+    /// `EK3_DRAG_MCOEF` when known.
+    pub drag_prior_mu: f64,
+    /// Prior of its bluff-body coefficient β = ½ρ·Cd·A/m, 1/m (1σ 0.03): ½·1.225 /
+    /// `EK3_DRAG_BCOEF_X` when known.
+    pub drag_prior_beta: f64,
     /// The network's velocity measurements enter the filter with their σ times this (≥ 1).
     pub network_sigma_scale: f64,
     /// Dead reckoning counts as untrusted above this horizontal σ, m.
@@ -196,12 +202,14 @@ impl Default for VisionConfig {
             anchor_sigma_m: 0.2,
             window_sigma_m: 0.5,
             extrapolation_sigma_mps: 1.0,
-            velocity_bias_sigma_mps: 0.06,
+            velocity_bias_sigma_mps: 0.02,
             max_imu_gap_ms: 100,
             velocity_bias_window_s: 20.0,
             estimator: EstimatorName::Filter,
             drag: true,
-            network_sigma_scale: 2.0,
+            drag_prior_mu: 0.25,
+            drag_prior_beta: 0.03,
+            network_sigma_scale: 10.0,
             untrusted_sigma_m: 15.0,
             untrusted_windows: 6,
             on_untrusted: UntrustedName::Stop,
@@ -353,6 +361,8 @@ impl VisionConfig {
             velocity_bias_window_s,
             estimator: _,
             drag: _,
+            drag_prior_mu,
+            drag_prior_beta,
             network_sigma_scale,
             untrusted_sigma_m,
             untrusted_windows,
@@ -367,6 +377,18 @@ impl VisionConfig {
             return bad(
                 "vision.network_sigma_scale",
                 format!("{ns} must be between 1 and 1000"),
+            );
+        }
+        if !(drag_prior_mu.is_finite() && (0.05..=5.0).contains(&drag_prior_mu)) {
+            return bad(
+                "vision.drag_prior_mu",
+                format!("{drag_prior_mu} must be between 0.05 and 5 1/s"),
+            );
+        }
+        if !(drag_prior_beta.is_finite() && (0.0..=1.0).contains(&drag_prior_beta)) {
+            return bad(
+                "vision.drag_prior_beta",
+                format!("{drag_prior_beta} must be between 0 and 1 1/m"),
             );
         }
         let us = input_unlike_sigma_mps;

@@ -2,36 +2,58 @@
 //! where the vehicle stood) say "no wind" and must not enter the fit.
 
 use crate::common::{attitude, gps, heartbeat, local_position, ConstantVelocity};
+use quadposnet::engine::nav::NavMode;
 use quadposnet::engine::types::{AutopilotKind, ImuSample, ImuSource, Input, VehicleHeartbeat};
 use quadposnet::engine::{Engine, EngineConfig};
 
-const MU: f64 = 0.3;
+const MU: f64 = 0.21;
+const BETA: f64 = 0.038;
 const WIND_NE: [f64; 2] = [2.0, -1.0];
 
+/// Per-axis momentum + bluff-body drag at yaw 0 (body x north, y east).
+fn drag_force(v: [f64; 2]) -> [f64; 2] {
+    [0, 1].map(|k| {
+        let a = v[k] - WIND_NE[k];
+        -(MU + BETA * a.abs()) * a
+    })
+}
+
 /// 40 s standing disarmed in the wind (the legs hold it: no drag), then armed: 10 s climbing
-/// to 10 m, then a horizontal sinusoid, its accelerometer reading `−μ·(v − w)` in x/y.
+/// to 10 m, then a horizontal sinusoid, its accelerometer reading `−(μ + β|a|)·a` in x/y with
+/// `a = v − w` per axis.
 fn flight(flying_s: f64) -> Vec<(u64, Input)> {
+    flight_ext(flying_s, None)
+}
+
+/// [`flight`], then GNSS lost: `outage.0` s more of the sinusoid, a hover while descending for
+/// `outage.1` s, and `outage.2` s standing on the ground, still armed (after LAND).
+fn flight_ext(flying_s: f64, outage: Option<(f64, f64, f64)>) -> Vec<(u64, Input)> {
     let t0_us = 1_700_000_000_000_000u64;
     let (ground_s, climb_s) = (40.0, 10.0);
-    let n = ((ground_s + climb_s + flying_s) * 200.0) as u64;
+    let (dr_s, descend_s, landed_s) = outage.unwrap_or((0.0, 0.0, 0.0));
+    let loss_s = ground_s + climb_s + flying_s;
+    let n = ((loss_s + dr_s + descend_s + landed_s) * 200.0) as u64;
     let mut v = Vec::new();
     for k in 0..=n {
         let rel_us = k * 5_000;
         let (t, boot) = (t0_us + rel_us, 5_000_000 + rel_us);
         let ts = rel_us as f64 * 1e-6;
         let on_ground = ts < ground_s;
-        let (vel, z) = if on_ground {
+        let landed = ts >= loss_s + dr_s + descend_s && outage.is_some();
+        let (vel, z) = if on_ground || landed {
             ([0.0, 0.0], 0.0)
         } else if ts < ground_s + climb_s {
             ([0.0, 0.0], -(ts - ground_s))
+        } else if ts >= loss_s + dr_s {
+            ([0.0, 0.0], -10.0 * (1.0 - (ts - loss_s - dr_s) / descend_s))
         } else {
             let f = ts - ground_s - climb_s;
             ([2.0 * (0.3 * f).sin(), 1.5 * (0.17 * f).cos()], -10.0)
         };
-        let g = if on_ground {
+        let g = if on_ground || landed {
             [0.0, 0.0]
         } else {
-            [-MU * (vel[0] - WIND_NE[0]), -MU * (vel[1] - WIND_NE[1])]
+            drag_force(vel)
         };
         v.push((
             t + 300,
@@ -59,7 +81,7 @@ fn flight(flying_s: f64) -> Vec<(u64, Input)> {
                 armed => armed,
             };
             v.push((t + 600, hb));
-            v.push((t + 700, gps(true)));
+            v.push((t + 700, gps(ts < loss_s)));
         }
     }
     v
@@ -80,13 +102,46 @@ fn drag_is_fitted_from_flight_not_from_standing_on_the_ground() {
     let w = drag.wind_ne_mps();
     assert!(
         (drag.mu() - MU).abs() < 0.03
+            && (drag.beta() - BETA).abs() < 0.015
             && (w[0] - WIND_NE[0]).abs() < 0.15
             && (w[1] - WIND_NE[1]).abs() < 0.15,
-        "μ {} wind {w:?} (truth {MU}, {WIND_NE:?}): the 40 s on the ground pulled it",
-        drag.mu()
+        "μ {} β {} wind {w:?} (truth {MU}, {BETA}, {WIND_NE:?}): the 40 s on the ground pulled it",
+        drag.mu(),
+        drag.beta()
     );
     // it read a velocity the fit never saw, 4 m/s north, through the air at (2, 1)
-    let g = [-MU * (4.0 - WIND_NE[0]), -MU * (0.0 - WIND_NE[1])];
-    let (v, _) = drag.velocity(g).expect("fit ready");
+    let (v, _) = drag
+        .velocity(drag_force([4.0, 0.0]), [1.0, 0.0])
+        .expect("fit ready");
     assert!((v[0] - 4.0).abs() < 0.3 && v[1].abs() < 0.3, "{v:?}");
+}
+
+#[test]
+fn landed_while_dead_reckoning_the_estimate_stands_still_instead_of_flying_with_the_wind() {
+    // on the ground the force is 0, which the drag fit reads as "moving with the wind" (2.2 m/s
+    // here); landed (within a metre of the take-off height, still armed) the vehicle stands
+    let model = ConstantVelocity::new([0.0; 3]);
+    let mut e = Engine::new(EngineConfig::default(), Some(Box::new(model)));
+    let mut out = Vec::new();
+    let inputs = flight_ext(30.0, Some((10.0, 10.0, 15.0)));
+    let t_end = inputs.last().map(|(t, _)| *t).unwrap_or(0);
+    let mut at_5s_before = None;
+    for (t, i) in &inputs {
+        e.step(*t, i, &mut out);
+        if at_5s_before.is_none() && *t + 5_000_000 >= t_end {
+            at_5s_before = e.nav().estimate_at(*t);
+        }
+    }
+    assert_ne!(e.nav().mode(), NavMode::Tracking, "GNSS is lost");
+    let v = e.nav().filter().velocity_ne_mps().expect("filtering");
+    assert!(v[0].hypot(v[1]) < 0.2, "landed, velocity {v:?}");
+    let (a, b) = (
+        at_5s_before.expect("estimate"),
+        e.nav().estimate_at(t_end).expect("estimate"),
+    );
+    let moved = (b[0] - a[0]).hypot(b[1] - a[1]);
+    assert!(
+        moved < 0.5,
+        "moved {moved:.2} m over the last 5 s on the ground"
+    );
 }

@@ -69,6 +69,18 @@ fn source_set_commands(r: &Run) -> Vec<(u64, f32)> {
 
 const T0: u64 = 1_700_000_000_000_000;
 
+/// The default configuration with the estimate carried by the network alone: rotor drag off
+/// (these flights' IMU reads no force at a constant velocity, which the drag fit reads as a wind
+/// that holds the velocity exactly) and the network's σ unscaled (at the default scale the IMU's
+/// constant velocity, the truth here, outweighs a drifting model). For the scenarios that test
+/// what the engine does when the network drifts or fails.
+fn network_only() -> EngineConfig {
+    let mut cfg = EngineConfig::default();
+    cfg.nav.drag.enabled = false;
+    cfg.nav.network_sigma_scale = 1.0;
+    cfg
+}
+
 #[test]
 fn gnss_loss_switches_to_set_2_within_a_second_and_dr_tracks_the_vehicle() {
     let speed = 3.0;
@@ -205,7 +217,7 @@ fn while_blending_sigma_is_the_offset_left_not_the_dead_reckonings() {
     let inputs = straight_flight(70.0, 3.0, |t| !(10.0..30.0).contains(&t), false);
     let mut model = ConstantVelocity::new([3.0, 0.0, 0.0]);
     model.change_after = Some((18, [3.2, 0.0, 0.0]));
-    let r = run(EngineConfig::default(), Some(model), &inputs);
+    let r = run(network_only(), Some(model), &inputs);
     let set1_us = source_set_commands(&r)
         .iter()
         .rev()
@@ -319,7 +331,7 @@ fn the_plan_steps_with_an_immediate_switch_back() {
 
 /// The trajectory (started by the ground station at 2 s) flown through a 10–30 s outage
 /// (or none) in which the model runs `fast_mps` instead of the true 0.5 m/s north (rotor drag
-/// off, so that the model's error is the offset at the return).
+/// off and the network's σ unscaled, so that the model's error is the offset at the return).
 fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
     use quadposnet::engine::flight::FlightConfig;
     let gps_ok = move |t: f64| !outage || !(10.0..30.0).contains(&t);
@@ -334,6 +346,7 @@ fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
         ..EngineConfig::default()
     };
     cfg.nav.drag.enabled = false;
+    cfg.nav.network_sigma_scale = 1.0;
     let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
     model.change_after = Some((18, [fast_mps, 0.0, 0.0]));
     run(cfg, Some(model), &inputs)
@@ -823,6 +836,9 @@ fn a_consistent_model_velocity_bias_is_learned_while_tracking_and_removed_in_dr(
     let mut cfg = EngineConfig::default();
     cfg.nav.bias_window_us = 0;
     cfg.nav.drag.enabled = false;
+    // and the network's σ unscaled, so that the filter follows it (at the default scale the
+    // IMU's constant velocity, which is the truth here, outweighs it and hides the bias)
+    cfg.nav.network_sigma_scale = 1.0;
     let raw = run(cfg, model(), &inputs);
     let e = dr_north_error(&raw, speed);
     assert!(e > 15.0, "without the correction the error is only {e} m");
@@ -896,7 +912,7 @@ fn a_small_offset_is_blended_within_its_bound_a_large_one_switched_at_once() {
         m.change_after = Some((18, [v, 0.0, 0.0]));
         Some(m)
     };
-    let small = run(EngineConfig::default(), drifting(3.1), &inputs);
+    let small = run(network_only(), drifting(3.1), &inputs);
     let t_small = first_set1_after(&small).expect("set 1 after a blend");
     assert!(
         (34.0..39.0).contains(&t_small),
@@ -904,7 +920,7 @@ fn a_small_offset_is_blended_within_its_bound_a_large_one_switched_at_once() {
     );
     assert!(texts(&small).iter().any(|(_, t)| t.contains("blend")));
     // 0.6 m/s fast: about 12 m off: no blend, set 1 at once with a VPE reset
-    let large = run(EngineConfig::default(), drifting(3.6), &inputs);
+    let large = run(network_only(), drifting(3.6), &inputs);
     let t_large = first_set1_after(&large).expect("set 1 at once");
     assert!(t_large < 33.6, "switched back at {t_large} s");
     assert!(texts(&large).iter().any(|(_, t)| t.contains("switch")));
@@ -945,7 +961,7 @@ fn untrusted_dead_reckoning_stops_the_vpe_and_says_so_then_recovers() {
     let inputs = straight_flight(60.0, 3.0, |t| !(20.0..40.0).contains(&t), false);
     let cfg = EngineConfig {
         untrusted_sigma_m: 3.0,
-        ..EngineConfig::default()
+        ..network_only()
     };
     let failing = || {
         let mut m = ConstantVelocity::new([3.0, 0.0, 0.0]);

@@ -1,19 +1,29 @@
 //! Rotor drag as a velocity sensor: fitted online while GNSS is good, used while dead reckoning.
 //!
 //! A multirotor's thrust acts along its body z axis, so the accelerometer's body x and y
-//! specific force is the aerodynamic drag alone — roughly proportional to the velocity through
-//! the air. Rotated by yaw into a level north/east frame, `g = −μ·(v − w)`, with `v` the
-//! ground velocity and `w` the wind: linear in `(μ, u = μ·w)`. While GNSS is good the engine
-//! feeds blocks of averaged specific force with the EKF's velocity, and a recursive least-squares
-//! fit with forgetting learns μ and the wind for this airframe and this flight (ArduPilot's
-//! EKF3 needs `EK3_DRAG_BCOEF_*` / `EK3_DRAG_MCOEF` tuned by hand for the same physics). While
-//! dead reckoning the fit is frozen and every block gives a velocity `v = w − g/μ` with its
-//! uncertainty from the fit's residual — a measurement that does not depend on the network's
-//! training range, so a vehicle speeding up in closed loop is seen at once.
+//! specific force is the aerodynamic drag alone. Per body axis, with `a` the air-relative
+//! velocity along it, `f = −(μ + β·|a|)·a`: momentum drag (μ, the rotors bending the inflow,
+//! linear) plus bluff-body drag (β = ½ρ·Cd·A/m, quadratic) — the model ArduPilot's EKF3 uses
+//! with `EK3_DRAG_MCOEF` / `EK3_DRAG_BCOEF_*` set by hand, and its SITL flies. The air velocity
+//! is the ground velocity less the wind, rotated into the body by yaw. While GNSS is good the
+//! engine feeds blocks of averaged body force with the block's yaw and the EKF's velocity, and a
+//! regularised Gauss-Newton fit over the recent blocks (exponential forgetting) learns μ, β and
+//! the wind for this airframe and this flight. While dead reckoning the fit is frozen and every
+//! block gives a velocity by inverting the model, with its uncertainty from the fit's residual
+//! and covariance — a measurement that does not depend on the network's training range, so a
+//! vehicle speeding up in closed loop is seen at once.
+//!
+//! Why quadratic: on the 38 training and validation flights of the SITL corpus, drag-only dead
+//! reckoning from this fit ended 30 s outages at a median / p90 of 0.81 / 2.89 m against
+//! 1.02 / 4.88 m for the linear `−μ·(v − w)` this replaced (60 s: 1.51 / 4.70 against
+//! 1.76 / 6.21 m); a quadratic in the airspeed's magnitude instead of per axis did worse than
+//! linear (models/README.md, "Rotor drag fitted in flight").
 //!
 //! Pure: plain numbers in, plain numbers out.
 
-use nalgebra::{Matrix3, Vector3};
+use std::collections::VecDeque;
+
+use nalgebra::{Matrix2x4, Matrix4, Vector4};
 
 /// Fit settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,13 +32,23 @@ pub struct DragConfig {
     pub enabled: bool,
     /// Forgetting factor per block (0.995 at 5 blocks/s ≈ a 40 s memory).
     pub forgetting: f64,
-    /// Prior drag coefficient μ, 1/s, and its 1σ (regularises a fit from hovering only).
+    /// Blocks kept for the fit (their weight has fallen to forgetting^memory_blocks).
+    pub memory_blocks: usize,
+    /// Prior momentum-drag coefficient μ, 1/s (regularises a fit from hovering only).
     pub prior_mu: f64,
     /// 1σ of the prior on μ, 1/s.
     pub prior_mu_sigma: f64,
+    /// Prior bluff-body coefficient β, 1/m (½ρ·Cd·A/m: about 0.03 for a 1–2 kg quadrotor).
+    pub prior_beta: f64,
+    /// 1σ of the prior on β, 1/m.
+    pub prior_beta_sigma: f64,
+    /// 1σ of the prior on each wind component (about 0), m/s.
+    pub prior_wind_sigma_mps: f64,
     /// Blocks needed before the fit is used.
     pub min_blocks: u32,
-    /// Smallest usable μ, 1/s (below it the force says too little about the velocity).
+    /// Smallest drag slope at 1 m/s, μ + 2β, 1/s, for the fit to be used: below it the force
+    /// says too little about the velocity (a vehicle, or a simulator, without drag). The fit
+    /// holds μ at or above half of it.
     pub min_mu: f64,
     /// Block length, µs of sensor time.
     pub block_us: u64,
@@ -39,8 +59,12 @@ impl Default for DragConfig {
         Self {
             enabled: true,
             forgetting: 0.995,
-            prior_mu: 0.3,
-            prior_mu_sigma: 0.3,
+            memory_blocks: 600,
+            prior_mu: 0.25,
+            prior_mu_sigma: 0.15,
+            prior_beta: 0.03,
+            prior_beta_sigma: 0.03,
+            prior_wind_sigma_mps: 4.0,
             min_blocks: 50,
             min_mu: 0.05,
             block_us: 200_000,
@@ -48,29 +72,67 @@ impl Default for DragConfig {
     }
 }
 
-/// The online fit of `g = −μ·v + u` (per north/east axis, shared μ): least squares with
-/// exponential forgetting, regularised by a prior, solved directly each block.
+/// One fitted block: mean body x/y specific force, the yaw's (cos, sin), the EKF's velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Block {
+    f_xy: [f64; 2],
+    yaw_cs: [f64; 2],
+    v_ne: [f64; 2],
+}
+
+/// Per-axis drag `−(μ + β|a|)·a` and its derivative in `a` (always ≥ μ > 0).
+fn axis_force(mu: f64, beta: f64, a: f64) -> (f64, f64) {
+    (-(mu + beta * a.abs()) * a, -(mu + 2.0 * beta * a.abs()))
+}
+
+/// The air velocity along one body axis that gives force `f`: `|f| = μ|a| + β a²` solved for
+/// |a| (the root that is continuous at β = 0), of the sign opposite to `f`.
+fn axis_air_speed(mu: f64, beta: f64, f: f64) -> f64 {
+    let m = f.abs();
+    let s = 2.0 * m / (mu + (mu * mu + 4.0 * beta * m).sqrt());
+    -f.signum() * s
+}
+
+/// Unit (cos, sin) of a yaw or of a block's mean of them; None when they cancel or are not
+/// finite.
+fn unit(cs: [f64; 2]) -> Option<[f64; 2]> {
+    let n = cs[0].hypot(cs[1]);
+    (n.is_finite() && n > 1e-6).then(|| [cs[0] / n, cs[1] / n])
+}
+
+/// North/east → body x/y by yaw.
+fn to_body(cs: [f64; 2], ne: [f64; 2]) -> [f64; 2] {
+    [
+        cs[0] * ne[0] + cs[1] * ne[1],
+        -cs[1] * ne[0] + cs[0] * ne[1],
+    ]
+}
+
+/// Body x/y → north/east by yaw.
+fn to_ne(cs: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    [cs[0] * b[0] - cs[1] * b[1], cs[1] * b[0] + cs[0] * b[1]]
+}
+
+/// The online fit of per-axis momentum + bluff-body drag and the wind: Gauss-Newton over the
+/// last blocks with exponential forgetting, regularised by a prior, a few steps each block.
 ///
 /// Why not a recursive (RLS) update: the recursive form with forgetting needs its covariance
 /// bounded by hand, and clamping its diagonal without the off-diagonal terms made it settle far
 /// from the least-squares answer (measured on a corpus flight in 4 m/s wind: μ 0.11 /s and a
 /// 6.5 m/s wind where least squares over the same minute gives 0.31 /s and 4.4 m/s, the truth
-/// being 4 m/s; its velocities were then off by 5–10 m/s). The normal equations are 3×3: solving
-/// them every block costs less than the recursive update's bookkeeping.
+/// being 4 m/s). The model is not linear in the wind, and 4 parameters over a few hundred
+/// blocks cost little to solve again each block.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DragFit {
     cfg: DragConfig,
-    /// [μ, u_n, u_e].
-    theta: [f64; 3],
+    /// [μ, β, w_n, w_e].
+    theta: Vector4<f64>,
     /// Posterior covariance of θ (data at the residual variance, plus the prior).
-    cov: Matrix3<f64>,
-    /// Forgotten sums of the normal equations: Σ h hᵀ, Σ h y, Σ y², Σ 1 (axis samples).
-    hh: Matrix3<f64>,
-    hy: Vector3<f64>,
-    yy: f64,
-    n: f64,
+    cov: Matrix4<f64>,
+    /// The blocks of the memory, oldest first.
+    blocks_kept: VecDeque<Block>,
     blocks: u32,
-    /// Mean squared residual of g over the memory, (m/s²)².
+    /// Weighted mean squared residual of the force over the memory, (m/s²)².
     res_var: f64,
 }
 
@@ -79,19 +141,16 @@ impl DragFit {
     pub fn new(cfg: DragConfig) -> Self {
         let mut f = Self {
             cfg,
-            theta: [cfg.prior_mu, 0.0, 0.0],
-            cov: Matrix3::zeros(),
-            hh: Matrix3::zeros(),
-            hy: Vector3::zeros(),
-            yy: 0.0,
-            n: 0.0,
+            theta: Self::prior_mean(&cfg),
+            cov: Matrix4::zeros(),
+            blocks_kept: VecDeque::new(),
             blocks: 0,
             res_var: 0.25,
         };
         f.cov = f
             .prior_information()
             .try_inverse()
-            .unwrap_or_else(Matrix3::zeros);
+            .unwrap_or_else(Matrix4::zeros);
         f
     }
 
@@ -100,78 +159,128 @@ impl DragFit {
         *self = Self::new(self.cfg);
     }
 
-    /// The prior as information: μ about `prior_mu` with `prior_mu_sigma`, each u = μ·w about 0
-    /// with 2 m/s² (a wind of several m/s).
-    fn prior_information(&self) -> Matrix3<f64> {
-        Matrix3::from_diagonal(&Vector3::new(
-            1.0 / self.cfg.prior_mu_sigma.max(1e-3).powi(2),
-            0.25,
-            0.25,
+    fn prior_mean(cfg: &DragConfig) -> Vector4<f64> {
+        Vector4::new(
+            cfg.prior_mu.max(0.5 * cfg.min_mu),
+            cfg.prior_beta.max(0.0),
+            0.0,
+            0.0,
+        )
+    }
+
+    /// The prior as information (inverse variances).
+    fn prior_information(&self) -> Matrix4<f64> {
+        let c = &self.cfg;
+        Matrix4::from_diagonal(&Vector4::new(
+            c.prior_mu_sigma.max(1e-3).powi(-2),
+            c.prior_beta_sigma.max(1e-4).powi(-2),
+            c.prior_wind_sigma_mps.max(1e-2).powi(-2),
+            c.prior_wind_sigma_mps.max(1e-2).powi(-2),
         ))
     }
 
-    /// One block while GNSS is good: mean level-frame horizontal specific force `g_ne` and the
-    /// EKF's ground velocity `v_ne` over it.
-    pub fn observe(&mut self, g_ne: [f64; 2], v_ne: [f64; 2]) {
-        if !self.cfg.enabled || !g_ne.iter().chain(v_ne.iter()).all(|x| x.is_finite()) {
+    /// One block while GNSS is good: mean body x/y specific force `f_xy` (FRD), the mean
+    /// (cos, sin) of the yaw over it and the EKF's ground velocity `v_ne`.
+    pub fn observe(&mut self, f_xy: [f64; 2], yaw_cs: [f64; 2], v_ne: [f64; 2]) {
+        if !self.cfg.enabled || !f_xy.iter().chain(v_ne.iter()).all(|x| x.is_finite()) {
             return;
         }
-        let lambda = self.cfg.forgetting;
-        self.hh *= lambda;
-        self.hy *= lambda;
-        self.yy *= lambda;
-        self.n *= lambda;
-        for (k, &y) in g_ne.iter().enumerate() {
-            let h = if k == 0 {
-                Vector3::new(-v_ne[0], 1.0, 0.0)
-            } else {
-                Vector3::new(-v_ne[1], 0.0, 1.0)
-            };
-            self.hh += h * h.transpose();
-            self.hy += h * y;
-            self.yy += y * y;
-            self.n += 1.0;
-        }
-        self.blocks = self.blocks.saturating_add(1);
-        self.solve();
-    }
-
-    /// θ from the normal equations and the prior, at the current residual variance; then the
-    /// residual variance of that θ over the memory.
-    fn solve(&mut self) {
-        let r = self.res_var.max(1e-4);
-        let prior = self.prior_information();
-        let theta0 = Vector3::new(self.cfg.prior_mu, 0.0, 0.0);
-        let a = self.hh / r + prior;
-        let Some(cov) = a.try_inverse() else {
+        let Some(yaw_cs) = unit(yaw_cs) else {
             return;
         };
-        let theta = cov * (self.hy / r + prior * theta0);
+        self.blocks_kept.push_back(Block { f_xy, yaw_cs, v_ne });
+        while self.blocks_kept.len() > self.cfg.memory_blocks.max(8) {
+            self.blocks_kept.pop_front();
+        }
+        self.blocks = self.blocks.saturating_add(1);
+        // from the prior the first time, then warm: the fit moves little per block
+        let steps = if self.blocks == 1 { 8 } else { 3 };
+        for _ in 0..steps {
+            self.gauss_newton_step();
+        }
+    }
+
+    /// One regularised Gauss-Newton step at the current residual variance, projected onto
+    /// μ ≥ min_mu and β ≥ 0; then the residual variance and the covariance at the new θ.
+    fn gauss_newton_step(&mut self) {
+        let r_var = self.res_var.max(1e-4);
+        let prior = self.prior_information();
+        let mut a = Matrix4::<f64>::zeros();
+        let mut b = Vector4::<f64>::zeros();
+        self.accumulate(&self.theta, |w, j, r| {
+            a += j * j.transpose() * (w / r_var);
+            b += j * (r * w / r_var);
+        });
+        a += prior;
+        b += prior * (Self::prior_mean(&self.cfg) - self.theta);
+        let Some(step) = a.lu().solve(&b) else {
+            return;
+        };
+        let mut theta = self.theta + step;
+        theta[0] = theta[0].max(0.5 * self.cfg.min_mu);
+        theta[1] = theta[1].max(0.0);
         if !theta.iter().all(|v| v.is_finite()) {
             return;
         }
-        let rss = self.yy - 2.0 * theta.dot(&self.hy) + (theta.transpose() * self.hh * theta)[0];
-        if self.n > 6.0 && rss.is_finite() {
-            self.res_var = (rss.max(0.0) / (self.n - 3.0)).max(1e-4);
+        self.theta = theta;
+        let (mut rss, mut n) = (0.0, 0.0);
+        let mut a = prior;
+        self.accumulate(&self.theta, |w, j, r| {
+            rss += w * r * r;
+            n += w;
+            a += j * j.transpose() * (w / r_var);
+        });
+        if n > 6.0 && rss.is_finite() {
+            self.res_var = (rss / (n - 4.0)).max(1e-4);
         }
-        self.theta = [theta[0], theta[1], theta[2]];
-        self.cov = cov;
+        if let Some(cov) = a.try_inverse() {
+            self.cov = cov;
+        }
     }
 
-    /// True once enough blocks were fitted and μ is usable.
+    /// Calls `each(weight, ∂f/∂θ, residual)` for both body axes of every kept block at `theta`.
+    fn accumulate(&self, theta: &Vector4<f64>, mut each: impl FnMut(f64, Vector4<f64>, f64)) {
+        let (mu, beta) = (theta[0], theta[1]);
+        let mut w = 1.0;
+        for blk in self.blocks_kept.iter().rev() {
+            let [c, s] = blk.yaw_cs;
+            let air = to_body(blk.yaw_cs, [blk.v_ne[0] - theta[2], blk.v_ne[1] - theta[3]]);
+            // ∂a/∂(w_n, w_e) per body axis
+            let da_dw = [[-c, -s], [s, -c]];
+            for k in 0..2 {
+                let (f, df_da) = axis_force(mu, beta, air[k]);
+                let j = Vector4::new(
+                    -air[k],
+                    -air[k].abs() * air[k],
+                    df_da * da_dw[k][0],
+                    df_da * da_dw[k][1],
+                );
+                each(w, j, blk.f_xy[k] - f);
+            }
+            w *= self.cfg.forgetting;
+        }
+    }
+
+    /// True once enough blocks were fitted and the force reads the velocity (slope ≥ `min_mu`).
     pub fn ready(&self) -> bool {
-        self.cfg.enabled && self.blocks >= self.cfg.min_blocks && self.theta[0] >= self.cfg.min_mu
+        self.cfg.enabled
+            && self.blocks >= self.cfg.min_blocks
+            && self.theta[0] + 2.0 * self.theta[1] >= self.cfg.min_mu
     }
 
-    /// Fitted μ, 1/s.
+    /// Fitted momentum-drag coefficient μ, 1/s.
     pub fn mu(&self) -> f64 {
         self.theta[0]
     }
 
+    /// Fitted bluff-body coefficient β, 1/m.
+    pub fn beta(&self) -> f64 {
+        self.theta[1]
+    }
+
     /// Fitted wind (north, east), m/s.
     pub fn wind_ne_mps(&self) -> [f64; 2] {
-        let mu = self.theta[0].max(self.cfg.min_mu);
-        [self.theta[1] / mu, self.theta[2] / mu]
+        [self.theta[2], self.theta[3]]
     }
 
     /// RMS residual of the fit, m/s².
@@ -179,33 +288,38 @@ impl DragFit {
         self.res_var.sqrt()
     }
 
-    /// Ground velocity (north, east) from one block's force, and its per-axis 1σ, m/s.
-    pub fn velocity(&self, g_ne: [f64; 2]) -> Option<([f64; 2], f64)> {
-        if !self.ready() || !g_ne.iter().all(|x| x.is_finite()) {
+    /// Ground velocity (north, east) from one block's mean body x/y force and yaw (cos, sin),
+    /// and its per-axis 1σ, m/s.
+    pub fn velocity(&self, f_xy: [f64; 2], yaw_cs: [f64; 2]) -> Option<([f64; 2], f64)> {
+        if !self.ready() || !f_xy.iter().all(|x| x.is_finite()) {
             return None;
         }
-        let mu = self.theta[0];
-        let v = [
-            (self.theta[1] - g_ne[0]) / mu,
-            (self.theta[2] - g_ne[1]) / mu,
-        ];
-        // the fit's residual, plus μ's own uncertainty acting on the airspeed
-        let air = [v[0] - self.theta[1] / mu, v[1] - self.theta[2] / mu];
-        let air_speed = air[0].hypot(air[1]);
-        let sigma = (self.res_var / (mu * mu)
-            + self.cov[(0, 0)] * (air_speed / mu).powi(2)
-            + (self.cov[(1, 1)] + self.cov[(2, 2)]) / (2.0 * mu * mu))
-            .sqrt();
-        Some((v, sigma))
+        let yaw_cs = unit(yaw_cs)?;
+        let (mu, beta) = (self.theta[0], self.theta[1]);
+        let air = f_xy.map(|f| axis_air_speed(mu, beta, f));
+        let air_ne = to_ne(yaw_cs, air);
+        let v = [self.theta[2] + air_ne[0], self.theta[3] + air_ne[1]];
+        // ∂v/∂θ: the airspeed moves with μ and β at a fixed force, the wind adds
+        let mut j = Matrix2x4::<f64>::zeros();
+        let mut noise_var = 0.0;
+        let mut da = [[0.0; 2]; 2];
+        for k in 0..2 {
+            let slope = -axis_force(mu, beta, air[k]).1;
+            noise_var += self.res_var / (slope * slope) / 2.0;
+            da[0][k] = -air[k] / slope;
+            da[1][k] = -air[k].abs() * air[k] / slope;
+        }
+        for p in 0..2 {
+            let d = to_ne(yaw_cs, da[p]);
+            j[(0, p)] = d[0];
+            j[(1, p)] = d[1];
+        }
+        j[(0, 2)] = 1.0;
+        j[(1, 3)] = 1.0;
+        let theta_var = (j * self.cov * j.transpose()).trace() / 2.0;
+        let sigma = (noise_var + theta_var.max(0.0)).sqrt();
+        (v.iter().all(|x| x.is_finite()) && sigma.is_finite()).then_some((v, sigma))
     }
-}
-
-/// Level-frame horizontal specific force: body x/y rotated by yaw only (thrust, along body z,
-/// does not enter; at moderate tilt the body x/y axes are close to level).
-pub fn level_force_ne(acc_frd_mps2: [f64; 3], yaw_rad: f64) -> [f64; 2] {
-    let (s, c) = yaw_rad.sin_cos();
-    let [fx, fy, _] = acc_frd_mps2;
-    [c * fx - s * fy, s * fx + c * fy]
 }
 
 #[cfg(test)]
@@ -219,73 +333,98 @@ mod tests {
         ((*x >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     }
 
+    /// The body force of the model's physics at a ground velocity, wind and yaw.
+    fn force(mu: f64, beta: f64, wind: [f64; 2], v: [f64; 2], yaw: f64) -> [f64; 2] {
+        let cs = [yaw.cos(), yaw.sin()];
+        let air = to_body(cs, [v[0] - wind[0], v[1] - wind[1]]);
+        air.map(|a| axis_force(mu, beta, a).0)
+    }
+
+    /// Weighted sum of squared force residuals over the memory at θ.
+    fn cost(f: &DragFit, theta: &Vector4<f64>) -> f64 {
+        let mut c = 0.0;
+        f.accumulate(theta, |w, _, r| c += w * r * r);
+        c
+    }
+
     #[test]
-    fn learns_drag_and_wind_from_a_periodic_flight_then_reads_velocity() {
-        // μ = 0.35 /s, wind 3 m/s from the west (blowing east); the vehicle flies a sinusoid
-        let (mu, w) = (0.35, [0.0, 3.0]);
+    fn the_air_speed_inverts_the_force_on_each_axis() {
+        for (mu, beta) in [(0.2, 0.04), (0.3, 0.0), (0.05, 0.1)] {
+            for a in [-9.0, -2.5, -0.1, 0.0, 0.3, 4.0, 12.0] {
+                let (f, slope) = axis_force(mu, beta, a);
+                assert!(slope < 0.0);
+                let back = axis_air_speed(mu, beta, f);
+                assert!(
+                    (back - a).abs() < 1e-9,
+                    "μ {mu} β {beta}: {a} → {f} → {back}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn learns_drag_and_wind_from_a_turning_flight_then_reads_velocity() {
+        // SITL's copter: μ 0.21 /s, β 0.038 /m; wind 3 m/s blowing east; the vehicle flies a
+        // sinusoid while turning, so each body axis sees the wind from every side
+        let (mu, beta, w) = (0.21, 0.038, [0.0, 3.0]);
         let mut f = DragFit::new(DragConfig::default());
         let mut x = 1u64;
         for k in 0..600 {
             let t = k as f64 * 0.2;
             let v = [2.0 * (t * 0.3).sin(), 1.0 * (t * 0.7).cos()];
-            let g = [
-                -mu * (v[0] - w[0]) + 0.05 * lcg(&mut x),
-                -mu * (v[1] - w[1]) + 0.05 * lcg(&mut x),
-            ];
-            f.observe(g, v);
+            let yaw = 0.05 * t;
+            let g = force(mu, beta, w, v, yaw).map(|g| g + 0.05 * lcg(&mut x));
+            f.observe(g, [yaw.cos(), yaw.sin()], v);
         }
         assert!(f.ready());
-        assert!((f.mu() - mu).abs() < 0.02, "μ {}", f.mu());
+        assert!((f.mu() - mu).abs() < 0.03, "μ {}", f.mu());
+        assert!((f.beta() - beta).abs() < 0.01, "β {}", f.beta());
         let wind = f.wind_ne_mps();
         assert!(
             (wind[1] - 3.0).abs() < 0.2 && wind[0].abs() < 0.2,
             "{wind:?}"
         );
-        // a speed never flown while fitting: 6 m/s north
-        let (v, s) = f.velocity([-mu * 6.0, mu * 3.0]).unwrap();
-        assert!((v[0] - 6.0).abs() < 0.5 && v[1].abs() < 0.3, "{v:?}");
+        // a speed never flown while fitting, 6 m/s north, heading east
+        let yaw = std::f64::consts::FRAC_PI_2;
+        let g = force(mu, beta, w, [6.0, 0.0], yaw);
+        let (v, s) = f.velocity(g, [yaw.cos(), yaw.sin()]).unwrap();
+        assert!((v[0] - 6.0).abs() < 0.3 && v[1].abs() < 0.3, "{v:?}");
         assert!(s > 0.0 && s < 1.0, "σ {s}");
     }
 
     #[test]
     fn the_fit_is_the_least_squares_answer_over_its_memory() {
-        // no forgetting and a weak prior: θ must be the plain least-squares solution of the
-        // blocks (the recursive form this replaced settled at μ 0.11 where this says 0.31)
+        // a weak prior: no step along any parameter lowers the weighted squared residual (the
+        // recursive linear fit this replaced settled at μ 0.11 where least squares said 0.31)
         let cfg = DragConfig {
-            forgetting: 1.0,
             prior_mu_sigma: 100.0,
+            prior_beta_sigma: 100.0,
+            prior_wind_sigma_mps: 1000.0,
             ..DragConfig::default()
         };
         let mut f = DragFit::new(cfg);
-        let (mu, w) = (0.31, [3.5, -2.6]);
+        let (mu, beta, w) = (0.31, 0.02, [3.5, -2.6]);
         let mut x = 7u64;
-        let (mut hh, mut hy) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
         for k in 0..400 {
             let t = k as f64 * 0.2;
             let v = [1.5 * (t * 0.4).sin() + 0.5, 2.0 * (t * 0.13).cos()];
-            let g = [
-                -mu * (v[0] - w[0]) + 0.3 * lcg(&mut x),
-                -mu * (v[1] - w[1]) + 0.3 * lcg(&mut x),
-            ];
-            f.observe(g, v);
-            for (h, y) in [
-                (Vector3::new(-v[0], 1.0, 0.0), g[0]),
-                (Vector3::new(-v[1], 0.0, 1.0), g[1]),
-            ] {
-                hh += h * h.transpose();
-                hy += h * y;
+            let yaw = (t * 0.05).sin() * 2.0;
+            let g = force(mu, beta, w, v, yaw).map(|g| g + 0.3 * lcg(&mut x));
+            f.observe(g, [yaw.cos(), yaw.sin()], v);
+        }
+        let best = cost(&f, &f.theta);
+        for k in 0..4 {
+            for step in [-1e-3, 1e-3, -1e-2, 1e-2] {
+                let mut t = f.theta;
+                t[k] += step;
+                assert!(
+                    cost(&f, &t) >= best - 1e-9,
+                    "θ{k} {step:+}: {} < {best}",
+                    cost(&f, &t)
+                );
             }
         }
-        let ls = hh.try_inverse().unwrap() * hy;
-        assert!((f.mu() - ls[0]).abs() < 1e-3, "μ {} vs {}", f.mu(), ls[0]);
-        let wind = f.wind_ne_mps();
-        for k in 0..2 {
-            assert!(
-                (wind[k] - ls[k + 1] / ls[0]).abs() < 1e-2,
-                "{wind:?} vs {ls:?}"
-            );
-        }
-        assert!((f.mu() - mu).abs() < 0.02 && (wind[0] - w[0]).abs() < 0.2);
+        assert!((f.mu() - mu).abs() < 0.05 && (f.wind_ne_mps()[0] - w[0]).abs() < 0.3);
         // the residual is the noise's: uniform ±0.15 m/s² has σ 0.087
         assert!(
             (f.residual_rms() - 0.087).abs() < 0.01,
@@ -295,24 +434,57 @@ mod tests {
     }
 
     #[test]
-    fn hover_only_keeps_the_prior_and_stays_unready_until_enough_blocks() {
+    fn a_force_that_never_moves_with_the_velocity_is_not_used() {
+        // a simulator (or an airframe) without drag: x/y force 0 while flying about
         let mut f = DragFit::new(DragConfig::default());
-        for _ in 0..10 {
-            f.observe([0.0, 0.0], [0.0, 0.0]);
+        for k in 0..300 {
+            let t = k as f64 * 0.2;
+            f.observe([0.0, 0.0], [1.0, 0.0], [2.0 * (t * 0.3).sin(), 1.0]);
         }
-        assert!(!f.ready());
-        assert!(f.velocity([0.0, 0.0]).is_none());
-        for _ in 0..100 {
-            f.observe([0.0, 0.0], [0.0, 0.0]);
-        }
-        assert!((f.mu() - 0.3).abs() < 0.05, "the prior holds: {}", f.mu());
-        f.observe([f64::NAN, 0.0], [0.0, 0.0]);
-        assert!(f.mu().is_finite());
+        assert!(!f.ready(), "μ {} β {}", f.mu(), f.beta());
+        assert!(f.velocity([0.0, 0.0], [1.0, 0.0]).is_none());
     }
 
     #[test]
-    fn level_force_rotates_by_yaw() {
-        let g = level_force_ne([-1.0, 0.0, -9.8], std::f64::consts::FRAC_PI_2);
-        assert!(g[0].abs() < 1e-12 && (g[1] + 1.0).abs() < 1e-12, "{g:?}");
+    fn the_memory_forgets_what_it_no_longer_keeps() {
+        let cfg = DragConfig {
+            memory_blocks: 100,
+            ..DragConfig::default()
+        };
+        let mut f = DragFit::new(cfg);
+        let w_old = [4.0, 0.0];
+        let w_new = [0.0, -2.0];
+        for k in 0..400 {
+            let t = k as f64 * 0.2;
+            let v = [2.0 * (t * 0.3).sin(), 1.5 * (t * 0.5).cos()];
+            let w = if k < 200 { w_old } else { w_new };
+            f.observe(force(0.25, 0.03, w, v, 0.0), [1.0, 0.0], v);
+        }
+        assert_eq!(f.blocks_kept.len(), 100);
+        let wind = f.wind_ne_mps();
+        assert!(
+            (wind[0] - w_new[0]).abs() < 0.1 && (wind[1] - w_new[1]).abs() < 0.1,
+            "{wind:?}"
+        );
+    }
+
+    #[test]
+    fn hover_only_keeps_the_prior_and_stays_unready_until_enough_blocks() {
+        let mut f = DragFit::new(DragConfig::default());
+        for _ in 0..10 {
+            f.observe([0.0, 0.0], [1.0, 0.0], [0.0, 0.0]);
+        }
+        assert!(!f.ready());
+        assert!(f.velocity([0.0, 0.0], [1.0, 0.0]).is_none());
+        for _ in 0..100 {
+            f.observe([0.0, 0.0], [1.0, 0.0], [0.0, 0.0]);
+        }
+        assert!((f.mu() - 0.25).abs() < 0.05, "the prior holds: {}", f.mu());
+        assert!(f.beta() >= 0.0 && f.mu() >= 0.025);
+        f.observe([f64::NAN, 0.0], [1.0, 0.0], [0.0, 0.0]);
+        f.observe([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]);
+        f.observe([0.0, 0.0], [f64::INFINITY, 0.0], [0.0, 0.0]);
+        assert!(f.mu().is_finite() && f.blocks == 110);
+        assert!(f.velocity([0.1, 0.0], [f64::NAN, 0.0]).is_none());
     }
 }

@@ -315,6 +315,12 @@ impl Engine {
                     .set_armed(self.vehicle.heartbeat().map(|h| h.armed()));
                 self.nav.on_local_position(t_us, p)
             }
+            // also on each heartbeat: without a position (ArduCopter's EKF stops sending
+            // LOCAL_POSITION_NED during a failsafe LAND without GNSS) the disarm after touchdown
+            // is the only sign that the vehicle stands
+            Input::Heartbeat(_) => self
+                .nav
+                .set_armed(self.vehicle.heartbeat().map(|h| h.armed())),
             Input::Attitude(a) => self.nav.on_attitude(t_us, a),
             Input::Imu(s) => {
                 self.plausibility.on_imu(t_us, s);

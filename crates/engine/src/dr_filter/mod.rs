@@ -181,6 +181,9 @@ const EKF_JUMP_M: f64 = 5.0;
 /// A jump that lasts this long is the EKF's new frame, taken over, µs.
 const EKF_JUMP_ACCEPT_US: u64 = 3_000_000;
 
+/// 1σ of the zero velocity of a vehicle standing on the ground, m/s (it rocks on its legs).
+pub const GROUND_SIGMA_MPS: f64 = 0.05;
+
 /// How much velocity history is kept, µs: more than one window, and enough to re-anchor
 /// at the last good GNSS report when a loss is only confirmed seconds later (a glitch).
 const HISTORY_US: u64 = 10_000_000;
@@ -452,6 +455,19 @@ impl DrFilter {
         sigma_mps: f64,
     ) -> Option<(f64, bool)> {
         self.velocity_update(t0_us, t1_us, vel_ne_mps, sigma_mps)
+    }
+
+    /// The vehicle stands on the ground over engine times `[t0_us, t1_us]`: velocity zero
+    /// (1σ [`GROUND_SIGMA_MPS`]), taken without the gate — standing is not a sensor's opinion.
+    pub fn ground_update(&mut self, t0_us: u64, t1_us: u64) -> Option<()> {
+        let now = self.velocity_ne_mps()?;
+        let mid = self.velocity_at(t0_us / 2 + t1_us / 2).unwrap_or(now);
+        let r = GROUND_SIGMA_MPS.powi(2);
+        let axes = self.axes.as_mut()?;
+        for (k, ax) in axes.iter_mut().enumerate() {
+            ax.update(1, now[k] - mid[k], r, false);
+        }
+        Some(())
     }
 
     /// Consecutive network windows that disagreed with the IMU beyond the gate.

@@ -29,20 +29,21 @@ impl Navigator {
         let acc = horizontal_accel_ne(s.acc_frd_mps2, att.roll_rad, att.pitch_rad, att.yaw_rad);
         self.filter.set_time_scale(1.0 / self.sensor_clock_rate());
         self.filter.propagate(te, acc);
-        let g = level_force_ne(s.acc_frd_mps2, att.yaw_rad);
-        self.drag_sample(s.sensor_t_us, te, g);
+        let [fx, fy, _] = s.acc_frd_mps2;
+        self.drag_sample(s.sensor_t_us, te, [fx, fy], att.yaw_rad);
     }
 
-    /// Average the level-frame force into blocks; fit drag while tracking, measure with it
-    /// while dead reckoning.
-    pub(super) fn drag_sample(&mut self, sensor_us: u64, te: u64, g: [f64; 2]) {
-        if !self.cfg.drag.enabled || !g.iter().all(|v| v.is_finite()) {
+    /// Average the body x/y force and the yaw into blocks; fit drag while tracking, measure
+    /// with it while dead reckoning.
+    pub(super) fn drag_sample(&mut self, sensor_us: u64, te: u64, f_xy: [f64; 2], yaw_rad: f64) {
+        if !self.cfg.drag.enabled || !f_xy.iter().all(|v| v.is_finite()) || !yaw_rad.is_finite() {
             return;
         }
         let b = self.drag_block.get_or_insert(DragBlock {
             start_sensor_us: sensor_us,
             start_engine_us: te,
-            sum_ne: [0.0; 2],
+            sum_xy: [0.0; 2],
+            sum_cs: [0.0; 2],
             n: 0,
         });
         if sensor_us < b.start_sensor_us
@@ -52,19 +53,23 @@ impl Navigator {
             *b = DragBlock {
                 start_sensor_us: sensor_us,
                 start_engine_us: te,
-                sum_ne: [0.0; 2],
+                sum_xy: [0.0; 2],
+                sum_cs: [0.0; 2],
                 n: 0,
             };
         }
-        b.sum_ne[0] += g[0];
-        b.sum_ne[1] += g[1];
+        b.sum_xy[0] += f_xy[0];
+        b.sum_xy[1] += f_xy[1];
+        b.sum_cs[0] += yaw_rad.cos();
+        b.sum_cs[1] += yaw_rad.sin();
         b.n += 1;
         if sensor_us.saturating_sub(b.start_sensor_us) < self.cfg.drag.block_us {
             return;
         }
         let block = *b;
         self.drag_block = None;
-        let mean = block.sum_ne.map(|v| v / block.n.max(1) as f64);
+        let mean = block.sum_xy.map(|v| v / block.n.max(1) as f64);
+        let yaw_cs = block.sum_cs;
         match self.mode {
             NavMode::Tracking => {
                 // on the ground the legs, not drag, hold the vehicle against the wind: such
@@ -77,7 +82,7 @@ impl Navigator {
                 if let Some((rx, p)) = self.last_lpn {
                     if te.saturating_sub(rx) < 300_000 {
                         self.drag
-                            .observe(mean, [p.vel_ned_mps[0], p.vel_ned_mps[1]]);
+                            .observe(mean, yaw_cs, [p.vel_ned_mps[0], p.vel_ned_mps[1]]);
                     }
                 }
             }
@@ -85,7 +90,20 @@ impl Navigator {
                 if self.cfg.estimator != Estimator::Filter {
                     return;
                 }
-                if let Some((v, sigma)) = self.drag.velocity(mean) {
+                if !self.airborne() {
+                    // landed (an EKF failsafe LAND during the outage) or disarmed: the vehicle
+                    // stands still, and the drag would read the wind as its velocity (a
+                    // corpus flight landed 13 s before its outage ended and drifted 20 m so)
+                    if self
+                        .filter
+                        .ground_update(block.start_engine_us, te)
+                        .is_some()
+                    {
+                        self.stats.ground_updates += 1;
+                    }
+                    return;
+                }
+                if let Some((v, sigma)) = self.drag.velocity(mean, yaw_cs) {
                     match self.filter.drag_update(block.start_engine_us, te, v, sigma) {
                         Some((_, true)) => self.stats.drag_accepted += 1,
                         Some((_, false)) => self.stats.drag_rejected += 1,

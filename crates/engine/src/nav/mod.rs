@@ -32,7 +32,7 @@ mod imu;
 use crate::calib::{CalibConfig, CalibMode, Calibration, OnlineCalib};
 use crate::dr::{ClockMap, ErrorModel, Residuals, Track};
 use crate::dr_filter::{horizontal_accel_ne, DrFilter, FilterConfig};
-use crate::drag::{level_force_ne, DragConfig, DragFit};
+use crate::drag::{DragConfig, DragFit};
 use crate::ood::{InputStats, OodConfig, OutOfRange};
 use crate::regressor::{OutputFrame, Prediction, Regressor, RegressorError};
 use crate::types::{Attitude, GnssFix, ImuSample, ImuSource, LocalPosition, VisionEstimate};
@@ -132,7 +132,7 @@ impl Default for NavConfig {
             bias_min_mps: 0.1,
             calib: CalibConfig::default(),
             ood: OodConfig::default(),
-            network_sigma_scale: 2.0,
+            network_sigma_scale: 10.0,
         }
     }
 }
@@ -164,6 +164,8 @@ pub struct NavStats {
     pub drag_accepted: u64,
     /// See `drag_accepted`.
     pub drag_rejected: u64,
+    /// Zero-velocity updates while dead reckoning on the ground (landed or disarmed).
+    pub ground_updates: u64,
     /// Windows outside the model's training inputs ([`crate::ood`]), in all.
     pub ood_windows: u64,
     /// Position error such windows added to the current dead-reckoning run (each adds its
@@ -176,7 +178,9 @@ pub struct NavStats {
 struct DragBlock {
     start_sensor_us: u64,
     start_engine_us: u64,
-    sum_ne: [f64; 2],
+    /// Sums of the body x/y specific force, m/s², and of the yaw's (cos, sin).
+    sum_xy: [f64; 2],
+    sum_cs: [f64; 2],
     n: u32,
 }
 

@@ -1,0 +1,166 @@
+#!/usr/bin/env python3
+"""Offline comparison of rotor-drag models for drag-only dead reckoning (issue 12, models/README.md
+"Rotor drag fitted in flight").
+
+For each corpus flight of the chosen splits: `quadposnet replay --csv-dir` writes the RAW_IMU,
+ATTITUDE, LOCAL_POSITION_NED and SIM_STATE streams as CSV; the body x/y specific force is averaged
+in 0.2 s blocks (as the engine does). At simulated outage starts every 25 s from 20 s after
+take-off (airborne: 2.5 m above the EKF height at the start), each model is fitted to the airborne
+blocks before the start (weights 0.995^age, the EKF's velocity, the same priors as the engine),
+then the velocity it reads from the force over the next 30 / 60 s is integrated and compared with
+SIM_STATE truth. Models (per body axis a = air velocity along it):
+  lin   f = -mu (v - w)                          (the engine's model before)
+  iso   f = -(mu + beta |v - w|) (v - w)         (quadratic in the airspeed's magnitude)
+  axis  f_k = -(mu + beta |a_k|) a_k per body axis (the engine's model now, as EKF3 / SITL)
+Usage: scripts/drag_models.py [--bin target/release/quadposnet] [--split train,val]
+Needs numpy (scripts/setup-test-deps.sh's venv has it) and the corpus (data/sitl-corpus/README.md).
+"""
+import argparse, json, os, subprocess, sys, tempfile
+import numpy as np
+
+PRIORS = {
+    "lin": dict(mu=(0.3, 0.3), beta=(0.0, 1e-6), w=(0.0, 4.0)),
+    "iso": dict(mu=(0.25, 0.15), beta=(0.03, 0.03), w=(0.0, 4.0)),
+    "axis": dict(mu=(0.25, 0.15), beta=(0.03, 0.03), w=(0.0, 4.0)),
+    "axis-weak-prior": dict(mu=(0.3, 0.3), beta=(0.0, 0.05), w=(0.0, 4.0)),
+}
+KIND = {"lin": "lin", "iso": "iso", "axis": "axis", "axis-weak-prior": "axis"}
+
+
+def csv(d, n):
+    return np.genfromtxt(f"{d}/{n}.csv", delimiter=",", names=True, dtype=None, encoding=None)
+
+
+def blocks(d):
+    imu, att, ss, lp = csv(d, "imu"), csv(d, "attitude"), csv(d, "sim_state"), csv(d, "local_position")
+    m = (imu["acc_z_mps2"] != 0) & (imu["source"] == imu["source"][0])
+    t = imu["t_us"][m].astype(float)
+    st = imu["sensor_t_us"][m].astype(float) * 1e-6
+    yaw = np.interp(t, att["t_us"].astype(float), np.unwrap(att["yaw_rad"]))
+    at = lambda s, c: np.interp(t, s["t_us"].astype(float), s[c])
+    b = np.floor((st - st[0]) / 0.2).astype(int)
+    cnt = np.bincount(b)
+    mean = lambda x: np.bincount(b, weights=x) / np.maximum(cnt, 1)
+    B = dict(T=mean(st), fx=mean(imu["acc_x_mps2"][m]), fy=mean(imu["acc_y_mps2"][m]),
+             c=mean(np.cos(yaw)), s=mean(np.sin(yaw)),
+             vn=mean(at(lp, "vx_ned_mps")), ve=mean(at(lp, "vy_ned_mps")),
+             tn=mean(at(ss, "vn_mps")), te=mean(at(ss, "ve_mps")), z=mean(at(lp, "z_ned_m")))
+    keep = cnt > 3
+    B = {k: v[keep] for k, v in B.items()}
+    n = np.hypot(B["c"], B["s"])
+    B["c"], B["s"] = B["c"] / n, B["s"] / n
+    B["air"] = B["z"] < np.median(B["z"][:20]) - 2.5
+    return B
+
+
+def body(c, s, n, e):
+    return c * n + s * e, -s * n + c * e
+
+
+def model(p, kind, vn, ve, c, s):
+    """Body x/y force of the model at ground velocity (vn, ve), yaw (c, s)."""
+    an, ae = vn - p[2], ve - p[3]
+    ax, ay = body(c, s, an, ae)
+    if kind == "lin":
+        return -p[0] * ax, -p[0] * ay
+    if kind == "iso":
+        k = p[0] + p[1] * np.hypot(an, ae)
+        return -k * ax, -k * ay
+    return -(p[0] + p[1] * np.abs(ax)) * ax, -(p[0] + p[1] * np.abs(ay)) * ay
+
+
+def fit(B, sel, wt, name):
+    kind, pri = KIND[name], PRIORS[name]
+    G = np.concatenate([B["fx"][sel], B["fy"][sel]])
+    W = np.concatenate([wt, wt])
+    m0 = np.array([pri["mu"][0], pri["beta"][0], 0.0, 0.0])
+    s0 = np.array([pri["mu"][1], pri["beta"][1], pri["w"][1], pri["w"][1]])
+    p, rv = m0.copy(), 0.05
+    h = lambda q: np.concatenate(model(q, kind, B["vn"][sel], B["ve"][sel], B["c"][sel], B["s"][sel]))
+    for _ in range(15):
+        r = G - h(p)
+        J = np.stack([(h(p + dp) - h(p)) / 1e-6 for dp in np.eye(4) * 1e-6], axis=1)
+        A = (J * W[:, None]).T @ J / rv + np.diag(1 / s0**2)
+        p = p + np.linalg.solve(A, (J * W[:, None]).T @ r / rv + (m0 - p) / s0**2)
+        p[0], p[1] = max(p[0], 0.05), max(p[1], 0.0)
+        r = G - h(p)
+        rv = max(np.sum(W * r * r) / max(W.sum() - 4, 1), 1e-4)
+    return p
+
+
+def velocity(p, kind, fx, fy, c, s):
+    mu, beta = p[0], p[1]
+    speed = lambda m: 2 * m / (mu + np.sqrt(mu * mu + 4 * beta * m))
+    if kind == "axis":
+        ax, ay = -np.sign(fx) * speed(np.abs(fx)), -np.sign(fy) * speed(np.abs(fy))
+    else:
+        m = np.hypot(fx, fy)
+        u = np.where(m > 1e-9, speed(m) / np.maximum(m, 1e-12), 1 / mu)
+        ax, ay = -fx * u, -fy * u
+    return p[2] + c * ax - s * ay, p[3] + s * ax + c * ay
+
+
+def outages(B, names, durations=(30, 60), step_s=25.0):
+    T, air = B["T"], np.where(B["air"])[0]
+    if len(air) < 200:
+        return
+    t_air, t_end = T[air[0]], T[air[-1]]
+    for dur in durations:
+        t0 = t_air + 20
+        while t0 + dur <= t_end:
+            fs = B["air"] & (T < t0)
+            wt = 0.995 ** (fs.sum() - 1 - np.arange(fs.sum()))
+            ds = (T >= t0) & (T < t0 + dur)
+            errs = {}
+            for n in names:
+                p = fit(B, fs, wt, n)
+                vn, ve = velocity(p, KIND[n], B["fx"][ds], B["fy"][ds], B["c"][ds], B["s"][ds])
+                errs[n] = (float(np.hypot(np.sum((vn - B["tn"][ds]) * 0.2), np.sum((ve - B["te"][ds]) * 0.2))), p)
+            yield dur, t0 - t_air, errs
+            t0 += step_s
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--bin", default="target/release/quadposnet")
+    ap.add_argument("--manifest", default="data/sitl-corpus/manifest.json")
+    ap.add_argument("--corpus", default="out/corpus")
+    ap.add_argument("--split", default="train,val")
+    ap.add_argument("--models", default="lin,iso,axis,axis-weak-prior")
+    ap.add_argument("--verbose", action="store_true")
+    a = ap.parse_args()
+    names = a.models.split(",")
+    splits = a.split.split(",")
+    flights = [f for f in json.load(open(a.manifest))["flights"] if f["split"] in splits and f["status"] == "ok"]
+    res = {n: {} for n in names}
+    with tempfile.TemporaryDirectory() as tmp:
+        for f in flights:
+            d = os.path.join(tmp, f["name"])
+            os.makedirs(d)
+            tlog = os.path.join(a.corpus, f["tlog"])
+            r = subprocess.run([a.bin, "replay", tlog, "--csv-dir", d], capture_output=True, text=True)
+            if r.returncode != 0:
+                sys.exit(f"error: replay {tlog}: {r.stderr.strip()}")
+            for dur, start, errs in outages(blocks(d), names):
+                key = (dur, "20 s after take-off" if start < 30 else "later")
+                for n in names:
+                    res[n].setdefault(key, []).append(errs[n][0])
+                if a.verbose:
+                    print(f["name"], dur, round(start), " ".join(f"{n} {e:.2f}" for n, (e, _) in errs.items()), flush=True)
+    print(f"{len(flights)} flights ({a.split}); drag-only dead reckoning, final error [m] median / p90 / worst (n)")
+    keys = sorted({k for n in names for k in res[n]})
+    print("| model | " + " | ".join(f"{d} s, {w}" for d, w in keys) + " | all 30 s | all 60 s |")
+    print("|---" * (len(keys) + 3) + "|")
+    for n in names:
+        cells = []
+        for k in keys:
+            e = np.array(res[n][k])
+            cells.append(f"{np.median(e):.2f} / {np.percentile(e, 90):.2f} / {e.max():.1f} ({len(e)})")
+        for dur in (30, 60):
+            e = np.concatenate([res[n][k] for k in keys if k[0] == dur])
+            cells.append(f"{np.median(e):.2f} / {np.percentile(e, 90):.2f} / {e.max():.1f} ({len(e)})")
+        print(f"| {n} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
