@@ -13,11 +13,11 @@
 //! and covariance — a measurement that does not depend on the network's training range, so a
 //! vehicle speeding up in closed loop is seen at once.
 //!
-//! Why quadratic: on the 38 training and validation flights of the SITL corpus, drag-only dead
-//! reckoning from this fit ended 30 s outages at a median / p90 of 0.81 / 2.89 m against
-//! 1.02 / 4.88 m for the linear `−μ·(v − w)` this replaced (60 s: 1.51 / 4.70 against
-//! 1.76 / 6.21 m); a quadratic in the airspeed's magnitude instead of per axis did worse than
-//! linear (models/README.md, "Rotor drag fitted in flight").
+//! Why quadratic per axis: on the 38 training and validation flights of the SITL corpus,
+//! drag-only dead reckoning from this fit ended 30 s outages at a median / p90 of 0.81 / 2.85 m
+//! against 1.02 / 4.88 m for the linear `−μ·(v − w)` this replaced (60 s: 1.51 / 4.64 against
+//! 1.76 / 6.21 m); quadratic in the airspeed's magnitude instead of per axis did worse at p90
+//! than linear (`scripts/drag_models.py`; models/README.md, "Rotor drag fitted in flight").
 //!
 //! Pure: plain numbers in, plain numbers out.
 
