@@ -23,8 +23,9 @@ PRIORS = {
     "iso": dict(mu=(0.25, 0.15), beta=(0.03, 0.03), w=(0.0, 4.0)),
     "axis": dict(mu=(0.25, 0.15), beta=(0.03, 0.03), w=(0.0, 4.0)),
     "axis-weak-prior": dict(mu=(0.3, 0.3), beta=(0.0, 0.05), w=(0.0, 4.0)),
+    "axis-thrust": dict(mu=(0.25, 0.15), beta=(0.03, 0.03), w=(0.0, 4.0)),
 }
-KIND = {"lin": "lin", "iso": "iso", "axis": "axis", "axis-weak-prior": "axis"}
+KIND = {"lin": "lin", "iso": "iso", "axis": "axis", "axis-weak-prior": "axis", "axis-thrust": "axis-thrust"}
 
 
 def csv(d, n):
@@ -42,6 +43,7 @@ def blocks(d):
     cnt = np.bincount(b)
     mean = lambda x: np.bincount(b, weights=x) / np.maximum(cnt, 1)
     B = dict(T=mean(st), fx=mean(imu["acc_x_mps2"][m]), fy=mean(imu["acc_y_mps2"][m]),
+             fz=mean(imu["acc_z_mps2"][m]),
              c=mean(np.cos(yaw)), s=mean(np.sin(yaw)),
              vn=mean(at(lp, "vx_ned_mps")), ve=mean(at(lp, "vy_ned_mps")),
              tn=mean(at(ss, "vn_mps")), te=mean(at(ss, "ve_mps")), z=mean(at(lp, "z_ned_m")))
@@ -57,8 +59,9 @@ def body(c, s, n, e):
     return c * n + s * e, -s * n + c * e
 
 
-def model(p, kind, vn, ve, c, s):
-    """Body x/y force of the model at ground velocity (vn, ve), yaw (c, s)."""
+def model(p, kind, vn, ve, c, s, k_thrust=1.0):
+    """Body x/y force of the model at ground velocity (vn, ve), yaw (c, s); `k_thrust` scales
+    the momentum drag (axis-thrust: sqrt(|f_z| / g), momentum theory's mass flow)."""
     an, ae = vn - p[2], ve - p[3]
     ax, ay = body(c, s, an, ae)
     if kind == "lin":
@@ -66,7 +69,12 @@ def model(p, kind, vn, ve, c, s):
     if kind == "iso":
         k = p[0] + p[1] * np.hypot(an, ae)
         return -k * ax, -k * ay
-    return -(p[0] + p[1] * np.abs(ax)) * ax, -(p[0] + p[1] * np.abs(ay)) * ay
+    mu = p[0] * k_thrust
+    return -(mu + p[1] * np.abs(ax)) * ax, -(mu + p[1] * np.abs(ay)) * ay
+
+
+def thrust_scale(B, sel, kind):
+    return np.sqrt(np.abs(B["fz"][sel]) / 9.80665) if kind == "axis-thrust" else 1.0
 
 
 def fit(B, sel, wt, name):
@@ -76,7 +84,8 @@ def fit(B, sel, wt, name):
     m0 = np.array([pri["mu"][0], pri["beta"][0], 0.0, 0.0])
     s0 = np.array([pri["mu"][1], pri["beta"][1], pri["w"][1], pri["w"][1]])
     p, rv = m0.copy(), 0.05
-    h = lambda q: np.concatenate(model(q, kind, B["vn"][sel], B["ve"][sel], B["c"][sel], B["s"][sel]))
+    kt = thrust_scale(B, sel, kind)
+    h = lambda q: np.concatenate(model(q, kind, B["vn"][sel], B["ve"][sel], B["c"][sel], B["s"][sel], kt))
     for _ in range(15):
         r = G - h(p)
         J = np.stack([(h(p + dp) - h(p)) / 1e-6 for dp in np.eye(4) * 1e-6], axis=1)
@@ -88,10 +97,10 @@ def fit(B, sel, wt, name):
     return p
 
 
-def velocity(p, kind, fx, fy, c, s):
-    mu, beta = p[0], p[1]
+def velocity(p, kind, fx, fy, c, s, k_thrust=1.0):
+    mu, beta = p[0] * k_thrust, p[1]
     speed = lambda m: 2 * m / (mu + np.sqrt(mu * mu + 4 * beta * m))
-    if kind == "axis":
+    if kind in ("axis", "axis-thrust"):
         ax, ay = -np.sign(fx) * speed(np.abs(fx)), -np.sign(fy) * speed(np.abs(fy))
     else:
         m = np.hypot(fx, fy)
@@ -114,7 +123,8 @@ def outages(B, names, durations=(30, 60), step_s=25.0):
             errs = {}
             for n in names:
                 p = fit(B, fs, wt, n)
-                vn, ve = velocity(p, KIND[n], B["fx"][ds], B["fy"][ds], B["c"][ds], B["s"][ds])
+                vn, ve = velocity(p, KIND[n], B["fx"][ds], B["fy"][ds], B["c"][ds], B["s"][ds],
+                                  thrust_scale(B, ds, KIND[n]))
                 errs[n] = (float(np.hypot(np.sum((vn - B["tn"][ds]) * 0.2), np.sum((ve - B["te"][ds]) * 0.2))), p)
             yield dur, t0 - t_air, errs
             t0 += step_s

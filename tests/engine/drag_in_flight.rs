@@ -111,7 +111,13 @@ fn drag_is_fitted_from_flight_not_from_standing_on_the_ground() {
     );
     // it read a velocity the fit never saw, 4 m/s north, through the air at (2, 1)
     let (v, _) = drag
-        .velocity(drag_force([4.0, 0.0]), [1.0, 0.0])
+        .velocity(
+            {
+                let [fx, fy] = drag_force([4.0, 0.0]);
+                [fx, fy, -9.80665]
+            },
+            [1.0, 0.0],
+        )
         .expect("fit ready");
     assert!((v[0] - 4.0).abs() < 0.3 && v[1].abs() < 0.3, "{v:?}");
 }

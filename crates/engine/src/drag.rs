@@ -2,9 +2,11 @@
 //!
 //! A multirotor's thrust acts along its body z axis, so the accelerometer's body x and y
 //! specific force is the aerodynamic drag alone. Per body axis, with `a` the air-relative
-//! velocity along it, `f = −(μ + β·|a|)·a`: momentum drag (μ, the rotors bending the inflow,
-//! linear) plus bluff-body drag (β = ½ρ·Cd·A/m, quadratic) — the model ArduPilot's EKF3 uses
-//! with `EK3_DRAG_MCOEF` / `EK3_DRAG_BCOEF_*` set by hand, and its SITL flies. The air velocity
+//! velocity along it, `f = −(μ·√(|f_z|/g) + β·|a|)·a`: momentum drag (μ, the rotors bending
+//! the inflow, linear in `a` and growing with the rotors' mass flow, √thrust by momentum theory;
+//! `|f_z|` is the thrust's specific force) plus bluff-body drag (β = ½ρ·Cd·A/m, quadratic) — the
+//! model ArduPilot's EKF3 uses with `EK3_DRAG_MCOEF` / `EK3_DRAG_BCOEF_*` set by hand, and its
+//! SITL flies (with the √thrust). The air velocity
 //! is the ground velocity less the wind, rotated into the body by yaw. While GNSS is good the
 //! engine feeds blocks of averaged body force with the block's yaw and the EKF's velocity, and a
 //! regularised Gauss-Newton fit over the recent blocks (exponential forgetting) learns μ, β and
@@ -13,11 +15,11 @@
 //! and covariance — a measurement that does not depend on the network's training range, so a
 //! vehicle speeding up in closed loop is seen at once.
 //!
-//! Why quadratic per axis: on the 38 training and validation flights of the SITL corpus,
-//! drag-only dead reckoning from this fit ended 30 s outages at a median / p90 of 0.81 / 2.85 m
-//! against 1.02 / 4.88 m for the linear `−μ·(v − w)` this replaced (60 s: 1.51 / 4.64 against
-//! 1.76 / 6.21 m); quadratic in the airspeed's magnitude instead of per axis did worse at p90
-//! than linear (`scripts/drag_models.py`; models/README.md, "Rotor drag fitted in flight").
+//! Why this model: on the 38 training and validation flights of the SITL corpus, drag-only
+//! dead reckoning from this fit ended 30 s outages at a median / p90 of 0.73 / 2.46 m against
+//! 1.02 / 4.88 m for the linear `−μ·(v − w)` it replaced and 0.81 / 2.85 m without the √thrust
+//! (60 s: 1.44 / 4.22, 1.76 / 6.21, 1.51 / 4.64 m); quadratic in the airspeed's magnitude instead
+//! of per axis did worse at p90 than linear (`scripts/drag_models.py`; models/README.md).
 //!
 //! Pure: plain numbers in, plain numbers out.
 
@@ -72,15 +74,29 @@ impl Default for DragConfig {
     }
 }
 
-/// One fitted block: mean body x/y specific force, the yaw's (cos, sin), the EKF's velocity.
+/// One fitted block: mean body x/y specific force, the momentum-drag scale √(|f_z|/g), the
+/// yaw's (cos, sin), the EKF's velocity.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Block {
     f_xy: [f64; 2],
+    k_thrust: f64,
     yaw_cs: [f64; 2],
     v_ne: [f64; 2],
 }
 
-/// Per-axis drag `−(μ + β|a|)·a` and its derivative in `a` (always ≥ μ > 0).
+/// Standard gravity, m/s².
+const G_MPS2: f64 = 9.80665;
+
+/// The momentum-drag scale √(|f_z|/g) of a block's mean body z force (1 in a hover), held to
+/// 0.3..2 (a free fall or a hard pull-up says little about the rotors' inflow); None when not
+/// finite.
+fn thrust_scale(f_z: f64) -> Option<f64> {
+    f_z.is_finite()
+        .then(|| (f_z.abs() / G_MPS2).sqrt().clamp(0.3, 2.0))
+}
+
+/// Per-axis drag `−(μ + β|a|)·a` and its derivative in `a` (its magnitude always ≥ μ > 0);
+/// `mu` here already carries the block's thrust scale.
 fn axis_force(mu: f64, beta: f64, a: f64) -> (f64, f64) {
     (-(mu + beta * a.abs()) * a, -(mu + 2.0 * beta * a.abs()))
 }
@@ -179,16 +195,21 @@ impl DragFit {
         ))
     }
 
-    /// One block while GNSS is good: mean body x/y specific force `f_xy` (FRD), the mean
+    /// One block while GNSS is good: mean body specific force `f_frd` (FRD, m/s²), the mean
     /// (cos, sin) of the yaw over it and the EKF's ground velocity `v_ne`.
-    pub fn observe(&mut self, f_xy: [f64; 2], yaw_cs: [f64; 2], v_ne: [f64; 2]) {
-        if !self.cfg.enabled || !f_xy.iter().chain(v_ne.iter()).all(|x| x.is_finite()) {
+    pub fn observe(&mut self, f_frd: [f64; 3], yaw_cs: [f64; 2], v_ne: [f64; 2]) {
+        if !self.cfg.enabled || !f_frd.iter().chain(v_ne.iter()).all(|x| x.is_finite()) {
             return;
         }
-        let Some(yaw_cs) = unit(yaw_cs) else {
+        let (Some(yaw_cs), Some(k_thrust)) = (unit(yaw_cs), thrust_scale(f_frd[2])) else {
             return;
         };
-        self.blocks_kept.push_back(Block { f_xy, yaw_cs, v_ne });
+        self.blocks_kept.push_back(Block {
+            f_xy: [f_frd[0], f_frd[1]],
+            k_thrust,
+            yaw_cs,
+            v_ne,
+        });
         while self.blocks_kept.len() > self.cfg.memory_blocks.max(8) {
             self.blocks_kept.pop_front();
         }
@@ -248,9 +269,9 @@ impl DragFit {
             // ∂a/∂(w_n, w_e) per body axis
             let da_dw = [[-c, -s], [s, -c]];
             for k in 0..2 {
-                let (f, df_da) = axis_force(mu, beta, air[k]);
+                let (f, df_da) = axis_force(mu * blk.k_thrust, beta, air[k]);
                 let j = Vector4::new(
-                    -air[k],
+                    -air[k] * blk.k_thrust,
                     -air[k].abs() * air[k],
                     df_da * da_dw[k][0],
                     df_da * da_dw[k][1],
@@ -268,7 +289,7 @@ impl DragFit {
             && self.theta[0] + 2.0 * self.theta[1] >= self.cfg.min_mu
     }
 
-    /// Fitted momentum-drag coefficient μ, 1/s.
+    /// Fitted momentum-drag coefficient μ at hover thrust, 1/s.
     pub fn mu(&self) -> f64 {
         self.theta[0]
     }
@@ -288,14 +309,16 @@ impl DragFit {
         self.res_var.sqrt()
     }
 
-    /// Ground velocity (north, east) from one block's mean body x/y force and yaw (cos, sin),
+    /// Ground velocity (north, east) from one block's mean body force (FRD) and yaw (cos, sin),
     /// and its per-axis 1σ, m/s.
-    pub fn velocity(&self, f_xy: [f64; 2], yaw_cs: [f64; 2]) -> Option<([f64; 2], f64)> {
-        if !self.ready() || !f_xy.iter().all(|x| x.is_finite()) {
+    pub fn velocity(&self, f_frd: [f64; 3], yaw_cs: [f64; 2]) -> Option<([f64; 2], f64)> {
+        if !self.ready() || !f_frd.iter().all(|x| x.is_finite()) {
             return None;
         }
         let yaw_cs = unit(yaw_cs)?;
-        let (mu, beta) = (self.theta[0], self.theta[1]);
+        let k_thrust = thrust_scale(f_frd[2])?;
+        let f_xy = [f_frd[0], f_frd[1]];
+        let (mu, beta) = (self.theta[0] * k_thrust, self.theta[1]);
         let air = f_xy.map(|f| axis_air_speed(mu, beta, f));
         let air_ne = to_ne(yaw_cs, air);
         let v = [self.theta[2] + air_ne[0], self.theta[3] + air_ne[1]];
@@ -306,7 +329,7 @@ impl DragFit {
         for k in 0..2 {
             let slope = -axis_force(mu, beta, air[k]).1;
             noise_var += self.res_var / (slope * slope) / 2.0;
-            da[0][k] = -air[k] / slope;
+            da[0][k] = -air[k] * k_thrust / slope;
             da[1][k] = -air[k].abs() * air[k] / slope;
         }
         for p in 0..2 {
@@ -333,11 +356,19 @@ mod tests {
         ((*x >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     }
 
-    /// The body force of the model's physics at a ground velocity, wind and yaw.
-    fn force(mu: f64, beta: f64, wind: [f64; 2], v: [f64; 2], yaw: f64) -> [f64; 2] {
+    /// The body force of the model's physics at a ground velocity, wind and yaw, in a hover's
+    /// thrust.
+    fn force(mu: f64, beta: f64, wind: [f64; 2], v: [f64; 2], yaw: f64) -> [f64; 3] {
+        force_at(mu, beta, wind, v, yaw, G_MPS2)
+    }
+
+    /// ... and at thrust specific force `t` (body z reads −t).
+    fn force_at(mu: f64, beta: f64, wind: [f64; 2], v: [f64; 2], yaw: f64, t: f64) -> [f64; 3] {
         let cs = [yaw.cos(), yaw.sin()];
         let air = to_body(cs, [v[0] - wind[0], v[1] - wind[1]]);
-        air.map(|a| axis_force(mu, beta, a).0)
+        let k = (t / G_MPS2).sqrt();
+        let [fx, fy] = air.map(|a| axis_force(mu * k, beta, a).0);
+        [fx, fy, -t]
     }
 
     /// Weighted sum of squared force residuals over the memory at θ.
@@ -373,7 +404,9 @@ mod tests {
             let t = k as f64 * 0.2;
             let v = [2.0 * (t * 0.3).sin(), 1.0 * (t * 0.7).cos()];
             let yaw = 0.05 * t;
-            let g = force(mu, beta, w, v, yaw).map(|g| g + 0.05 * lcg(&mut x));
+            let mut g = force(mu, beta, w, v, yaw);
+            g[0] += 0.05 * lcg(&mut x);
+            g[1] += 0.05 * lcg(&mut x);
             f.observe(g, [yaw.cos(), yaw.sin()], v);
         }
         assert!(f.ready());
@@ -409,7 +442,9 @@ mod tests {
             let t = k as f64 * 0.2;
             let v = [1.5 * (t * 0.4).sin() + 0.5, 2.0 * (t * 0.13).cos()];
             let yaw = (t * 0.05).sin() * 2.0;
-            let g = force(mu, beta, w, v, yaw).map(|g| g + 0.3 * lcg(&mut x));
+            let mut g = force(mu, beta, w, v, yaw);
+            g[0] += 0.3 * lcg(&mut x);
+            g[1] += 0.3 * lcg(&mut x);
             f.observe(g, [yaw.cos(), yaw.sin()], v);
         }
         let best = cost(&f, &f.theta);
@@ -439,10 +474,45 @@ mod tests {
         let mut f = DragFit::new(DragConfig::default());
         for k in 0..300 {
             let t = k as f64 * 0.2;
-            f.observe([0.0, 0.0], [1.0, 0.0], [2.0 * (t * 0.3).sin(), 1.0]);
+            f.observe(
+                [0.0, 0.0, -G_MPS2],
+                [1.0, 0.0],
+                [2.0 * (t * 0.3).sin(), 1.0],
+            );
         }
         assert!(!f.ready(), "μ {} β {}", f.mu(), f.beta());
-        assert!(f.velocity([0.0, 0.0], [1.0, 0.0]).is_none());
+        assert!(f.velocity([0.0, 0.0, -G_MPS2], [1.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn momentum_drag_grows_with_the_thrust() {
+        // climbing and pulling through turns: thrust 0.8–1.3 g; the fit learns μ at hover and
+        // reads the velocity at a thrust it applies √(t/g) to
+        let (mu, beta, w) = (0.21, 0.038, [1.0, -2.0]);
+        let mut f = DragFit::new(DragConfig::default());
+        for k in 0..600 {
+            let t_s = k as f64 * 0.2;
+            let v = [2.5 * (t_s * 0.3).sin(), 1.5 * (t_s * 0.45).cos()];
+            let thrust = G_MPS2 * (1.05 + 0.25 * (t_s * 0.21).sin());
+            let yaw = 0.1 * t_s;
+            f.observe(
+                force_at(mu, beta, w, v, yaw, thrust),
+                [yaw.cos(), yaw.sin()],
+                v,
+            );
+        }
+        assert!(
+            (f.mu() - mu).abs() < 0.01 && (f.beta() - beta).abs() < 0.005,
+            "{} {}",
+            f.mu(),
+            f.beta()
+        );
+        let g = force_at(mu, beta, w, [5.0, 1.0], 0.0, 1.4 * G_MPS2);
+        let (v, _) = f.velocity(g, [1.0, 0.0]).unwrap();
+        assert!(
+            (v[0] - 5.0).abs() < 0.05 && (v[1] - 1.0).abs() < 0.05,
+            "{v:?}"
+        );
     }
 
     #[test]
@@ -472,19 +542,20 @@ mod tests {
     fn hover_only_keeps_the_prior_and_stays_unready_until_enough_blocks() {
         let mut f = DragFit::new(DragConfig::default());
         for _ in 0..10 {
-            f.observe([0.0, 0.0], [1.0, 0.0], [0.0, 0.0]);
+            f.observe([0.0, 0.0, -G_MPS2], [1.0, 0.0], [0.0, 0.0]);
         }
         assert!(!f.ready());
-        assert!(f.velocity([0.0, 0.0], [1.0, 0.0]).is_none());
+        assert!(f.velocity([0.0, 0.0, -G_MPS2], [1.0, 0.0]).is_none());
         for _ in 0..100 {
-            f.observe([0.0, 0.0], [1.0, 0.0], [0.0, 0.0]);
+            f.observe([0.0, 0.0, -G_MPS2], [1.0, 0.0], [0.0, 0.0]);
         }
         assert!((f.mu() - 0.25).abs() < 0.05, "the prior holds: {}", f.mu());
         assert!(f.beta() >= 0.0 && f.mu() >= 0.025);
-        f.observe([f64::NAN, 0.0], [1.0, 0.0], [0.0, 0.0]);
-        f.observe([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]);
-        f.observe([0.0, 0.0], [f64::INFINITY, 0.0], [0.0, 0.0]);
+        f.observe([f64::NAN, 0.0, -G_MPS2], [1.0, 0.0], [0.0, 0.0]);
+        f.observe([0.0, 0.0, f64::NAN], [1.0, 0.0], [0.0, 0.0]);
+        f.observe([0.0, 0.0, -G_MPS2], [0.0, 0.0], [0.0, 0.0]);
+        f.observe([0.0, 0.0, -G_MPS2], [f64::INFINITY, 0.0], [0.0, 0.0]);
         assert!(f.mu().is_finite() && f.blocks == 110);
-        assert!(f.velocity([0.1, 0.0], [f64::NAN, 0.0]).is_none());
+        assert!(f.velocity([0.1, 0.0, -G_MPS2], [f64::NAN, 0.0]).is_none());
     }
 }

@@ -29,20 +29,19 @@ impl Navigator {
         let acc = horizontal_accel_ne(s.acc_frd_mps2, att.roll_rad, att.pitch_rad, att.yaw_rad);
         self.filter.set_time_scale(1.0 / self.sensor_clock_rate());
         self.filter.propagate(te, acc);
-        let [fx, fy, _] = s.acc_frd_mps2;
-        self.drag_sample(s.sensor_t_us, te, [fx, fy], att.yaw_rad);
+        self.drag_sample(s.sensor_t_us, te, s.acc_frd_mps2, att.yaw_rad);
     }
 
-    /// Average the body x/y force and the yaw into blocks; fit drag while tracking, measure
-    /// with it while dead reckoning.
-    pub(super) fn drag_sample(&mut self, sensor_us: u64, te: u64, f_xy: [f64; 2], yaw_rad: f64) {
-        if !self.cfg.drag.enabled || !f_xy.iter().all(|v| v.is_finite()) || !yaw_rad.is_finite() {
+    /// Average the body force and the yaw into blocks; fit drag while tracking, measure with
+    /// it while dead reckoning.
+    pub(super) fn drag_sample(&mut self, sensor_us: u64, te: u64, f_frd: [f64; 3], yaw_rad: f64) {
+        if !self.cfg.drag.enabled || !f_frd.iter().all(|v| v.is_finite()) || !yaw_rad.is_finite() {
             return;
         }
         let b = self.drag_block.get_or_insert(DragBlock {
             start_sensor_us: sensor_us,
             start_engine_us: te,
-            sum_xy: [0.0; 2],
+            sum_frd: [0.0; 3],
             sum_cs: [0.0; 2],
             n: 0,
         });
@@ -53,13 +52,14 @@ impl Navigator {
             *b = DragBlock {
                 start_sensor_us: sensor_us,
                 start_engine_us: te,
-                sum_xy: [0.0; 2],
+                sum_frd: [0.0; 3],
                 sum_cs: [0.0; 2],
                 n: 0,
             };
         }
-        b.sum_xy[0] += f_xy[0];
-        b.sum_xy[1] += f_xy[1];
+        for (sum, f) in b.sum_frd.iter_mut().zip(f_frd) {
+            *sum += f;
+        }
         b.sum_cs[0] += yaw_rad.cos();
         b.sum_cs[1] += yaw_rad.sin();
         b.n += 1;
@@ -68,7 +68,7 @@ impl Navigator {
         }
         let block = *b;
         self.drag_block = None;
-        let mean = block.sum_xy.map(|v| v / block.n.max(1) as f64);
+        let mean = block.sum_frd.map(|v| v / block.n.max(1) as f64);
         let yaw_cs = block.sum_cs;
         match self.mode {
             NavMode::Tracking => {

@@ -178,8 +178,8 @@ pub struct NavStats {
 struct DragBlock {
     start_sensor_us: u64,
     start_engine_us: u64,
-    /// Sums of the body x/y specific force, m/s², and of the yaw's (cos, sin).
-    sum_xy: [f64; 2],
+    /// Sums of the body specific force (FRD), m/s², and of the yaw's (cos, sin).
+    sum_frd: [f64; 3],
     sum_cs: [f64; 2],
     n: u32,
 }
