@@ -1183,6 +1183,8 @@ fn landed_and_still_armed_the_ekf_glitch_flag_is_not_a_loss() {
                         s if s < 15.0 => -10.0,
                         s if s < 20.0 => -10.0 + 2.0 * (s - 15.0),
                         // on the ground the EKF height swings (SITL after LAND: −1.1 … +5.9 m)
+                        // and jumps 3 m for a second at its lane switches
+                        s if (s as u64).is_multiple_of(7) => -3.2,
                         s if !(s as u64).is_multiple_of(4) => -1.8,
                         _ => 0.05,
                     }

@@ -141,6 +141,11 @@ impl Default for NavConfig {
 pub const AIRBORNE_HEIGHT_M: f64 = 1.0;
 /// Height above that ground over which a landed vehicle counts as flying again, m.
 pub const TAKEOFF_HEIGHT_M: f64 = 2.5;
+/// ... held for this long (autopilot time, µs) when the vehicle landed since it was armed: after
+/// touchdown ArduCopter SITL's EKF height jumped above it for single samples to a second at its
+/// lane switches, with the vehicle on the ground. (Not on the first take-off after arming: the
+/// fit wants those blocks, and the EKF has not switched lanes on the ground yet.)
+pub const TAKEOFF_HOLD_US: u64 = 3_000_000;
 
 /// Counters and figures for telemetry.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -202,9 +207,14 @@ pub struct Navigator {
     /// The EKF's z (NED, down) of the ground: the largest z seen while disarmed (None: never
     /// seen disarmed, e.g. started in flight).
     ground_z_m: Option<f64>,
-    /// Flying, with hysteresis: set above [`TAKEOFF_HEIGHT_M`] over the ground, cleared below
-    /// [`AIRBORNE_HEIGHT_M`] (only used once the ground is known).
+    /// Flying, with hysteresis: set after [`TAKEOFF_HOLD_US`] above [`TAKEOFF_HEIGHT_M`] over the
+    /// ground, cleared below [`AIRBORNE_HEIGHT_M`] (only used once the ground is known).
     flying: bool,
+    /// Since when (autopilot boot µs) the height has been above [`TAKEOFF_HEIGHT_M`] while not
+    /// flying.
+    above_takeoff_since_us: Option<u64>,
+    /// Landed since it was last armed (a take-off then needs [`TAKEOFF_HOLD_US`]).
+    landed_since_armed: bool,
     attitudes: VecDeque<(u64, Attitude)>,
     mode: NavMode,
     anchor: Option<Anchor>,
@@ -314,6 +324,8 @@ impl Navigator {
             armed: None,
             ground_z_m: None,
             flying: false,
+            above_takeoff_since_us: None,
+            landed_since_armed: false,
             attitudes: VecDeque::with_capacity(256),
             mode: NavMode::Tracking,
             anchor: None,
@@ -446,6 +458,8 @@ impl Navigator {
         // the new EKF may have another origin
         self.ground_z_m = None;
         self.flying = false;
+        self.above_takeoff_since_us = None;
+        self.landed_since_armed = false;
         if self.mode == NavMode::Tracking {
             self.last_lpn = None;
             self.filter.reset();
@@ -462,9 +476,11 @@ impl Navigator {
     }
 
     /// Is the vehicle flying (so that rotor drag acts on it)? Not when disarmed; with the ground
-    /// it stood on while disarmed known, from climbing [`TAKEOFF_HEIGHT_M`] above it until it
-    /// comes back within [`AIRBORNE_HEIGHT_M`] of it (after touchdown ArduCopter SITL's EKF
-    /// height swung between −1.1 and +5.9 m for a minute: one threshold let it "take off").
+    /// it stood on while disarmed known, from climbing [`TAKEOFF_HEIGHT_M`] above it (for
+    /// [`TAKEOFF_HOLD_US`] once it has landed) until it comes back within [`AIRBORNE_HEIGHT_M`]
+    /// of it (after touchdown
+    /// ArduCopter SITL's EKF height swung between −1.1 and +5.9 m for a minute, and jumped 3 m
+    /// for a second at its lane switches: one threshold, or no hold, let it "take off").
     /// Unknown ground (never seen disarmed: the daemon started in flight) counts as flying.
     pub fn airborne(&self) -> bool {
         if self.armed == Some(false) {
@@ -479,16 +495,33 @@ impl Navigator {
             let z = p.pos_ned_m[2];
             self.ground_z_m = Some(self.ground_z_m.map_or(z, |g| g.max(z)));
         }
-        if let Some(g) = self.ground_z_m.filter(|_| p.pos_ned_m[2].is_finite()) {
-            let height_m = g - p.pos_ned_m[2];
-            if self.armed == Some(false) || height_m < AIRBORNE_HEIGHT_M {
-                self.flying = false;
-            } else if height_m > TAKEOFF_HEIGHT_M {
-                self.flying = true;
-            }
-        }
         self.lpn_clock.observe(t_us, p.boot_t_us);
         let te = self.lpn_clock.to_engine(p.boot_t_us).unwrap_or(t_us);
+        if let Some(g) = self.ground_z_m.filter(|_| p.pos_ned_m[2].is_finite()) {
+            let height_m = g - p.pos_ned_m[2];
+            if self.armed == Some(false) {
+                self.landed_since_armed = false;
+                self.flying = false;
+            } else if height_m < AIRBORNE_HEIGHT_M {
+                self.landed_since_armed |= self.flying;
+                self.flying = false;
+            }
+            if self.flying || height_m <= TAKEOFF_HEIGHT_M || self.armed == Some(false) {
+                self.above_takeoff_since_us = None;
+            } else {
+                // in the autopilot's time: a sped-up SITL log runs it faster than ours
+                let since = *self.above_takeoff_since_us.get_or_insert(p.boot_t_us);
+                let hold_us = if self.landed_since_armed {
+                    TAKEOFF_HOLD_US
+                } else {
+                    0
+                };
+                if p.boot_t_us.saturating_sub(since) >= hold_us {
+                    self.flying = true;
+                    self.above_takeoff_since_us = None;
+                }
+            }
+        }
         self.ekf_track.push(te, p.pos_ned_m);
         if self.mode == NavMode::Tracking {
             self.filter.ekf_update(
