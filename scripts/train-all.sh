@@ -16,7 +16,12 @@ JOBS=${JOBS:-2}
 FORCE=${FORCE:-0}
 # FRAME=heading trains SH/MH on heading-frame Δp into models/<ds>-<arch>-heading-s<seed>.onnx.
 FRAME=${FRAME:-ned}
-cargo build --release --features train
+# Issue 17 recipes: VARIANT is the name suffix after the frame (e.g. -cos, -aug, -cos-aug; see
+# `quadposnet eval --arch`), TRAIN_ARGS the train flags that make it, e.g.
+#   VARIANT=-cos TRAIN_ARGS="--lr-schedule cosine" MAX_EPOCHS=40 scripts/train-all.sh
+VARIANT=${VARIANT:-}
+TRAIN_ARGS=${TRAIN_ARGS:-}
+nice -n 10 cargo build --release --locked --features train
 # Run a private copy so rebuilding during a long run cannot swap the binary under us.
 mkdir -p target/train-bin
 cp target/release/quadposnet "target/train-bin/quadposnet-$$"
@@ -32,13 +37,15 @@ worker() {
           [ "$arch" = quadnet ] && continue
           suffix="-heading"
         fi
-        name="${ds}-${arch}${suffix}-s${seed}"
+        name="${ds}-${arch}${suffix}${VARIANT}-s${seed}"
         out="models/${name}.onnx"
         if [ "$FORCE" != 1 ] && grep -qs '^\[metrics\]' "models/${name}.toml"; then continue; fi
         mkdir "$LOCKS/$name" 2>/dev/null || continue
         echo "== $(date -u +%H:%M:%S) worker $1 training $out"
+        # shellcheck disable=SC2086 # TRAIN_ARGS is a list of flags
         nice -n 10 "$BIN" train --dataset "$ds" --arch "$arch" --seed "$seed" --out "$out" \
-          --frame "$FRAME" --max-epochs "$MAX_EPOCHS" --patience "$PATIENCE" --quiet | tee -a models/train-log.txt
+          --frame "$FRAME" --max-epochs "$MAX_EPOCHS" --patience "$PATIENCE" $TRAIN_ARGS --quiet \
+          | tee -a models/train-log.txt
       done
     done
   done

@@ -11,7 +11,7 @@ use quadposnet::engine::regressor::{ImuWindow, OutputFrame, Regressor};
 use quadposnet::eval::{evaluate_regressor, Arch};
 use quadposnet::nn::meta::OutputKind;
 use quadposnet::nn::{model_check, TractRegressor};
-use quadposnet::train::{train_on, BaseMeta, Hyper};
+use quadposnet::train::{train_on, Augment, BaseMeta, Hyper, LrSchedule};
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/models")
@@ -47,6 +47,8 @@ fn hyper() -> Hyper {
         progress: false,
         fit_stride: None,
         nll: false,
+        lr_schedule: LrSchedule::Constant,
+        augment: Augment::default(),
     }
 }
 
@@ -246,4 +248,52 @@ fn nll_head_is_the_optional_second_output_and_fills_sigma() {
     for (se, sk) in pe.sigma_m.unwrap().iter().zip(s) {
         assert!((se - sk).abs() < 1e-9);
     }
+}
+
+/// Issue 17's recipe options: the cosine learning-rate decay and the misalignment/bias
+/// augmentation train, export and pass parity like the plain recipe, and they change the
+/// weights (same seed, so the same initialisation and batch order as the plain run).
+#[test]
+fn cosine_schedule_and_augmentation_train_and_export() {
+    let (fit, val) = ansfl_fixture();
+    let dir = tempfile::tempdir().unwrap();
+    let train = |h: Hyper, name: &str| {
+        let out = dir.path().join(name);
+        let r = train_on(
+            Arch::Mh,
+            OutputKind::DpHeading,
+            &base(120, 60, 120.0),
+            &h,
+            std::slice::from_ref(&fit),
+            std::slice::from_ref(&val),
+            std::slice::from_ref(&fit),
+            &out,
+        )
+        .unwrap();
+        assert!(r.meta.metrics.as_ref().unwrap().parity_max_abs_diff < 1e-4);
+        model_check(&out).unwrap();
+        r
+    };
+    let plain = train(hyper(), "fx-plain.onnx");
+    let both = Hyper {
+        lr_schedule: LrSchedule::Cosine,
+        augment: Augment {
+            rot_deg: 1.0,
+            acc_bias_mps2: 0.25,
+            gyro_bias_dps: 1.0,
+        },
+        ..hyper()
+    };
+    assert_eq!(
+        both.recipe(),
+        "lr schedule cosine, augment rot 1° acc bias 0.25 m/s² gyro bias 1°/s"
+    );
+    assert_eq!(hyper().recipe(), "");
+    let r = train(both, "fx-cos-aug.onnx");
+    assert_ne!(r.meta.onnx_sha256, plain.meta.onnx_sha256);
+    // the validation windows are never augmented: the sidecar's count is the plain one
+    assert_eq!(
+        r.meta.training.unwrap().val_windows,
+        plain.meta.training.unwrap().val_windows
+    );
 }

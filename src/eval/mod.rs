@@ -69,6 +69,11 @@ pub struct Method {
     pub nll: bool,
     /// Trained on every IMU of the sessions, pooled (`-allimu` models, `train --imu all`).
     pub all_imus_trained: bool,
+    /// Trained with the cosine learning-rate decay (`-cos` models, `train --lr-schedule
+    /// cosine`).
+    pub cosine_lr: bool,
+    /// Trained with the misalignment/bias augmentation (`-aug` models, `train --augment-*`).
+    pub augmented: bool,
     /// Run on every IMU the test trajectory has (ANSFL: up to 4 DOTs) and average the NED Δp
     /// of each window (`+imus`); the models are the single-IMU (`IMU_1`) ones.
     pub fuse_imus: bool,
@@ -85,12 +90,15 @@ impl Method {
             heading: false,
             nll: false,
             all_imus_trained: false,
+            cosine_lr: false,
+            augmented: false,
             fuse_imus: false,
             ensemble: false,
         }
     }
     /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`, each optionally followed by
-    /// `-nll`, then `-allimu`, then the modes `+imus`, `+ens` (e.g. `mh-heading-nll+imus+ens`).
+    /// `-nll`, then `-allimu`, then `-cos`, then `-aug`, then the modes `+imus`, `+ens` (e.g.
+    /// `mh-heading-nll+imus+ens`, `mh-heading-cos-aug+ens`).
     pub fn parse(s: &str) -> Option<Self> {
         let s = s.trim().to_ascii_lowercase();
         let mut parts = s.split('+');
@@ -104,6 +112,14 @@ impl Method {
                 _ => return None,
             }
         }
+        let (s, augmented) = match s.strip_suffix("-aug") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
+        let (s, cosine_lr) = match s.strip_suffix("-cos") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
         let (s, all_imus_trained) = match s.strip_suffix("-allimu") {
             Some(a) => (a, true),
             None => (s, false),
@@ -124,6 +140,8 @@ impl Method {
         };
         m.nll = nll;
         m.all_imus_trained = all_imus_trained;
+        m.cosine_lr = cosine_lr;
+        m.augmented = augmented;
         m.fuse_imus = fuse_imus;
         m.ensemble = ensemble;
         Some(m)
@@ -141,6 +159,12 @@ impl Method {
         if self.all_imus_trained {
             s += "-allimu";
         }
+        if self.cosine_lr {
+            s += "-cos";
+        }
+        if self.augmented {
+            s += "-aug";
+        }
         s
     }
     /// Table label.
@@ -154,6 +178,12 @@ impl Method {
         }
         if self.all_imus_trained {
             parts.push("trained on all IMUs");
+        }
+        if self.cosine_lr {
+            parts.push("cosine lr");
+        }
+        if self.augmented {
+            parts.push("augmented");
         }
         if self.fuse_imus {
             parts.push("mean over IMUs");
@@ -874,6 +904,18 @@ mod tests {
         let a = Method::parse("mh-heading-allimu+imus").unwrap();
         assert!(a.all_imus_trained && a.fuse_imus && a.heading);
         assert_eq!(a.stem(), "mh-heading-allimu");
+        let c = Method::parse("mh-heading-allimu-cos-aug+ens").unwrap();
+        assert!(c.cosine_lr && c.augmented && c.all_imus_trained && c.ensemble && !c.nll);
+        assert_eq!(c.stem(), "mh-heading-allimu-cos-aug");
+        assert_eq!(
+            c.label(),
+            "MH-QuadPosNet (heading frame, trained on all IMUs, cosine lr, augmented, seed ensemble)"
+        );
+        let d = Method::parse("mh-cos").unwrap();
+        assert!(d.cosine_lr && !d.augmented && !d.heading);
+        assert_eq!(d.stem(), "mh-cos");
+        // the suffixes come in one order only
+        assert!(Method::parse("mh-aug-cos").is_none());
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
     }

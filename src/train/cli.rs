@@ -72,9 +72,54 @@ pub struct TrainCli {
     /// recalibrated on the validation windows and exported as the optional second ONNX output.
     #[arg(long)]
     pub nll: bool,
+    /// Learning-rate schedule: constant (the paper's) or cosine (decay from --lr to 1 % of it
+    /// over --max-epochs, per step; early stopping still applies).
+    #[arg(long, default_value = "constant")]
+    pub lr_schedule: String,
+    /// Augmentation: std of the per-window misalignment rotation of the IMU frame (applied
+    /// to acc and gyro alike, each rotation-vector component), degrees. 0 = off.
+    #[arg(long, default_value_t = 0.0)]
+    pub augment_rot_deg: f64,
+    /// Augmentation: std of a constant per-window accelerometer bias per axis, m/s². 0 = off.
+    #[arg(long, default_value_t = 0.0)]
+    pub augment_acc_bias: f64,
+    /// Augmentation: std of a constant per-window gyro bias per axis, deg/s. 0 = off.
+    #[arg(long, default_value_t = 0.0)]
+    pub augment_gyro_bias_dps: f64,
 }
 
 impl TrainCli {
+    /// The optimisation settings of the flags.
+    fn hyper(&self) -> Result<Hyper, String> {
+        let augment = super::Augment {
+            rot_deg: self.augment_rot_deg,
+            acc_bias_mps2: self.augment_acc_bias,
+            gyro_bias_dps: self.augment_gyro_bias_dps,
+        };
+        if [
+            augment.rot_deg,
+            augment.acc_bias_mps2,
+            augment.gyro_bias_dps,
+        ]
+        .iter()
+        .any(|v| !v.is_finite() || *v < 0.0)
+        {
+            return Err("augmentation levels must be finite and ≥ 0".into());
+        }
+        Ok(Hyper {
+            max_epochs: self.max_epochs,
+            patience: self.patience,
+            batch: self.batch,
+            lr: self.lr,
+            progress: !self.quiet,
+            fit_stride: self.fit_stride,
+            nll: self.nll,
+            lr_schedule: super::LrSchedule::parse(&self.lr_schedule)
+                .ok_or_else(|| format!("unknown lr schedule {:?}", self.lr_schedule))?,
+            augment,
+        })
+    }
+
     /// The clap-free argument struct.
     pub fn to_args(&self) -> Result<TrainArgs, String> {
         Ok(TrainArgs {
@@ -96,15 +141,7 @@ impl TrainCli {
             all_imus: self.imu == "all",
             output: OutputKind::parse(&self.frame)
                 .ok_or_else(|| format!("unknown frame {:?}", self.frame))?,
-            hyper: Hyper {
-                max_epochs: self.max_epochs,
-                patience: self.patience,
-                batch: self.batch,
-                lr: self.lr,
-                progress: !self.quiet,
-                fit_stride: self.fit_stride,
-                nll: self.nll,
-            },
+            hyper: self.hyper()?,
         })
     }
 
@@ -152,15 +189,7 @@ impl TrainCli {
             ),
             split_sha256: String::new(),
         };
-        let hyper = Hyper {
-            max_epochs: self.max_epochs,
-            patience: self.patience,
-            batch: self.batch,
-            lr: self.lr,
-            progress: !self.quiet,
-            fit_stride: self.fit_stride,
-            nll: self.nll,
-        };
+        let hyper = self.hyper()?;
         let mut label_wind = Vec::new();
         let mut cum = vec![[0.0f64; 2]; fit.len()];
         for pass in 1..=self.debias_passes {
@@ -229,9 +258,15 @@ impl TrainCli {
         let r = super::train(&args).map_err(|e| e.to_string())?;
         let t = r.meta.training.clone().unwrap_or_default();
         let m = r.meta.metrics.clone().unwrap_or_default();
+        let recipe = args.hyper.recipe();
         println!(
-            "{}: {} epochs (best {}), val MSE {:.4}, {:.2} min, test RMSE {:.2} m, burn↔tract max diff {:.2e}",
+            "{}{}: {} epochs (best {}), val MSE {:.4}, {:.2} min, test RMSE {:.2} m, burn↔tract max diff {:.2e}",
             r.onnx.display(),
+            if recipe.is_empty() {
+                String::new()
+            } else {
+                format!(" ({recipe})")
+            },
             t.epochs_run,
             t.best_epoch,
             t.best_val_mse,

@@ -4,10 +4,14 @@
 //! The loop follows §III-B and §IV of the paper: Adam, lr 1e-3, MSE, batch 64. A validation
 //! set carved from the training trajectories (named in the split file) drives early stopping;
 //! the best-validation weights are exported. Seeds fix weight initialisation and batch order.
+//! Beyond the paper (issue 17, off by default): a cosine learning-rate decay ([`schedule`])
+//! and a misalignment/bias augmentation of the training windows ([`augment`]).
 
+pub mod augment;
 pub mod cli;
 pub mod debias;
 pub mod nets;
+pub mod schedule;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -25,7 +29,9 @@ use crate::eval::{evaluate_regressor, Arch};
 use crate::nn::meta::{Metrics, ModelMeta, OutputKind, TensorSpec, TrainingInfo, FORMAT};
 use crate::nn::tract::proto_io;
 use crate::nn::{sha256_hex, ModelError, TractRegressor};
+pub use augment::Augment;
 use nets::{MhNet, PosNet, QuadNet, ShNet};
+pub use schedule::LrSchedule;
 
 /// Why training failed.
 #[derive(Debug, thiserror::Error)]
@@ -78,6 +84,10 @@ pub struct Hyper {
     /// is the MSE fit), recalibrate it on the validation windows, and export it as the
     /// optional second ONNX output.
     pub nll: bool,
+    /// Learning-rate schedule over the optimiser steps (default constant, as the paper).
+    pub lr_schedule: LrSchedule,
+    /// Augmentation of the training windows (default off), see [`augment`].
+    pub augment: Augment,
 }
 
 impl Default for Hyper {
@@ -90,7 +100,23 @@ impl Default for Hyper {
             progress: true,
             fit_stride: None,
             nll: false,
+            lr_schedule: LrSchedule::Constant,
+            augment: Augment::default(),
         }
+    }
+}
+
+impl Hyper {
+    /// The recipe beyond the paper's, for the train summary line (empty for the plain one).
+    pub fn recipe(&self) -> String {
+        let mut v = Vec::new();
+        if self.lr_schedule != LrSchedule::Constant {
+            v.push(format!("lr schedule {}", self.lr_schedule.as_str()));
+        }
+        if self.augment.is_on() {
+            v.push(format!("augment {}", self.augment.describe()));
+        }
+        v.join(", ")
     }
 }
 
@@ -257,15 +283,33 @@ struct Data {
     count: usize,
     len: usize,
     dim: usize,
+    /// The normalisation `x` went through (the augmentation works on physical units).
+    mean: [f32; 6],
+    std: [f32; 6],
 }
 
 impl Data {
     fn batch(&self, idx: &[usize], device: &Device) -> (Tensor<3>, Tensor<2>) {
+        self.batch_aug(idx, device, None)
+    }
+
+    /// A batch, each window augmented with a fresh draw when `aug` is given.
+    fn batch_aug(
+        &self,
+        idx: &[usize],
+        device: &Device,
+        aug: Option<(&Augment, &mut augment::Normal)>,
+    ) -> (Tensor<3>, Tensor<2>) {
         let m = 6 * self.len;
         let mut xb = Vec::with_capacity(idx.len() * m);
         let mut yb = Vec::with_capacity(idx.len() * self.dim);
+        let mut aug = aug;
         for &i in idx {
+            let from = xb.len();
             xb.extend_from_slice(&self.x[i * m..(i + 1) * m]);
+            if let Some((a, rng)) = aug.as_mut() {
+                a.apply(&mut xb[from..], self.len, &self.mean, &self.std, rng);
+            }
             yb.extend_from_slice(&self.y[i * self.dim..(i + 1) * self.dim]);
         }
         (
@@ -348,8 +392,12 @@ fn fit<M: PosNet>(
     let params = model.num_params();
     let mut optim = AdamConfig::new().init();
     let mut rng = SplitMix64(seed ^ 0x5155_4144_504f_534e);
+    // its own stream, so that the batch order of a seed is the same with and without it
+    let mut aug_rng = augment::Normal::new(seed ^ 0x4155_474d_454e_5421);
     let mut order: Vec<usize> = (0..fit_d.count).collect();
     let batches = fit_d.count.div_ceil(hyper.batch);
+    let total_steps = hyper.max_epochs * batches;
+    let mut step = 0usize;
     let pb = if hyper.progress {
         let pb = indicatif::ProgressBar::new((hyper.max_epochs * batches) as u64);
         pb.set_style(
@@ -370,7 +418,11 @@ fn fit<M: PosNet>(
         rng.shuffle(&mut order);
         let mut run_loss = 0.0;
         for (b, chunk) in order.chunks(hyper.batch).enumerate() {
-            let (x, y) = fit_d.batch(chunk, &ad);
+            let aug = hyper
+                .augment
+                .is_on()
+                .then_some((&hyper.augment, &mut aug_rng));
+            let (x, y) = fit_d.batch_aug(chunk, &ad, aug);
             let (mu, lv) = model.forward6_both(x, true);
             let mut loss = (mu.clone() - y.clone()).powi_scalar(2).mean();
             if let Some(lv) = lv {
@@ -380,7 +432,9 @@ fn fit<M: PosNet>(
                 loss = loss + (lv.clone() + e2 * lv.neg().exp()).mean().mul_scalar(0.5);
             }
             let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(hyper.lr, model, grads);
+            let lr = hyper.lr_schedule.lr_at(hyper.lr, step, total_steps);
+            step += 1;
+            model = optim.step(lr, model, grads);
             if b % 8 == 0 || b + 1 == batches {
                 run_loss = loss.into_scalar::<f32>() as f64;
             }
@@ -488,6 +542,8 @@ pub fn train_on(
         count: w.count(),
         len: w.len,
         dim: output.dim(),
+        mean,
+        std,
     };
     let (fd, vd) = (mk(&wf), mk(&wv));
     let ad = Device::flex().autodiff();
