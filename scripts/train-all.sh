@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Trains every committed model: {d2,d3,cf} × {sh,mh,quadnet} × seeds 0..2, into models/.
-# Usage: [SEEDS="0 1 2"] [DATASETS="d2 d3 cf"] [ARCHS="sh mh quadnet"] [JOBS=2] scripts/train-all.sh
+# Usage: [SEEDS="0 1 2"] [DATASETS="d2 d3 cf"] [ARCHS="sh mh quadnet"] [JOBS=2] [BIN=...] scripts/train-all.sh
 # Needs the shared data folder ($QUADPOSNET_SHARED/data, default ../shared/data).
 # A model whose sidecar already has [metrics] is skipped (FORCE=1 retrains). JOBS workers share
 # one queue (a lock directory per model). Runs niced; one summary line per model is appended
@@ -21,11 +21,15 @@ FRAME=${FRAME:-ned}
 #   VARIANT=-cos TRAIN_ARGS="--lr-schedule cosine" MAX_EPOCHS=40 scripts/train-all.sh
 VARIANT=${VARIANT:-}
 TRAIN_ARGS=${TRAIN_ARGS:-}
-nice -n 10 cargo build --release --locked --features train
 # Run a private copy so rebuilding during a long run cannot swap the binary under us.
-mkdir -p target/train-bin
-cp target/release/quadposnet "target/train-bin/quadposnet-$$"
-BIN="target/train-bin/quadposnet-$$"
+# BIN=path skips the build and trains with that binary (a copy made before, e.g. while the
+# working tree has uncommitted changes that would rebuild and mark the sidecars -dirty).
+if [ -z "${BIN:-}" ]; then
+  nice -n 10 cargo build --release --locked --features train
+  mkdir -p target/train-bin
+  cp target/release/quadposnet "target/train-bin/quadposnet-$$"
+  BIN="target/train-bin/quadposnet-$$"
+fi
 LOCKS=target/train-locks
 mkdir -p "$LOCKS"
 worker() {
@@ -45,7 +49,7 @@ worker() {
         # shellcheck disable=SC2086 # TRAIN_ARGS is a list of flags
         nice -n 10 "$BIN" train --dataset "$ds" --arch "$arch" --seed "$seed" --out "$out" \
           --frame "$FRAME" --max-epochs "$MAX_EPOCHS" --patience "$PATIENCE" $TRAIN_ARGS --quiet \
-          | tee -a models/train-log.txt
+          | grep -v '^TrainReport {' | tee -a models/train-log.txt
       done
     done
   done

@@ -25,8 +25,9 @@ pub struct EvalCli {
     /// Datasets, comma separated: d2, d3, cf.
     #[arg(long, value_delimiter = ',', default_value = "d2,d3,cf")]
     pub dataset: Vec<String>,
-    /// Methods, comma separated: sh, mh, quadnet, sh-heading, mh-heading (the strapdown INS row
-    /// is always added).
+    /// Methods, comma separated: sh, mh, quadnet, sh-heading, mh-heading, with the model
+    /// suffixes -nll, -allimu, -cos, -aug and the modes +imus, +ens (e.g. mh-heading-cos+ens);
+    /// `d3:` before one makes it a row of D3 only. The strapdown INS row is always added.
     #[arg(long, value_delimiter = ',', default_value = "sh,mh,quadnet")]
     pub arch: Vec<String>,
     /// Number of seeds (models `<dataset>-<arch>-s<k>.onnx`, k = 0..seeds).

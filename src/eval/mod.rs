@@ -80,6 +80,9 @@ pub struct Method {
     /// One seed ensemble of every seed's model (`+ens`): the window's Δp is the mean over the
     /// seeds, σ their spread (plus their own σ), as `nn::ensemble` runs it in the daemon.
     pub ensemble: bool,
+    /// A row of this dataset only (`d3:mh-heading-cos`: the models exist for D3 alone); `None`
+    /// on every dataset evaluated.
+    pub only_dataset: Option<DatasetId>,
 }
 
 impl Method {
@@ -94,13 +97,19 @@ impl Method {
             augmented: false,
             fuse_imus: false,
             ensemble: false,
+            only_dataset: None,
         }
     }
     /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`, each optionally followed by
     /// `-nll`, then `-allimu`, then `-cos`, then `-aug`, then the modes `+imus`, `+ens` (e.g.
-    /// `mh-heading-nll+imus+ens`, `mh-heading-cos-aug+ens`).
+    /// `mh-heading-nll+imus+ens`, `mh-heading-cos-aug+ens`); a `d2:`/`d3:`/`cf:` prefix makes
+    /// it a row of that dataset only.
     pub fn parse(s: &str) -> Option<Self> {
         let s = s.trim().to_ascii_lowercase();
+        let (only_dataset, s) = match s.split_once(':') {
+            Some((d, rest)) => (Some(DatasetId::parse(d)?), rest.to_string()),
+            None => (None, s),
+        };
         let mut parts = s.split('+');
         let s = parts.next()?;
         let (mut fuse_imus, mut ensemble) = (false, false);
@@ -144,6 +153,7 @@ impl Method {
         m.augmented = augmented;
         m.fuse_imus = fuse_imus;
         m.ensemble = ensemble;
+        m.only_dataset = only_dataset;
         Some(m)
     }
     /// File-name form, e.g. `mh`, `mh-heading` or `mh-heading-nll` (`+imus`, `+ens` use the
@@ -166,6 +176,16 @@ impl Method {
             s += "-aug";
         }
         s
+    }
+    /// The same models trained with the plain recipe (no `-cos`, no `-aug`), on every dataset;
+    /// `None` when this is the plain recipe.
+    pub fn plain_recipe(self) -> Option<Self> {
+        (self.cosine_lr || self.augmented).then_some(Method {
+            cosine_lr: false,
+            augmented: false,
+            only_dataset: None,
+            ..self
+        })
     }
     /// Table label.
     pub fn label(self) -> String {
@@ -488,6 +508,9 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
         };
         let mut tracks: Vec<(String, Vec<TrajResult>)> = Vec::new();
         for &arch in &args.archs {
+            if arch.only_dataset.is_some_and(|d| d != ds) {
+                continue;
+            }
             let seeds = seeds_present(&args.models_dir, ds, arch, args.seeds);
             let mut per_seed = Vec::new();
             let mut per_traj_seed = vec![Vec::new(); test.len()];
@@ -689,8 +712,9 @@ pub fn markdown_table(rows: &[Row]) -> String {
         + &calibration_table(rows)
 }
 
-/// The pairs compared: every method against QuadNet, and every method against the one
-/// listed before it.
+/// The pairs compared: every method against QuadNet, every method against the one listed
+/// before it, and a recipe variant (`-cos`, `-aug`) against the same models trained with the
+/// plain recipe when that row is in the table.
 fn pairs(dr: &[&Row]) -> Vec<(usize, usize)> {
     let nets: Vec<usize> = (0..dr.len()).filter(|&i| dr[i].arch.is_some()).collect();
     let base = nets
@@ -704,6 +728,18 @@ fn pairs(dr: &[&Row]) -> Vec<(usize, usize)> {
         }
         if k > 0 {
             let j = nets[k - 1];
+            if Some(j) != base && !v.contains(&(i, j)) {
+                v.push((i, j));
+            }
+        }
+        let plain = dr[i].arch.and_then(Method::plain_recipe);
+        if let Some(j) = nets.iter().copied().find(|&j| {
+            plain.is_some()
+                && dr[j].arch.map(|m| Method {
+                    only_dataset: None,
+                    ..m
+                }) == plain
+        }) {
             if Some(j) != base && !v.contains(&(i, j)) {
                 v.push((i, j));
             }
@@ -886,6 +922,39 @@ mod tests {
     }
 
     #[test]
+    fn a_recipe_variant_is_compared_with_its_plain_recipe() {
+        let row = |m: &str, v: f64| Row {
+            dataset: DatasetId::D3,
+            arch: Some(Method::parse(m).unwrap()),
+            rmse_per_seed_m: vec![v, v + 1.0],
+            mean_m: v + 0.5,
+            std_m: 0.7,
+            per_traj_m: vec![("a".into(), v)],
+            per_traj_seed_m: vec![vec![v, v + 1.0]],
+            calibration: None,
+        };
+        let rows = [
+            row("quadnet", 12.0),
+            row("mh-heading", 10.0),
+            row("mh-heading+ens", 9.0),
+            row("mh", 11.0),
+            row("d3:mh-heading-cos", 8.0),
+            row("d3:mh-heading-cos-aug", 7.0),
+        ];
+        let dr: Vec<&Row> = rows.iter().collect();
+        let p = pairs(&dr);
+        // each against QuadNet and the one before it, and the variants against mh-heading
+        assert!(p.contains(&(4, 3)) && p.contains(&(4, 1)), "{p:?}");
+        assert!(p.contains(&(5, 4)) && p.contains(&(5, 1)), "{p:?}");
+        assert!(!p.contains(&(3, 1)) && !p.contains(&(2, 4)), "{p:?}");
+        let t = markdown_table(&rows);
+        assert!(
+            t.contains("| D3 | MH-QuadPosNet (heading frame, cosine lr) | MH-QuadPosNet (heading frame) | -2.00 |"),
+            "{t}"
+        );
+    }
+
+    #[test]
     fn methods_parse_and_name_files() {
         let m = Method::parse("mh-heading").unwrap();
         assert_eq!(m.stem(), "mh-heading");
@@ -916,6 +985,15 @@ mod tests {
         assert_eq!(d.stem(), "mh-cos");
         // the suffixes come in one order only
         assert!(Method::parse("mh-aug-cos").is_none());
+        let o = Method::parse("d3:mh-heading-cos+ens").unwrap();
+        assert_eq!(o.only_dataset, Some(DatasetId::D3));
+        assert_eq!(o.stem(), "mh-heading-cos");
+        assert_eq!(
+            o.plain_recipe(),
+            Some(Method::parse("mh-heading+ens").unwrap())
+        );
+        assert_eq!(Method::parse("mh-heading").unwrap().plain_recipe(), None);
+        assert!(Method::parse("d9:mh").is_none());
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
     }
