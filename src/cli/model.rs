@@ -42,7 +42,8 @@ pub struct EvalCli {
     /// Where to write plots and the Markdown table.
     #[arg(long, default_value = "target/eval")]
     pub out: PathBuf,
-    /// Only these test trajectories (default: all of the split's test set).
+    /// Only these test trajectories (default: all of the split's test set); validation runs
+    /// may be named too, and `val` evaluates on all of the split's validation runs instead.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
 }

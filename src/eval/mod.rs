@@ -399,8 +399,26 @@ pub struct EvalArgs {
     pub data_root: PathBuf,
     /// Where the Markdown table and plots go.
     pub out_dir: PathBuf,
-    /// Restrict to these test trajectories (empty: all).
+    /// Restrict to these test trajectories (empty: all). Validation runs of the split may be
+    /// named too, and `val` stands for all of them: `["val"]` evaluates on the validation runs
+    /// instead of the test runs (to choose between methods without looking at the test runs).
     pub only: Vec<String>,
+}
+
+/// The trajectories of `split` that `only` selects (see [`EvalArgs::only`]): the test runs
+/// when `only` is empty, else the named test or validation runs in split order (test first).
+pub fn selected_runs(split: &crate::dataset::split::Split, only: &[String]) -> Vec<String> {
+    if only.is_empty() {
+        return split.test.clone();
+    }
+    let all_val = only.iter().any(|o| o == "val");
+    split
+        .test
+        .iter()
+        .filter(|n| only.contains(n))
+        .chain(split.val.iter().filter(|n| all_val || only.contains(n)))
+        .cloned()
+        .collect()
 }
 
 /// One row of the table.
@@ -494,12 +512,7 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
     })?;
     for &ds in &args.datasets {
         let split = sf.get(ds);
-        let names: Vec<String> = split
-            .test
-            .iter()
-            .filter(|n| args.only.is_empty() || args.only.contains(n))
-            .cloned()
-            .collect();
+        let names = selected_runs(split, &args.only);
         let test = load_trajectories(&args.data_root, ds, split, &names, ImuIndex::default())?;
         let all_imus = if args.archs.iter().any(|m| m.fuse_imus) {
             load_all_imus(&args.data_root, ds, split, &names)?
@@ -919,6 +932,21 @@ mod tests {
             "{t}"
         );
         assert!(t.contains("Calibration"), "{t}");
+    }
+
+    #[test]
+    fn only_selects_test_runs_or_the_validation_runs() {
+        let sf = SplitFile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/split.toml"))
+            .unwrap();
+        let d3 = sf.get(DatasetId::D3);
+        assert_eq!(selected_runs(d3, &[]), d3.test);
+        assert_eq!(selected_runs(d3, &["val".into()]), d3.val);
+        assert_eq!(d3.val.len(), 3);
+        let one = vec![d3.test[1].clone(), d3.val[0].clone()];
+        assert_eq!(selected_runs(d3, &one), one);
+        // a training run is never selected
+        let fit = d3.fit();
+        assert!(selected_runs(d3, &[fit[0].clone()]).is_empty());
     }
 
     #[test]
