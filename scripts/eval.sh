@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the committed tables: evaluates all committed models (tract, release build) on the
-# test split, writes models/results.md, results-heading.md, results-beyond.md and SVG plots to
+# test split, writes models/results.md, results-heading.md, results-beyond.md (and the same
+# methods on the validation runs, results-beyond-val.md) and SVG plots to
 # models/plots/, then runs the full reproduction test. Needs the shared data ($QUADPOSNET_SHARED/data, default ../shared/data).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -16,15 +17,16 @@ mv models/plots/heading/results.md models/results-heading.md
 # issue 17: seed ensembles (+ens), the mean over the session's IMUs (+imus), models trained on
 # all IMUs (-allimu) and the learned σ (-nll models, with its calibration); the cosine
 # learning-rate decay (-cos) and the misalignment/bias augmentation (-aug), each trained for
-# the best method of one dataset only (d2:/d3: rows), paired with the plain recipe
+# the best method of one dataset only (d2:/d3: rows), and the NED MH on all IMUs (D2), each
+# paired with the same method's plain recipe on IMU_1
 target/release/quadposnet eval --dataset d2,d3 \
-  --arch quadnet,mh,mh+ens,mh+imus,mh-heading,mh-heading+ens,mh-heading+imus,mh-heading-allimu,mh-heading-allimu+ens,mh-heading-allimu+imus,mh-heading-allimu+imus+ens,mh-heading-nll,mh-heading-nll+ens,d2:mh-cos,d2:mh-cos+ens,d2:mh-aug,d2:mh-aug+ens,d2:mh-aug+imus,d3:mh-heading-cos,d3:mh-heading-cos+ens,d3:mh-heading-aug,d3:mh-heading-aug+ens,d3:mh-heading-aug+imus \
+  --arch quadnet,mh,mh+ens,mh+imus,mh-heading,mh-heading+ens,mh-heading+imus,mh-heading-allimu,mh-heading-allimu+ens,mh-heading-allimu+imus,mh-heading-allimu+imus+ens,mh-heading-nll,mh-heading-nll+ens,d2:mh-cos,d2:mh-cos+ens,d2:mh-aug,d2:mh-aug+ens,d2:mh-aug+imus,d3:mh-heading-cos,d3:mh-heading-cos+ens,d3:mh-heading-aug,d3:mh-heading-aug+ens,d3:mh-heading-aug+imus,d2:mh-allimu,d2:mh-allimu+ens,d2:mh-allimu+imus,d2:mh-allimu+imus+ens \
   --seeds 5 --out target/eval-beyond
 mv target/eval-beyond/results.md models/results-beyond.md
 # the same methods on the validation runs (the numbers issue 17's methods are chosen by; the
 # -nll models' σ was recalibrated on these runs, so their calibration here is not a test)
 target/release/quadposnet eval --dataset d2,d3 \
-  --arch quadnet,mh,mh+ens,mh+imus,mh-heading,mh-heading+ens,mh-heading+imus,mh-heading-allimu,mh-heading-allimu+ens,mh-heading-allimu+imus,mh-heading-allimu+imus+ens,mh-heading-nll,mh-heading-nll+ens,d2:mh-cos,d2:mh-cos+ens,d2:mh-aug,d2:mh-aug+ens,d2:mh-aug+imus,d3:mh-heading-cos,d3:mh-heading-cos+ens,d3:mh-heading-aug,d3:mh-heading-aug+ens,d3:mh-heading-aug+imus \
+  --arch quadnet,mh,mh+ens,mh+imus,mh-heading,mh-heading+ens,mh-heading+imus,mh-heading-allimu,mh-heading-allimu+ens,mh-heading-allimu+imus,mh-heading-allimu+imus+ens,mh-heading-nll,mh-heading-nll+ens,d2:mh-cos,d2:mh-cos+ens,d2:mh-aug,d2:mh-aug+ens,d2:mh-aug+imus,d3:mh-heading-cos,d3:mh-heading-cos+ens,d3:mh-heading-aug,d3:mh-heading-aug+ens,d3:mh-heading-aug+imus,d2:mh-allimu,d2:mh-allimu+ens,d2:mh-allimu+imus,d2:mh-allimu+imus+ens \
   --seeds 5 --only val --out target/eval-beyond-val
 mv target/eval-beyond-val/results.md models/results-beyond-val.md
 # PNG copies of the SVG plots, when librsvg's converter is installed (apt-get install librsvg2-bin).

@@ -177,12 +177,13 @@ impl Method {
         }
         s
     }
-    /// The same models trained with the plain recipe (no `-cos`, no `-aug`), on every dataset;
-    /// `None` when this is the plain recipe.
+    /// The same method trained with the plain recipe on `IMU_1` alone (no `-cos`, no `-aug`,
+    /// no `-allimu`), on every dataset; `None` when this is it.
     pub fn plain_recipe(self) -> Option<Self> {
-        (self.cosine_lr || self.augmented).then_some(Method {
+        (self.cosine_lr || self.augmented || self.all_imus_trained).then_some(Method {
             cosine_lr: false,
             augmented: false,
+            all_imus_trained: false,
             only_dataset: None,
             ..self
         })
@@ -726,8 +727,8 @@ pub fn markdown_table(rows: &[Row]) -> String {
 }
 
 /// The pairs compared: every method against QuadNet, every method against the one listed
-/// before it, and a recipe variant (`-cos`, `-aug`) against the same models trained with the
-/// plain recipe when that row is in the table.
+/// before it, and a recipe variant (`-cos`, `-aug`, `-allimu`) against the same method trained
+/// with the plain recipe on `IMU_1` when that row is in the table.
 fn pairs(dr: &[&Row]) -> Vec<(usize, usize)> {
     let nets: Vec<usize> = (0..dr.len()).filter(|&i| dr[i].arch.is_some()).collect();
     let base = nets
@@ -1021,6 +1022,10 @@ mod tests {
             Some(Method::parse("mh-heading+ens").unwrap())
         );
         assert_eq!(Method::parse("mh-heading").unwrap().plain_recipe(), None);
+        assert_eq!(
+            Method::parse("d2:mh-allimu+imus").unwrap().plain_recipe(),
+            Some(Method::parse("mh+imus").unwrap())
+        );
         assert!(Method::parse("d9:mh").is_none());
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
