@@ -74,6 +74,9 @@ pub struct Method {
     pub cosine_lr: bool,
     /// Trained with the misalignment/bias augmentation (`-aug` models, `train --augment-*`).
     pub augmented: bool,
+    /// Trained with the misalignment augmentation alone, no biases (`-augrot` models, `train
+    /// --augment-rot-deg`).
+    pub rot_augmented: bool,
     /// Run on every IMU the test trajectory has (ANSFL: up to 4 DOTs) and average the NED Δp
     /// of each window (`+imus`); the models are the single-IMU (`IMU_1`) ones.
     pub fuse_imus: bool,
@@ -95,6 +98,7 @@ impl Method {
             all_imus_trained: false,
             cosine_lr: false,
             augmented: false,
+            rot_augmented: false,
             fuse_imus: false,
             ensemble: false,
             only_dataset: None,
@@ -121,9 +125,13 @@ impl Method {
                 _ => return None,
             }
         }
-        let (s, augmented) = match s.strip_suffix("-aug") {
+        let (s, rot_augmented) = match s.strip_suffix("-augrot") {
             Some(a) => (a, true),
             None => (s, false),
+        };
+        let (s, augmented) = match s.strip_suffix("-aug") {
+            Some(a) if !rot_augmented => (a, true),
+            _ => (s, false),
         };
         let (s, cosine_lr) = match s.strip_suffix("-cos") {
             Some(a) => (a, true),
@@ -151,6 +159,7 @@ impl Method {
         m.all_imus_trained = all_imus_trained;
         m.cosine_lr = cosine_lr;
         m.augmented = augmented;
+        m.rot_augmented = rot_augmented;
         m.fuse_imus = fuse_imus;
         m.ensemble = ensemble;
         m.only_dataset = only_dataset;
@@ -175,18 +184,24 @@ impl Method {
         if self.augmented {
             s += "-aug";
         }
+        if self.rot_augmented {
+            s += "-augrot";
+        }
         s
     }
     /// The same method trained with the plain recipe on `IMU_1` alone (no `-cos`, no `-aug`,
-    /// no `-allimu`), on every dataset; `None` when this is it.
+    /// no `-augrot`, no `-allimu`), on every dataset; `None` when this is it.
     pub fn plain_recipe(self) -> Option<Self> {
-        (self.cosine_lr || self.augmented || self.all_imus_trained).then_some(Method {
-            cosine_lr: false,
-            augmented: false,
-            all_imus_trained: false,
-            only_dataset: None,
-            ..self
-        })
+        (self.cosine_lr || self.augmented || self.rot_augmented || self.all_imus_trained).then_some(
+            Method {
+                cosine_lr: false,
+                augmented: false,
+                rot_augmented: false,
+                all_imus_trained: false,
+                only_dataset: None,
+                ..self
+            },
+        )
     }
     /// Table label.
     pub fn label(self) -> String {
@@ -205,6 +220,9 @@ impl Method {
         }
         if self.augmented {
             parts.push("augmented");
+        }
+        if self.rot_augmented {
+            parts.push("augmented, rotation only");
         }
         if self.fuse_imus {
             parts.push("mean over IMUs");
@@ -1011,6 +1029,17 @@ mod tests {
         );
         let d = Method::parse("mh-cos").unwrap();
         assert!(d.cosine_lr && !d.augmented && !d.heading);
+        let r = Method::parse("mh-heading-augrot+imus").unwrap();
+        assert!(r.rot_augmented && !r.augmented && r.fuse_imus);
+        assert_eq!(r.stem(), "mh-heading-augrot");
+        assert_eq!(
+            r.label(),
+            "MH-QuadPosNet (heading frame, augmented, rotation only, mean over IMUs)"
+        );
+        assert_eq!(
+            r.plain_recipe(),
+            Some(Method::parse("mh-heading+imus").unwrap())
+        );
         assert_eq!(d.stem(), "mh-cos");
         // the suffixes come in one order only
         assert!(Method::parse("mh-aug-cos").is_none());
