@@ -69,12 +69,23 @@ pub struct Method {
     pub nll: bool,
     /// Trained on every IMU of the sessions, pooled (`-allimu` models, `train --imu all`).
     pub all_imus_trained: bool,
+    /// Trained with the cosine learning-rate decay (`-cos` models, `train --lr-schedule
+    /// cosine`).
+    pub cosine_lr: bool,
+    /// Trained with the misalignment/bias augmentation (`-aug` models, `train --augment-*`).
+    pub augmented: bool,
+    /// Trained with the misalignment augmentation alone, no biases (`-augrot` models, `train
+    /// --augment-rot-deg`).
+    pub rot_augmented: bool,
     /// Run on every IMU the test trajectory has (ANSFL: up to 4 DOTs) and average the NED Δp
     /// of each window (`+imus`); the models are the single-IMU (`IMU_1`) ones.
     pub fuse_imus: bool,
     /// One seed ensemble of every seed's model (`+ens`): the window's Δp is the mean over the
     /// seeds, σ their spread (plus their own σ), as `nn::ensemble` runs it in the daemon.
     pub ensemble: bool,
+    /// A row of this dataset only (`d3:mh-heading-cos`: the models exist for D3 alone); `None`
+    /// on every dataset evaluated.
+    pub only_dataset: Option<DatasetId>,
 }
 
 impl Method {
@@ -85,14 +96,24 @@ impl Method {
             heading: false,
             nll: false,
             all_imus_trained: false,
+            cosine_lr: false,
+            augmented: false,
+            rot_augmented: false,
             fuse_imus: false,
             ensemble: false,
+            only_dataset: None,
         }
     }
     /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`, each optionally followed by
-    /// `-nll`, then `-allimu`, then the modes `+imus`, `+ens` (e.g. `mh-heading-nll+imus+ens`).
+    /// `-nll`, then `-allimu`, then `-cos`, then `-aug`, then the modes `+imus`, `+ens` (e.g.
+    /// `mh-heading-nll+imus+ens`, `mh-heading-cos-aug+ens`); a `d2:`/`d3:`/`cf:` prefix makes
+    /// it a row of that dataset only.
     pub fn parse(s: &str) -> Option<Self> {
         let s = s.trim().to_ascii_lowercase();
+        let (only_dataset, s) = match s.split_once(':') {
+            Some((d, rest)) => (Some(DatasetId::parse(d)?), rest.to_string()),
+            None => (None, s),
+        };
         let mut parts = s.split('+');
         let s = parts.next()?;
         let (mut fuse_imus, mut ensemble) = (false, false);
@@ -104,6 +125,18 @@ impl Method {
                 _ => return None,
             }
         }
+        let (s, rot_augmented) = match s.strip_suffix("-augrot") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
+        let (s, augmented) = match s.strip_suffix("-aug") {
+            Some(a) if !rot_augmented => (a, true),
+            _ => (s, false),
+        };
+        let (s, cosine_lr) = match s.strip_suffix("-cos") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
         let (s, all_imus_trained) = match s.strip_suffix("-allimu") {
             Some(a) => (a, true),
             None => (s, false),
@@ -124,8 +157,12 @@ impl Method {
         };
         m.nll = nll;
         m.all_imus_trained = all_imus_trained;
+        m.cosine_lr = cosine_lr;
+        m.augmented = augmented;
+        m.rot_augmented = rot_augmented;
         m.fuse_imus = fuse_imus;
         m.ensemble = ensemble;
+        m.only_dataset = only_dataset;
         Some(m)
     }
     /// File-name form, e.g. `mh`, `mh-heading` or `mh-heading-nll` (`+imus`, `+ens` use the
@@ -141,7 +178,30 @@ impl Method {
         if self.all_imus_trained {
             s += "-allimu";
         }
+        if self.cosine_lr {
+            s += "-cos";
+        }
+        if self.augmented {
+            s += "-aug";
+        }
+        if self.rot_augmented {
+            s += "-augrot";
+        }
         s
+    }
+    /// The same method trained with the plain recipe on `IMU_1` alone (no `-cos`, no `-aug`,
+    /// no `-augrot`, no `-allimu`), on every dataset; `None` when this is it.
+    pub fn plain_recipe(self) -> Option<Self> {
+        (self.cosine_lr || self.augmented || self.rot_augmented || self.all_imus_trained).then_some(
+            Method {
+                cosine_lr: false,
+                augmented: false,
+                rot_augmented: false,
+                all_imus_trained: false,
+                only_dataset: None,
+                ..self
+            },
+        )
     }
     /// Table label.
     pub fn label(self) -> String {
@@ -154,6 +214,15 @@ impl Method {
         }
         if self.all_imus_trained {
             parts.push("trained on all IMUs");
+        }
+        if self.cosine_lr {
+            parts.push("cosine lr");
+        }
+        if self.augmented {
+            parts.push("augmented");
+        }
+        if self.rot_augmented {
+            parts.push("augmented, rotation only");
         }
         if self.fuse_imus {
             parts.push("mean over IMUs");
@@ -349,8 +418,26 @@ pub struct EvalArgs {
     pub data_root: PathBuf,
     /// Where the Markdown table and plots go.
     pub out_dir: PathBuf,
-    /// Restrict to these test trajectories (empty: all).
+    /// Restrict to these test trajectories (empty: all). Validation runs of the split may be
+    /// named too, and `val` stands for all of them: `["val"]` evaluates on the validation runs
+    /// instead of the test runs (to choose between methods without looking at the test runs).
     pub only: Vec<String>,
+}
+
+/// The trajectories of `split` that `only` selects (see [`EvalArgs::only`]): the test runs
+/// when `only` is empty, else the named test or validation runs in split order (test first).
+pub fn selected_runs(split: &crate::dataset::split::Split, only: &[String]) -> Vec<String> {
+    if only.is_empty() {
+        return split.test.clone();
+    }
+    let all_val = only.iter().any(|o| o == "val");
+    split
+        .test
+        .iter()
+        .filter(|n| only.contains(n))
+        .chain(split.val.iter().filter(|n| all_val || only.contains(n)))
+        .cloned()
+        .collect()
 }
 
 /// One row of the table.
@@ -444,12 +531,7 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
     })?;
     for &ds in &args.datasets {
         let split = sf.get(ds);
-        let names: Vec<String> = split
-            .test
-            .iter()
-            .filter(|n| args.only.is_empty() || args.only.contains(n))
-            .cloned()
-            .collect();
+        let names = selected_runs(split, &args.only);
         let test = load_trajectories(&args.data_root, ds, split, &names, ImuIndex::default())?;
         let all_imus = if args.archs.iter().any(|m| m.fuse_imus) {
             load_all_imus(&args.data_root, ds, split, &names)?
@@ -458,6 +540,9 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
         };
         let mut tracks: Vec<(String, Vec<TrajResult>)> = Vec::new();
         for &arch in &args.archs {
+            if arch.only_dataset.is_some_and(|d| d != ds) {
+                continue;
+            }
             let seeds = seeds_present(&args.models_dir, ds, arch, args.seeds);
             let mut per_seed = Vec::new();
             let mut per_traj_seed = vec![Vec::new(); test.len()];
@@ -659,8 +744,9 @@ pub fn markdown_table(rows: &[Row]) -> String {
         + &calibration_table(rows)
 }
 
-/// The pairs compared: every method against QuadNet, and every method against the one
-/// listed before it.
+/// The pairs compared: every method against QuadNet, every method against the one listed
+/// before it, and a recipe variant (`-cos`, `-aug`, `-allimu`) against the same method trained
+/// with the plain recipe on `IMU_1` when that row is in the table.
 fn pairs(dr: &[&Row]) -> Vec<(usize, usize)> {
     let nets: Vec<usize> = (0..dr.len()).filter(|&i| dr[i].arch.is_some()).collect();
     let base = nets
@@ -674,6 +760,18 @@ fn pairs(dr: &[&Row]) -> Vec<(usize, usize)> {
         }
         if k > 0 {
             let j = nets[k - 1];
+            if Some(j) != base && !v.contains(&(i, j)) {
+                v.push((i, j));
+            }
+        }
+        let plain = dr[i].arch.and_then(Method::plain_recipe);
+        if let Some(j) = nets.iter().copied().find(|&j| {
+            plain.is_some()
+                && dr[j].arch.map(|m| Method {
+                    only_dataset: None,
+                    ..m
+                }) == plain
+        }) {
             if Some(j) != base && !v.contains(&(i, j)) {
                 v.push((i, j));
             }
@@ -856,6 +954,54 @@ mod tests {
     }
 
     #[test]
+    fn only_selects_test_runs_or_the_validation_runs() {
+        let sf = SplitFile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/split.toml"))
+            .unwrap();
+        let d3 = sf.get(DatasetId::D3);
+        assert_eq!(selected_runs(d3, &[]), d3.test);
+        assert_eq!(selected_runs(d3, &["val".into()]), d3.val);
+        assert_eq!(d3.val.len(), 3);
+        let one = vec![d3.test[1].clone(), d3.val[0].clone()];
+        assert_eq!(selected_runs(d3, &one), one);
+        // a training run is never selected
+        let fit = d3.fit();
+        assert!(selected_runs(d3, &[fit[0].clone()]).is_empty());
+    }
+
+    #[test]
+    fn a_recipe_variant_is_compared_with_its_plain_recipe() {
+        let row = |m: &str, v: f64| Row {
+            dataset: DatasetId::D3,
+            arch: Some(Method::parse(m).unwrap()),
+            rmse_per_seed_m: vec![v, v + 1.0],
+            mean_m: v + 0.5,
+            std_m: 0.7,
+            per_traj_m: vec![("a".into(), v)],
+            per_traj_seed_m: vec![vec![v, v + 1.0]],
+            calibration: None,
+        };
+        let rows = [
+            row("quadnet", 12.0),
+            row("mh-heading", 10.0),
+            row("mh-heading+ens", 9.0),
+            row("mh", 11.0),
+            row("d3:mh-heading-cos", 8.0),
+            row("d3:mh-heading-cos-aug", 7.0),
+        ];
+        let dr: Vec<&Row> = rows.iter().collect();
+        let p = pairs(&dr);
+        // each against QuadNet and the one before it, and the variants against mh-heading
+        assert!(p.contains(&(4, 3)) && p.contains(&(4, 1)), "{p:?}");
+        assert!(p.contains(&(5, 4)) && p.contains(&(5, 1)), "{p:?}");
+        assert!(!p.contains(&(3, 1)) && !p.contains(&(2, 4)), "{p:?}");
+        let t = markdown_table(&rows);
+        assert!(
+            t.contains("| D3 | MH-QuadPosNet (heading frame, cosine lr) | MH-QuadPosNet (heading frame) | -2.00 |"),
+            "{t}"
+        );
+    }
+
+    #[test]
     fn methods_parse_and_name_files() {
         let m = Method::parse("mh-heading").unwrap();
         assert_eq!(m.stem(), "mh-heading");
@@ -874,6 +1020,42 @@ mod tests {
         let a = Method::parse("mh-heading-allimu+imus").unwrap();
         assert!(a.all_imus_trained && a.fuse_imus && a.heading);
         assert_eq!(a.stem(), "mh-heading-allimu");
+        let c = Method::parse("mh-heading-allimu-cos-aug+ens").unwrap();
+        assert!(c.cosine_lr && c.augmented && c.all_imus_trained && c.ensemble && !c.nll);
+        assert_eq!(c.stem(), "mh-heading-allimu-cos-aug");
+        assert_eq!(
+            c.label(),
+            "MH-QuadPosNet (heading frame, trained on all IMUs, cosine lr, augmented, seed ensemble)"
+        );
+        let d = Method::parse("mh-cos").unwrap();
+        assert!(d.cosine_lr && !d.augmented && !d.heading);
+        let r = Method::parse("mh-heading-augrot+imus").unwrap();
+        assert!(r.rot_augmented && !r.augmented && r.fuse_imus);
+        assert_eq!(r.stem(), "mh-heading-augrot");
+        assert_eq!(
+            r.label(),
+            "MH-QuadPosNet (heading frame, augmented, rotation only, mean over IMUs)"
+        );
+        assert_eq!(
+            r.plain_recipe(),
+            Some(Method::parse("mh-heading+imus").unwrap())
+        );
+        assert_eq!(d.stem(), "mh-cos");
+        // the suffixes come in one order only
+        assert!(Method::parse("mh-aug-cos").is_none());
+        let o = Method::parse("d3:mh-heading-cos+ens").unwrap();
+        assert_eq!(o.only_dataset, Some(DatasetId::D3));
+        assert_eq!(o.stem(), "mh-heading-cos");
+        assert_eq!(
+            o.plain_recipe(),
+            Some(Method::parse("mh-heading+ens").unwrap())
+        );
+        assert_eq!(Method::parse("mh-heading").unwrap().plain_recipe(), None);
+        assert_eq!(
+            Method::parse("d2:mh-allimu+imus").unwrap().plain_recipe(),
+            Some(Method::parse("mh+imus").unwrap())
+        );
+        assert!(Method::parse("d9:mh").is_none());
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
     }
