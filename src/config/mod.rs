@@ -243,6 +243,7 @@ impl Config {
             drag_prior_mu,
             drag_prior_beta,
             network_sigma_scale,
+            network_sigma_scale_drag,
             untrusted_sigma_m,
             untrusted_windows,
             on_untrusted,
@@ -286,6 +287,7 @@ impl Config {
                 bias_window_us: (velocity_bias_window_s * 1e6) as u64,
                 calib: calibration.calib_config(),
                 network_sigma_scale,
+                network_sigma_scale_drag,
                 ood: crate::engine::ood::OodConfig {
                     enabled: input_check,
                     mean_sigmas: input_mean_sigmas,

@@ -176,6 +176,8 @@ pub struct VisionConfig {
     pub drag_prior_beta: f64,
     /// The network's velocity measurements enter the filter with their σ times this (≥ 1).
     pub network_sigma_scale: f64,
+    /// ... and times this while the rotor-drag fit is in use.
+    pub network_sigma_scale_drag: f64,
     /// Dead reckoning counts as untrusted above this horizontal σ, m.
     pub untrusted_sigma_m: f64,
     /// ... or after this many consecutive windows disagreeing with the IMU.
@@ -209,7 +211,8 @@ impl Default for VisionConfig {
             drag: true,
             drag_prior_mu: 0.25,
             drag_prior_beta: 0.03,
-            network_sigma_scale: 10.0,
+            network_sigma_scale: 2.0,
+            network_sigma_scale_drag: 10.0,
             untrusted_sigma_m: 15.0,
             untrusted_windows: 6,
             on_untrusted: UntrustedName::Stop,
@@ -364,6 +367,7 @@ impl VisionConfig {
             drag_prior_mu,
             drag_prior_beta,
             network_sigma_scale,
+            network_sigma_scale_drag,
             untrusted_sigma_m,
             untrusted_windows,
             on_untrusted: _,
@@ -372,12 +376,13 @@ impl VisionConfig {
             input_spread_ratio,
             input_unlike_sigma_mps,
         } = *self;
-        let ns = network_sigma_scale;
-        if !(ns.is_finite() && (1.0..=1000.0).contains(&ns)) {
-            return bad(
-                "vision.network_sigma_scale",
-                format!("{ns} must be between 1 and 1000"),
-            );
+        for (key, ns) in [
+            ("vision.network_sigma_scale", network_sigma_scale),
+            ("vision.network_sigma_scale_drag", network_sigma_scale_drag),
+        ] {
+            if !(ns.is_finite() && (1.0..=1000.0).contains(&ns)) {
+                return bad(key, format!("{ns} must be between 1 and 1000"));
+            }
         }
         if !(drag_prior_mu.is_finite() && (0.05..=5.0).contains(&drag_prior_mu)) {
             return bad(

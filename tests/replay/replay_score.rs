@@ -35,9 +35,14 @@ fn denied_interval_is_scored_against_sim_state_with_the_ekf_beside() {
         score_dir.to_str().unwrap(),
     ]);
     let mut out = Vec::new();
+    // the estimate carried by the test double alone: no rotor drag, the network's σ unscaled
+    // (by default the drag and the IMU outweigh a model that says "hover" while it flies)
+    let mut cfg = Config::default();
+    cfg.vision.drag = false;
+    cfg.vision.network_sigma_scale = 1.0;
     let s = replay_scored(
         &w.args.to_request(),
-        &Config::default(),
+        &cfg,
         Some(Box::new(ConstantVelocity::new([0.0; 3]))),
         &mut out,
     )

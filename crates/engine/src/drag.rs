@@ -282,11 +282,15 @@ impl DragFit {
         }
     }
 
-    /// True once enough blocks were fitted and the force reads the velocity (slope ≥ `min_mu`).
+    /// True once enough blocks were fitted, the force reads the velocity (slope ≥ `min_mu`) and
+    /// the flight has taught the fit μ (its 1σ at most half of it): a hover leaves μ at its
+    /// prior, and a fit that never saw the vehicle move would read any motion without a force
+    /// (an airframe or a simulator without drag) as standing in the wind.
     pub fn ready(&self) -> bool {
         self.cfg.enabled
             && self.blocks >= self.cfg.min_blocks
             && self.theta[0] + 2.0 * self.theta[1] >= self.cfg.min_mu
+            && self.cov[(0, 0)].max(0.0).sqrt() <= 0.5 * self.theta[0]
     }
 
     /// Fitted momentum-drag coefficient μ at hover thrust, 1/s.
@@ -550,6 +554,7 @@ mod tests {
             f.observe([0.0, 0.0, -G_MPS2], [1.0, 0.0], [0.0, 0.0]);
         }
         assert!((f.mu() - 0.25).abs() < 0.05, "the prior holds: {}", f.mu());
+        assert!(!f.ready(), "a hover says nothing of μ");
         assert!(f.beta() >= 0.0 && f.mu() >= 0.025);
         f.observe([f64::NAN, 0.0, -G_MPS2], [1.0, 0.0], [0.0, 0.0]);
         f.observe([0.0, 0.0, f64::NAN], [1.0, 0.0], [0.0, 0.0]);

@@ -212,7 +212,15 @@ impl Navigator {
                         ),
                         _ => sigma,
                     };
-                    let sigma = sigma * self.cfg.network_sigma_scale.max(1.0);
+                    // while the drag fit reads the velocity it carries the estimate; without it
+                    // the network must hold a real IMU's drift (the demo's Xsens DOT: 4.2 m at
+                    // scale 2, 19.4 m at 10)
+                    let scale = if self.drag.ready() {
+                        self.cfg.network_sigma_scale_drag
+                    } else {
+                        self.cfg.network_sigma_scale
+                    };
+                    let sigma = sigma * scale.max(1.0);
                     let v = [dp_ned[0] / span_phys_s, dp_ned[1] / span_phys_s];
                     if self.filter.window_update(t0, t1, v, sigma).is_some() {
                         self.stats.disagreement_run = self.filter.disagreement_run();

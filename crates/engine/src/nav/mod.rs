@@ -109,6 +109,8 @@ pub struct NavConfig {
     /// misread), which the filter's white-noise measurement model does not know; rotor drag's
     /// block errors are closer to white.
     pub network_sigma_scale: f64,
+    /// The same while the rotor-drag fit is ready (it, not the network, carries the estimate).
+    pub network_sigma_scale_drag: f64,
     /// Windows unlike the model's training inputs ([`crate::ood`]).
     pub ood: OodConfig,
 }
@@ -132,7 +134,8 @@ impl Default for NavConfig {
             bias_min_mps: 0.1,
             calib: CalibConfig::default(),
             ood: OodConfig::default(),
-            network_sigma_scale: 10.0,
+            network_sigma_scale: 2.0,
+            network_sigma_scale_drag: 10.0,
         }
     }
 }
