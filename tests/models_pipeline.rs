@@ -163,6 +163,27 @@ fn dist_down_output_is_refused_for_quadposnet() {
     assert!(e.to_string().contains("QuadNet"), "{e}");
 }
 
+/// A small heading-frame MH on the fixture (fitted on `fit`, validated on `val`, tested on
+/// `fit`), exported to `out`.
+fn train_mh_heading(
+    h: &Hyper,
+    fit: &Trajectory,
+    val: &Trajectory,
+    out: &Path,
+) -> quadposnet::train::TrainReport {
+    train_on(
+        Arch::Mh,
+        OutputKind::DpHeading,
+        &base(120, 60, 120.0),
+        h,
+        std::slice::from_ref(fit),
+        std::slice::from_ref(val),
+        std::slice::from_ref(fit),
+        out,
+    )
+    .unwrap()
+}
+
 /// The learned-uncertainty head: the export carries the log-variance as a second output,
 /// tract matches burn on both (the parity of `train_on` covers every output value), `model
 /// check` reports it, and the engine seam fills `sigma_m` from it. The same network without
@@ -173,17 +194,7 @@ fn nll_head_is_the_optional_second_output_and_fills_sigma() {
     let dir = tempfile::tempdir().unwrap();
     let train = |nll: bool, name: &str| {
         let out = dir.path().join(name);
-        let r = train_on(
-            Arch::Mh,
-            OutputKind::DpHeading,
-            &base(120, 60, 120.0),
-            &Hyper { nll, ..hyper() },
-            std::slice::from_ref(&fit),
-            std::slice::from_ref(&val),
-            std::slice::from_ref(&fit),
-            &out,
-        )
-        .unwrap();
+        let r = train_mh_heading(&Hyper { nll, ..hyper() }, &fit, &val, &out);
         (out, r)
     };
     let (with, rw) = train(true, "fx-nll.onnx");
@@ -259,17 +270,7 @@ fn cosine_schedule_and_augmentation_train_and_export() {
     let dir = tempfile::tempdir().unwrap();
     let train = |h: Hyper, name: &str| {
         let out = dir.path().join(name);
-        let r = train_on(
-            Arch::Mh,
-            OutputKind::DpHeading,
-            &base(120, 60, 120.0),
-            &h,
-            std::slice::from_ref(&fit),
-            std::slice::from_ref(&val),
-            std::slice::from_ref(&fit),
-            &out,
-        )
-        .unwrap();
+        let r = train_mh_heading(&h, &fit, &val, &out);
         assert!(r.meta.metrics.as_ref().unwrap().parity_max_abs_diff < 1e-4);
         model_check(&out).unwrap();
         r

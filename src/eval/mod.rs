@@ -169,23 +169,17 @@ impl Method {
     /// same files).
     pub fn stem(self) -> String {
         let mut s = self.arch.as_str().to_string();
-        if self.heading {
-            s += "-heading";
-        }
-        if self.nll {
-            s += "-nll";
-        }
-        if self.all_imus_trained {
-            s += "-allimu";
-        }
-        if self.cosine_lr {
-            s += "-cos";
-        }
-        if self.augmented {
-            s += "-aug";
-        }
-        if self.rot_augmented {
-            s += "-augrot";
+        for (on, suffix) in [
+            (self.heading, "-heading"),
+            (self.nll, "-nll"),
+            (self.all_imus_trained, "-allimu"),
+            (self.cosine_lr, "-cos"),
+            (self.augmented, "-aug"),
+            (self.rot_augmented, "-augrot"),
+        ] {
+            if on {
+                s += suffix;
+            }
         }
         s
     }

@@ -338,15 +338,13 @@ fn fly_through_an_outage(outage: bool, fast_mps: f64) -> Run {
     let mut inputs = straight_flight(60.0, 0.5, gps_ok, false);
     inputs.push((T0 + 2_000_000, trajectory_command(1.0)));
     inputs.sort_by_key(|(t, _)| *t);
-    let mut cfg = EngineConfig {
+    let cfg = EngineConfig {
         flight: FlightConfig {
             enabled: true,
             ..FlightConfig::default()
         },
-        ..EngineConfig::default()
+        ..network_only()
     };
-    cfg.nav.drag.enabled = false;
-    cfg.nav.network_sigma_scale = 1.0;
     let mut model = ConstantVelocity::new([0.5, 0.0, 0.0]);
     model.change_after = Some((18, [fast_mps, 0.0, 0.0]));
     run(cfg, Some(model), &inputs)
@@ -833,12 +831,8 @@ fn a_consistent_model_velocity_bias_is_learned_while_tracking_and_removed_in_dr(
 
     // switched off, the same model drifts by the bias: 1.2 m/s × ~19 s (rotor drag off: in
     // this flight's IMU, which reads no force at a constant velocity, drag would hold it)
-    let mut cfg = EngineConfig::default();
+    let mut cfg = network_only();
     cfg.nav.bias_window_us = 0;
-    cfg.nav.drag.enabled = false;
-    // and the network's σ unscaled, so that the filter follows it (at the default scale the
-    // IMU's constant velocity, which is the truth here, outweighs it and hides the bias)
-    cfg.nav.network_sigma_scale = 1.0;
     let raw = run(cfg, model(), &inputs);
     let e = dr_north_error(&raw, speed);
     assert!(e > 15.0, "without the correction the error is only {e} m");

@@ -60,8 +60,9 @@ impl Navigator {
         for (sum, f) in b.sum_frd.iter_mut().zip(f_frd) {
             *sum += f;
         }
-        b.sum_cs[0] += yaw_rad.cos();
-        b.sum_cs[1] += yaw_rad.sin();
+        let (sin, cos) = yaw_rad.sin_cos();
+        b.sum_cs[0] += cos;
+        b.sum_cs[1] += sin;
         b.n += 1;
         if sensor_us.saturating_sub(b.start_sensor_us) < self.cfg.drag.block_us {
             return;
