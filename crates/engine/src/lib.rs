@@ -309,13 +309,18 @@ impl Engine {
         self.step_vehicle(t_us, input, out);
         let mut transitions = self.step_denial(t_us, first);
 
-        // the armed state as of this input, not only with each EKF position: without one
-        // (ArduCopter's EKF stops sending LOCAL_POSITION_NED during a failsafe LAND without
-        // GNSS) the disarm after touchdown is the only sign that the vehicle stands
-        self.nav
-            .set_armed(self.vehicle.heartbeat().map(|h| h.armed()));
         match input {
-            Input::LocalPosition(p) => self.nav.on_local_position(t_us, p),
+            Input::LocalPosition(p) => {
+                self.nav
+                    .set_armed(self.vehicle.heartbeat().map(|h| h.armed()));
+                self.nav.on_local_position(t_us, p)
+            }
+            // also on each heartbeat: without a position (ArduCopter's EKF stops sending
+            // LOCAL_POSITION_NED during a failsafe LAND without GNSS) the disarm after touchdown
+            // is the only sign that the vehicle stands
+            Input::Heartbeat(_) => self
+                .nav
+                .set_armed(self.vehicle.heartbeat().map(|h| h.armed())),
             Input::Attitude(a) => self.nav.on_attitude(t_us, a),
             Input::Imu(s) => {
                 self.plausibility.on_imu(t_us, s);

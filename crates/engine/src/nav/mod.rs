@@ -473,7 +473,7 @@ impl Navigator {
         // height stays in use until the new EKF reports one)
     }
 
-    /// The autopilot's armed state (from its heartbeat; None: none yet), given with each input.
+    /// The autopilot's armed state (from its heartbeat), given before each EKF position.
     pub fn set_armed(&mut self, armed: Option<bool>) {
         self.armed = armed;
     }
