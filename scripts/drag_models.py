@@ -12,6 +12,11 @@ SIM_STATE truth. Models (per body axis a = air velocity along it):
   lin   f = -mu (v - w)                          (the engine's model before)
   iso   f = -(mu + beta |v - w|) (v - w)         (quadratic in the airspeed's magnitude)
   axis  f_k = -(mu + beta |a_k|) a_k per body axis (the engine's model now, as EKF3 / SITL)
+With --drift (issue 11 item 6): the engine's drift sigma instead -- for each outage start, the
+RMS difference of adjacent --segment-s means of the fitted model's velocity residual (drag-read
+minus the EKF's) over the fit's memory (its last 600 blocks), times each of --drift-scales, as a
+velocity-bias sigma; printed is the share of per-axis drag-only errors 10-40 s into 40 s outages
+within 1 and 2 sigma (hypot(0.2 m, scale * drift * t)), overall and per wind group.
 Usage: scripts/drag_models.py [--bin target/release/quadposnet] [--split train,val]
 Needs numpy (scripts/setup-test-deps.sh's venv has it) and the corpus (data/sitl-corpus/README.md).
 """
@@ -130,6 +135,65 @@ def outages(B, names, durations=(30, 60), step_s=25.0):
             t0 += step_s
 
 
+def drift_sigma(en, ee, n):
+    """RMS difference of adjacent n-block means of the residuals, per axis (DragFit::drift_sigma_mps)."""
+    d = []
+    for e in (en, ee):
+        m = e[: len(e) // n * n].reshape(-1, n).mean(1)
+        d.append(np.diff(m) ** 2)
+    return float(np.sqrt(np.mean(np.concatenate(d)))) if len(d[0]) else float("nan")
+
+
+def drift_rows(B, segment_s, dur=40.0, step_s=25.0):
+    """(drift sigma, {t: per-axis errors}) at outage starts as in `outages`, axis-thrust model."""
+    T, air = B["T"], np.where(B["air"])[0]
+    if len(air) < 200:
+        return
+    t0, t_end = T[air[0]] + 20, T[air[-1]]
+    kt = np.sqrt(np.abs(B["fz"]) / 9.80665)
+    while t0 + dur <= t_end:
+        idx = np.where(B["air"] & (T < t0))[0][-600:]
+        sel = np.zeros(len(T), dtype=bool)
+        sel[idx] = True
+        p = fit(B, sel, 0.995 ** (sel.sum() - 1 - np.arange(sel.sum())), "axis-thrust")
+        vn, ve = velocity(p, "axis-thrust", B["fx"], B["fy"], B["c"], B["s"], kt)
+        n = max(int(round(segment_s / 0.2)), 1)
+        if sel.sum() >= 3 * n:
+            d = drift_sigma(vn[sel] - B["vn"][sel], ve[sel] - B["ve"][sel], n)
+            errs = {}
+            for tau in (10, 20, 30, 40):
+                w = (T >= t0) & (T < t0 + tau)
+                errs[tau] = (np.sum((vn[w] - B["tn"][w]) * 0.2), np.sum((ve[w] - B["te"][w]) * 0.2))
+            yield d, errs
+        t0 += step_s
+
+
+def wind_group(name):
+    import re
+    m = re.search(r"-w(\d+)d\d+", name)
+    return f"wind {m.group(1)} m/s" if m else "calm"
+
+
+def drift_report(per_flight, scales, segment_s):
+    print(f"drift sigma over {segment_s:g} s segments; share of per-axis drag-only errors within 1 / 2 sigma")
+    groups = sorted({g for g, _ in per_flight})
+    print("| scale | 10 s | 20 s | 30 s | 40 s | " + " | ".join(f"40 s, {g}" for g in groups) + " |")
+    print("|---" * (5 + len(groups)) + "|")
+    for k in scales:
+        cell = lambda z: f"{100 * np.mean(z <= 1):.0f} / {100 * np.mean(z <= 2):.0f}"
+        cells = []
+        for tau in (10, 20, 30, 40):
+            z = np.array([abs(e) / np.hypot(0.2, k * d * tau) for _, (d, errs) in per_flight for e in errs[tau]])
+            cells.append(cell(z))
+        for g in groups:
+            z = np.array([abs(e) / np.hypot(0.2, k * d * 40) for gg, (d, errs) in per_flight if gg == g for e in errs[40]])
+            cells.append(cell(z) + f" ({len(z)})")
+        print(f"| {k:g} | " + " | ".join(cells) + " |")
+    for g in groups:
+        d = [d for gg, (d, _) in per_flight if gg == g]
+        print(f"{g}: drift sigma median {np.median(d):.3f} m/s ({min(d):.3f}-{max(d):.3f}), {len(d)} outage starts")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bin", default="target/release/quadposnet")
@@ -138,11 +202,15 @@ def main():
     ap.add_argument("--split", default="train,val")
     ap.add_argument("--models", default="lin,iso,axis,axis-weak-prior")
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--drift", action="store_true", help="the drift-sigma report instead")
+    ap.add_argument("--drift-scales", default="0.5,0.7,1.0")
+    ap.add_argument("--segment-s", type=float, default=5.0)
     a = ap.parse_args()
     names = a.models.split(",")
     splits = a.split.split(",")
     flights = [f for f in json.load(open(a.manifest))["flights"] if f["split"] in splits and f["status"] == "ok"]
     res = {n: {} for n in names}
+    per_flight = []
     with tempfile.TemporaryDirectory() as tmp:
         for f in flights:
             d = os.path.join(tmp, f["name"])
@@ -151,12 +219,18 @@ def main():
             r = subprocess.run([a.bin, "replay", tlog, "--csv-dir", d], capture_output=True, text=True)
             if r.returncode != 0:
                 sys.exit(f"error: replay {tlog}: {r.stderr.strip()}")
+            if a.drift:
+                per_flight += [(wind_group(f["name"]), r) for r in drift_rows(blocks(d), a.segment_s)]
+                continue
             for dur, start, errs in outages(blocks(d), names):
                 key = (dur, "20 s after take-off" if start < 30 else "later")
                 for n in names:
                     res[n].setdefault(key, []).append(errs[n][0])
                 if a.verbose:
                     print(f["name"], dur, round(start), " ".join(f"{n} {e:.2f}" for n, (e, _) in errs.items()), flush=True)
+    if a.drift:
+        print(f"{len(flights)} flights ({a.split}); {len(per_flight)} outage starts")
+        return drift_report(per_flight, [float(k) for k in a.drift_scales.split(",")], a.segment_s)
     print(f"{len(flights)} flights ({a.split}); drag-only dead reckoning, final error [m] median / p90 / worst (n)")
     keys = sorted({k for n in names for k in res[n]})
     print("| model | " + " | ".join(f"{d} s, {w}" for d, w in keys) + " | all 30 s | all 60 s |")

@@ -236,6 +236,7 @@ impl Config {
             window_sigma_m,
             extrapolation_sigma_mps,
             velocity_bias_sigma_mps,
+            drift_sigma_scale,
             max_imu_gap_ms,
             velocity_bias_window_s,
             estimator,
@@ -288,6 +289,7 @@ impl Config {
                 calib: calibration.calib_config(),
                 network_sigma_scale,
                 network_sigma_scale_drag,
+                drift_sigma_scale,
                 ood: crate::engine::ood::OodConfig {
                     enabled: input_check,
                     mean_sigmas: input_mean_sigmas,

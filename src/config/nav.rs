@@ -159,6 +159,9 @@ pub struct VisionConfig {
     /// 1σ of the velocity bias the correction leaves (per axis, m/s): σ grows by it times the
     /// dead-reckoning time. Chosen on the corpus validation flights (models/README.md).
     pub velocity_bias_sigma_mps: f64,
+    /// ... or by this times the rotor-drag fit's drift σ (how far its velocity wandered over
+    /// 5 s while GNSS was good: gusts), when that is larger; 0 = off.
+    pub drift_sigma_scale: f64,
     /// IMU gap that restarts the window buffer, ms.
     pub max_imu_gap_ms: u64,
     /// Seconds of model-vs-EKF residuals before the loss averaged into the velocity bias
@@ -205,6 +208,7 @@ impl Default for VisionConfig {
             window_sigma_m: 0.5,
             extrapolation_sigma_mps: 1.0,
             velocity_bias_sigma_mps: 0.02,
+            drift_sigma_scale: 0.4,
             max_imu_gap_ms: 100,
             velocity_bias_window_s: 20.0,
             estimator: EstimatorName::Filter,
@@ -360,6 +364,7 @@ impl VisionConfig {
             window_sigma_m,
             extrapolation_sigma_mps,
             velocity_bias_sigma_mps,
+            drift_sigma_scale,
             max_imu_gap_ms,
             velocity_bias_window_s,
             estimator: _,
@@ -443,6 +448,12 @@ impl VisionConfig {
             return bad(
                 "vision.velocity_bias_sigma_mps",
                 format!("{vb} must be between 0 (off) and 5 m/s"),
+            );
+        }
+        if !(drift_sigma_scale.is_finite() && (0.0..=10.0).contains(&drift_sigma_scale)) {
+            return bad(
+                "vision.drift_sigma_scale",
+                format!("{drift_sigma_scale} must be between 0 (off) and 10"),
             );
         }
         let bw = velocity_bias_window_s;

@@ -313,6 +313,49 @@ impl DragFit {
         self.res_var.sqrt()
     }
 
+    /// How far the velocity this fit reads wanders from the truth once it is frozen, per axis,
+    /// m/s: the RMS difference between the means of adjacent `segment_blocks`-block segments of
+    /// the velocity residual (drag-read − EKF) over the fit's memory. A gust changes the wind
+    /// the fit holds, and a model error changes with the motion; both show in this residual
+    /// while GNSS is good, and both carry on into an outage as a slowly changing velocity bias.
+    /// None before the fit is used, or with fewer than 3 segments in the memory.
+    ///
+    /// Why a 1 s–10 s statistic, not the residual's spread: most of that spread is block noise,
+    /// which averages out over an outage; the segments' differences keep the slow part. On the
+    /// SITL corpus's training flights, 0.7 × this over 5 s segments as the velocity bias
+    /// covered 74 % / 93 % of drag-only dead-reckoning errors at 40 s within 1σ / 2σ, alike in
+    /// calm air and in 2, 4 and 6 m/s of turbulent wind (`models/README.md`, "A σ that grows with
+    /// the wind").
+    pub fn drift_sigma_mps(&self, segment_blocks: usize) -> Option<f64> {
+        let n = segment_blocks.max(1);
+        if !self.ready() || self.blocks_kept.len() < 3 * n {
+            return None;
+        }
+        let (mu, beta) = (self.theta[0], self.theta[1]);
+        let mut means: Vec<[f64; 2]> = Vec::with_capacity(self.blocks_kept.len() / n);
+        let mut sum = [0.0; 2];
+        let mut count = 0usize;
+        for blk in &self.blocks_kept {
+            let air = blk.f_xy.map(|f| axis_air_speed(mu * blk.k_thrust, beta, f));
+            let air_ne = to_ne(blk.yaw_cs, air);
+            sum[0] += self.theta[2] + air_ne[0] - blk.v_ne[0];
+            sum[1] += self.theta[3] + air_ne[1] - blk.v_ne[1];
+            count += 1;
+            if count == n {
+                means.push(sum.map(|v| v / n as f64));
+                sum = [0.0; 2];
+                count = 0;
+            }
+        }
+        let d2: f64 = means
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2))
+            .sum::<f64>()
+            / (2 * (means.len() - 1)) as f64;
+        let s = d2.sqrt();
+        s.is_finite().then_some(s)
+    }
+
     /// Ground velocity (north, east) from one block's mean body force (FRD) and yaw (cos, sin),
     /// and its per-axis 1σ, m/s.
     pub fn velocity(&self, f_frd: [f64; 3], yaw_cs: [f64; 2]) -> Option<([f64; 2], f64)> {
@@ -427,6 +470,57 @@ mod tests {
         let (v, s) = f.velocity(g, [yaw.cos(), yaw.sin()]).unwrap();
         assert!((v[0] - 6.0).abs() < 0.3 && v[1].abs() < 0.3, "{v:?}");
         assert!(s > 0.0 && s < 1.0, "σ {s}");
+    }
+
+    #[test]
+    fn the_drift_sigma_is_the_wind_changes_the_fit_cannot_see() {
+        // the turning flight above, in a steady wind and in one that swings ±0.5 m/s over 25 s:
+        // the drift σ is the wind's own RMS change between adjacent 5 s means (what a frozen
+        // fit will be off by), not the block noise
+        let (mu, beta) = (0.21, 0.038);
+        let wind_at = |t: f64, swing: f64| [0.0, 3.0 + swing * (t * 0.25).sin()];
+        for swing in [0.0, 0.5] {
+            let mut f = DragFit::new(DragConfig::default());
+            assert_eq!(f.drift_sigma_mps(25), None, "not before the fit is ready");
+            let mut x = 7u64;
+            let mut truth = Vec::new();
+            for k in 0..600 {
+                let t = k as f64 * 0.2;
+                let v = [2.0 * (t * 0.3).sin(), 1.0 * (t * 0.7).cos()];
+                let yaw = 0.05 * t;
+                let w = wind_at(t, swing);
+                let mut g = force(mu, beta, w, v, yaw);
+                g[0] += 0.05 * lcg(&mut x);
+                g[1] += 0.05 * lcg(&mut x);
+                f.observe(g, [yaw.cos(), yaw.sin()], v);
+                truth.push(w[1]);
+            }
+            let means: Vec<f64> = truth
+                .chunks(25)
+                .map(|c| c.iter().sum::<f64>() / 25.0)
+                .collect();
+            let d2 = means.windows(2).map(|m| (m[1] - m[0]).powi(2)).sum::<f64>()
+                / (means.len() - 1) as f64;
+            // per axis: the east change over both axes
+            let want = (d2 / 2.0).sqrt();
+            let got = f.drift_sigma_mps(25).unwrap();
+            if swing == 0.0 {
+                assert!(got < 0.02, "steady wind: {got}");
+            } else {
+                assert!((got - want).abs() < 0.3 * want, "{got} vs {want}");
+            }
+        }
+        let mut f = DragFit::new(DragConfig::default());
+        for k in 0..60 {
+            let t = k as f64 * 0.2;
+            let v = [2.0 * (t * 0.3).sin(), 1.0];
+            f.observe(force(mu, beta, [0.0, 3.0], v, 0.0), [1.0, 0.0], v);
+        }
+        assert_eq!(
+            f.drift_sigma_mps(25),
+            None,
+            "60 blocks are fewer than 3 segments"
+        );
     }
 
     #[test]

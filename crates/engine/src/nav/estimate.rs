@@ -72,6 +72,10 @@ impl Navigator {
     /// while blending too), m.
     pub(super) fn own_sigma_h_m(&self, t_us: u64) -> f64 {
         let mut em = self.cfg.error;
+        if let Some(d) = self.stats.dr_drift_sigma_mps {
+            // the wind the frozen drag fit holds wanders as it did while GNSS was good
+            em.velocity_bias_mps = em.velocity_bias_mps.max(self.cfg.drift_sigma_scale * d);
+        }
         if self.residuals.len() >= 10 {
             let r = self.debiased_residual_rms_m().or(self.residuals.rms());
             if let Some(r) = r {

@@ -111,6 +111,10 @@ pub struct NavConfig {
     pub network_sigma_scale: f64,
     /// The same while the rotor-drag fit is ready (it, not the network, carries the estimate).
     pub network_sigma_scale_drag: f64,
+    /// The velocity bias σ grows by is at least this times the drag fit's drift σ at the
+    /// anchor ([`DragFit::drift_sigma_mps`] over [`DRIFT_SEGMENT_US`] segments): in turbulent
+    /// wind the fixed `error.velocity_bias_mps` was a third of the error (0 = off).
+    pub drift_sigma_scale: f64,
     /// Windows unlike the model's training inputs ([`crate::ood`]).
     pub ood: OodConfig,
 }
@@ -136,9 +140,14 @@ impl Default for NavConfig {
             ood: OodConfig::default(),
             network_sigma_scale: 2.0,
             network_sigma_scale_drag: 10.0,
+            drift_sigma_scale: 0.4,
         }
     }
 }
+
+/// Segment of the drag fit's drift σ, µs of sensor time (5 s: chosen on the corpus training
+/// flights with the scale 0.7; 3 s did alike, 8 s worse in 6 m/s wind).
+pub const DRIFT_SEGMENT_US: u64 = 5_000_000;
 
 /// Height above the ground it stood on (EKF z) under which the vehicle counts as landed, m.
 pub const AIRBORNE_HEIGHT_M: f64 = 1.0;
@@ -179,6 +188,8 @@ pub struct NavStats {
     /// Position error such windows added to the current dead-reckoning run (each adds its
     /// assumed velocity error times its step, linearly: their errors need not cancel), m.
     pub dr_unlike_sigma_m: f64,
+    /// The drag fit's drift σ when this run was anchored (None: the fit was not in use), m/s.
+    pub dr_drift_sigma_mps: Option<f64>,
 }
 
 /// IMU samples being averaged into one drag block.
@@ -618,6 +629,8 @@ impl Navigator {
         self.stats.dr_sensor_s = 0.0;
         self.stats.disagreement_run = 0;
         self.stats.dr_unlike_sigma_m = 0.0;
+        let segment_blocks = (DRIFT_SEGMENT_US / self.cfg.drag.block_us.max(1)).max(1) as usize;
+        self.stats.dr_drift_sigma_mps = self.drag.drift_sigma_mps(segment_blocks);
         self.ood_reported = false;
         self.ood_report = None;
         self.stats.anchors += 1;
