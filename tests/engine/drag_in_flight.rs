@@ -12,10 +12,23 @@ const WIND_NE: [f64; 2] = [2.0, -1.0];
 
 /// Per-axis momentum + bluff-body drag at yaw 0 (body x north, y east).
 fn drag_force(v: [f64; 2]) -> [f64; 2] {
+    drag_force_in(v, WIND_NE)
+}
+
+/// ... in the wind `w`.
+fn drag_force_in(v: [f64; 2], w: [f64; 2]) -> [f64; 2] {
     [0, 1].map(|k| {
-        let a = v[k] - WIND_NE[k];
+        let a = v[k] - w[k];
         -(MU + BETA * a.abs()) * a
     })
+}
+
+/// The wind at `t_s`: [`WIND_NE`] swinging by `gust_mps` over about 25–30 s.
+fn wind_at(t_s: f64, gust_mps: f64) -> [f64; 2] {
+    [
+        WIND_NE[0] + gust_mps * (0.25 * t_s).sin(),
+        WIND_NE[1] + gust_mps * (0.21 * t_s).cos(),
+    ]
 }
 
 /// 40 s standing disarmed in the wind (the legs hold it: no drag), then armed: 10 s climbing
@@ -28,6 +41,15 @@ fn flight(flying_s: f64) -> Vec<(u64, Input)> {
 /// [`flight`], then GNSS lost: `outage.0` s more of the sinusoid, a hover while descending for
 /// `outage.1` s, and `outage.2` s standing on the ground, still armed (after LAND).
 fn flight_ext(flying_s: f64, outage: Option<(f64, f64, f64)>) -> Vec<(u64, Input)> {
+    flight_in_wind(flying_s, outage, 0.0)
+}
+
+/// [`flight_ext`] in a wind that swings by `gust_mps` ([`wind_at`]).
+fn flight_in_wind(
+    flying_s: f64,
+    outage: Option<(f64, f64, f64)>,
+    gust_mps: f64,
+) -> Vec<(u64, Input)> {
     let t0_us = 1_700_000_000_000_000u64;
     let (ground_s, climb_s) = (40.0, 10.0);
     let (dr_s, descend_s, landed_s) = outage.unwrap_or((0.0, 0.0, 0.0));
@@ -53,7 +75,7 @@ fn flight_ext(flying_s: f64, outage: Option<(f64, f64, f64)>) -> Vec<(u64, Input
         let g = if on_ground || landed {
             [0.0, 0.0]
         } else {
-            drag_force(vel)
+            drag_force_in(vel, wind_at(ts, gust_mps))
         };
         v.push((
             t + 300,
@@ -150,4 +172,47 @@ fn landed_while_dead_reckoning_the_estimate_stands_still_instead_of_flying_with_
         moved < 0.5,
         "moved {moved:.2} m over the last 5 s on the ground"
     );
+}
+
+#[test]
+fn in_gusts_the_vpe_sigma_grows_with_the_drift_the_drag_fit_showed_before_the_loss() {
+    // the same flight in a steady wind and in one swinging by 0.5 m/s: the drag fit's drift σ
+    // (how far its velocity wandered from the EKF's between adjacent 5 s) is small in the
+    // first and sets the velocity bias σ grows by in the second; 0 turns it off
+    let sigma_after_20s = |gust_mps: f64, scale: f64| {
+        let mut cfg = EngineConfig::default();
+        cfg.nav.drift_sigma_scale = scale;
+        let model = ConstantVelocity::new([0.0; 3]);
+        let mut e = Engine::new(cfg, Some(Box::new(model)));
+        let mut out = Vec::new();
+        let inputs = flight_in_wind(60.0, Some((20.0, 0.0, 0.0)), gust_mps);
+        let t_end = inputs.last().map(|(t, _)| *t).unwrap_or(0);
+        for (t, i) in &inputs {
+            e.step(*t, i, &mut out);
+        }
+        assert_ne!(e.nav().mode(), NavMode::Tracking, "GNSS is lost");
+        let drift = e
+            .nav()
+            .stats()
+            .dr_drift_sigma_mps
+            .expect("the drag fit was in use");
+        (drift, e.nav().sigma_h_m(t_end))
+    };
+    let (d_steady, s_steady) = sigma_after_20s(0.0, 0.4);
+    let (d_gust, s_gust) = sigma_after_20s(0.5, 0.4);
+    let (_, s_off) = sigma_after_20s(0.5, 0.0);
+    // steady: what is left is the blocks' timing (the EKF velocity at a block's end against
+    // its mean force, on a sinusoid)
+    assert!(d_steady < 0.05, "steady wind: drift σ {d_steady}");
+    assert!(
+        d_gust > 0.1 && d_gust > 2.5 * d_steady,
+        "swinging wind: drift σ {d_gust} (steady {d_steady})"
+    );
+    // 20 s at 0.4 × the drift σ, against 0.02 m/s × 20 s = 0.4 m without it
+    let want = 0.4 * d_gust * 20.0;
+    assert!(
+        s_gust >= 0.9 * want.hypot(s_off.min(want)) && s_gust > 1.2 * s_off,
+        "σ {s_gust:.2} m in gusts (drift term {want:.2} m), {s_off:.2} m with it off"
+    );
+    assert!(s_steady < s_off, "the filter's own σ grows in gusts too");
 }
