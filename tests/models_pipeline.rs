@@ -49,6 +49,7 @@ fn hyper() -> Hyper {
         nll: false,
         lr_schedule: LrSchedule::Constant,
         augment: Augment::default(),
+        context: 1,
     }
 }
 
@@ -297,4 +298,106 @@ fn cosine_schedule_and_augmentation_train_and_export() {
         r.meta.training.unwrap().val_windows,
         plain.meta.training.unwrap().val_windows
     );
+}
+
+/// Issue 17's context model: MH over K successive windows. It trains, exports with inputs of
+/// K·n samples (recorded as `context` in the sidecar), matches burn in tract, passes `model
+/// check`, is evaluated over the same windows as the plain model (re-evaluation reproduces
+/// the recorded metric), its output depends on the earlier windows, a one-window input is
+/// refused, and the daemon engine refuses the model.
+#[test]
+fn context_model_trains_exports_and_runs_only_in_eval() {
+    let (fit, val) = ansfl_fixture();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fx-ctx.onnx");
+    let k = 3;
+    let r = train_mh_heading(
+        &Hyper {
+            context: k,
+            ..hyper()
+        },
+        &fit,
+        &val,
+        &out,
+    );
+    assert_eq!(hyper().recipe(), "");
+    assert_eq!(
+        Hyper {
+            context: k,
+            ..hyper()
+        }
+        .recipe(),
+        "context 3 windows"
+    );
+    let m = r.meta.metrics.clone().unwrap();
+    assert!(m.parity_max_abs_diff < 1e-4, "{}", m.parity_max_abs_diff);
+    assert_eq!(
+        (r.meta.window, r.meta.context, r.meta.input_len()),
+        (120, 3, 360)
+    );
+    assert_eq!(r.meta.inputs.len(), 2);
+    assert!(r.meta.inputs.iter().all(|i| i.shape == [1, 3, 360]));
+    let text = std::fs::read_to_string(out.with_extension("toml")).unwrap();
+    assert!(text.contains("context = 3"), "{text}");
+    let rep = model_check(&out).unwrap();
+    assert!(
+        rep.lines
+            .iter()
+            .any(|l| l.contains("context: 3 successive windows")),
+        "{:?}",
+        rep.lines
+    );
+    let mut reg = TractRegressor::load(&out).unwrap();
+    // the same number of windows and the same recorded RMSE as when it was trained
+    let res = evaluate_regressor(&mut reg, std::slice::from_ref(&fit)).unwrap();
+    assert!((res[0].rmse_m - m.test_rmse_m).abs() < 1e-9);
+    let windows = quadposnet::dataset::make_windows(&[&fit], 120, 120).count();
+    assert_eq!(res[0].pred_ned_m.len(), windows + 1);
+    // the earlier windows matter: change the first of the three, the output changes
+    let w = quadposnet::dataset::make_windows(&[&fit], 120, 120);
+    let pad = [0f32; 6];
+    let c = quadposnet::dataset::window::with_context(&[&fit], &w, k, &pad);
+    let x = c.input(5).to_vec();
+    let mut y = x.clone();
+    for c in 0..6 {
+        for v in &mut y[c * 360..c * 360 + 120] {
+            *v += 0.5;
+        }
+    }
+    assert_ne!(reg.run_raw(&x).unwrap(), reg.run_raw(&y).unwrap());
+    // one window alone is the wrong length
+    let e = reg.run_raw(w.input(5)).unwrap_err();
+    assert!(e.to_string().contains("360"), "{e}");
+    // the engine feeds one window: refused at load and by predict
+    let e = TractRegressor::load(&out)
+        .unwrap()
+        .for_engine()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("context"), "{e}");
+    let iw = ImuWindow {
+        acc_frd_mps2: fit.acc_frd_mps2[..120].to_vec(),
+        gyro_frd_rps: fit.gyro_frd_rps[..120].to_vec(),
+    };
+    assert!(reg.predict(&iw).is_err());
+    // a plain model passes for_engine
+    let plain = dir.path().join("fx-plain1.onnx");
+    train_mh_heading(&hyper(), &fit, &val, &plain);
+    TractRegressor::load(&plain).unwrap().for_engine().unwrap();
+    // context is for MH only
+    let e = train_on(
+        Arch::Sh,
+        OutputKind::DpHeading,
+        &base(120, 60, 120.0),
+        &Hyper {
+            context: 2,
+            ..hyper()
+        },
+        std::slice::from_ref(&fit),
+        std::slice::from_ref(&val),
+        std::slice::from_ref(&fit),
+        &dir.path().join("sh-ctx.onnx"),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("MH"), "{e}");
 }

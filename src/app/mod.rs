@@ -43,8 +43,9 @@ pub fn load_model(
         }
         return Ok(Some(Box::new(e)));
     }
-    let r =
-        crate::nn::TractRegressor::load(&cfg.model.path).map_err(|source| Error::ModelLoad {
+    let r = crate::nn::TractRegressor::load(&cfg.model.path)
+        .and_then(crate::nn::TractRegressor::for_engine)
+        .map_err(|source| Error::ModelLoad {
             path: cfg.model.path.clone(),
             source,
         })?;

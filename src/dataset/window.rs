@@ -96,6 +96,39 @@ pub fn make_windows(trajs: &[&Trajectory], len: usize, stride: usize) -> Windows
     out
 }
 
+/// The windows `w` (cut from `trajs` by [`make_windows`]) with their context (issue 17):
+/// each input becomes the `k · len` samples ending where the window ends (the window and the
+/// `k − 1` windows' worth before it), channel-major as before; samples before the
+/// trajectory's start are `pad` (per channel, SI: the model's normalisation mean). Labels,
+/// headings and starts are unchanged; `len` becomes `k · len`.
+pub fn with_context(trajs: &[&Trajectory], w: &Windows, k: usize, pad: &[f32; 6]) -> Windows {
+    let n = w.len;
+    let m = k.max(1) * n;
+    let mut x = Vec::with_capacity(w.count() * 6 * m);
+    for (&ti, &s) in w.traj.iter().zip(&w.start) {
+        let t = trajs[ti];
+        // first sample of the context, relative to the trajectory (may be negative)
+        let first = s as isize + n as isize - m as isize;
+        for (c, &p) in pad.iter().enumerate() {
+            for j in 0..m {
+                let i = first + j as isize;
+                x.push(if i < 0 {
+                    p
+                } else if c < 3 {
+                    t.acc_frd_mps2[i as usize][c]
+                } else {
+                    t.gyro_frd_rps[i as usize][c - 3]
+                });
+            }
+        }
+    }
+    Windows {
+        len: m,
+        x,
+        ..w.clone()
+    }
+}
+
 /// Rotates a NED change of position into the heading frame (level, x along `yaw_rad`,
 /// y to the right, z down).
 pub fn ned_to_heading(dp_ned: [f64; 3], yaw_rad: f64) -> [f64; 3] {
@@ -144,6 +177,30 @@ mod tests {
         assert_eq!(w.input(1)[0], 5.0);
         assert_eq!(w.input(1)[9], 14.0);
         assert_eq!(w.input(1)[5 * 10], 0.1);
+    }
+
+    #[test]
+    fn context_ends_with_the_window_and_pads_before_the_start() {
+        let t = line_traj(25);
+        let w = make_windows(&[&t], 10, 5);
+        let pad = [-1.0, -2.0, -3.0, -4.0, -5.0, -6.0];
+        let c = with_context(&[&t], &w, 2, &pad);
+        assert_eq!((c.len, c.count()), (20, 3));
+        assert_eq!((&c.start, &c.dp_ned_m), (&w.start, &w.dp_ned_m));
+        // window 0 (samples 0..10): 10 padded samples, then the window itself
+        assert_eq!(c.input(0)[..10], [-1.0; 10]);
+        assert_eq!(c.input(0)[10..20], w.input(0)[..10]);
+        assert_eq!(c.input(0)[5 * 20 + 3], -6.0);
+        assert_eq!(c.input(0)[5 * 20 + 12], 0.1);
+        // window 1 (samples 5..15): 5 padded, then samples 0..15
+        assert_eq!(c.input(1)[4], -1.0);
+        assert_eq!(c.input(1)[5], 0.0);
+        assert_eq!(c.input(1)[19], 14.0);
+        // window 2 (samples 10..20): all real, samples 0..20
+        assert_eq!(c.input(2)[0], 0.0);
+        assert_eq!(c.input(2)[19], 19.0);
+        // k = 1 is the windows themselves
+        assert_eq!(with_context(&[&t], &w, 1, &pad), w);
     }
 
     #[test]

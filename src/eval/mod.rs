@@ -77,6 +77,9 @@ pub struct Method {
     /// Trained with the misalignment augmentation alone, no biases (`-augrot` models, `train
     /// --augment-rot-deg`).
     pub rot_augmented: bool,
+    /// Given the context of several successive windows (`-ctx` models, `train --context K`,
+    /// issue 17): the sidecar's `context` says how many.
+    pub context: bool,
     /// Run on every IMU the test trajectory has (ANSFL: up to 4 DOTs) and average the NED Δp
     /// of each window (`+imus`); the models are the single-IMU (`IMU_1`) ones.
     pub fuse_imus: bool,
@@ -99,13 +102,15 @@ impl Method {
             cosine_lr: false,
             augmented: false,
             rot_augmented: false,
+            context: false,
             fuse_imus: false,
             ensemble: false,
             only_dataset: None,
         }
     }
     /// Parses `sh`, `mh`, `quadnet`, `sh-heading`, `mh-heading`, each optionally followed by
-    /// `-nll`, then `-allimu`, then `-cos`, then `-aug`, then the modes `+imus`, `+ens` (e.g.
+    /// `-nll`, then `-allimu`, then `-cos`, then `-aug` or `-augrot`, then `-ctx`, then the
+    /// modes `+imus`, `+ens` (e.g.
     /// `mh-heading-nll+imus+ens`, `mh-heading-cos-aug+ens`); a `d2:`/`d3:`/`cf:` prefix makes
     /// it a row of that dataset only.
     pub fn parse(s: &str) -> Option<Self> {
@@ -125,6 +130,10 @@ impl Method {
                 _ => return None,
             }
         }
+        let (s, context) = match s.strip_suffix("-ctx") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
         let (s, rot_augmented) = match s.strip_suffix("-augrot") {
             Some(a) => (a, true),
             None => (s, false),
@@ -160,6 +169,7 @@ impl Method {
         m.cosine_lr = cosine_lr;
         m.augmented = augmented;
         m.rot_augmented = rot_augmented;
+        m.context = context;
         m.fuse_imus = fuse_imus;
         m.ensemble = ensemble;
         m.only_dataset = only_dataset;
@@ -176,6 +186,7 @@ impl Method {
             (self.cosine_lr, "-cos"),
             (self.augmented, "-aug"),
             (self.rot_augmented, "-augrot"),
+            (self.context, "-ctx"),
         ] {
             if on {
                 s += suffix;
@@ -184,18 +195,22 @@ impl Method {
         s
     }
     /// The same method trained with the plain recipe on `IMU_1` alone (no `-cos`, no `-aug`,
-    /// no `-augrot`, no `-allimu`), on every dataset; `None` when this is it.
+    /// no `-augrot`, no `-ctx`, no `-allimu`), on every dataset; `None` when this is it.
     pub fn plain_recipe(self) -> Option<Self> {
-        (self.cosine_lr || self.augmented || self.rot_augmented || self.all_imus_trained).then_some(
-            Method {
+        (self.cosine_lr
+            || self.augmented
+            || self.rot_augmented
+            || self.context
+            || self.all_imus_trained)
+            .then_some(Method {
                 cosine_lr: false,
                 augmented: false,
                 rot_augmented: false,
+                context: false,
                 all_imus_trained: false,
                 only_dataset: None,
                 ..self
-            },
-        )
+            })
     }
     /// Table label.
     pub fn label(self) -> String {
@@ -217,6 +232,9 @@ impl Method {
         }
         if self.rot_augmented {
             parts.push("augmented, rotation only");
+        }
+        if self.context {
+            parts.push("context of several windows");
         }
         if self.fuse_imus {
             parts.push("mean over IMUs");
@@ -304,7 +322,8 @@ pub fn evaluate_imus(
 }
 
 /// [`evaluate_imus`] with several models of one contract (a seed ensemble): each window's
-/// prediction combines every model on every IMU.
+/// prediction combines every model on every IMU. A context model (sidecar `context` > 1)
+/// gets each window with the windows before it ([`crate::dataset::window::with_context`]).
 pub fn evaluate_members(
     regs: &mut [TractRegressor],
     imus: &[&Trajectory],
@@ -323,6 +342,20 @@ pub fn evaluate_members(
         ));
     };
     let ws: Vec<_> = imus.iter().map(|t| make_windows(&[t], len, len)).collect();
+    // the windows with their context, per context length the models ask for
+    let mut ctx_ws: Vec<(usize, Vec<crate::dataset::Windows>)> = Vec::new();
+    for reg in regs.iter() {
+        let m = reg.meta();
+        if m.context > 1 && !ctx_ws.iter().any(|(k, _)| *k == m.context) {
+            let pad: [f32; 6] = std::array::from_fn(|c| m.norm_mean.get(c).copied().unwrap_or(0.0));
+            let v = imus
+                .iter()
+                .zip(&ws)
+                .map(|(t, w)| crate::dataset::window::with_context(&[t], w, m.context, &pad))
+                .collect();
+            ctx_ws.push((m.context, v));
+        }
+    }
     let mut p = t.pos_ned_m[0];
     let mut gt = vec![p];
     let mut pred = vec![p];
@@ -331,7 +364,12 @@ pub fn evaluate_members(
         let mut preds = Vec::with_capacity(imus.len() * regs.len());
         for reg in regs.iter_mut() {
             let kind = reg.meta().output;
-            for w in &ws {
+            let ctx = reg.meta().context;
+            let wsr = ctx_ws
+                .iter()
+                .find(|(k, _)| *k == ctx)
+                .map_or(&ws, |(_, v)| v);
+            for w in wsr {
                 if i >= w.count() {
                     continue;
                 }
@@ -1050,6 +1088,22 @@ mod tests {
             Some(Method::parse("mh+imus").unwrap())
         );
         assert!(Method::parse("d9:mh").is_none());
+        let x = Method::parse("d3:mh-heading-ctx+ens").unwrap();
+        assert!(x.context && x.heading && x.ensemble && !x.rot_augmented);
+        assert_eq!(x.stem(), "mh-heading-ctx");
+        assert_eq!(
+            x.label(),
+            "MH-QuadPosNet (heading frame, context of several windows, seed ensemble)"
+        );
+        assert_eq!(
+            x.plain_recipe(),
+            Some(Method::parse("mh-heading+ens").unwrap())
+        );
+        assert_eq!(
+            Method::parse("mh-augrot-ctx").unwrap().stem(),
+            "mh-augrot-ctx"
+        );
+        assert!(Method::parse("mh-ctx-augrot").is_none());
         let p = model_path(Path::new("m"), DatasetId::Cf, Method::ned(Arch::Sh), 2);
         assert_eq!(p, Path::new("m/cf-sh-s2.onnx"));
     }

@@ -113,7 +113,16 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
         ),
         None => "uncertainty: no log-variance output (optional): predictions carry no σ".into(),
     });
-    let n = meta.window;
+    if meta.context > 1 {
+        lines.push(format!(
+            "context: {} successive windows per input ({} samples); {}",
+            meta.context,
+            meta.input_len(),
+            super::tract::CONTEXT_NOT_IN_ENGINE
+        ));
+    }
+    // a context model's probe windows span its whole input
+    let n = meta.input_len();
     let hover = ImuWindow {
         acc_frd_mps2: vec![[0.0, 0.0, -9.81]; n],
         gyro_frd_rps: vec![[0.0; 3]; n],
@@ -145,10 +154,18 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
             path: onnx.to_path_buf(),
             msg: format!("{label} window: {e}"),
         })?;
-        let p = reg.predict(w).map_err(|e| ModelError::Tract {
-            path: onnx.to_path_buf(),
-            msg: format!("{label} window: {e}"),
-        })?;
+        let p = if meta.context > 1 {
+            let mut p = TractRegressor::to_prediction(meta.output, &raw);
+            p.sigma_m = log_var
+                .as_ref()
+                .map(|lv| TractRegressor::sigma_from_log_var(meta.output, lv));
+            p
+        } else {
+            reg.predict(w).map_err(|e| ModelError::Tract {
+                path: onnx.to_path_buf(),
+                msg: format!("{label} window: {e}"),
+            })?
+        };
         lines.push(format!(
             "{label} window: output {raw:?} → dp {:?} m in {:?} frame",
             p.dp_m,
@@ -161,7 +178,7 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
             ));
         }
         if label == "hover" {
-            let window_s = n as f64 / meta.rate_hz;
+            let window_s = meta.window as f64 / meta.rate_hz;
             hover_speed_mps = p.dp_m[0].hypot(p.dp_m[1]) / window_s;
             lines.push(format!(
                 "hover window: {hover_speed_mps:.2} m/s of horizontal motion predicted \

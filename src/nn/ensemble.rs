@@ -33,7 +33,7 @@ impl Ensemble {
     pub fn load(paths: &[PathBuf]) -> Result<Self, ModelError> {
         let members: Vec<TractRegressor> = paths
             .iter()
-            .map(|p| TractRegressor::load(p))
+            .map(|p| TractRegressor::load(p).and_then(TractRegressor::for_engine))
             .collect::<Result<_, _>>()?;
         Self::new(members, paths)
     }

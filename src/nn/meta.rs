@@ -26,6 +26,16 @@ pub const MAX_WINDOW: usize = 100_000;
 pub const MAX_NORM: f32 = 1000.0;
 /// Smallest norm_std a sidecar may declare.
 pub const MIN_NORM_STD: f32 = 1e-6;
+/// Most successive windows a context model may take (`context`, issue 17).
+pub const MAX_CONTEXT: usize = 64;
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
+}
 
 /// What the single ONNX output means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -152,6 +162,12 @@ pub struct ModelMeta {
     pub imu: String,
     /// Samples per window.
     pub window: usize,
+    /// Optional (issue 17, context models): the input is the last `context` successive
+    /// windows, `context · window` samples ending at the end of the window whose Δp is
+    /// predicted (default 1: the window alone; written only when > 1). Samples before the
+    /// trajectory's start are the normalisation mean (0 after normalising).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub context: usize,
     /// Training stride, samples.
     pub stride: usize,
     /// Sample rate, Hz.
@@ -244,6 +260,11 @@ impl ModelMeta {
         std::fs::write(&path, text).map_err(|source| ModelError::Io { path, source })
     }
 
+    /// Samples of each input tensor: `context · window`.
+    pub fn input_len(&self) -> usize {
+        self.context.saturating_mul(self.window)
+    }
+
     /// The window the engine must deliver.
     pub fn window_spec(&self) -> WindowSpec {
         WindowSpec {
@@ -273,9 +294,10 @@ impl ModelMeta {
 
     /// The fixed probe window every benchmark and profile feeds this model (and
     /// `scripts/bench_ort.py` rebuilds): channel c, sample k is `sin(0.37·k + c)` in normalised
-    /// units, i.e. `mean + std · sin(…)` in SI units; canonical layout, 6 × `window`.
+    /// units, i.e. `mean + std · sin(…)` in SI units; canonical layout, 6 × `window` (6 ×
+    /// `context · window` for a context model).
     pub fn probe_window(&self) -> Vec<f32> {
-        let n = self.window;
+        let n = self.input_len();
         let mut x = vec![0f32; 6 * n];
         for (c, chan) in x.chunks_exact_mut(n).enumerate() {
             for (k, v) in chan.iter_mut().enumerate() {
@@ -300,6 +322,13 @@ impl ModelMeta {
             return Err(format!(
                 "window: {} samples is outside 1..={MAX_WINDOW}",
                 self.window
+            ));
+        }
+        if !(1..=MAX_CONTEXT).contains(&self.context) || self.input_len() > MAX_WINDOW {
+            return Err(format!(
+                "context: {} windows is outside 1..={MAX_CONTEXT}, or context × window over \
+                 {MAX_WINDOW} samples",
+                self.context
             ));
         }
         if !(1..=self.window).contains(&self.stride) {
@@ -342,13 +371,14 @@ impl ModelMeta {
         }
         let idx = self.input_channel_indices()?;
         for (i, ch) in self.inputs.iter().zip(&idx) {
-            if i.shape != [1, ch.len(), self.window] {
+            if i.shape != [1, ch.len(), self.input_len()] {
                 return Err(format!(
-                    "input {}: shape {:?}, expected [1, {}, {}] from its channels and window",
+                    "input {}: shape {:?}, expected [1, {}, {}] from its channels, window and \
+                     context",
                     i.name,
                     i.shape,
                     ch.len(),
-                    self.window
+                    self.input_len()
                 ));
             }
         }
@@ -392,6 +422,29 @@ mod tests {
     use super::*;
 
     const SIDECAR: &str = include_str!("../../models/cf-sh-s0.toml");
+
+    #[test]
+    fn context_is_optional_and_sets_the_input_length() {
+        let path = Path::new("m.toml");
+        let plain = ModelMeta::from_toml(SIDECAR, path).unwrap();
+        assert_eq!((plain.context, plain.input_len()), (1, plain.window));
+        // written only when > 1, so the sidecars of one-window models are unchanged
+        assert!(!toml::to_string(&plain).unwrap().contains("context"));
+        let mut m = plain.clone();
+        m.context = 4;
+        // the inputs still declare one window: refused
+        let e = m.validate().unwrap_err();
+        assert!(e.contains("context"), "{e}");
+        for i in &mut m.inputs {
+            i.shape[2] = 4 * m.window;
+        }
+        m.validate().unwrap();
+        assert_eq!(m.probe_window().len(), 6 * 4 * m.window);
+        let back = ModelMeta::from_toml(&toml::to_string(&m).unwrap(), path).unwrap();
+        assert_eq!(back, m);
+        m.context = 0;
+        assert!(m.validate().unwrap_err().contains("context"));
+    }
 
     #[test]
     fn absurd_normalisation_is_refused_so_the_probe_window_stays_finite() {

@@ -36,6 +36,10 @@ pub struct TractRegressor {
     channels: Vec<f32>,
 }
 
+/// Why the engine refuses a context model (`context` > 1 in the sidecar).
+pub const CONTEXT_NOT_IN_ENGINE: &str = "a context model (sidecar context > 1) takes several \
+     successive windows; the daemon engine feeds one window, so it runs only in `eval`";
+
 /// Tract knobs for planning our models (see the module docs); scoped to the load.
 pub const PLAN_KNOBS: &[(&str, &str)] = &[("TRACT_LAZY_IM2COL_MIN_KERNEL", "2")];
 
@@ -377,6 +381,18 @@ impl TractRegressor {
         })
     }
 
+    /// Refuses a context model (sidecar `context` > 1) for the daemon engine, which feeds
+    /// one window per prediction.
+    pub fn for_engine(self) -> Result<Self, ModelError> {
+        if self.meta.context > 1 {
+            return Err(ModelError::Meta {
+                path: super::meta::sidecar_path(&self.path),
+                msg: CONTEXT_NOT_IN_ENGINE.to_string(),
+            });
+        }
+        Ok(self)
+    }
+
     /// The sidecar.
     pub fn meta(&self) -> &ModelMeta {
         &self.meta
@@ -400,7 +416,8 @@ impl TractRegressor {
         &mut self,
         x_6xlen: &[f32],
     ) -> Result<(Vec<f32>, Option<Vec<f32>>), RegressorError> {
-        let len = self.meta.window;
+        // a context model takes `context` successive windows at once
+        let len = self.meta.input_len();
         if x_6xlen.len() != 6 * len {
             return Err(RegressorError::WrongLength {
                 expected: len,
@@ -488,7 +505,7 @@ impl TractRegressor {
 /// Normalises the channels `idx` of a canonical window (6 × len, SI) into `dst`, one input
 /// tensor's data (`(x − mean) / std` per channel, in `idx` order).
 fn normalize_into(meta: &ModelMeta, idx: &[usize], x_6xlen: &[f32], dst: &mut [f32]) {
-    let len = meta.window;
+    let len = meta.input_len();
     for (&c, d) in idx.iter().zip(dst.chunks_exact_mut(len)) {
         let (m, s) = (meta.norm_mean[c], meta.norm_std[c]);
         for (d, v) in d.iter_mut().zip(&x_6xlen[c * len..(c + 1) * len]) {
@@ -501,11 +518,11 @@ fn normalize_into(meta: &ModelMeta, idx: &[usize], x_6xlen: &[f32], dst: &mut [f
 /// fresh: what [`TractRegressor::run_raw`] writes into its reused tensors, for feeding a plan
 /// directly (profiles, plan tests).
 pub fn plan_inputs(meta: &ModelMeta, x_6xlen: &[f32]) -> TractResult<TVec<TValue>> {
-    if x_6xlen.len() != 6 * meta.window {
+    let len = meta.input_len();
+    if x_6xlen.len() != 6 * len {
         return Err(TractError::msg(format!(
-            "window has {} values, expected 6 × {}",
+            "window has {} values, expected 6 × {len}",
             x_6xlen.len(),
-            meta.window
         )));
     }
     let idx = meta.input_channel_indices().map_err(TractError::msg)?;
@@ -513,7 +530,7 @@ pub fn plan_inputs(meta: &ModelMeta, x_6xlen: &[f32]) -> TractResult<TVec<TValue
         .iter()
         .zip(&idx)
         .map(|(spec, ch)| {
-            let mut v = vec![0f32; ch.len() * meta.window];
+            let mut v = vec![0f32; ch.len() * len];
             normalize_into(meta, ch, x_6xlen, &mut v);
             Ok(Tensor::from_shape(&spec.shape, &v)?.into())
         })
@@ -550,6 +567,14 @@ impl Regressor for TractRegressor {
     }
 
     fn predict(&mut self, window: &ImuWindow) -> Result<Prediction, RegressorError> {
+        if self.meta.context > 1 {
+            // the engine hands one window; a context model needs its predecessors too
+            return Err(RegressorError::Backend(format!(
+                "{}: {}",
+                self.path.display(),
+                CONTEXT_NOT_IN_ENGINE
+            )));
+        }
         if window.len() != self.meta.window || window.gyro_frd_rps.len() != window.len() {
             return Err(RegressorError::WrongLength {
                 expected: self.meta.window,

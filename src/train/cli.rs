@@ -86,6 +86,10 @@ pub struct TrainCli {
     /// Augmentation: std of a constant per-window gyro bias per axis, deg/s. 0 = off.
     #[arg(long, default_value_t = 0.0)]
     pub augment_gyro_bias_dps: f64,
+    /// Context (MH only): the network sees this many successive windows and predicts the
+    /// last one's Δp (1 = the window alone, the paper's). The sidecar records it.
+    #[arg(long, default_value_t = 1)]
+    pub context: usize,
 }
 
 impl TrainCli {
@@ -106,6 +110,13 @@ impl TrainCli {
         {
             return Err("augmentation levels must be finite and ≥ 0".into());
         }
+        if !(1..=crate::nn::meta::MAX_CONTEXT).contains(&self.context) {
+            return Err(format!(
+                "--context {} is outside 1..={}",
+                self.context,
+                crate::nn::meta::MAX_CONTEXT
+            ));
+        }
         Ok(Hyper {
             max_epochs: self.max_epochs,
             patience: self.patience,
@@ -117,6 +128,7 @@ impl TrainCli {
             lr_schedule: super::LrSchedule::parse(&self.lr_schedule)
                 .ok_or_else(|| format!("unknown lr schedule {:?}", self.lr_schedule))?,
             augment,
+            context: self.context,
         })
     }
 

@@ -5,7 +5,8 @@
 //! set carved from the training trajectories (named in the split file) drives early stopping;
 //! the best-validation weights are exported. Seeds fix weight initialisation and batch order.
 //! Beyond the paper (issue 17, off by default): a cosine learning-rate decay ([`schedule`])
-//! and a misalignment/bias augmentation of the training windows ([`augment`]).
+//! and a misalignment/bias augmentation of the training windows ([`augment`]), and context
+//! longer than one window (MH over `K` successive windows, [`nets::CtxMhNet`]).
 
 pub mod augment;
 pub mod cli;
@@ -23,14 +24,14 @@ use burn_onnx::export::OnnxExporter;
 
 use crate::dataset::ansfl::ImuIndex;
 use crate::dataset::split::{load_trajectories, SplitFile};
-use crate::dataset::window::{ned_to_heading, CHANNELS};
+use crate::dataset::window::{ned_to_heading, with_context, CHANNELS};
 use crate::dataset::{make_windows, DatasetError, DatasetId, Trajectory, Windows};
 use crate::eval::{evaluate_regressor, Arch};
 use crate::nn::meta::{Metrics, ModelMeta, OutputKind, TensorSpec, TrainingInfo, FORMAT};
 use crate::nn::tract::proto_io;
 use crate::nn::{sha256_hex, ModelError, TractRegressor};
 pub use augment::Augment;
-use nets::{MhNet, PosNet, QuadNet, ShNet};
+use nets::{CtxMhNet, MhNet, PosNet, QuadNet, ShNet};
 pub use schedule::LrSchedule;
 
 /// Why training failed.
@@ -88,6 +89,9 @@ pub struct Hyper {
     pub lr_schedule: LrSchedule,
     /// Augmentation of the training windows (default off), see [`augment`].
     pub augment: Augment,
+    /// Successive windows the network sees (MH only; default 1, the window alone): the
+    /// last window's Δp is predicted from it and the `context − 1` windows before it.
+    pub context: usize,
 }
 
 impl Default for Hyper {
@@ -102,6 +106,7 @@ impl Default for Hyper {
             nll: false,
             lr_schedule: LrSchedule::Constant,
             augment: Augment::default(),
+            context: 1,
         }
     }
 }
@@ -115,6 +120,9 @@ impl Hyper {
         }
         if self.augment.is_on() {
             v.push(format!("augment {}", self.augment.describe()));
+        }
+        if self.context > 1 {
+            v.push(format!("context {} windows", self.context));
         }
         v.join(", ")
     }
@@ -536,6 +544,21 @@ pub fn train_on(
         )));
     }
     let (mean, std) = channel_stats(&wf);
+    // context models: each window with the windows before it (padded with the mean)
+    let context = hyper.context.max(1);
+    if context > 1 && arch != Arch::Mh {
+        return Err(TrainError::Invalid(format!(
+            "--context {context} is for the MH network only"
+        )));
+    }
+    let (wf, wv) = if context > 1 {
+        (
+            with_context(&refs(fit_t), &wf, context, &mean),
+            with_context(&refs(val_t), &wv, context, &mean),
+        )
+    } else {
+        (wf, wv)
+    };
     let mk = |w: &Windows| Data {
         x: normalise(w, &mean, &std),
         y: targets(w, output),
@@ -550,7 +573,9 @@ pub fn train_on(
     ad.seed(base.seed);
     let label = format!("{}-{}-s{}", base.dataset, arch.as_str(), base.seed);
     let n = base.window;
-    let one = |c: usize| Tensor::<3>::zeros([1, c, n], &Device::flex());
+    // samples per input tensor
+    let len = context * n;
+    let one = |c: usize| Tensor::<3>::zeros([1, c, len], &Device::flex());
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
             path: dir.to_path_buf(),
@@ -578,6 +603,29 @@ pub fn train_on(
                 onnx.into_bytes(),
                 f.info,
                 Box::new(move |x| burn_run(&m, x, n)),
+            )
+        }
+        Arch::Mh if context > 1 => {
+            let mut net = CtxMhNet::new(n, context, output.dim(), &ad);
+            if nll {
+                net.fc.add_log_var(&ad);
+            }
+            let f = fit(net, &fd, &vd, hyper, base.seed, &label)?;
+            let onnx = if nll {
+                OnnxExporter::new().export(&f.model, (one(3), one(3)), |m: &CtxMhNet, x| {
+                    m.forward_pair_nll(x)
+                })
+            } else {
+                OnnxExporter::new().export(&f.model, (one(3), one(3)), |m: &CtxMhNet, x| {
+                    m.forward_pair(x)
+                })
+            }
+            .map_err(export_err)?;
+            let m = f.model;
+            (
+                onnx.into_bytes(),
+                f.info,
+                Box::new(move |x| burn_run(&m, x, len)),
             )
         }
         Arch::Mh => {
@@ -662,6 +710,7 @@ pub fn train_on(
         dataset: base.dataset.clone(),
         imu: base.imu.clone(),
         window: n,
+        context,
         stride: base.stride,
         rate_hz: base.rate_hz,
         input_frame: "body_frd".into(),
@@ -674,7 +723,7 @@ pub fn train_on(
             .zip(in_channels)
             .map(|((name, _), ch)| TensorSpec {
                 name: name.clone(),
-                shape: vec![1, ch.len(), n],
+                shape: vec![1, ch.len(), len],
                 channels: ch,
             })
             .collect(),
@@ -708,7 +757,7 @@ pub fn train_on(
             .run_raw_both(wv.input(i))
             .map_err(|e| TrainError::Invalid(format!("tract: {e}")))?;
         t.extend(lv.unwrap_or_default());
-        let b = burn_fwd(&vd.x[i * 6 * n..(i + 1) * 6 * n]);
+        let b = burn_fwd(&vd.x[i * 6 * len..(i + 1) * 6 * len]);
         if t.len() != b.len() {
             return Err(TrainError::Invalid(format!(
                 "tract gives {} output values, burn {}",

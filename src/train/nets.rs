@@ -218,6 +218,84 @@ impl MhNet {
     }
 }
 
+/// Width of the per-window features of [`CtxMhNet`] (as the first FC layer of MH).
+pub const CTX_WIDTH: usize = 128;
+
+/// MH-QuadPosNet with context (issue 17, `train --context K`): the input is `K` successive
+/// windows (`[B, 3, K·n]` accelerometer and gyroscope, the last `n` samples the window whose
+/// Δp is predicted). MH's two conv heads run on each window alone, a shared linear layer
+/// (+ LeakyReLU, dropout) projects each window's features to [`CTX_WIDTH`], one temporal
+/// Conv1d of kernel `K` mixes the `K` projected windows into one vector, and MH's FC layers
+/// map it to the last window's Δp.
+#[derive(Module, Debug)]
+pub struct CtxMhNet {
+    pub acc: ConvHead,
+    pub gyro: ConvHead,
+    pub proj: Linear,
+    /// `CTX_WIDTH → CTX_WIDTH` channels, kernel `K` (its width says `K`).
+    pub tconv: Conv1d,
+    pub dropout: Dropout,
+    pub fc: FcHead,
+}
+
+impl CtxMhNet {
+    pub fn new(window: usize, context: usize, outputs: usize, device: &Device) -> Self {
+        let plan = ConvPlan::quadposnet();
+        CtxMhNet {
+            acc: ConvHead::new(3, &plan, device),
+            gyro: ConvHead::new(3, &plan, device),
+            proj: LinearConfig::new(2 * plan.features(window), CTX_WIDTH).init(device),
+            tconv: Conv1dConfig::new(CTX_WIDTH, CTX_WIDTH, context.max(1)).init(device),
+            dropout: DropoutConfig::new(DROPOUT).init(),
+            fc: FcHead::new(CTX_WIDTH, outputs, device),
+        }
+    }
+    /// Windows of context the network takes (`K`).
+    pub fn context(&self) -> usize {
+        self.tconv.weight.val().dims()[2]
+    }
+    /// `[B, 3, K·n]` → `[B·K, 3, n]`, window by window in time order.
+    fn per_window(&self, x: Tensor<3>) -> Tensor<3> {
+        let [b, c, l] = x.dims();
+        let k = self.context();
+        let n = l / k;
+        x.reshape([b, c, k, n])
+            .swap_dims(1, 2)
+            .reshape([b * k, c, n])
+    }
+    fn forward2_both(
+        &self,
+        acc: Tensor<3>,
+        gyro: Tensor<3>,
+        detach: bool,
+    ) -> (Tensor<2>, Option<Tensor<2>>) {
+        let b = acc.dims()[0];
+        let k = self.context();
+        let f = Tensor::cat(
+            vec![
+                self.acc.forward(self.per_window(acc)),
+                self.gyro.forward(self.per_window(gyro)),
+            ],
+            1,
+        );
+        let h = self.dropout.forward(leaky(self.proj.forward(f)));
+        // [B·K, W] → [B, W, K]: the windows along the time axis of the temporal conv
+        let h = h.reshape([b, k, CTX_WIDTH]).swap_dims(1, 2);
+        let h = self
+            .dropout
+            .forward(leaky(self.tconv.forward(h)).flatten::<2>(1, 2));
+        self.fc.forward_both(h, detach)
+    }
+    /// Export form: a tuple of the two inputs.
+    pub fn forward_pair(&self, x: (Tensor<3>, Tensor<3>)) -> Tensor<2> {
+        self.forward2_both(x.0, x.1, false).0
+    }
+    /// Export form with the log-variance head: (Δp, log-variance).
+    pub fn forward_pair_nll(&self, x: (Tensor<3>, Tensor<3>)) -> (Tensor<2>, Tensor<2>) {
+        split_both(self.forward2_both(x.0, x.1, false))
+    }
+}
+
 /// QuadNet baseline: five Conv1d over `[B, 6, n]`, FC layers, output (distance along the
 /// heading, change of down).
 #[derive(Module, Debug)]
@@ -268,6 +346,16 @@ impl PosNet for ShNet {
 impl PosNet for QuadNet {
     fn forward6_both(&self, x: Tensor<3>, detach: bool) -> (Tensor<2>, Option<Tensor<2>>) {
         self.fc.forward_both(self.conv.forward(x), detach)
+    }
+    fn fc_mut(&mut self) -> &mut FcHead {
+        &mut self.fc
+    }
+}
+
+impl PosNet for CtxMhNet {
+    fn forward6_both(&self, x: Tensor<3>, detach: bool) -> (Tensor<2>, Option<Tensor<2>>) {
+        let (acc, gyro) = MhNet::split6(x);
+        self.forward2_both(acc, gyro, detach)
     }
     fn fc_mut(&mut self) -> &mut FcHead {
         &mut self.fc

@@ -84,6 +84,7 @@ fn meta(window: usize) -> ModelMeta {
         dataset: "none".into(),
         imu: "IMU".into(),
         window,
+        context: 1,
         stride: 50.min(window),
         rate_hz: 100.0,
         input_frame: "body_frd".into(),

@@ -127,6 +127,7 @@ fn meta() -> ModelMeta {
         dataset: "none".into(),
         imu: "IMU".into(),
         window: N as usize,
+        context: 1,
         stride: 50,
         rate_hz: 100.0,
         input_frame: "body_frd".into(),

@@ -89,7 +89,7 @@ fn check_other_models(data: &Path) {
                 .to_string();
             p.extension().is_some_and(|x| x == "onnx")
                 && ["d2-", "d3-", "cf-"].iter().any(|d| name.starts_with(d))
-                && (name.contains("-heading") || name.contains("-nll"))
+                && (name.contains("-heading") || name.contains("-nll") || name.contains("-ctx"))
         })
         .collect();
     files.sort();

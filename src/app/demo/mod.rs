@@ -299,6 +299,7 @@ pub fn run_demo_with(
 /// Load the model for the demo.
 pub fn load_model(path: &Path) -> Result<Box<dyn Regressor>, DemoError> {
     crate::nn::TractRegressor::load(path)
+        .and_then(crate::nn::TractRegressor::for_engine)
         .map(|r| Box::new(r) as Box<dyn Regressor>)
         .map_err(|e| DemoError::Model(e.to_string()))
 }
