@@ -224,16 +224,19 @@ pub const CTX_WIDTH: usize = 128;
 /// MH-QuadPosNet with context (issue 17, `train --context K`): the input is `K` successive
 /// windows (`[B, 3, K·n]` accelerometer and gyroscope, the last `n` samples the window whose
 /// Δp is predicted). MH's two conv heads run on each window alone, a shared linear layer
-/// (+ LeakyReLU, dropout) projects each window's features to [`CTX_WIDTH`], one temporal
-/// Conv1d of kernel `K` mixes the `K` projected windows into one vector, and MH's FC layers
-/// map it to the last window's Δp.
+/// (+ LeakyReLU, dropout) projects each window's features to [`CTX_WIDTH`], a temporal layer
+/// whose kernel spans the `K` windows (a Conv1d of kernel `K` over the window axis, written
+/// as the equivalent linear layer on the `K` projected windows side by side, because
+/// burn-onnx 0.22 exports no transpose) mixes them into one vector, and MH's FC layers map it
+/// to the last window's Δp. Only slices, concatenations and linear layers are added, so the
+/// export stays within burn-onnx's operators.
 #[derive(Module, Debug)]
 pub struct CtxMhNet {
     pub acc: ConvHead,
     pub gyro: ConvHead,
     pub proj: Linear,
-    /// `CTX_WIDTH → CTX_WIDTH` channels, kernel `K` (its width says `K`).
-    pub tconv: Conv1d,
+    /// `K · CTX_WIDTH → CTX_WIDTH` (its input width says `K`).
+    pub mix: Linear,
     pub dropout: Dropout,
     pub fc: FcHead,
 }
@@ -245,23 +248,26 @@ impl CtxMhNet {
             acc: ConvHead::new(3, &plan, device),
             gyro: ConvHead::new(3, &plan, device),
             proj: LinearConfig::new(2 * plan.features(window), CTX_WIDTH).init(device),
-            tconv: Conv1dConfig::new(CTX_WIDTH, CTX_WIDTH, context.max(1)).init(device),
+            mix: LinearConfig::new(context.max(1) * CTX_WIDTH, CTX_WIDTH).init(device),
             dropout: DropoutConfig::new(DROPOUT).init(),
             fc: FcHead::new(CTX_WIDTH, outputs, device),
         }
     }
     /// Windows of context the network takes (`K`).
     pub fn context(&self) -> usize {
-        self.tconv.weight.val().dims()[2]
+        self.mix.weight.val().dims()[0] / CTX_WIDTH
     }
-    /// `[B, 3, K·n]` → `[B·K, 3, n]`, window by window in time order.
+    /// `[B, 3, K·n]` → `[K·B, 3, n]`: window `j` of every sample in rows `j·B..(j+1)·B`.
     fn per_window(&self, x: Tensor<3>) -> Tensor<3> {
         let [b, c, l] = x.dims();
         let k = self.context();
         let n = l / k;
-        x.reshape([b, c, k, n])
-            .swap_dims(1, 2)
-            .reshape([b * k, c, n])
+        Tensor::cat(
+            (0..k)
+                .map(|j| x.clone().slice([0..b, 0..c, j * n..(j + 1) * n]))
+                .collect(),
+            0,
+        )
     }
     fn forward2_both(
         &self,
@@ -279,11 +285,14 @@ impl CtxMhNet {
             1,
         );
         let h = self.dropout.forward(leaky(self.proj.forward(f)));
-        // [B·K, W] → [B, W, K]: the windows along the time axis of the temporal conv
-        let h = h.reshape([b, k, CTX_WIDTH]).swap_dims(1, 2);
-        let h = self
-            .dropout
-            .forward(leaky(self.tconv.forward(h)).flatten::<2>(1, 2));
+        // [K·B, W] → [B, K·W]: each sample's K windows side by side, in time order
+        let h = Tensor::cat(
+            (0..k)
+                .map(|j| h.clone().slice([j * b..(j + 1) * b, 0..CTX_WIDTH]))
+                .collect(),
+            1,
+        );
+        let h = self.dropout.forward(leaky(self.mix.forward(h)));
         self.fc.forward_both(h, detach)
     }
     /// Export form: a tuple of the two inputs.
