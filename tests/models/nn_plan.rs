@@ -38,19 +38,22 @@ fn plan(path: &Path, meta: &ModelMeta, knobs: &[(&str, &str)]) -> Arc<TypedRunna
     scope.enter(|| model.into_optimized().unwrap().into_runnable().unwrap())
 }
 
-/// Pseudo-random windows around the normalisation means, channel-major 6 × len.
+/// Pseudo-random windows around the normalisation means, channel-major 6 × len (len =
+/// `context · window`).
 fn windows(meta: &ModelMeta, n: usize) -> Vec<Vec<f32>> {
     let mut seed: u64 = 7;
     (0..n)
         .map(|_| {
-            let mut x = vec![0f32; 6 * meta.window];
+            // a context model's input spans its `context` windows
+            let len = meta.input_len();
+            let mut x = vec![0f32; 6 * len];
             for c in 0..6 {
-                for k in 0..meta.window {
+                for k in 0..len {
                     seed = seed
                         .wrapping_mul(6364136223846793005)
                         .wrapping_add(1442695040888963407);
                     let u = ((seed >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0;
-                    x[c * meta.window + k] = meta.norm_mean[c] + meta.norm_std[c] * 1.5 * u;
+                    x[c * len + k] = meta.norm_mean[c] + meta.norm_std[c] * 1.5 * u;
                 }
             }
             x
@@ -113,7 +116,7 @@ fn the_probe_window_normalises_to_the_documented_sines() {
         let meta = ModelMeta::load_for(&path).unwrap();
         let inputs = plan_inputs(&meta, &meta.probe_window()).unwrap();
         let idx = meta.input_channel_indices().unwrap();
-        let n = meta.window;
+        let n = meta.input_len();
         for (t, ch) in inputs.iter().zip(&idx) {
             let v = t.to_plain_array_view::<f32>().unwrap();
             let v = v.as_slice().unwrap();
