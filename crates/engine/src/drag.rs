@@ -323,23 +323,22 @@ impl DragFit {
     /// Why a 1 s–10 s statistic, not the residual's spread: most of that spread is block noise,
     /// which averages out over an outage; the segments' differences keep the slow part. On the
     /// SITL corpus's training flights, 0.7 × this over 5 s segments as the velocity bias
-    /// covered 74 % / 93 % of drag-only dead-reckoning errors at 40 s within 1σ / 2σ, alike in
-    /// calm air and in 2, 4 and 6 m/s of turbulent wind (`models/README.md`, "A σ that grows with
-    /// the wind").
+    /// covered 75 % / 93 % of drag-only dead-reckoning errors at 40 s within 1σ / 2σ, alike in
+    /// calm air and in 2, 4 and 6 m/s of turbulent wind; the engine, which also takes the network,
+    /// uses 0.4, chosen on the validation flights (`models/README.md`, "A σ that grows with the
+    /// wind").
     pub fn drift_sigma_mps(&self, segment_blocks: usize) -> Option<f64> {
         let n = segment_blocks.max(1);
         if !self.ready() || self.blocks_kept.len() < 3 * n {
             return None;
         }
-        let (mu, beta) = (self.theta[0], self.theta[1]);
         let mut means: Vec<[f64; 2]> = Vec::with_capacity(self.blocks_kept.len() / n);
         let mut sum = [0.0; 2];
         let mut count = 0usize;
         for blk in &self.blocks_kept {
-            let air = blk.f_xy.map(|f| axis_air_speed(mu * blk.k_thrust, beta, f));
-            let air_ne = to_ne(blk.yaw_cs, air);
-            sum[0] += self.theta[2] + air_ne[0] - blk.v_ne[0];
-            sum[1] += self.theta[3] + air_ne[1] - blk.v_ne[1];
+            let (v, _) = self.read_velocity(blk.f_xy, blk.k_thrust, blk.yaw_cs);
+            sum[0] += v[0] - blk.v_ne[0];
+            sum[1] += v[1] - blk.v_ne[1];
             count += 1;
             if count == n {
                 means.push(sum.map(|v| v / n as f64));
@@ -356,6 +355,20 @@ impl DragFit {
         s.is_finite().then_some(s)
     }
 
+    /// The model inverted at the current θ: ground velocity (north, east) and the body air
+    /// velocity from a block's body x/y force, momentum-drag scale and unit yaw (cos, sin).
+    fn read_velocity(
+        &self,
+        f_xy: [f64; 2],
+        k_thrust: f64,
+        yaw_cs: [f64; 2],
+    ) -> ([f64; 2], [f64; 2]) {
+        let (mu, beta) = (self.theta[0] * k_thrust, self.theta[1]);
+        let air = f_xy.map(|f| axis_air_speed(mu, beta, f));
+        let air_ne = to_ne(yaw_cs, air);
+        ([self.theta[2] + air_ne[0], self.theta[3] + air_ne[1]], air)
+    }
+
     /// Ground velocity (north, east) from one block's mean body force (FRD) and yaw (cos, sin),
     /// and its per-axis 1σ, m/s.
     pub fn velocity(&self, f_frd: [f64; 3], yaw_cs: [f64; 2]) -> Option<([f64; 2], f64)> {
@@ -365,10 +378,8 @@ impl DragFit {
         let yaw_cs = unit(yaw_cs)?;
         let k_thrust = thrust_scale(f_frd[2])?;
         let f_xy = [f_frd[0], f_frd[1]];
+        let (v, air) = self.read_velocity(f_xy, k_thrust, yaw_cs);
         let (mu, beta) = (self.theta[0] * k_thrust, self.theta[1]);
-        let air = f_xy.map(|f| axis_air_speed(mu, beta, f));
-        let air_ne = to_ne(yaw_cs, air);
-        let v = [self.theta[2] + air_ne[0], self.theta[3] + air_ne[1]];
         // ∂v/∂θ: the airspeed moves with μ and β at a fixed force, the wind adds
         let mut j = Matrix2x4::<f64>::zeros();
         let mut noise_var = 0.0;

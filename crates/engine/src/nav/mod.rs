@@ -113,7 +113,8 @@ pub struct NavConfig {
     pub network_sigma_scale_drag: f64,
     /// The velocity bias σ grows by is at least this times the drag fit's drift σ at the
     /// anchor ([`DragFit::drift_sigma_mps`] over [`DRIFT_SEGMENT_US`] segments): in turbulent
-    /// wind the fixed `error.velocity_bias_mps` was a third of the error (0 = off).
+    /// wind the fixed `error.velocity_bias_mps` alone left σ optimistic (closed loop: 13–60 % of the
+    /// errors within 1σ) (0 = off).
     pub drift_sigma_scale: f64,
     /// Windows unlike the model's training inputs ([`crate::ood`]).
     pub ood: OodConfig,
