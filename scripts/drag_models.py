@@ -17,6 +17,14 @@ RMS difference of adjacent --segment-s means of the fitted model's velocity resi
 minus the EKF's) over the fit's memory (its last 600 blocks), times each of --drift-scales, as a
 velocity-bias sigma; printed is the share of per-axis drag-only errors 10-40 s into 40 s outages
 within 1 and 2 sigma (hypot(0.2 m, scale * drift * t)), overall and per wind group.
+With --shifts (issue 11, "The EKF velocity a drag block is fitted against"): the EKF velocity each
+block is paired with is interpolated on the autopilot's clock (LOCAL_POSITION_NED time_boot_ms
+against RAW_IMU time_usec) at each shift from the block's middle (s, negative = before it); per
+shift the force residual RMS of a fit over each whole airborne flight (mean over flights) and
+drag-only 40 s outages (median / p90 / mean). With --closed-loop RUN_DIR (a closed_loop.py
+variant directory: its daemon-tlogs/ and track.csv) the same for that one flight: the fit on the
+last 600 airborne blocks before the cut, drag-only dead reckoning over the outage against the
+harness's truth.
 Usage: scripts/drag_models.py [--bin target/release/quadposnet] [--split train,val]
 Needs numpy (scripts/setup-test-deps.sh's venv has it) and the corpus (data/sitl-corpus/README.md).
 """
@@ -194,6 +202,84 @@ def drift_report(per_flight, scales, segment_s):
         print(f"{g}: drift sigma median {np.median(d):.3f} m/s ({min(d):.3f}-{max(d):.3f}), {len(d)} outage starts")
 
 
+def shifted(B, L, shift_s):
+    """Blocks `B` with the EKF velocity at the block's middle + shift_s on the autopilot's clock."""
+    lb = L["boot_t_us"] * 1e-6
+    return dict(B, vn=np.interp(B["T"] + shift_s, lb, L["vx_ned_mps"]),
+                ve=np.interp(B["T"] + shift_s, lb, L["vy_ned_mps"]))
+
+
+def residual_rms(B, sel, p):
+    kt = np.sqrt(np.abs(B["fz"][sel]) / 9.80665)
+    fx, fy = model(p, "axis", B["vn"][sel], B["ve"][sel], B["c"][sel], B["s"][sel], kt)
+    return float(np.sqrt(np.mean((B["fx"][sel] - fx) ** 2 + (B["fy"][sel] - fy) ** 2) / 2))
+
+
+def shift_report(a, flights, shifts):
+    res = {k: ([], []) for k in shifts}
+    with tempfile.TemporaryDirectory() as tmp:
+        for f in flights:
+            d = os.path.join(tmp, f["name"])
+            os.makedirs(d)
+            replay_csv(a.bin, os.path.join(a.corpus, f["tlog"]), d)
+            B0, L = blocks(d), csv(d, "local_position")
+            for k in shifts:
+                B = shifted(B0, L, k)
+                sel = B["air"]
+                res[k][0].append(residual_rms(B, sel, fit(B, sel, np.ones(sel.sum()), "axis-thrust")))
+                res[k][1].extend(e["axis-thrust"][0] for _, _, e in outages(B, ["axis-thrust"], durations=(40,)))
+    print(f"{len(flights)} flights; EKF velocity at the block's middle + shift (autopilot clock)")
+    print("| shift | force residual RMS, mean of flights | drag-only error after 40 s, median / p90 / mean (n) |")
+    print("|---|---|---|")
+    for k in shifts:
+        e = np.array(res[k][1])
+        print(f"| {k * 1000:+.0f} ms | {np.mean(res[k][0]):.4f} m/s² | {np.median(e):.2f} / {np.percentile(e, 90):.2f} / {e.mean():.2f} m ({len(e)}) |")
+
+
+def closed_loop_shift_report(a, run, shifts):
+    import csv as csvmod, glob
+    rows = list(csvmod.DictReader(open(os.path.join(run, "track.csv"))))
+    fc = np.array([float(r["fc_s"]) for r in rows])
+    fc, i = np.unique(fc, return_index=True)
+    tn = np.array([float(r["truth_n_m"]) for r in rows])[i]
+    te = np.array([float(r["truth_e_m"]) for r in rows])[i]
+    out = [float(r["fc_s"]) for r in rows if r["in_outage"] == "1"]
+    t_cut, t_res = out[0], out[-1]
+    tlog = sorted(glob.glob(os.path.join(run, "daemon-tlogs", "*.tlog")))[0]
+    with tempfile.TemporaryDirectory() as d:
+        replay_csv(a.bin, tlog, d)
+        # the daemon's link carries no SIM_STATE: truth from the harness's track, on the FC clock
+        imu = csv(d, "imu")
+        m = imu["acc_z_mps2"] != 0
+        vt_n, vt_e = np.gradient(tn, fc), np.gradient(te, fc)
+        with open(os.path.join(d, "sim_state.csv"), "w") as f:
+            f.write("t_us,vn_mps,ve_mps\n")
+            for th, st in zip(imu["t_us"][m][::10], imu["sensor_t_us"][m][::10] * 1e-6):
+                f.write(f"{int(th)},{np.interp(st, fc, vt_n)},{np.interp(st, fc, vt_e)}\n")
+        B0, L = blocks(d), csv(d, "local_position")
+    T = B0["T"]
+    idx = np.where(B0["air"] & (T < t_cut))[0][-600:]
+    sel = np.zeros(len(T), dtype=bool)
+    sel[idx] = True
+    ds = (T >= t_cut) & (T < t_res)
+    print(f"{run}: fit on {sel.sum()} airborne blocks before the cut, drag-only over the {t_res - t_cut:.0f} s outage")
+    print("| shift | force residual RMS | error after 40 s (north, east) |")
+    print("|---|---|---|")
+    for k in shifts:
+        B = shifted(B0, L, k)
+        p = fit(B, sel, 0.995 ** (sel.sum() - 1 - np.arange(sel.sum())), "axis-thrust")
+        kt = np.sqrt(np.abs(B["fz"]) / 9.80665)
+        vn, ve = velocity(p, "axis-thrust", B["fx"], B["fy"], B["c"], B["s"], kt)
+        en, ee = np.sum((vn[ds] - B["tn"][ds]) * 0.2), np.sum((ve[ds] - B["te"][ds]) * 0.2)
+        print(f"| {k * 1000:+.0f} ms | {residual_rms(B, sel, p):.4f} m/s² | {np.hypot(en, ee):.2f} m ({en:+.2f}, {ee:+.2f}) |")
+
+
+def replay_csv(bin_path, tlog, d):
+    r = subprocess.run([bin_path, "replay", tlog, "--csv-dir", d, "--no-score"], capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"error: replay {tlog}: {r.stderr.strip()}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--bin", default="target/release/quadposnet")
@@ -205,10 +291,19 @@ def main():
     ap.add_argument("--drift", action="store_true", help="the drift-sigma report instead")
     ap.add_argument("--drift-scales", default="0.5,0.7,1.0")
     ap.add_argument("--segment-s", type=float, default=5.0)
+    ap.add_argument("--shifts", default=None,
+                    help="the velocity-pairing report at these shifts from the block's middle, s (e.g. -0.1,-0.05,0,0.05)")
+    ap.add_argument("--closed-loop", dest="closed_loop", default=None, metavar="RUN_DIR",
+                    help="with --shifts: one closed-loop flight's directory instead of the corpus")
     a = ap.parse_args()
     names = a.models.split(",")
     splits = a.split.split(",")
     flights = [f for f in json.load(open(a.manifest))["flights"] if f["split"] in splits and f["status"] == "ok"]
+    if a.shifts:
+        shifts = [float(k) for k in a.shifts.split(",")]
+        if a.closed_loop:
+            return closed_loop_shift_report(a, a.closed_loop, shifts)
+        return shift_report(a, flights, shifts)
     res = {n: {} for n in names}
     per_flight = []
     with tempfile.TemporaryDirectory() as tmp:

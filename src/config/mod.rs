@@ -243,6 +243,7 @@ impl Config {
             drag,
             drag_prior_mu,
             drag_prior_beta,
+            drag_velocity_delay_ms,
             network_sigma_scale,
             network_sigma_scale_drag,
             untrusted_sigma_m,
@@ -269,6 +270,7 @@ impl Config {
                     enabled: drag,
                     prior_mu: drag_prior_mu,
                     prior_beta: drag_prior_beta,
+                    velocity_delay_us: ms_to_us(drag_velocity_delay_ms),
                     ..Default::default()
                 },
                 z_source: match z_source {
@@ -387,6 +389,14 @@ mod tests {
             (
                 "[vision]\nmax_imu_gap_ms = 60000\n",
                 "vision.max_imu_gap_ms",
+            ),
+            (
+                "[vision]\ndrag_velocity_delay_ms = 501\n",
+                "vision.drag_velocity_delay_ms",
+            ),
+            (
+                "[vision]\ndrag_velocity_delay_ms = 18446744073709552\n",
+                "vision.drag_velocity_delay_ms",
             ),
             ("[trajectory]\nmargin_m = -1000\n", "trajectory.margin_m"),
             ("[trajectory]\nmargin_m = 1e9\n", "trajectory.margin_m"),

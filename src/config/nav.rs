@@ -177,6 +177,9 @@ pub struct VisionConfig {
     /// Prior of its bluff-body coefficient β = ½ρ·Cd·A/m, 1/m (1σ 0.03): ½·1.225 /
     /// `EK3_DRAG_BCOEF_X` when known.
     pub drag_prior_beta: f64,
+    /// The drag fit takes the EKF velocity this long before each force block's middle, ms of
+    /// autopilot time (the force the IMU reports lags the velocity the EKF reports).
+    pub drag_velocity_delay_ms: u64,
     /// The network's velocity measurements enter the filter with their σ times this (≥ 1).
     pub network_sigma_scale: f64,
     /// ... and times this while the rotor-drag fit is in use.
@@ -208,13 +211,14 @@ impl Default for VisionConfig {
             window_sigma_m: 0.5,
             extrapolation_sigma_mps: 1.0,
             velocity_bias_sigma_mps: 0.02,
-            drift_sigma_scale: 0.4,
+            drift_sigma_scale: 0.6,
             max_imu_gap_ms: 100,
             velocity_bias_window_s: 20.0,
             estimator: EstimatorName::Filter,
             drag: true,
             drag_prior_mu: 0.25,
             drag_prior_beta: 0.03,
+            drag_velocity_delay_ms: 50,
             network_sigma_scale: 2.0,
             network_sigma_scale_drag: 10.0,
             untrusted_sigma_m: 15.0,
@@ -371,6 +375,7 @@ impl VisionConfig {
             drag: _,
             drag_prior_mu,
             drag_prior_beta,
+            drag_velocity_delay_ms,
             network_sigma_scale,
             network_sigma_scale_drag,
             untrusted_sigma_m,
@@ -399,6 +404,12 @@ impl VisionConfig {
             return bad(
                 "vision.drag_prior_beta",
                 format!("{drag_prior_beta} must be between 0 and 1 1/m"),
+            );
+        }
+        if drag_velocity_delay_ms > 500 {
+            return bad(
+                "vision.drag_velocity_delay_ms",
+                format!("{drag_velocity_delay_ms} must be between 0 and 500 ms"),
             );
         }
         let us = input_unlike_sigma_mps;

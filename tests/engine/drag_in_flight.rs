@@ -50,11 +50,33 @@ fn flight_in_wind(
     outage: Option<(f64, f64, f64)>,
     gust_mps: f64,
 ) -> Vec<(u64, Input)> {
+    flight_timed(flying_s, outage, gust_mps, 0.0, 0)
+}
+
+/// [`flight_in_wind`] with the accelerometer's force `force_lag_s` behind the velocity it
+/// comes from, and the EKF's reports reaching us `lpn_latency_us` after the IMU's.
+fn flight_timed(
+    flying_s: f64,
+    outage: Option<(f64, f64, f64)>,
+    gust_mps: f64,
+    force_lag_s: f64,
+    lpn_latency_us: u64,
+) -> Vec<(u64, Input)> {
     let t0_us = 1_700_000_000_000_000u64;
     let (ground_s, climb_s) = (40.0, 10.0);
     let (dr_s, descend_s, landed_s) = outage.unwrap_or((0.0, 0.0, 0.0));
     let loss_s = ground_s + climb_s + flying_s;
     let n = ((loss_s + dr_s + descend_s + landed_s) * 200.0) as u64;
+    let motion = |ts: f64| {
+        if ts < ground_s + climb_s {
+            ([0.0, 0.0], -(ts - ground_s).max(0.0))
+        } else if ts >= loss_s + dr_s {
+            ([0.0, 0.0], -10.0 * (1.0 - (ts - loss_s - dr_s) / descend_s))
+        } else {
+            let f = ts - ground_s - climb_s;
+            ([2.0 * (0.3 * f).sin(), 1.5 * (0.17 * f).cos()], -10.0)
+        }
+    };
     let mut v = Vec::new();
     for k in 0..=n {
         let rel_us = k * 5_000;
@@ -64,18 +86,14 @@ fn flight_in_wind(
         let landed = ts >= loss_s + dr_s + descend_s && outage.is_some();
         let (vel, z) = if on_ground || landed {
             ([0.0, 0.0], 0.0)
-        } else if ts < ground_s + climb_s {
-            ([0.0, 0.0], -(ts - ground_s))
-        } else if ts >= loss_s + dr_s {
-            ([0.0, 0.0], -10.0 * (1.0 - (ts - loss_s - dr_s) / descend_s))
         } else {
-            let f = ts - ground_s - climb_s;
-            ([2.0 * (0.3 * f).sin(), 1.5 * (0.17 * f).cos()], -10.0)
+            motion(ts)
         };
         let g = if on_ground || landed {
             [0.0, 0.0]
         } else {
-            drag_force_in(vel, wind_at(ts, gust_mps))
+            let tl = ts - force_lag_s;
+            drag_force_in(motion(tl).0, wind_at(tl, gust_mps))
         };
         v.push((
             t + 300,
@@ -91,7 +109,7 @@ fn flight_in_wind(
         }
         if k % 7 == 0 {
             v.push((
-                t + 500,
+                t + 500 + lpn_latency_us,
                 local_position(boot, [0.0, 0.0, z], [vel[0], vel[1], 0.0]),
             ));
         }
@@ -106,7 +124,49 @@ fn flight_in_wind(
             v.push((t + 700, gps(ts < loss_s)));
         }
     }
+    v.sort_by_key(|(t, _)| *t);
     v
+}
+
+#[test]
+fn the_drag_fit_pairs_each_force_block_with_the_ekf_velocity_on_the_autopilots_clock() {
+    // the force lags the velocity by 50 ms (as ArduCopter SITL's RAW_IMU does its
+    // LOCAL_POSITION_NED), and the EKF's reports reach us 250 ms after the IMU's: the fit must
+    // take each block's velocity 50 ms before its middle by the autopilot's timestamps, not
+    // the latest report, or it reads μ, β and the wind off
+    let fit = |delay_ms: u64| {
+        let mut cfg = EngineConfig::default();
+        cfg.nav.drag.velocity_delay_us = delay_ms * 1000;
+        let model = ConstantVelocity::new([0.0; 3]);
+        let mut e = Engine::new(cfg, Some(Box::new(model)));
+        let mut out = Vec::new();
+        for (t, i) in &flight_timed(60.0, None, 0.0, 0.05, 250_000) {
+            e.step(*t, i, &mut out);
+        }
+        let d = e.nav().drag();
+        assert!(d.ready(), "delay {delay_ms} ms: 60 s of flight is enough");
+        // what the velocity it reads wanders from the EKF's: the pairing's timing error on
+        // the sinusoid, as nothing else changes here
+        let drift = d.drift_sigma_mps(25).expect("ready");
+        let unmatched = e.nav().stats().drag_blocks_unmatched;
+        (drift, d.mu(), d.wind_ne_mps(), unmatched)
+    };
+    let (drift_50, mu, w, unmatched) = fit(50);
+    assert!(
+        (mu - MU).abs() < 0.01
+            && (w[0] - WIND_NE[0]).abs() < 0.05
+            && (w[1] - WIND_NE[1]).abs() < 0.05,
+        "μ {mu} wind {w:?} (truth {MU}, {WIND_NE:?})"
+    );
+    // at the block's middle, and 150 ms before it (the latest report at the block's end
+    // with this latency, the pairing before)
+    let (drift_0, drift_150) = (fit(0).0, fit(150).0);
+    assert!(
+        drift_50 < 0.005 && drift_50 < 0.3 * drift_0 && drift_50 < 0.1 * drift_150,
+        "drift σ {drift_50:.4} m/s at the right delay, {drift_0:.4} at the middle, {drift_150:.4} 150 ms before"
+    );
+    // the blocks of the climb before the first report are the only ones without a velocity
+    assert!(unmatched < 20, "{unmatched} blocks without an EKF velocity");
 }
 
 #[test]

@@ -151,6 +151,28 @@ impl Track {
             self.points.pop_back();
         }
     }
+    /// The point at `t_us`, linearly interpolated, only between two points at most `max_gap_us`
+    /// apart (None outside the track or across a longer gap).
+    pub fn within(&self, t_us: u64, max_gap_us: u64) -> Option<[f64; 3]> {
+        let (first, last) = (self.points.front()?, self.points.back()?);
+        if t_us < first.0 || t_us > last.0 {
+            return None;
+        }
+        let i = self.points.partition_point(|&(t, _)| t <= t_us);
+        let (ta, a) = self.points[i - 1];
+        let Some(&(tb, b)) = self.points.get(i).filter(|_| t_us > ta) else {
+            return Some(a);
+        };
+        if tb - ta > max_gap_us {
+            return None;
+        }
+        let w = if tb > ta {
+            (t_us - ta) as f64 / (tb - ta) as f64
+        } else {
+            0.0
+        };
+        Some(crate::interp::lerp(a, b, w))
+    }
     /// Position at `t_us`, linearly interpolated; clamped to the ends.
     pub fn at(&self, t_us: u64) -> Option<[f64; 3]> {
         let (first, last) = (self.points.front()?, self.points.back()?);
@@ -332,6 +354,25 @@ mod tests {
         assert!(!t.push(10, [0.0; 3]), "out of order refused");
         t.truncate_after(0);
         assert_eq!(t.len(), 1);
+    }
+
+    #[test]
+    fn track_within_interpolates_only_inside_it_and_across_short_gaps() {
+        let mut t = Track::new(10);
+        t.push(1_000, [0.0; 3]);
+        t.push(2_000, [1.0, 2.0, 3.0]);
+        t.push(10_000, [9.0, 0.0, 0.0]);
+        assert_eq!(t.within(1_500, 1_000), Some([0.5, 1.0, 1.5]));
+        assert_eq!(t.within(2_000, 1_000), Some([1.0, 2.0, 3.0]));
+        assert_eq!(
+            t.within(10_000, 1_000),
+            Some([9.0, 0.0, 0.0]),
+            "the last point"
+        );
+        assert_eq!(t.within(999, 1_000_000), None, "before the track");
+        assert_eq!(t.within(10_001, 1_000_000), None, "after it: not clamped");
+        assert_eq!(t.within(5_000, 1_000), None, "across an 8 ms gap");
+        assert_eq!(t.within(6_000, 8_000), Some([5.0, 1.0, 1.5]));
     }
 
     #[test]

@@ -54,6 +54,10 @@ pub struct DragConfig {
     pub min_mu: f64,
     /// Block length, µs of sensor time.
     pub block_us: u64,
+    /// A block's force is fitted against the EKF's velocity this long before the block's
+    /// middle, µs of autopilot time (interpolated between its LOCAL_POSITION_NED reports on the
+    /// autopilot's clock): the force the IMU reports lags the velocity the EKF reports.
+    pub velocity_delay_us: u64,
 }
 
 impl Default for DragConfig {
@@ -70,6 +74,7 @@ impl Default for DragConfig {
             min_blocks: 50,
             min_mu: 0.05,
             block_us: 200_000,
+            velocity_delay_us: 50_000,
         }
     }
 }
@@ -325,8 +330,8 @@ impl DragFit {
     /// SITL corpus's training flights, 0.7 × this over 5 s segments as the velocity bias
     /// covered 75 % / 93 % of drag-only dead-reckoning errors at 40 s within 1σ / 2σ, alike in
     /// calm air and in 2, 4 and 6 m/s of turbulent wind; the engine, which also takes the network,
-    /// uses 0.4, chosen on the validation flights (`models/README.md`, "A σ that grows with the
-    /// wind").
+    /// uses 0.6, chosen on the validation flights (`models/README.md`, "A σ that grows with the
+    /// wind" and "The EKF velocity a drag block is fitted against").
     pub fn drift_sigma_mps(&self, segment_blocks: usize) -> Option<f64> {
         let n = segment_blocks.max(1);
         if !self.ready() || self.blocks_kept.len() < 3 * n {

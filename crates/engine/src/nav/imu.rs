@@ -10,6 +10,7 @@ impl Navigator {
         s: &ImuSample,
     ) -> Option<Result<Prediction, RegressorError>> {
         self.imu_clock.observe(t_us, s.sensor_t_us);
+        self.last_imu_sensor_us = Some(s.sensor_t_us);
         let win = self.windower.as_mut()?.push(s);
         self.propagate_filter(s);
         Some(self.run_window(&win?))
@@ -80,11 +81,20 @@ impl Navigator {
                 if !self.airborne() {
                     return;
                 }
-                if let Some((rx, p)) = self.last_lpn {
-                    if te.saturating_sub(rx) < 300_000 {
-                        self.drag
-                            .observe(mean, yaw_cs, [p.vel_ned_mps[0], p.vel_ned_mps[1]]);
+                let mid_us = block.start_sensor_us + (sensor_us - block.start_sensor_us) / 2;
+                match mid_us.checked_sub(self.cfg.drag.velocity_delay_us) {
+                    Some(at_us) if self.lpn_on_imu_clock => {
+                        self.drag_pending.push_back((at_us, mean, yaw_cs));
+                        self.fit_pending_drag_blocks();
                     }
+                    _ => match self.last_lpn {
+                        // the IMU's timestamps are not the EKF's clock: the latest report
+                        Some((rx, p)) if te.saturating_sub(rx) < 300_000 => {
+                            let v = [p.vel_ned_mps[0], p.vel_ned_mps[1]];
+                            self.drag.observe(mean, yaw_cs, v);
+                        }
+                        _ => self.stats.drag_blocks_unmatched += 1,
+                    },
                 }
             }
             NavMode::DeadReckoning | NavMode::Blending => {
@@ -111,6 +121,39 @@ impl Navigator {
                         None => {}
                     }
                 }
+            }
+        }
+    }
+
+    /// Fit the drag blocks waiting for their EKF velocity: each block's force goes with the
+    /// EKF's horizontal velocity at its middle less [`DragConfig::velocity_delay_us`],
+    /// interpolated between LOCAL_POSITION_NED reports by the autopilot's own timestamps (the
+    /// IMU's and the EKF's are the same boot clock on ArduPilot and PX4; when they are not, the
+    /// latest report is taken), so neither the link's latency nor a sped-up log shifts one
+    /// against the other. A block waits until a report later than its time has come (up to 1 s
+    /// of autopilot time); one that no two reports at most 300 ms apart bracket is dropped and
+    /// counted (`drag_blocks_unmatched`).
+    ///
+    /// Why the delay: on the 30 SITL corpus training flights the fit's force residual was
+    /// smallest with the velocity 50 ms before the block's middle (RMS 0.0388 m/s², against
+    /// 0.0432 at the middle, 0.0400 at 100 ms before, 0.0505 at 50 ms after); the latest
+    /// report at the block's end, the engine's pairing before, is about 80 ms after its middle
+    /// in a live flight (models/README.md, "The EKF velocity a drag block is fitted against").
+    ///
+    /// [`DragConfig::velocity_delay_us`]: crate::drag::DragConfig::velocity_delay_us
+    pub(super) fn fit_pending_drag_blocks(&mut self) {
+        const MAX_GAP_US: u64 = 300_000;
+        const MAX_WAIT_US: u64 = 1_000_000;
+        while let Some(&(at_us, mean, yaw_cs)) = self.drag_pending.front() {
+            let newest_us = self.drag_pending.back().map_or(at_us, |b| b.0);
+            let arrived = self.ekf_vel_track.last().is_some_and(|(t, _)| t >= at_us);
+            if !arrived && newest_us.saturating_sub(at_us) <= MAX_WAIT_US {
+                break;
+            }
+            self.drag_pending.pop_front();
+            match self.ekf_vel_track.within(at_us, MAX_GAP_US) {
+                Some(v) if arrived => self.drag.observe(mean, yaw_cs, [v[0], v[1]]),
+                _ => self.stats.drag_blocks_unmatched += 1,
             }
         }
     }

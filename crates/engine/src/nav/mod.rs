@@ -141,7 +141,7 @@ impl Default for NavConfig {
             ood: OodConfig::default(),
             network_sigma_scale: 2.0,
             network_sigma_scale_drag: 10.0,
-            drift_sigma_scale: 0.4,
+            drift_sigma_scale: 0.6,
         }
     }
 }
@@ -182,6 +182,8 @@ pub struct NavStats {
     pub drag_accepted: u64,
     /// See `drag_accepted`.
     pub drag_rejected: u64,
+    /// Drag blocks not fitted while tracking: no EKF velocity bracketed the block's time.
+    pub drag_blocks_unmatched: u64,
     /// Zero-velocity updates while dead reckoning on the ground (landed or disarmed).
     pub ground_updates: u64,
     /// Windows outside the model's training inputs ([`crate::ood`]), in all.
@@ -214,6 +216,15 @@ pub struct Navigator {
     att_clock: ClockMap,
     /// EKF positions (engine time).
     ekf_track: Track,
+    /// EKF velocities (autopilot boot µs, NED), for the drag fit's blocks.
+    ekf_vel_track: Track,
+    /// The latest IMU sample's autopilot time, µs.
+    last_imu_sensor_us: Option<u64>,
+    /// The EKF's reports are stamped on the IMU's clock (both the autopilot's boot time).
+    lpn_on_imu_clock: bool,
+    /// Drag blocks waiting for the EKF velocity of their time: (autopilot µs, mean body force,
+    /// yaw (cos, sin) sum).
+    drag_pending: VecDeque<(u64, [f64; 3], [f64; 2])>,
     /// Our estimates: EKF history up to the anchor, window ends after it.
     est_track: Track,
     last_lpn: Option<(u64, LocalPosition)>,
@@ -334,6 +345,10 @@ impl Navigator {
             lpn_clock: ClockMap::default(),
             att_clock: ClockMap::default(),
             ekf_track: Track::new(2000),
+            ekf_vel_track: Track::new(256),
+            drag_pending: VecDeque::with_capacity(16),
+            last_imu_sensor_us: None,
+            lpn_on_imu_clock: false,
             est_track: Track::new(2000),
             last_lpn: None,
             armed: None,
@@ -468,6 +483,8 @@ impl Navigator {
             w.reset();
         }
         self.ekf_track.clear();
+        self.ekf_vel_track.clear();
+        self.drag_pending.clear();
         self.attitudes.clear();
         self.drag_block = None;
         // the new EKF may have another origin
@@ -538,6 +555,22 @@ impl Navigator {
             }
         }
         self.ekf_track.push(te, p.pos_ned_m);
+        // the same clock when the report's time is within a second of the latest IMU sample's
+        self.lpn_on_imu_clock = self
+            .last_imu_sensor_us
+            .is_some_and(|s| s.abs_diff(p.boot_t_us) < 1_000_000);
+        if p.vel_ned_mps.iter().all(|v| v.is_finite())
+            && !self.ekf_vel_track.push(p.boot_t_us, p.vel_ned_mps)
+        {
+            // the autopilot's clock went back (a reboot): start over
+            self.ekf_vel_track.clear();
+            self.ekf_vel_track.push(p.boot_t_us, p.vel_ned_mps);
+        }
+        if self.mode == NavMode::Tracking {
+            self.fit_pending_drag_blocks();
+        } else {
+            self.drag_pending.clear();
+        }
         if self.mode == NavMode::Tracking {
             self.filter.ekf_update(
                 te,
