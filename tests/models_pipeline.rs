@@ -401,3 +401,103 @@ fn context_model_trains_exports_and_runs_only_in_eval() {
     .unwrap_err();
     assert!(e.to_string().contains("MH"), "{e}");
 }
+
+/// Issue 17's stacked-channel fusion: MH with the windows of several IMUs of one run as input
+/// channels (here the fixture run's two DOTs; the real models stack four). It trains, exports
+/// with `3·S` channels per head (recorded as `stack` in the sidecar, 6·S normalisation
+/// values), matches burn in tract (the parity covers the IMU-major → head-major reordering),
+/// passes `model check`, re-evaluation on the stacked run reproduces the recorded metric, the
+/// second IMU's channels matter, a run with too few IMUs is refused by `eval`, and the daemon
+/// engine refuses the model at load.
+#[test]
+fn stacked_model_trains_exports_and_runs_only_in_eval() {
+    use quadposnet::dataset::window::make_stacked_windows;
+    use quadposnet::eval::evaluate_members;
+    use quadposnet::train::{train_on_sessions, Sessions};
+    let root = fixtures().join("mimu_qdr_outdoor");
+    let run =
+        vec![ansfl::load_stacked(&root, "Horizontal/path_4", &[ImuIndex(1), ImuIndex(2)]).unwrap()];
+    let stack = vec!["IMU_1".to_string(), "IMU_2".to_string()];
+    let s = Sessions::new(&run, stack.clone());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fx-stack.onnx");
+    let r = train_on_sessions(
+        Arch::Mh,
+        OutputKind::DpHeading,
+        &base(120, 60, 120.0),
+        &hyper(),
+        &s,
+        &s,
+        &s,
+        &out,
+    )
+    .unwrap();
+    let m = r.meta.metrics.clone().unwrap();
+    assert!(m.parity_max_abs_diff < 1e-4, "{}", m.parity_max_abs_diff);
+    assert_eq!(r.meta.stack, stack);
+    assert_eq!((r.meta.imus(), r.meta.canonical_channels()), (2, 12));
+    assert_eq!(r.meta.norm_mean.len(), 12);
+    // each IMU's own statistics: the two DOTs differ
+    assert_ne!(r.meta.norm_mean[..6], r.meta.norm_mean[6..]);
+    assert_eq!(r.meta.inputs.len(), 2);
+    assert!(r.meta.inputs.iter().all(|i| i.shape == [1, 6, 120]));
+    assert_eq!(r.meta.inputs[0].channels[0], "acc_x_mps2");
+    let text = std::fs::read_to_string(out.with_extension("toml")).unwrap();
+    assert!(text.contains("stack = [\"IMU_1\", \"IMU_2\"]"), "{text}");
+    let rep = model_check(&out).unwrap();
+    assert!(
+        rep.lines.iter().any(|l| l.contains("stack: 2 IMUs")),
+        "{:?}",
+        rep.lines
+    );
+    let mut reg = TractRegressor::load(&out).unwrap();
+    let refs: Vec<&Trajectory> = run[0].iter().collect();
+    let res = evaluate_members(std::slice::from_mut(&mut reg), &refs).unwrap();
+    assert!((res.rmse_m - m.test_rmse_m).abs() < 1e-9);
+    let windows = quadposnet::dataset::make_windows(&[&run[0][0]], 120, 120).count();
+    assert_eq!(res.pred_ned_m.len(), windows + 1);
+    // the second IMU's channels matter: perturb them, the output changes; one IMU's window
+    // alone is the wrong length
+    let w = make_stacked_windows(&refs, 120, 120);
+    let x = w.input(3).to_vec();
+    let mut y = x.clone();
+    for v in &mut y[6 * 120..] {
+        *v += 0.5;
+    }
+    assert_ne!(reg.run_raw(&x).unwrap(), reg.run_raw(&y).unwrap());
+    assert!(reg.run_raw(&x[..6 * 120]).is_err());
+    // a run recorded by one IMU cannot feed it
+    let e = evaluate_members(std::slice::from_mut(&mut reg), &refs[..1])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("stacks 2 IMUs") && e.contains("Horizontal/path_4"),
+        "{e}"
+    );
+    // the engine feeds one IMU: refused at load and by predict
+    let e = TractRegressor::load(&out)
+        .unwrap()
+        .for_engine()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("stacked-channel model"), "{e}");
+    assert!(e.contains("fx-stack.toml"), "{e}");
+    let iw = ImuWindow {
+        acc_frd_mps2: run[0][0].acc_frd_mps2[..120].to_vec(),
+        gyro_frd_rps: run[0][0].gyro_frd_rps[..120].to_vec(),
+    };
+    assert!(reg.predict(&iw).is_err());
+    // stacking is for MH only
+    let e = train_on_sessions(
+        Arch::Sh,
+        OutputKind::DpHeading,
+        &base(120, 60, 120.0),
+        &hyper(),
+        &s,
+        &s,
+        &s,
+        &dir.path().join("sh-stack.onnx"),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("MH"), "{e}");
+}

@@ -137,6 +137,54 @@ pub fn load(root: &Path, name: &str, imu: ImuIndex) -> Result<Trajectory, Datase
     Ok(traj)
 }
 
+/// The DOTs a stacked model reads (issue 17, `train --imu stack`): all four, in this order.
+pub const STACK_IMUS: [ImuIndex; 4] = [ImuIndex(1), ImuIndex(2), ImuIndex(3), ImuIndex(4)];
+
+/// Loads one run with several DOTs at once, for stacked-channel fusion (issue 17): one
+/// trajectory per DOT of `imus`, in that order, all cut to the samples every DOT has (the
+/// DOTs are aligned by row like the GT, so row `i` of each is the same instant; they have
+/// equal row counts on every D3 run). The first is the reference for GT and heading. A run
+/// without one of the DOTs is refused with an error naming the run and the missing file.
+pub fn load_stacked(
+    root: &Path,
+    name: &str,
+    imus: &[ImuIndex],
+) -> Result<Vec<Trajectory>, DatasetError> {
+    let dir = root.join(name);
+    if imus.is_empty() {
+        return Err(DatasetError::BadFile {
+            path: dir,
+            msg: "stacking needs at least one IMU".into(),
+        });
+    }
+    for imu in imus {
+        let f = dir.join(format!("{}.csv", imu.file_stem()));
+        if !f.is_file() {
+            let want: Vec<String> = imus.iter().map(|i| i.file_stem()).collect();
+            return Err(DatasetError::BadFile {
+                path: f,
+                msg: format!(
+                    "run {name} has no {}: a stacked model needs every one of {} on every run",
+                    imu.file_stem(),
+                    want.join(", ")
+                ),
+            });
+        }
+    }
+    let mut v = imus
+        .iter()
+        .map(|&imu| load(root, name, imu))
+        .collect::<Result<Vec<_>, _>>()?;
+    let n = v.iter().map(Trajectory::len).min().unwrap_or(0);
+    for t in &mut v {
+        t.acc_frd_mps2.truncate(n);
+        t.gyro_frd_rps.truncate(n);
+        t.pos_ned_m.truncate(n);
+        t.yaw_imu_rad.truncate(n);
+    }
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,6 +195,43 @@ mod tests {
         assert_eq!(a, [0.1, -0.2, -9.81]);
         assert!((w[1] + std::f32::consts::PI).abs() < 1e-6);
         assert!((w[2] - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+    }
+
+    fn fixtures() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/models/mimu_qdr_outdoor")
+    }
+
+    #[test]
+    fn stacked_run_is_row_aligned_with_the_first_dot_as_reference() {
+        let root = fixtures();
+        let v = load_stacked(&root, "Horizontal/path_4", &[ImuIndex(1), ImuIndex(2)]).unwrap();
+        assert_eq!(v.len(), 2);
+        let one = load(&root, "Horizontal/path_4", ImuIndex(1)).unwrap();
+        let two = load(&root, "Horizontal/path_4", ImuIndex(2)).unwrap();
+        let n = one.len().min(two.len());
+        assert!(n > 100);
+        assert!(v.iter().all(|t| t.len() == n && t.pos_ned_m.len() == n));
+        // same rows as the DOTs loaded alone, in the order asked for
+        assert_eq!(v[0].acc_frd_mps2[..], one.acc_frd_mps2[..n]);
+        assert_eq!(v[1].gyro_frd_rps[..], two.gyro_frd_rps[..n]);
+        assert_ne!(v[0].acc_frd_mps2, v[1].acc_frd_mps2);
+        // GT is the run's, so it is the same on every DOT's row
+        assert_eq!(v[0].pos_ned_m, v[1].pos_ned_m);
+        let rev = load_stacked(&root, "Horizontal/path_4", &[ImuIndex(2), ImuIndex(1)]).unwrap();
+        assert_eq!(rev[0].acc_frd_mps2, v[1].acc_frd_mps2);
+    }
+
+    #[test]
+    fn stacking_a_run_without_one_of_the_dots_is_refused_naming_the_run() {
+        let e = load_stacked(&fixtures(), "Horizontal/path_4", &STACK_IMUS)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("run Horizontal/path_4 has no IMU_3"), "{e}");
+        assert!(e.contains("IMU_3.csv"), "{e}");
+        let e = load_stacked(&fixtures(), "Vertical/path_21", &[ImuIndex(1), ImuIndex(2)])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("run Vertical/path_21 has no IMU_2"), "{e}");
     }
 
     #[test]

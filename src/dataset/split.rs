@@ -173,6 +173,28 @@ pub fn load_trajectories(
         .collect()
 }
 
+/// [`load_trajectories`] for stacked-channel models (issue 17): each run with all of `imus`
+/// at once ([`ansfl::load_stacked`]), one `Vec` (one trajectory per IMU) per run. ANSFL only.
+pub fn load_stacked_sessions(
+    data_root: &Path,
+    id: DatasetId,
+    split: &Split,
+    names: &[String],
+    imus: &[ansfl::ImuIndex],
+) -> Result<Vec<Vec<Trajectory>>, DatasetError> {
+    if !matches!(id, DatasetId::D2 | DatasetId::D3) {
+        return Err(DatasetError::Split(format!(
+            "{}: stacking IMUs is for the ANSFL sets (d2, d3), which record several DOTs",
+            id.as_str()
+        )));
+    }
+    let root = data_root.join(&split.root);
+    names
+        .iter()
+        .map(|n| ansfl::load_stacked(&root, n, imus))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,7 +22,11 @@ pub const CHANNELS: [&str; 6] = [
 pub struct Windows {
     /// Samples per window.
     pub len: usize,
-    /// `count × 6 × len` values: for each window, channel `c` sample `k` at `(w·6 + c)·len + k`.
+    /// IMUs stacked per window (issue 17, [`make_stacked_windows`]); 0 or 1: one IMU.
+    pub imus: usize,
+    /// `count × 6·imus × len` values: for each window, channel `c` sample `k` at
+    /// `(w·6·imus + c)·len + k`; with several IMUs, IMU `j`'s six canonical channels are
+    /// channels `6j..6j + 6` (each IMU's canonical window, one after the other).
     pub x: Vec<f32>,
     /// Change of GT position over each window, m, NED.
     pub dp_ned_m: Vec<[f32; 3]>,
@@ -39,15 +43,20 @@ impl Windows {
     pub fn count(&self) -> usize {
         self.dp_ned_m.len()
     }
-    /// The `6 × len` input of window `w`.
+    /// Channels per window: 6 per stacked IMU.
+    pub fn channels(&self) -> usize {
+        6 * self.imus.max(1)
+    }
+    /// The `6·imus × len` input of window `w`.
     pub fn input(&self, w: usize) -> &[f32] {
-        let m = 6 * self.len;
+        let m = self.channels() * self.len;
         &self.x[w * m..(w + 1) * m]
     }
     /// Appends all windows of `other` (same length), renumbering trajectories after ours.
     pub fn extend(&mut self, other: Windows) {
         if self.count() == 0 {
             self.len = other.len;
+            self.imus = other.imus;
         }
         let base = self.traj.iter().max().map_or(0, |m| m + 1);
         self.x.extend(other.x);
@@ -91,6 +100,41 @@ pub fn make_windows(trajs: &[&Trajectory], len: usize, stride: usize) -> Windows
             out.traj.push(ti);
             out.start.push(s);
             s += stride;
+        }
+    }
+    out
+}
+
+/// Windows of one flight recorded by several IMUs at once (issue 17, stacked-channel fusion):
+/// `imus` are the same run's trajectories, one per IMU, on the same sample grid (row `i` of
+/// each is the same instant; the ANSFL loader aligns them by row, see
+/// [`crate::dataset::ansfl::load_stacked`]); the first is the reference for the labels and
+/// headings. Each window's input is the IMUs' canonical windows one after the other
+/// (`6·imus` channels, IMU `j` at channels `6j..6j + 6`), cut where all of them have
+/// samples. `imus` empty gives no windows.
+pub fn make_stacked_windows(imus: &[&Trajectory], len: usize, stride: usize) -> Windows {
+    let Some(first) = imus.first() else {
+        return Windows {
+            len,
+            ..Default::default()
+        };
+    };
+    let per: Vec<Windows> = imus
+        .iter()
+        .map(|t| make_windows(&[t], len, stride))
+        .collect();
+    // the same start samples in every IMU (same grid, same stride): keep the common ones
+    let count = per.iter().map(Windows::count).min().unwrap_or(0);
+    let mut out = make_windows(&[first], len, stride);
+    out.imus = imus.len();
+    out.dp_ned_m.truncate(count);
+    out.yaw0_rad.truncate(count);
+    out.traj.truncate(count);
+    out.start.truncate(count);
+    out.x = Vec::with_capacity(count * 6 * imus.len() * len);
+    for i in 0..count {
+        for w in &per {
+            out.x.extend_from_slice(w.input(i));
         }
     }
     out
@@ -164,6 +208,42 @@ mod tests {
             yaw_imu_rad: vec![0.3; n],
             att0_rpy_rad: [0.0; 3],
         }
+    }
+
+    #[test]
+    fn stacked_windows_put_each_imus_channels_after_the_previous_imus() {
+        let a = line_traj(25);
+        // a second IMU of the same flight, told apart by its values, one sample shorter
+        let mut b = line_traj(24);
+        for (i, (acc, gyro)) in b
+            .acc_frd_mps2
+            .iter_mut()
+            .zip(&mut b.gyro_frd_rps)
+            .enumerate()
+        {
+            *acc = [100.0 + i as f32, 200.0, 300.0];
+            *gyro = [400.0, 500.0, 600.0 + i as f32];
+        }
+        let w = make_stacked_windows(&[&a, &b], 10, 5);
+        // both still give starts 0, 5, 10 (10 + 10 < 24)
+        assert_eq!((w.imus, w.channels(), w.count()), (2, 12, 3));
+        let single = make_windows(&[&a], 10, 5);
+        assert_eq!(
+            (&w.start, &w.dp_ned_m, &w.yaw0_rad),
+            (&single.start, &single.dp_ned_m, &single.yaw0_rad)
+        );
+        let x = w.input(1);
+        assert_eq!(x.len(), 12 * 10);
+        // IMU 1 first: its six channels exactly as the single-IMU window
+        assert_eq!(&x[..60], single.input(1));
+        // then IMU 2, same samples 5..15: acc x, y, z, gyro x, y, z
+        assert_eq!((x[60], x[69]), (105.0, 114.0));
+        assert_eq!((x[70], x[80], x[90], x[100]), (200.0, 300.0, 400.0, 500.0));
+        assert_eq!((x[110], x[119]), (605.0, 614.0));
+        // the shorter IMU limits the cut
+        let short = line_traj(19);
+        assert_eq!(make_stacked_windows(&[&a, &short], 10, 5).count(), 2);
+        assert_eq!(make_stacked_windows(&[], 10, 5).count(), 0);
     }
 
     #[test]

@@ -69,6 +69,9 @@ pub struct Method {
     pub nll: bool,
     /// Trained on every IMU of the sessions, pooled (`-allimu` models, `train --imu all`).
     pub all_imus_trained: bool,
+    /// The session's four DOTs stacked as input channels (`-stack` models, `train --imu
+    /// stack`, issue 17): evaluated on the runs loaded with all of them.
+    pub stacked: bool,
     /// Trained with the cosine learning-rate decay (`-cos` models, `train --lr-schedule
     /// cosine`).
     pub cosine_lr: bool,
@@ -99,6 +102,7 @@ impl Method {
             heading: false,
             nll: false,
             all_imus_trained: false,
+            stacked: false,
             cosine_lr: false,
             augmented: false,
             rot_augmented: false,
@@ -146,6 +150,14 @@ impl Method {
             Some(a) => (a, true),
             None => (s, false),
         };
+        let (s, stacked) = match s.strip_suffix("-stack") {
+            Some(a) => (a, true),
+            None => (s, false),
+        };
+        if stacked && fuse_imus {
+            // a stacked model already sees every IMU at once
+            return None;
+        }
         let (s, all_imus_trained) = match s.strip_suffix("-allimu") {
             Some(a) => (a, true),
             None => (s, false),
@@ -166,6 +178,7 @@ impl Method {
         };
         m.nll = nll;
         m.all_imus_trained = all_imus_trained;
+        m.stacked = stacked;
         m.cosine_lr = cosine_lr;
         m.augmented = augmented;
         m.rot_augmented = rot_augmented;
@@ -183,6 +196,7 @@ impl Method {
             (self.heading, "-heading"),
             (self.nll, "-nll"),
             (self.all_imus_trained, "-allimu"),
+            (self.stacked, "-stack"),
             (self.cosine_lr, "-cos"),
             (self.augmented, "-aug"),
             (self.rot_augmented, "-augrot"),
@@ -201,13 +215,15 @@ impl Method {
             || self.augmented
             || self.rot_augmented
             || self.context
-            || self.all_imus_trained)
+            || self.all_imus_trained
+            || self.stacked)
             .then_some(Method {
                 cosine_lr: false,
                 augmented: false,
                 rot_augmented: false,
                 context: false,
                 all_imus_trained: false,
+                stacked: false,
                 only_dataset: None,
                 ..self
             })
@@ -223,6 +239,9 @@ impl Method {
         }
         if self.all_imus_trained {
             parts.push("trained on all IMUs");
+        }
+        if self.stacked {
+            parts.push("4 IMUs stacked");
         }
         if self.cosine_lr {
             parts.push("cosine lr");
@@ -342,6 +361,26 @@ pub fn evaluate_members(
         ));
     };
     let ws: Vec<_> = imus.iter().map(|t| make_windows(&[t], len, len)).collect();
+    // stacked-channel models (sidecar `stack`): one stacked cut of the first S IMUs, per S
+    let mut stack_ws: Vec<(usize, Vec<crate::dataset::Windows>)> = Vec::new();
+    for reg in regs.iter() {
+        let s = reg.meta().imus();
+        if s > 1 && !stack_ws.iter().any(|(k, _)| *k == s) {
+            if imus.len() < s {
+                return Err(EvalError::Predict(
+                    t.name.clone(),
+                    RegressorError::Backend(format!(
+                        "{}: the model stacks {s} IMUs ({}), the run has {}",
+                        reg.path().display(),
+                        reg.meta().stack.join(", "),
+                        imus.len()
+                    )),
+                ));
+            }
+            let w = crate::dataset::window::make_stacked_windows(&imus[..s], len, len);
+            stack_ws.push((s, vec![w]));
+        }
+    }
     // the windows with their context, per context length the models ask for
     let mut ctx_ws: Vec<(usize, Vec<crate::dataset::Windows>)> = Vec::new();
     for reg in regs.iter() {
@@ -365,10 +404,18 @@ pub fn evaluate_members(
         for reg in regs.iter_mut() {
             let kind = reg.meta().output;
             let ctx = reg.meta().context;
-            let wsr = ctx_ws
-                .iter()
-                .find(|(k, _)| *k == ctx)
-                .map_or(&ws, |(_, v)| v);
+            let stacked = reg.meta().imus();
+            let wsr = if stacked > 1 {
+                stack_ws
+                    .iter()
+                    .find(|(k, _)| *k == stacked)
+                    .map_or(&ws, |(_, v)| v)
+            } else {
+                ctx_ws
+                    .iter()
+                    .find(|(k, _)| *k == ctx)
+                    .map_or(&ws, |(_, v)| v)
+            };
             for w in wsr {
                 if i >= w.count() {
                     continue;
@@ -570,6 +617,22 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
         } else {
             Vec::new()
         };
+        // the runs with every DOT, for stacked-channel models of this dataset
+        let stacked_runs = if args
+            .archs
+            .iter()
+            .any(|m| m.stacked && m.only_dataset.is_none_or(|d| d == ds))
+        {
+            crate::dataset::split::load_stacked_sessions(
+                &args.data_root,
+                ds,
+                split,
+                &names,
+                &crate::dataset::ansfl::STACK_IMUS,
+            )?
+        } else {
+            Vec::new()
+        };
         let mut tracks: Vec<(String, Vec<TrajResult>)> = Vec::new();
         for &arch in &args.archs {
             if arch.only_dataset.is_some_and(|d| d != ds) {
@@ -591,7 +654,12 @@ pub fn eval(args: &EvalArgs) -> Result<EvalReport, EvalError> {
                     .iter()
                     .map(|&s| TractRegressor::load(&model_path(&args.models_dir, ds, arch, s)))
                     .collect::<Result<Vec<_>, _>>()?;
-                let res = if arch.fuse_imus {
+                let res = if arch.stacked {
+                    stacked_runs
+                        .iter()
+                        .map(|v| evaluate_members(&mut regs, &v.iter().collect::<Vec<_>>()))
+                        .collect::<Result<Vec<_>, _>>()?
+                } else if arch.fuse_imus {
                     all_imus
                         .iter()
                         .map(|v| evaluate_members(&mut regs, &v.iter().collect::<Vec<_>>()))
@@ -1031,6 +1099,24 @@ mod tests {
             t.contains("| D3 | MH-QuadPosNet (heading frame, cosine lr) | MH-QuadPosNet (heading frame) | -2.00 |"),
             "{t}"
         );
+    }
+
+    #[test]
+    fn stacked_methods_parse_pair_with_the_imu_1_recipe_and_refuse_imus() {
+        let s = Method::parse("d3:mh-heading-stack+ens").unwrap();
+        assert!(s.stacked && s.heading && s.ensemble && !s.all_imus_trained);
+        assert_eq!(s.stem(), "mh-heading-stack");
+        assert_eq!(
+            s.label(),
+            "MH-QuadPosNet (heading frame, 4 IMUs stacked, seed ensemble)"
+        );
+        assert_eq!(
+            s.plain_recipe(),
+            Some(Method::parse("mh-heading+ens").unwrap())
+        );
+        // a stacked model sees every IMU already: no mean over IMUs of it
+        assert!(Method::parse("mh-heading-stack+imus").is_none());
+        assert!(!Method::parse("mh-heading").unwrap().stacked);
     }
 
     #[test]

@@ -121,6 +121,15 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
             super::tract::CONTEXT_NOT_IN_ENGINE
         ));
     }
+    if meta.imus() > 1 {
+        lines.push(format!(
+            "stack: {} IMUs per window ({}; {} canonical channels); {}",
+            meta.imus(),
+            meta.stack.join(", "),
+            meta.canonical_channels(),
+            super::tract::STACK_NOT_IN_ENGINE
+        ));
+    }
     // a context model's probe windows span its whole input
     let n = meta.input_len();
     let hover = ImuWindow {
@@ -149,12 +158,13 @@ pub fn model_check(onnx: &Path) -> Result<CheckReport, ModelError> {
     let mut warnings = Vec::new();
     let mut hover_speed_mps = 0.0;
     for (label, w) in [("hover", &hover), ("moving", &moving)] {
-        let x = super::tract::window_to_channels(w);
+        // a stacked model gets the same window from each of its IMUs
+        let x = super::tract::window_to_channels(w).repeat(meta.imus());
         let (raw, log_var) = reg.run_raw_both(&x).map_err(|e| ModelError::Tract {
             path: onnx.to_path_buf(),
             msg: format!("{label} window: {e}"),
         })?;
-        let p = if meta.context > 1 {
+        let p = if meta.context > 1 || meta.imus() > 1 {
             let mut p = TractRegressor::to_prediction(meta.output, &raw);
             p.sigma_m = log_var
                 .as_ref()

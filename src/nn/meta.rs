@@ -28,6 +28,8 @@ pub const MAX_NORM: f32 = 1000.0;
 pub const MIN_NORM_STD: f32 = 1e-6;
 /// Most successive windows a context model may take (`context`, issue 17).
 pub const MAX_CONTEXT: usize = 64;
+/// Most IMUs a stacked model may take (`stack`, issue 17).
+pub const MAX_STACK: usize = 16;
 
 fn one() -> usize {
     1
@@ -168,6 +170,14 @@ pub struct ModelMeta {
     /// trajectory's start are the normalisation mean (0 after normalising).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub context: usize,
+    /// Optional (issue 17, stacked-channel models): the IMUs whose windows are stacked as
+    /// input channels, in stacking order (e.g. `["IMU_1", "IMU_2", "IMU_3", "IMU_4"]`; 2..=
+    /// [`MAX_STACK`]). Empty (the default, then not written): one IMU. With `S` IMUs the
+    /// canonical window is the IMUs' canonical windows one after the other (`6·S × len`),
+    /// `norm_mean`/`norm_std` hold `6·S` values in that order, and each input tensor holds
+    /// its `channels` for every IMU, IMU-major (`[1, S·len(channels), len]`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stack: Vec<String>,
     /// Training stride, samples.
     pub stride: usize,
     /// Sample rate, Hz.
@@ -265,6 +275,16 @@ impl ModelMeta {
         self.context.saturating_mul(self.window)
     }
 
+    /// IMUs per window: the `stack` length, 1 without it.
+    pub fn imus(&self) -> usize {
+        self.stack.len().max(1)
+    }
+
+    /// Channels of the canonical window: 6 per IMU.
+    pub fn canonical_channels(&self) -> usize {
+        6 * self.imus()
+    }
+
     /// The window the engine must deliver.
     pub fn window_spec(&self) -> WindowSpec {
         WindowSpec {
@@ -298,7 +318,7 @@ impl ModelMeta {
     /// `context · window` for a context model).
     pub fn probe_window(&self) -> Vec<f32> {
         let n = self.input_len();
-        let mut x = vec![0f32; 6 * n];
+        let mut x = vec![0f32; self.canonical_channels() * n];
         for (c, chan) in x.chunks_exact_mut(n).enumerate() {
             for (k, v) in chan.iter_mut().enumerate() {
                 *v = self.norm_mean[c] + self.norm_std[c] * (0.37 * k as f32 + c as f32).sin();
@@ -350,8 +370,22 @@ impl ModelMeta {
                 self.channels, canon
             ));
         }
-        if self.norm_mean.len() != 6 || self.norm_std.len() != 6 {
-            return Err("norm_mean and norm_std need 6 values".into());
+        if self.stack.len() == 1 || self.stack.len() > MAX_STACK {
+            return Err(format!(
+                "stack: {} IMUs, expected 2..={MAX_STACK} (or no stack for one IMU)",
+                self.stack.len()
+            ));
+        }
+        let nc = self.canonical_channels();
+        if self.norm_mean.len() != nc || self.norm_std.len() != nc {
+            return Err(if self.stack.is_empty() {
+                "norm_mean and norm_std need 6 values".into()
+            } else {
+                format!(
+                    "norm_mean and norm_std need {nc} values (6 per stacked IMU, {} IMUs)",
+                    self.imus()
+                )
+            });
         }
         if self
             .norm_mean
@@ -371,13 +405,13 @@ impl ModelMeta {
         }
         let idx = self.input_channel_indices()?;
         for (i, ch) in self.inputs.iter().zip(&idx) {
-            if i.shape != [1, ch.len(), self.input_len()] {
+            let c = ch.len() * self.imus();
+            if i.shape != [1, c, self.input_len()] {
                 return Err(format!(
-                    "input {}: shape {:?}, expected [1, {}, {}] from its channels, window and \
-                     context",
+                    "input {}: shape {:?}, expected [1, {c}, {}] from its channels, window, \
+                     context and stack",
                     i.name,
                     i.shape,
-                    ch.len(),
                     self.input_len()
                 ));
             }
@@ -444,6 +478,35 @@ mod tests {
         assert_eq!(back, m);
         m.context = 0;
         assert!(m.validate().unwrap_err().contains("context"));
+    }
+
+    #[test]
+    fn stack_is_optional_and_sets_the_channels_per_imu() {
+        let path = Path::new("m.toml");
+        let plain = ModelMeta::from_toml(SIDECAR, path).unwrap();
+        assert!(plain.stack.is_empty());
+        assert_eq!((plain.imus(), plain.canonical_channels()), (1, 6));
+        // written only when set, so the sidecars of one-IMU models are unchanged
+        assert!(!toml::to_string(&plain).unwrap().contains("stack"));
+        let mut m = plain.clone();
+        m.stack = (1..=4).map(|k| format!("IMU_{k}")).collect();
+        // 6 normalisation values and one IMU's input channels: refused
+        let e = m.validate().unwrap_err();
+        assert!(e.contains("24 values"), "{e}");
+        m.norm_mean = m.norm_mean.repeat(4);
+        m.norm_std = m.norm_std.repeat(4);
+        let e = m.validate().unwrap_err();
+        assert!(e.contains("stack"), "{e}");
+        for i in &mut m.inputs {
+            i.shape[1] *= 4;
+        }
+        m.validate().unwrap();
+        assert_eq!((m.imus(), m.canonical_channels()), (4, 24));
+        assert_eq!(m.probe_window().len(), 24 * m.window);
+        let back = ModelMeta::from_toml(&toml::to_string(&m).unwrap(), path).unwrap();
+        assert_eq!(back, m);
+        m.stack.truncate(1);
+        assert!(m.validate().unwrap_err().contains("stack: 1 IMUs"));
     }
 
     #[test]

@@ -40,6 +40,10 @@ pub struct TractRegressor {
 pub const CONTEXT_NOT_IN_ENGINE: &str = "a context model (sidecar context > 1) takes several \
      successive windows; the daemon engine feeds one window, so it runs only in `eval`";
 
+/// Why the engine refuses a stacked-channel model (sidecar `stack`).
+pub const STACK_NOT_IN_ENGINE: &str = "a stacked-channel model (sidecar stack) takes the \
+     windows of several IMUs at once; the daemon engine feeds one IMU, so it runs only in `eval`";
+
 /// Tract knobs for planning our models (see the module docs); scoped to the load.
 pub const PLAN_KNOBS: &[(&str, &str)] = &[("TRACT_LAZY_IM2COL_MIN_KERNEL", "2")];
 
@@ -381,16 +385,20 @@ impl TractRegressor {
         })
     }
 
-    /// Refuses a context model (sidecar `context` > 1) for the daemon engine, which feeds
-    /// one window per prediction.
+    /// Refuses a context model (sidecar `context` > 1) or a stacked-channel model (sidecar
+    /// `stack`) for the daemon engine, which feeds one window of one IMU per prediction.
     pub fn for_engine(self) -> Result<Self, ModelError> {
-        if self.meta.context > 1 {
-            return Err(ModelError::Meta {
-                path: super::meta::sidecar_path(&self.path),
-                msg: CONTEXT_NOT_IN_ENGINE.to_string(),
-            });
-        }
-        Ok(self)
+        let why = if self.meta.context > 1 {
+            CONTEXT_NOT_IN_ENGINE
+        } else if self.meta.imus() > 1 {
+            STACK_NOT_IN_ENGINE
+        } else {
+            return Ok(self);
+        };
+        Err(ModelError::Meta {
+            path: super::meta::sidecar_path(&self.path),
+            msg: why.to_string(),
+        })
     }
 
     /// The sidecar.
@@ -416,12 +424,14 @@ impl TractRegressor {
         &mut self,
         x_6xlen: &[f32],
     ) -> Result<(Vec<f32>, Option<Vec<f32>>), RegressorError> {
-        // a context model takes `context` successive windows at once
+        // a context model takes `context` successive windows at once, a stacked model the
+        // windows of `stack` IMUs one after the other
         let len = self.meta.input_len();
-        if x_6xlen.len() != 6 * len {
+        let nc = self.meta.canonical_channels();
+        if x_6xlen.len() != nc * len {
             return Err(RegressorError::WrongLength {
                 expected: len,
-                got: x_6xlen.len() / 6,
+                got: x_6xlen.len() / nc,
             });
         }
         if x_6xlen.iter().any(|v| !v.is_finite()) {
@@ -502,11 +512,13 @@ impl TractRegressor {
     }
 }
 
-/// Normalises the channels `idx` of a canonical window (6 × len, SI) into `dst`, one input
-/// tensor's data (`(x − mean) / std` per channel, in `idx` order).
+/// Normalises the channels `idx` of a canonical window (6 × len, SI; `6·S × len` for a
+/// model stacking `S` IMUs) into `dst`, one input tensor's data (`(x − mean) / std` per
+/// channel, in `idx` order; stacked: `idx` of IMU 1, then of IMU 2, …).
 fn normalize_into(meta: &ModelMeta, idx: &[usize], x_6xlen: &[f32], dst: &mut [f32]) {
     let len = meta.input_len();
-    for (&c, d) in idx.iter().zip(dst.chunks_exact_mut(len)) {
+    let rows = (0..meta.imus()).flat_map(|j| idx.iter().map(move |&c| 6 * j + c));
+    for (c, d) in rows.zip(dst.chunks_exact_mut(len)) {
         let (m, s) = (meta.norm_mean[c], meta.norm_std[c]);
         for (d, v) in d.iter_mut().zip(&x_6xlen[c * len..(c + 1) * len]) {
             *d = (v - m) / s;
@@ -519,9 +531,10 @@ fn normalize_into(meta: &ModelMeta, idx: &[usize], x_6xlen: &[f32], dst: &mut [f
 /// directly (profiles, plan tests).
 pub fn plan_inputs(meta: &ModelMeta, x_6xlen: &[f32]) -> TractResult<TVec<TValue>> {
     let len = meta.input_len();
-    if x_6xlen.len() != 6 * len {
+    let nc = meta.canonical_channels();
+    if x_6xlen.len() != nc * len {
         return Err(TractError::msg(format!(
-            "window has {} values, expected 6 × {len}",
+            "window has {} values, expected {nc} × {len}",
             x_6xlen.len(),
         )));
     }
@@ -530,7 +543,7 @@ pub fn plan_inputs(meta: &ModelMeta, x_6xlen: &[f32]) -> TractResult<TVec<TValue
         .iter()
         .zip(&idx)
         .map(|(spec, ch)| {
-            let mut v = vec![0f32; ch.len() * len];
+            let mut v = vec![0f32; ch.len() * meta.imus() * len];
             normalize_into(meta, ch, x_6xlen, &mut v);
             Ok(Tensor::from_shape(&spec.shape, &v)?.into())
         })
@@ -567,12 +580,17 @@ impl Regressor for TractRegressor {
     }
 
     fn predict(&mut self, window: &ImuWindow) -> Result<Prediction, RegressorError> {
-        if self.meta.context > 1 {
-            // the engine hands one window; a context model needs its predecessors too
+        if self.meta.context > 1 || self.meta.imus() > 1 {
+            // the engine hands one window of one IMU; a context model needs its predecessors
+            // too, a stacked model the other IMUs
             return Err(RegressorError::Backend(format!(
                 "{}: {}",
                 self.path.display(),
-                CONTEXT_NOT_IN_ENGINE
+                if self.meta.context > 1 {
+                    CONTEXT_NOT_IN_ENGINE
+                } else {
+                    STACK_NOT_IN_ENGINE
+                }
             )));
         }
         if window.len() != self.meta.window || window.gyro_frd_rps.len() != window.len() {

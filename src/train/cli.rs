@@ -42,7 +42,9 @@ pub struct TrainCli {
     #[arg(long, default_value = "models/split.toml")]
     pub split: PathBuf,
     /// IMU_1..IMU_4 (ANSFL only), or `all`: every IMU each run has, pooled (training and
-    /// validation; the test metrics in the sidecar stay on IMU_1).
+    /// validation; the test metrics in the sidecar stay on IMU_1), or `stack`: the four DOTs
+    /// of each run at once, stacked as input channels (24; MH only; a run without one of
+    /// them is refused).
     #[arg(long, default_value = "IMU_1")]
     pub imu: String,
     /// ned (paper) or heading (deployable at any heading); QuadNet ignores it.
@@ -145,12 +147,13 @@ impl TrainCli {
                 .clone()
                 .unwrap_or_else(crate::eval::default_data_root),
             split_file: self.split.clone(),
-            imu: if self.imu == "all" {
+            imu: if self.imu == "all" || self.imu == "stack" {
                 ImuIndex::default()
             } else {
                 ImuIndex::parse(&self.imu).ok_or_else(|| format!("unknown IMU {:?}", self.imu))?
             },
             all_imus: self.imu == "all",
+            stack: self.imu == "stack",
             output: OutputKind::parse(&self.frame)
                 .ok_or_else(|| format!("unknown frame {:?}", self.frame))?,
             hyper: self.hyper()?,

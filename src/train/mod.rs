@@ -6,7 +6,9 @@
 //! the best-validation weights are exported. Seeds fix weight initialisation and batch order.
 //! Beyond the paper (issue 17, off by default): a cosine learning-rate decay ([`schedule`])
 //! and a misalignment/bias augmentation of the training windows ([`augment`]), and context
-//! longer than one window (MH over `K` successive windows, [`nets::CtxMhNet`]).
+//! longer than one window (MH over `K` successive windows, [`nets::CtxMhNet`]), and
+//! stacked-channel fusion of a run's IMUs (`--imu stack`: the four DOTs' windows side by side
+//! as 24 input channels, [`nets::MhNet::stacked`]).
 
 pub mod augment;
 pub mod cli;
@@ -22,11 +24,11 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
 use burn_onnx::export::OnnxExporter;
 
-use crate::dataset::ansfl::ImuIndex;
-use crate::dataset::split::{load_trajectories, SplitFile};
-use crate::dataset::window::{ned_to_heading, with_context, CHANNELS};
+use crate::dataset::ansfl::{ImuIndex, STACK_IMUS};
+use crate::dataset::split::{load_stacked_sessions, load_trajectories, SplitFile};
+use crate::dataset::window::{make_stacked_windows, ned_to_heading, with_context, CHANNELS};
 use crate::dataset::{make_windows, DatasetError, DatasetId, Trajectory, Windows};
-use crate::eval::{evaluate_regressor, Arch};
+use crate::eval::{evaluate_members, Arch};
 use crate::nn::meta::{Metrics, ModelMeta, OutputKind, TensorSpec, TrainingInfo, FORMAT};
 use crate::nn::tract::proto_io;
 use crate::nn::{sha256_hex, ModelError, TractRegressor};
@@ -64,6 +66,11 @@ pub struct TrainArgs {
     /// `IMU_2..4`, pooled as separate trajectories) instead of `imu` alone; the sidecar's
     /// `imu` is then `IMU_1-4`. Test metrics stay on `IMU_1`.
     pub all_imus: bool,
+    /// ANSFL, MH (issue 17): stack the four DOTs of each run as input channels (24 per
+    /// window, `IMU_1..4` in order; [`ansfl::load_stacked`](crate::dataset::ansfl::load_stacked)
+    /// refuses a run without one of them) for training, validation and the test metrics; the
+    /// sidecar's `stack` names them.
+    pub stack: bool,
     /// Output of SH/MH (`DpNed` as in the paper, or `DpHeading`); QuadNet is always `DistDown`.
     pub output: OutputKind,
     pub hyper: Hyper,
@@ -168,17 +175,21 @@ pub fn train(args: &TrainArgs) -> Result<TrainReport, TrainError> {
         }
         Ok(v)
     };
-    let fit = load_pooled(&split.fit())?;
-    let val = load_pooled(&split.val)?;
-    let test = load(&split.test)?;
     let split_bytes = std::fs::read(&args.split_file).map_err(|source| DatasetError::Io {
         path: args.split_file.clone(),
         source,
     })?;
+    let stack: Vec<String> = if args.stack {
+        STACK_IMUS.iter().map(|i| i.file_stem()).collect()
+    } else {
+        Vec::new()
+    };
     let base = BaseMeta {
         dataset: args.dataset.as_str().to_string(),
         imu: if args.all_imus {
             "IMU_1-4".to_string()
+        } else if args.stack {
+            stack.join("+")
         } else {
             args.imu.file_stem()
         },
@@ -189,6 +200,34 @@ pub fn train(args: &TrainArgs) -> Result<TrainReport, TrainError> {
         split_file: args.split_file.display().to_string(),
         split_sha256: sha256_hex(&split_bytes),
     };
+    if args.stack {
+        if args.all_imus {
+            return Err(TrainError::Invalid(
+                "--imu is either all or stack, not both".into(),
+            ));
+        }
+        let sessions = |names: &[String]| {
+            load_stacked_sessions(&args.data_root, args.dataset, &split, names, &STACK_IMUS)
+        };
+        let (fit, val, test) = (
+            sessions(&split.fit())?,
+            sessions(&split.val)?,
+            sessions(&split.test)?,
+        );
+        return train_on_sessions(
+            args.arch,
+            args.output,
+            &base,
+            &args.hyper,
+            &Sessions::new(&fit, stack.clone()),
+            &Sessions::new(&val, stack.clone()),
+            &Sessions::new(&test, stack),
+            &args.out,
+        );
+    }
+    let fit = load_pooled(&split.fit())?;
+    let val = load_pooled(&split.val)?;
+    let test = load(&split.test)?;
     train_on(
         args.arch,
         args.output,
@@ -199,6 +238,66 @@ pub fn train(args: &TrainArgs) -> Result<TrainReport, TrainError> {
         &test,
         &args.out,
     )
+}
+
+/// Runs for [`train_on_sessions`]: each run as one trajectory per IMU (one for a plain model,
+/// the stacked IMUs in order for a stacked one, [`crate::dataset::ansfl::load_stacked`]).
+#[derive(Debug, Clone)]
+pub struct Sessions<'a> {
+    pub runs: Vec<Vec<&'a Trajectory>>,
+    /// The stacked IMUs' names (the sidecar's `stack`); empty for one IMU.
+    pub stack: Vec<String>,
+}
+
+impl<'a> Sessions<'a> {
+    /// Runs recorded by the IMUs `stack` (each run's trajectories in that order).
+    pub fn new(runs: &'a [Vec<Trajectory>], stack: Vec<String>) -> Self {
+        Sessions {
+            runs: runs.iter().map(|r| r.iter().collect()).collect(),
+            stack,
+        }
+    }
+    /// One IMU per run.
+    pub fn single(t: &'a [Trajectory]) -> Self {
+        Sessions {
+            runs: t.iter().map(|t| vec![t]).collect(),
+            stack: Vec::new(),
+        }
+    }
+    fn imus(&self) -> usize {
+        self.stack.len().max(1)
+    }
+    /// Each run's reference (first) trajectory.
+    fn firsts(&self) -> Vec<&'a Trajectory> {
+        self.runs
+            .iter()
+            .filter_map(|r| r.first().copied())
+            .collect()
+    }
+    /// Windows of every run (stacked when there are several IMUs).
+    fn windows(&self, len: usize, stride: usize) -> Result<Windows, TrainError> {
+        if self.imus() == 1 {
+            return Ok(make_windows(&self.firsts(), len, stride));
+        }
+        let mut w = Windows {
+            len,
+            imus: self.imus(),
+            ..Default::default()
+        };
+        for r in &self.runs {
+            if r.len() != self.imus() {
+                return Err(TrainError::Invalid(format!(
+                    "run {} has {} IMUs, the stack {} ({})",
+                    r.first().map_or("?", |t| t.name.as_str()),
+                    r.len(),
+                    self.imus(),
+                    self.stack.join(", ")
+                )));
+            }
+            w.extend(make_stacked_windows(r, len, stride));
+        }
+        Ok(w)
+    }
 }
 
 /// Provenance fields of the sidecar that come from the data, not from training.
@@ -231,15 +330,17 @@ pub fn targets(w: &Windows, kind: OutputKind) -> Vec<f32> {
     y
 }
 
-/// Per-channel mean and standard deviation over all samples of all windows.
-pub fn channel_stats(w: &Windows) -> ([f32; 6], [f32; 6]) {
-    let mut mean = [0f32; 6];
-    let mut std = [1f32; 6];
+/// Per-channel mean and standard deviation over all samples of all windows (6 values per
+/// stacked IMU, in the windows' channel order).
+pub fn channel_stats(w: &Windows) -> (Vec<f32>, Vec<f32>) {
+    let nc = w.channels();
+    let mut mean = vec![0f32; nc];
+    let mut std = vec![1f32; nc];
     let n = w.len;
-    for c in 0..6 {
+    for c in 0..nc {
         let (mut s, mut s2, mut k) = (0f64, 0f64, 0f64);
         for i in 0..w.count() {
-            for v in &w.x[(i * 6 + c) * n..(i * 6 + c + 1) * n] {
+            for v in &w.x[(i * nc + c) * n..(i * nc + c + 1) * n] {
                 s += *v as f64;
                 s2 += (*v as f64) * (*v as f64);
                 k += 1.0;
@@ -254,15 +355,36 @@ pub fn channel_stats(w: &Windows) -> ([f32; 6], [f32; 6]) {
     (mean, std)
 }
 
-fn normalise(w: &Windows, mean: &[f32; 6], std: &[f32; 6]) -> Vec<f32> {
+fn normalise(w: &Windows, mean: &[f32], std: &[f32]) -> Vec<f32> {
     let n = w.len;
+    let nc = w.channels();
     w.x.iter()
         .enumerate()
         .map(|(i, v)| {
-            let c = (i / n) % 6;
+            let c = (i / n) % nc;
             (v - mean[c]) / std[c]
         })
         .collect()
+}
+
+/// Stacked windows (`6·imus` channels per window, IMU-major: IMU `j`'s six canonical channels
+/// at `6j..6j + 6`) reordered for the MH network: the accelerometer channels of every IMU
+/// (IMU 1 x, y, z, IMU 2 x, y, z, …), then the gyroscope channels likewise — exactly the
+/// rows of the `acc` and `gyro` ONNX inputs the tract side builds from the canonical window.
+pub fn mh_layout(x: &[f32], imus: usize, len: usize) -> Vec<f32> {
+    let m = 6 * imus * len;
+    let mut out = Vec::with_capacity(x.len());
+    for w in x.chunks_exact(m) {
+        for group in [0..3, 3..6] {
+            for j in 0..imus {
+                for c in group.clone() {
+                    let r = 6 * j + c;
+                    out.extend_from_slice(&w[r * len..(r + 1) * len]);
+                }
+            }
+        }
+    }
+    out
 }
 
 /// SplitMix64: a tiny deterministic generator for batch order.
@@ -290,6 +412,8 @@ struct Data {
     y: Vec<f32>,
     count: usize,
     len: usize,
+    /// Channels per window (6; 6 per IMU when stacked, in [`mh_layout`] order).
+    channels: usize,
     dim: usize,
     /// The normalisation `x` went through (the augmentation works on physical units).
     mean: [f32; 6],
@@ -308,7 +432,7 @@ impl Data {
         device: &Device,
         aug: Option<(&Augment, &mut augment::Normal)>,
     ) -> (Tensor<3>, Tensor<2>) {
-        let m = 6 * self.len;
+        let m = self.channels * self.len;
         let mut xb = Vec::with_capacity(idx.len() * m);
         let mut yb = Vec::with_capacity(idx.len() * self.dim);
         let mut aug = aug;
@@ -321,7 +445,10 @@ impl Data {
             yb.extend_from_slice(&self.y[i * self.dim..(i + 1) * self.dim]);
         }
         (
-            Tensor::from_data(TensorData::new(xb, [idx.len(), 6, self.len]), device),
+            Tensor::from_data(
+                TensorData::new(xb, [idx.len(), self.channels, self.len]),
+                device,
+            ),
             Tensor::from_data(TensorData::new(yb, [idx.len(), self.dim]), device),
         )
     }
@@ -521,6 +648,31 @@ pub fn train_on(
     test_t: &[Trajectory],
     out: &Path,
 ) -> Result<TrainReport, TrainError> {
+    train_on_sessions(
+        arch,
+        output,
+        base,
+        hyper,
+        &Sessions::single(fit_t),
+        &Sessions::single(val_t),
+        &Sessions::single(test_t),
+        out,
+    )
+}
+
+/// [`train_on`] for runs given as [`Sessions`]: with several IMUs per run their windows are
+/// stacked as input channels (MH only; the sidecar's `stack` names them).
+#[allow(clippy::too_many_arguments)]
+pub fn train_on_sessions(
+    arch: Arch,
+    output: OutputKind,
+    base: &BaseMeta,
+    hyper: &Hyper,
+    fit_s: &Sessions,
+    val_s: &Sessions,
+    test_s: &Sessions,
+    out: &Path,
+) -> Result<TrainReport, TrainError> {
     let output = if arch == Arch::QuadNet {
         OutputKind::DistDown
     } else if output == OutputKind::DistDown {
@@ -530,12 +682,26 @@ pub fn train_on(
     } else {
         output
     };
-    fn refs(t: &[Trajectory]) -> Vec<&Trajectory> {
-        t.iter().collect()
+    let imus = fit_s.imus();
+    if val_s.stack != fit_s.stack || test_s.stack != fit_s.stack {
+        return Err(TrainError::Invalid(
+            "training, validation and test runs must stack the same IMUs".into(),
+        ));
     }
+    if imus > 1 && arch != Arch::Mh {
+        return Err(TrainError::Invalid(
+            "stacked IMUs (--imu stack) are for the MH network only".into(),
+        ));
+    }
+    if imus > 1 && (hyper.context > 1 || hyper.augment.is_on()) {
+        return Err(TrainError::Invalid(
+            "stacked IMUs (--imu stack) go with neither --context nor --augment-*".into(),
+        ));
+    }
+    let (fit_t, val_t) = (fit_s.firsts(), val_s.firsts());
     let fit_stride = hyper.fit_stride.unwrap_or(base.stride).max(1);
-    let wf = make_windows(&refs(fit_t), base.window, fit_stride);
-    let wv = make_windows(&refs(val_t), base.window, base.stride);
+    let wf = fit_s.windows(base.window, fit_stride)?;
+    let wv = val_s.windows(base.window, base.stride)?;
     if wf.count() == 0 || wv.count() == 0 {
         return Err(TrainError::Invalid(format!(
             "{} training and {} validation windows: need at least one of each",
@@ -551,22 +717,30 @@ pub fn train_on(
             "--context {context} is for the MH network only"
         )));
     }
+    let pad: [f32; 6] = std::array::from_fn(|c| mean[c]);
     let (wf, wv) = if context > 1 {
         (
-            with_context(&refs(fit_t), &wf, context, &mean),
-            with_context(&refs(val_t), &wv, context, &mean),
+            with_context(&fit_t, &wf, context, &pad),
+            with_context(&val_t, &wv, context, &pad),
         )
     } else {
         (wf, wv)
     };
+    // canonical channels per window: 6 per IMU
+    let nc = wf.channels();
     let mk = |w: &Windows| Data {
-        x: normalise(w, &mean, &std),
+        x: if imus > 1 {
+            mh_layout(&normalise(w, &mean, &std), imus, w.len)
+        } else {
+            normalise(w, &mean, &std)
+        },
         y: targets(w, output),
         count: w.count(),
         len: w.len,
+        channels: nc,
         dim: output.dim(),
-        mean,
-        std,
+        mean: pad,
+        std: std::array::from_fn(|c| std[c]),
     };
     let (fd, vd) = (mk(&wf), mk(&wv));
     let ad = Device::flex().autodiff();
@@ -602,7 +776,7 @@ pub fn train_on(
             (
                 onnx.into_bytes(),
                 f.info,
-                Box::new(move |x| burn_run(&m, x, n)),
+                Box::new(move |x| burn_run(&m, x, 6, n)),
             )
         }
         Arch::Mh if context > 1 => {
@@ -625,29 +799,31 @@ pub fn train_on(
             (
                 onnx.into_bytes(),
                 f.info,
-                Box::new(move |x| burn_run(&m, x, len)),
+                Box::new(move |x| burn_run(&m, x, 6, len)),
             )
         }
         Arch::Mh => {
-            let mut net = MhNet::new(n, output.dim(), &ad);
+            // 3 channels per head and IMU
+            let c = 3 * imus;
+            let mut net = MhNet::stacked(n, imus, output.dim(), &ad);
             if nll {
                 net.fc.add_log_var(&ad);
             }
             let f = fit(net, &fd, &vd, hyper, base.seed, &label)?;
             let onnx = if nll {
-                OnnxExporter::new().export(&f.model, (one(3), one(3)), |m: &MhNet, x| {
+                OnnxExporter::new().export(&f.model, (one(c), one(c)), |m: &MhNet, x| {
                     m.forward_pair_nll(x)
                 })
             } else {
                 OnnxExporter::new()
-                    .export(&f.model, (one(3), one(3)), |m: &MhNet, x| m.forward_pair(x))
+                    .export(&f.model, (one(c), one(c)), |m: &MhNet, x| m.forward_pair(x))
             }
             .map_err(export_err)?;
             let m = f.model;
             (
                 onnx.into_bytes(),
                 f.info,
-                Box::new(move |x| burn_run(&m, x, n)),
+                Box::new(move |x| burn_run(&m, x, nc, n)),
             )
         }
         Arch::QuadNet => {
@@ -666,7 +842,7 @@ pub fn train_on(
             (
                 onnx.into_bytes(),
                 f.info,
-                Box::new(move |x| burn_run(&m, x, n)),
+                Box::new(move |x| burn_run(&m, x, 6, n)),
             )
         }
     };
@@ -711,19 +887,20 @@ pub fn train_on(
         imu: base.imu.clone(),
         window: n,
         context,
+        stack: fit_s.stack.clone(),
         stride: base.stride,
         rate_hz: base.rate_hz,
         input_frame: "body_frd".into(),
         channels: CHANNELS.iter().map(|s| s.to_string()).collect(),
-        norm_mean: mean.to_vec(),
-        norm_std: std.to_vec(),
+        norm_mean: mean.clone(),
+        norm_std: std.clone(),
         output,
         inputs: ins
             .iter()
             .zip(in_channels)
             .map(|((name, _), ch)| TensorSpec {
                 name: name.clone(),
-                shape: vec![1, ch.len(), len],
+                shape: vec![1, ch.len() * imus, len],
                 channels: ch,
             })
             .collect(),
@@ -757,7 +934,7 @@ pub fn train_on(
             .run_raw_both(wv.input(i))
             .map_err(|e| TrainError::Invalid(format!("tract: {e}")))?;
         t.extend(lv.unwrap_or_default());
-        let b = burn_fwd(&vd.x[i * 6 * len..(i + 1) * 6 * len]);
+        let b = burn_fwd(&vd.x[i * nc * len..(i + 1) * nc * len]);
         if t.len() != b.len() {
             return Err(TrainError::Invalid(format!(
                 "tract gives {} output values, burn {}",
@@ -769,13 +946,17 @@ pub fn train_on(
             parity = parity.max((p - q).abs() as f64);
         }
     }
-    let res = evaluate_regressor(&mut reg, test_t)
+    let res = test_s
+        .runs
+        .iter()
+        .map(|r| evaluate_members(std::slice::from_mut(&mut reg), r))
+        .collect::<Result<Vec<_>, _>>()
         .map_err(|e| TrainError::Invalid(format!("evaluation: {e}")))?;
     let rmse: Vec<f64> = res.iter().map(|r| r.rmse_m).collect();
     meta.metrics = Some(Metrics {
         test_rmse_m: rmse.iter().sum::<f64>() / rmse.len().max(1) as f64,
         test_rmse_per_traj_m: rmse,
-        test_trajectories: test_t.iter().map(|t| t.name.clone()).collect(),
+        test_trajectories: test_s.firsts().iter().map(|t| t.name.clone()).collect(),
         parity_max_abs_diff: parity,
     });
     meta.save_for(out)?;
@@ -785,13 +966,17 @@ pub fn train_on(
     })
 }
 
-/// A trained network's burn forward on one normalised `6 × n` window (for the parity check).
+/// A trained network's burn forward on one normalised `6 × n` window (`6·imus × n` stacked,
+/// in [`mh_layout`] order) for the parity check.
 type BurnForward = Box<dyn Fn(&[f32]) -> Vec<f32>>;
 
-/// burn forward of one normalised `6 × n` window on the plain CPU device: the output, then
-/// the log-variance when the network has the head.
-fn burn_run<M: PosNet>(m: &M, x_norm: &[f32], n: usize) -> Vec<f32> {
-    let x = Tensor::<3>::from_data(TensorData::new(x_norm.to_vec(), [1, 6, n]), &Device::flex());
+/// burn forward of one normalised `channels × n` window on the plain CPU device: the output,
+/// then the log-variance when the network has the head.
+fn burn_run<M: PosNet>(m: &M, x_norm: &[f32], channels: usize, n: usize) -> Vec<f32> {
+    let x = Tensor::<3>::from_data(
+        TensorData::new(x_norm.to_vec(), [1, channels, n]),
+        &Device::flex(),
+    );
     let (mu, lv) = m.forward6_both(x, false);
     let mut v = mu.into_data().try_to_vec::<f32>().unwrap_or_default();
     if let Some(lv) = lv {
@@ -808,4 +993,30 @@ pub fn param_counts(window: usize) -> [(Arch, usize); 3] {
         (Arch::Mh, MhNet::new(window, 3, &d).num_params()),
         (Arch::QuadNet, QuadNet::new(window, &d).num_params()),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mh_layout_puts_every_imus_acc_before_every_imus_gyro() {
+        // 2 windows of 2 IMUs, len 2: value = 100·window + 10·row + sample
+        let (imus, len) = (2, 2);
+        let x: Vec<f32> = (0..2)
+            .flat_map(|w| {
+                (0..12).flat_map(move |r| (0..2).map(move |k| (100 * w + 10 * r + k) as f32))
+            })
+            .collect();
+        let y = mh_layout(&x, imus, len);
+        assert_eq!(y.len(), x.len());
+        let rows =
+            |w: usize| -> Vec<f32> { (0..12).map(|r| y[(w * 12 + r) * len] / 10.0).collect() };
+        // acc of IMU 1 (rows 0-2), acc of IMU 2 (6-8), gyro of IMU 1 (3-5), gyro of IMU 2 (9-11)
+        assert_eq!(rows(0), [0., 1., 2., 6., 7., 8., 3., 4., 5., 9., 10., 11.]);
+        assert_eq!(y[(12 + 3) * len + 1], 100.0 + 70.0 + 1.0);
+        // one IMU: unchanged
+        let one: Vec<f32> = (0..12).map(|v| v as f32).collect();
+        assert_eq!(mh_layout(&one, 1, 2), one);
+    }
 }

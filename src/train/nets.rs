@@ -182,10 +182,17 @@ pub struct MhNet {
 
 impl MhNet {
     pub fn new(window: usize, outputs: usize, device: &Device) -> Self {
+        Self::stacked(window, 1, outputs, device)
+    }
+    /// MH over `imus` stacked IMUs (issue 17, `train --imu stack`): the accelerometer head
+    /// takes every IMU's specific force (`[B, 3·imus, n]`, IMU 1 x, y, z, IMU 2 x, y, z, …),
+    /// the gyroscope head every IMU's angular rate likewise; only their first layers widen.
+    pub fn stacked(window: usize, imus: usize, outputs: usize, device: &Device) -> Self {
         let plan = ConvPlan::quadposnet();
+        let c = 3 * imus.max(1);
         MhNet {
-            acc: ConvHead::new(3, &plan, device),
-            gyro: ConvHead::new(3, &plan, device),
+            acc: ConvHead::new(c, &plan, device),
+            gyro: ConvHead::new(c, &plan, device),
             fc: FcHead::new(2 * plan.features(window), outputs, device),
         }
     }
@@ -209,11 +216,14 @@ impl MhNet {
     pub fn forward_pair_nll(&self, x: (Tensor<3>, Tensor<3>)) -> (Tensor<2>, Tensor<2>) {
         split_both(self.forward2_both(x.0, x.1, false))
     }
+    /// `[B, 6, n]` → accelerometer `[B, 3, n]`, gyroscope `[B, 3, n]`; stacked inputs
+    /// (`[B, 6·S, n]` in `train::mh_layout` order) split the same way at half.
     fn split6(x: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
-        let [b, _, n] = x.dims();
+        let [b, c, n] = x.dims();
+        let h = c / 2;
         (
-            x.clone().slice([0..b, 0..3, 0..n]),
-            x.slice([0..b, 3..6, 0..n]),
+            x.clone().slice([0..b, 0..h, 0..n]),
+            x.slice([0..b, h..c, 0..n]),
         )
     }
 }

@@ -85,6 +85,7 @@ fn meta(window: usize) -> ModelMeta {
         imu: "IMU".into(),
         window,
         context: 1,
+        stack: Vec::new(),
         stride: 50.min(window),
         rate_hz: 100.0,
         input_frame: "body_frd".into(),

@@ -128,6 +128,7 @@ fn meta() -> ModelMeta {
         imu: "IMU".into(),
         window: N as usize,
         context: 1,
+        stack: Vec::new(),
         stride: 50,
         rate_hz: 100.0,
         input_frame: "body_frd".into(),
