@@ -1014,7 +1014,8 @@ mod tests {
             |w: usize| -> Vec<f32> { (0..12).map(|r| y[(w * 12 + r) * len] / 10.0).collect() };
         // acc of IMU 1 (rows 0-2), acc of IMU 2 (6-8), gyro of IMU 1 (3-5), gyro of IMU 2 (9-11)
         assert_eq!(rows(0), [0., 1., 2., 6., 7., 8., 3., 4., 5., 9., 10., 11.]);
-        assert_eq!(y[(12 + 3) * len + 1], 100.0 + 70.0 + 1.0);
+        // window 1, its 4th row (IMU 2 acc x, source row 6), sample 1
+        assert_eq!(y[(12 + 3) * len + 1], 100.0 + 60.0 + 1.0);
         // one IMU: unchanged
         let one: Vec<f32> = (0..12).map(|v| v as f32).collect();
         assert_eq!(mh_layout(&one, 1, 2), one);
