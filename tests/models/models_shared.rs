@@ -10,11 +10,11 @@
 
 use std::path::{Path, PathBuf};
 
-use quadposnet::dataset::ansfl::ImuIndex;
-use quadposnet::dataset::split::{load_trajectories, SplitFile};
+use quadposnet::dataset::ansfl::{ImuIndex, STACK_IMUS};
+use quadposnet::dataset::split::{load_stacked_sessions, load_trajectories, SplitFile};
 use quadposnet::dataset::DatasetId;
 use quadposnet::eval::{
-    eval, evaluate_regressor, model_path, seeds_present, Arch, EvalArgs, Method,
+    eval, evaluate_members, evaluate_regressor, model_path, seeds_present, Arch, EvalArgs, Method,
 };
 use quadposnet::nn::TractRegressor;
 
@@ -75,7 +75,7 @@ fn check(data: &Path, seeds: u64, all_trajs: bool) {
 }
 
 /// Every other committed D2/D3/Crazyflie model (heading-frame, `-nll`) against its recorded
-/// metrics.
+/// metrics (a stacked-channel `-stack` model on the test runs loaded with all its DOTs).
 fn check_other_models(data: &Path) {
     let sf = SplitFile::load(&models().join("split.toml")).unwrap();
     let mut files: Vec<PathBuf> = std::fs::read_dir(models())
@@ -101,9 +101,24 @@ fn check_other_models(data: &Path) {
         let mut reg = TractRegressor::load(&f).unwrap_or_else(|e| panic!("{e}"));
         let ds = DatasetId::parse(&reg.meta().dataset).expect("known dataset");
         let split = sf.get(ds);
-        let trajs = load_trajectories(data, ds, split, &split.test, ImuIndex::default()).unwrap();
         let m = reg.meta().metrics.clone().expect("metrics");
-        let res = evaluate_regressor(&mut reg, &trajs).unwrap();
+        let res = if reg.meta().imus() > 1 {
+            let runs = load_stacked_sessions(data, ds, split, &split.test, &STACK_IMUS).unwrap();
+            runs.iter()
+                .map(|r| {
+                    evaluate_members(
+                        std::slice::from_mut(&mut reg),
+                        &r.iter().collect::<Vec<_>>(),
+                    )
+                })
+                .collect::<Result<Vec<_>, _>>()
+                .unwrap()
+        } else {
+            let trajs =
+                load_trajectories(data, ds, split, &split.test, ImuIndex::default()).unwrap();
+            evaluate_regressor(&mut reg, &trajs).unwrap()
+        };
+        assert_eq!(res.len(), m.test_rmse_per_traj_m.len(), "{}", f.display());
         for (r, rec) in res.iter().zip(&m.test_rmse_per_traj_m) {
             assert!(
                 (r.rmse_m - rec).abs() < TOL_M,

@@ -39,15 +39,16 @@ fn plan(path: &Path, meta: &ModelMeta, knobs: &[(&str, &str)]) -> Arc<TypedRunna
 }
 
 /// Pseudo-random windows around the normalisation means, channel-major 6 × len (len =
-/// `context · window`).
+/// `context · window`; 6·S channels for a model stacking S IMUs).
 fn windows(meta: &ModelMeta, n: usize) -> Vec<Vec<f32>> {
     let mut seed: u64 = 7;
     (0..n)
         .map(|_| {
             // a context model's input spans its `context` windows
             let len = meta.input_len();
-            let mut x = vec![0f32; 6 * len];
-            for c in 0..6 {
+            let nc = meta.canonical_channels();
+            let mut x = vec![0f32; nc * len];
+            for c in 0..nc {
                 for k in 0..len {
                     seed = seed
                         .wrapping_mul(6364136223846793005)
@@ -120,8 +121,11 @@ fn the_probe_window_normalises_to_the_documented_sines() {
         for (t, ch) in inputs.iter().zip(&idx) {
             let v = t.to_plain_array_view::<f32>().unwrap();
             let v = v.as_slice().unwrap();
-            assert_eq!(v.len(), ch.len() * n);
-            for (j, &c) in ch.iter().enumerate() {
+            assert_eq!(v.len(), ch.len() * meta.imus() * n);
+            // a stacked model's tensor holds `ch` of IMU 1, then of IMU 2, …: canonical
+            // channel 6·imu + c
+            let rows = (0..meta.imus()).flat_map(|i| ch.iter().map(move |&c| 6 * i + c));
+            for (j, c) in rows.enumerate() {
                 for k in 0..n {
                     let want = (0.37 * k as f32 + c as f32).sin();
                     let got = v[j * n + k];
