@@ -287,7 +287,7 @@ impl<'a> Sessions<'a> {
         for r in &self.runs {
             if r.len() != self.imus() {
                 return Err(TrainError::Invalid(format!(
-                    "run {} has {} IMUs, the stack {} ({})",
+                    "run {} has {} IMUs, the stack has {} ({})",
                     r.first().map_or("?", |t| t.name.as_str()),
                     r.len(),
                     self.imus(),
