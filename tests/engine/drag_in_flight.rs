@@ -50,17 +50,19 @@ fn flight_in_wind(
     outage: Option<(f64, f64, f64)>,
     gust_mps: f64,
 ) -> Vec<(u64, Input)> {
-    flight_timed(flying_s, outage, gust_mps, 0.0, 0)
+    flight_timed(flying_s, outage, gust_mps, 0.0, 0, 0)
 }
 
 /// [`flight_in_wind`] with the accelerometer's force `force_lag_s` behind the velocity it
-/// comes from, and the EKF's reports reaching us `lpn_latency_us` after the IMU's.
+/// comes from, the EKF's reports reaching us `lpn_latency_us` after the IMU's, and the IMU's
+/// timestamps `imu_clock_offset_us` ahead of the autopilot's boot clock.
 fn flight_timed(
     flying_s: f64,
     outage: Option<(f64, f64, f64)>,
     gust_mps: f64,
     force_lag_s: f64,
     lpn_latency_us: u64,
+    imu_clock_offset_us: u64,
 ) -> Vec<(u64, Input)> {
     let t0_us = 1_700_000_000_000_000u64;
     let (ground_s, climb_s) = (40.0, 10.0);
@@ -98,7 +100,7 @@ fn flight_timed(
         v.push((
             t + 300,
             Input::Imu(ImuSample {
-                sensor_t_us: boot,
+                sensor_t_us: boot + imu_clock_offset_us,
                 acc_frd_mps2: [g[0], g[1], -9.80665],
                 gyro_frd_rps: [0.0; 3],
                 source: ImuSource::RawImu,
@@ -140,7 +142,7 @@ fn the_drag_fit_pairs_each_force_block_with_the_ekf_velocity_on_the_autopilots_c
         let model = ConstantVelocity::new([0.0; 3]);
         let mut e = Engine::new(cfg, Some(Box::new(model)));
         let mut out = Vec::new();
-        for (t, i) in &flight_timed(60.0, None, 0.0, 0.05, 250_000) {
+        for (t, i) in &flight_timed(60.0, None, 0.0, 0.05, 250_000, 0) {
             e.step(*t, i, &mut out);
         }
         let d = e.nav().drag();
@@ -167,6 +169,30 @@ fn the_drag_fit_pairs_each_force_block_with_the_ekf_velocity_on_the_autopilots_c
     );
     // the blocks of the climb before the first report are the only ones without a velocity
     assert!(unmatched < 20, "{unmatched} blocks without an EKF velocity");
+}
+
+#[test]
+fn with_the_imu_on_another_clock_the_drag_fit_takes_the_latest_ekf_report() {
+    // IMU timestamps on a Unix-epoch clock, the EKF's on the boot clock: they cannot be paired
+    // by time, so each block takes the latest report (within 300 ms), as before
+    let model = ConstantVelocity::new([0.0; 3]);
+    let mut e = Engine::new(EngineConfig::default(), Some(Box::new(model)));
+    let mut out = Vec::new();
+    for (t, i) in &flight_timed(60.0, None, 0.0, 0.0, 0, 1_700_000_000_000_000) {
+        e.step(*t, i, &mut out);
+    }
+    let d = e.nav().drag();
+    assert!(d.ready(), "fitted from the latest reports");
+    let w = d.wind_ne_mps();
+    assert!(
+        (d.mu() - MU).abs() < 0.03
+            && (w[0] - WIND_NE[0]).abs() < 0.15
+            && (w[1] - WIND_NE[1]).abs() < 0.15,
+        "μ {} wind {w:?} (truth {MU}, {WIND_NE:?})",
+        d.mu()
+    );
+    let unmatched = e.nav().stats().drag_blocks_unmatched;
+    assert!(unmatched < 5, "{unmatched} blocks without an EKF velocity");
 }
 
 #[test]
