@@ -200,6 +200,10 @@ class Poller(threading.Thread):
             self.stop_ev.wait(0.7)
 
 
+class NoGnssBeforeCut(RuntimeError):
+    """PX4's own GNSS was gone before the harness cut it: the flight is flown again."""
+
+
 def cut_gnss(gcs, off):
     """GNSS off / back. MAV_CMD_INJECT_FAILURE (GPS, OFF / OK) first; in this PX4 (main
     02e73e3b, SIH) nothing handles it for the simulated GPS (no ACK, the fix stays: the handler
@@ -275,6 +279,11 @@ def fly(variant, args, out_dir):
         gcs.wait(lambda g: g.mode == "AUTO.LOITER", 30, "AUTO.LOITER after the takeoff")
         times["hold"] = gcs.fc_s()
         gcs.wait_fc(args.cut_at)
+        fix = gcs.last["GPS_RAW_INT"].fix_type if "GPS_RAW_INT" in gcs.last else None
+        if fix is None or fix < 3:
+            # PX4 SIH's simulated GPS sometimes stops by itself (fix_type 0, "no GPS", from
+            # seconds after the harness saw a fix to the end): such a flight tests nothing
+            raise NoGnssBeforeCut(f"PX4's GPS had no fix before the cut (fix_type {fix})")
         # the fix can drop (and the daemon see it) while cut_gnss still waits for its answers
         times["cut_cmd"] = gcs.fc_s()
         cut_gnss(gcs, True)
@@ -521,11 +530,23 @@ def main():
         shutil.rmtree(d, ignore_errors=True)
         t0 = time.monotonic()
         print(f"== px4/{v}: flying", flush=True)
-        try:
-            gcs, poller, times, params = fly(v, args, d)
-            r = analyse(gcs, poller, times, params, v, d)
-        except (RuntimeError, TimeoutError) as e:
-            r = {"variant": v, "error": f"flight failed: {e}"}
+        retried = None
+        for attempt in (1, 2):
+            try:
+                gcs, poller, times, params = fly(v, args, d)
+                r = analyse(gcs, poller, times, params, v, d)
+            except NoGnssBeforeCut as e:
+                r = {"variant": v, "error": f"flight failed: {e}"}
+                if attempt == 1:
+                    retried = str(e)
+                    print(f"== px4/{v}: {e}; flying it once more", flush=True)
+                    shutil.rmtree(d, ignore_errors=True)
+                    continue
+            except (RuntimeError, TimeoutError) as e:
+                r = {"variant": v, "error": f"flight failed: {e}"}
+            break
+        if retried is not None:
+            r["retried_because"] = retried
         r["host_s"] = round(time.monotonic() - t0, 1)
         print(json.dumps(r, default=str), flush=True)
         with open(os.path.join(d, "result.json"), "w") as f:
