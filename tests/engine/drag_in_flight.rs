@@ -130,6 +130,16 @@ fn flight_timed(
     v
 }
 
+/// An engine with a model that reads 0 m/s, after `inputs`.
+fn flown(cfg: EngineConfig, inputs: &[(u64, Input)]) -> Engine {
+    let mut e = Engine::new(cfg, Some(Box::new(ConstantVelocity::new([0.0; 3]))));
+    let mut out = Vec::new();
+    for (t, i) in inputs {
+        e.step(*t, i, &mut out);
+    }
+    e
+}
+
 #[test]
 fn the_drag_fit_pairs_each_force_block_with_the_ekf_velocity_on_the_autopilots_clock() {
     // the force lags the velocity by 50 ms (as ArduCopter SITL's RAW_IMU does its
@@ -139,12 +149,7 @@ fn the_drag_fit_pairs_each_force_block_with_the_ekf_velocity_on_the_autopilots_c
     let fit = |delay_ms: u64| {
         let mut cfg = EngineConfig::default();
         cfg.nav.drag.velocity_delay_us = delay_ms * 1000;
-        let model = ConstantVelocity::new([0.0; 3]);
-        let mut e = Engine::new(cfg, Some(Box::new(model)));
-        let mut out = Vec::new();
-        for (t, i) in &flight_timed(60.0, None, 0.0, 0.05, 250_000, 0) {
-            e.step(*t, i, &mut out);
-        }
+        let e = flown(cfg, &flight_timed(60.0, None, 0.0, 0.05, 250_000, 0));
         let d = e.nav().drag();
         assert!(d.ready(), "delay {delay_ms} ms: 60 s of flight is enough");
         // what the velocity it reads wanders from the EKF's: the pairing's timing error on
@@ -175,12 +180,8 @@ fn the_drag_fit_pairs_each_force_block_with_the_ekf_velocity_on_the_autopilots_c
 fn with_the_imu_on_another_clock_the_drag_fit_takes_the_latest_ekf_report() {
     // IMU timestamps on a Unix-epoch clock, the EKF's on the boot clock: they cannot be paired
     // by time, so each block takes the latest report (within 300 ms), as before
-    let model = ConstantVelocity::new([0.0; 3]);
-    let mut e = Engine::new(EngineConfig::default(), Some(Box::new(model)));
-    let mut out = Vec::new();
-    for (t, i) in &flight_timed(60.0, None, 0.0, 0.0, 0, 1_700_000_000_000_000) {
-        e.step(*t, i, &mut out);
-    }
+    let inputs = flight_timed(60.0, None, 0.0, 0.0, 0, 1_700_000_000_000_000);
+    let e = flown(EngineConfig::default(), &inputs);
     let d = e.nav().drag();
     assert!(d.ready(), "fitted from the latest reports");
     let w = d.wind_ne_mps();

@@ -568,10 +568,6 @@ impl Navigator {
         }
         if self.mode == NavMode::Tracking {
             self.fit_pending_drag_blocks();
-        } else {
-            self.drag_pending.clear();
-        }
-        if self.mode == NavMode::Tracking {
             self.filter.ekf_update(
                 te,
                 [p.pos_ned_m[0], p.pos_ned_m[1]],
@@ -607,6 +603,7 @@ impl Navigator {
             }
         } else {
             self.pending_residuals.clear();
+            self.drag_pending.clear();
         }
         if self.mode != NavMode::Tracking && self.anchor.is_none() {
             // dead reckoning without an anchor (after a reboot): take the EKF's position
