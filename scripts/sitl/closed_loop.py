@@ -52,6 +52,16 @@ CASES = {
 }
 
 
+def gcs_streams(args):
+    """The ground station's streams (message id: Hz). With --record-imu, gcs.tlog is also a
+    training tlog (`train --tlog-train-truth`): RAW_IMU at 100 Hz, ATTITUDE and
+    LOCAL_POSITION_NED at 50 Hz besides the SIM_STATE truth (the corpus's rates)."""
+    rates = {108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2}
+    if getattr(args, "record_imu", False):
+        rates.update({27: 100, 30: 50, 32: 50})
+    return rates
+
+
 def daemon_config(path, args, link_port, rec_dir, estimator="filter"):
     with open(path, "w") as f:
         f.write(f"""# written by scripts/sitl/closed_loop.py
@@ -136,7 +146,7 @@ def fly(case, variant, args, out_dir):
         gcs = sg.Gcs(sitl.port(0), os.path.join(out_dir, "gcs.tlog"), events)
         gcs.speedup_hint = float(speedup)
         gcs.wait(lambda g: g.mode is not None, 60, "the autopilot's HEARTBEAT")
-        gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+        gcs.request_streams(gcs_streams(args))
         cfg_path = os.path.join(out_dir, "daemon.toml")
         link_port = sitl.port(1)
         if c.get("link_drop"):
@@ -147,7 +157,7 @@ def fly(case, variant, args, out_dir):
         if is_daemon:
             daemon = sg.start_daemon(args.binary, cfg_path, os.path.join(out_dir, "daemon.log"))
         gcs.wait(lambda g: g.ekf_uses_gps(), 150, "EKF3 using GPS (flags 0x33f, 3D fix, origin)")
-        gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+        gcs.request_streams(gcs_streams(args))
         gcs.ev("ekf_ready")
         if c.get("ground_reboot"):
             return gcs, fly_ground_reboot(gcs, sitl, times), sitl, daemon
@@ -276,7 +286,7 @@ def fly_ground_reboot(gcs, sitl, times):
     # the re-exec'd autopilot streams only its defaults: no timed messages until asked again
     gcs.wait(lambda g: any(t[1] == "1/1" and "ArduPilot Ready" in t[3] for t in g.texts[n1:]),
              60, "the rebooted autopilot ('ArduPilot Ready')")
-    gcs.request_streams({108: 50, 33: 10, 32: 10, 24: 5, 193: 5, 30: 10, 49: 1, 1: 2})
+    gcs.request_streams(gcs_streams(None))
     gcs.wait(lambda g: any(e["kind"] == "fc_clock_reset" for e in g.events), 30,
              "the new boot clock")
     times["rebooted_host_s"] = round(time.monotonic() - host_reboot, 2)
@@ -450,6 +460,9 @@ def analyse(gcs, times, variant, out_dir, plan_max_speed):
     res["switch_failed"] = fails[0] if fails else None
     healthy = [t for t, fix, _ in gcs.gps if t >= t_res and fix >= 3]
     res["t_gnss_back"] = healthy[0] - t_res if healthy else None
+    # the daemon's own "GNSS healthy" after the return: its recover hold over, it blends/switches
+    judged = [t for t, x in dtexts if "GNSS back, ofs" in x and t >= t_res]
+    res["t_gnss_healthy"] = judged[0] - t_res if judged else None
     s1 = [t for t, s in cmds if s == 1 and t >= t_res]
     res["t_set1_sent"] = s1[0] - t_res if s1 else None
     back = [t for t, x in dtexts if "on GPS (set 1)" in x and t >= t_res]
@@ -548,6 +561,7 @@ def table(results, case):
                          ("switch_failed", "switch failure said, after the cut"),
                          ("t_untrusted", "'DR untrusted' said, after the cut"),
                          ("t_gnss_back", "3D fix back, after the restore"),
+                         ("t_gnss_healthy", "daemon's GNSS healthy (blend/switch), after the restore"),
                          ("t_set1_sent", "42007 set 1 sent, after the restore"),
                          ("t_set1_confirmed", "EKF on GPS confirmed, after the restore"),
                          ("switch_back_step_m", "EKF step at switch-back, m"),
@@ -761,6 +775,8 @@ def main():
     ap.add_argument("--outage", type=float, default=40.0)
     ap.add_argument("--after", type=float, default=25.0, help="s flown after the restore")
     ap.add_argument("--check", action="store_true", help="exit 1 if the CI criteria fail")
+    ap.add_argument("--record-imu", dest="record_imu", action="store_true",
+                    help="gcs.tlog with RAW_IMU 100 Hz: a training tlog (SIM_STATE labels)")
     ap.add_argument("--rerun", action="store_true",
                     help="also write OUT/CASE/VARIANT/flight.rrd, a Rerun recording of each "
                     "flight (its tlog through `quadposnet replay --rerun`); needs a binary "
@@ -781,6 +797,19 @@ def main():
                            c.get("glitch_m") or c.get("speedup") else
                            ["daemon", "stock", "drag"]))
     case_dir = os.path.join(args.out, args.case)
+    if not c.get("ground_reboot"):
+        # a plan the daemon refuses (outside its envelope) fails at once, not after SITL's boot
+        os.makedirs(case_dir, exist_ok=True)
+        probe = os.path.join(case_dir, "plan-check")
+        os.makedirs(probe, exist_ok=True)
+        daemon_config(os.path.join(probe, "daemon.toml"), args, 5760,
+                      os.path.join(probe, "daemon-tlogs"))
+        try:
+            plan(args, os.path.join(probe, "daemon.toml"), probe)
+        except subprocess.CalledProcessError:
+            print(f"closed loop {args.case}: the daemon refuses this plan (`fly --dry-run` with "
+                  f"{probe}/daemon.toml says why)")
+            return 2
     results, dirs = [], []
     for v in variants:
         d = os.path.join(case_dir, v)

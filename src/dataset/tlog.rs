@@ -12,6 +12,11 @@
 //! [`MAX_IMU_GAP_US`] and inside the span of LOCAL_POSITION_NED reports becomes one trajectory,
 //! resampled to a uniform grid at `rate_hz` by linear interpolation (IMU, EKF position, and
 //! ATTITUDE yaw, which plays the role of the vehicle's own heading).
+//!
+//! With [`TlogLabels::SimState`] (SITL tlogs, e.g. closed-loop flights) the labels are the
+//! simulator's truth instead, and GNSS does not gate: the windows of a GNSS outage, where the
+//! vehicle flies on a dead-reckoned estimate, are kept. SIM_STATE has no timestamp of its own;
+//! its record time is put on the autopilot's clock by the ATTITUDE reports around it.
 
 use std::path::Path;
 
@@ -36,6 +41,18 @@ pub struct TlogOptions {
     pub rate_hz: f64,
     /// Segments shorter than this many seconds are dropped.
     pub min_duration_s: f64,
+    /// What labels the windows.
+    pub labels: TlogLabels,
+}
+
+/// What labels a tlog's windows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TlogLabels {
+    /// The EKF's LOCAL_POSITION_NED, while GNSS is healthy (real flights).
+    #[default]
+    Ekf,
+    /// SITL's SIM_STATE truth over the whole log, GNSS outages included.
+    SimState,
 }
 
 impl Default for TlogOptions {
@@ -45,6 +62,7 @@ impl Default for TlogOptions {
             imu: ImuSource::RawImu,
             rate_hz: 100.0,
             min_duration_s: 5.0,
+            labels: TlogLabels::Ekf,
         }
     }
 }
@@ -55,6 +73,41 @@ struct Streams {
     pos: Vec<(u64, [f64; 3])>,
     yaw: Vec<(u64, f64, f64, f64)>,
     gnss: Vec<(u64, bool)>,
+    /// SIM_STATE: (record time, lat °, lon °, alt m).
+    truth: Vec<(u64, f64, f64, f64)>,
+    /// The autopilot's clock: (record time, ATTITUDE boot time), both µs.
+    clock: Vec<(u64, u64)>,
+}
+
+/// SIM_STATE truth on the autopilot's boot clock, as NED metres from its first sample: each
+/// record time is mapped by the two ATTITUDE reports that bracket it (their record and boot
+/// times), so a speed-up of the simulation maps too. Samples outside the reports are dropped.
+fn truth_on_boot_clock(s: &Streams) -> Vec<(u64, [f64; 3])> {
+    let Some(&(_, lat0, lon0, alt0)) = s.truth.first() else {
+        return vec![];
+    };
+    let mut out: Vec<(u64, [f64; 3])> = Vec::with_capacity(s.truth.len());
+    let mut j = 0usize;
+    for &(rec_t, lat, lon, alt) in &s.truth {
+        while j + 1 < s.clock.len() && s.clock[j + 1].0 <= rec_t {
+            j += 1;
+        }
+        let (Some(a), Some(b)) = (s.clock.get(j), s.clock.get(j + 1)) else {
+            continue;
+        };
+        if rec_t < a.0 || b.0 <= a.0 {
+            continue;
+        }
+        let f = (rec_t - a.0) as f64 / (b.0 - a.0) as f64;
+        let boot_t = a.1 as f64 + f * (b.1 as f64 - a.1 as f64);
+        let boot_t = boot_t.round() as u64;
+        if out.last().is_some_and(|l| l.0 >= boot_t) {
+            continue;
+        }
+        let [n, e] = crate::engine::geo::ne_from_lat_lon(lat0, lon0, lat, lon);
+        out.push((boot_t, [n, e, alt0 - alt]));
+    }
+    out
 }
 
 fn lerp_at<const N: usize>(ts: &[u64], vs: &[[f64; N]], t: u64, j: &mut usize) -> Option<[f64; N]> {
@@ -110,8 +163,14 @@ pub fn load(path: &Path, opts: &TlogOptions) -> Result<Vec<Trajectory>, DatasetE
             Ok(Input::Attitude(a)) if s.yaw.last().is_none_or(|l| l.0 < a.boot_t_us) => {
                 s.yaw
                     .push((a.boot_t_us, a.roll_rad, a.pitch_rad, a.yaw_rad));
+                if s.clock.last().is_none_or(|l| l.0 < rec.t_us) {
+                    s.clock.push((rec.t_us, a.boot_t_us));
+                }
             }
             Ok(Input::Gnss(g)) => s.gnss.push((g.sensor_t_us, g.fix >= FixType::Fix3d)),
+            Ok(Input::SimTruth(t)) if t.lat_deg.is_finite() && t.lon_deg.is_finite() => {
+                s.truth.push((rec.t_us, t.lat_deg, t.lon_deg, t.alt_m));
+            }
             _ => {}
         }
     }
@@ -124,6 +183,20 @@ pub fn load(path: &Path, opts: &TlogOptions) -> Result<Vec<Trajectory>, DatasetE
                 opts.imu
             ),
         });
+    }
+    if opts.labels == TlogLabels::SimState {
+        s.pos = truth_on_boot_clock(&s);
+        if s.pos.len() < 2 {
+            return Err(DatasetError::BadFile {
+                path: path.to_path_buf(),
+                msg: format!(
+                    "{} SIM_STATE reports on the autopilot's clock ({} ATTITUDE): SIM_STATE \
+                     labels need a SITL tlog with both",
+                    s.pos.len(),
+                    s.clock.len()
+                ),
+            });
+        }
     }
     if s.pos.len() < 2 || s.yaw.len() < 2 {
         return Err(DatasetError::BadFile {
@@ -184,7 +257,11 @@ pub fn load(path: &Path, opts: &TlogOptions) -> Result<Vec<Trajectory>, DatasetE
             jgap += 1;
         }
         let gap_ok = jgap + 1 >= imu_t.len() || imu_t[jgap + 1] - imu_t[jgap] <= MAX_IMU_GAP_US;
-        let sample = if gap_ok && healthy(t, &mut jg) {
+        let labelled = match opts.labels {
+            TlogLabels::Ekf => healthy(t, &mut jg),
+            TlogLabels::SimState => true,
+        };
+        let sample = if gap_ok && labelled {
             match (
                 lerp_at(&imu_t, &imu_v, t, &mut ji),
                 lerp_at(&pos_t, &pos_v, t, &mut jp),

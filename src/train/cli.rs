@@ -19,6 +19,11 @@ pub struct TrainCli {
     /// tlog dataset: training flights (comma separated .tlog files).
     #[arg(long, value_delimiter = ',')]
     pub tlog_train: Vec<PathBuf>,
+    /// tlog dataset: more training flights, SITL tlogs labelled with the simulator's SIM_STATE
+    /// truth over the whole flight, GNSS outages included (e.g. closed-loop flights, where the
+    /// vehicle flew on the daemon's dead reckoning: `scripts/sitl/closed-loop-train.sh`).
+    #[arg(long, value_delimiter = ',')]
+    pub tlog_train_truth: Vec<PathBuf>,
     /// tlog dataset: validation flights for early stopping.
     #[arg(long, value_delimiter = ',')]
     pub tlog_val: Vec<PathBuf>,
@@ -162,23 +167,30 @@ impl TrainCli {
 
     /// tlog dataset: loads the flights (100 Hz grid, window 100 / stride 50) and trains.
     pub fn run_tlog(&self) -> Result<super::TrainReport, String> {
-        use crate::dataset::tlog::{load, TlogOptions};
+        use crate::dataset::tlog::{load, TlogLabels, TlogOptions};
         let opts = TlogOptions {
             system_id: self.tlog_system_id,
             ..Default::default()
         };
-        let load_all = |files: &[PathBuf]| -> Result<Vec<crate::dataset::Trajectory>, String> {
+        let load_all = |files: &[PathBuf],
+                        labels: TlogLabels|
+         -> Result<Vec<crate::dataset::Trajectory>, String> {
+            let o = TlogOptions {
+                labels,
+                ..opts.clone()
+            };
             let mut v = Vec::new();
             for f in files {
-                v.extend(load(f, &opts).map_err(|e| e.to_string())?);
+                v.extend(load(f, &o).map_err(|e| e.to_string())?);
             }
             Ok(v)
         };
         let (mut fit, val, test) = (
-            load_all(&self.tlog_train)?,
-            load_all(&self.tlog_val)?,
-            load_all(&self.tlog_test)?,
+            load_all(&self.tlog_train, TlogLabels::Ekf)?,
+            load_all(&self.tlog_val, TlogLabels::Ekf)?,
+            load_all(&self.tlog_test, TlogLabels::Ekf)?,
         );
+        fit.extend(load_all(&self.tlog_train_truth, TlogLabels::SimState)?);
         let arch =
             Arch::parse(&self.arch).ok_or_else(|| format!("unknown arch {:?}", self.arch))?;
         let output = OutputKind::parse(&self.frame)
@@ -197,8 +209,13 @@ impl TrainCli {
             rate_hz: opts.rate_hz,
             seed: self.seed,
             split_file: format!(
-                "train={} val={} test={}",
+                "train={}{} val={} test={}",
                 names(&self.tlog_train),
+                if self.tlog_train_truth.is_empty() {
+                    String::new()
+                } else {
+                    format!(" train_truth={}", names(&self.tlog_train_truth))
+                },
                 names(&self.tlog_val),
                 names(&self.tlog_test)
             ),

@@ -44,9 +44,16 @@ fn committed_models_pass_model_check() {
 /// default does, the ANSFL D2/D3 models (trained on another IMU's biases) do not and are warned.
 #[test]
 fn a_hover_window_predicting_motion_is_warned_about() {
-    let sitl = model_check(&model("sitl-mh-heading-s0.onnx")).unwrap();
-    assert!(sitl.hover_speed_mps < 0.5, "{}", sitl.hover_speed_mps);
-    assert!(sitl.warnings.is_empty(), "{:?}", sitl.warnings);
+    // the default SITL model, and the one trained on closed-loop flights too (issue 11 item 5)
+    for name in ["sitl-mh-heading-s0.onnx", "sitl-cl-mh-heading-s0.onnx"] {
+        let sitl = model_check(&model(name)).unwrap();
+        assert!(
+            sitl.hover_speed_mps < 0.5,
+            "{name}: {}",
+            sitl.hover_speed_mps
+        );
+        assert!(sitl.warnings.is_empty(), "{name}: {:?}", sitl.warnings);
+    }
     for name in ["d2-mh-s0.onnx", "d3-mh-s0.onnx"] {
         let r = model_check(&model(name)).unwrap();
         assert!(r.hover_speed_mps > 0.5, "{name}: {}", r.hover_speed_mps);
