@@ -168,7 +168,9 @@ pub fn load(path: &Path, opts: &TlogOptions) -> Result<Vec<Trajectory>, DatasetE
                 }
             }
             Ok(Input::Gnss(g)) => s.gnss.push((g.sensor_t_us, g.fix >= FixType::Fix3d)),
-            Ok(Input::SimTruth(t)) if t.lat_deg.is_finite() && t.lon_deg.is_finite() => {
+            Ok(Input::SimTruth(t))
+                if t.lat_deg.is_finite() && t.lon_deg.is_finite() && t.alt_m.is_finite() =>
+            {
                 s.truth.push((rec.t_us, t.lat_deg, t.lon_deg, t.alt_m));
             }
             _ => {}

@@ -21,7 +21,7 @@ pub struct TrainCli {
     pub tlog_train: Vec<PathBuf>,
     /// tlog dataset: more training flights, SITL tlogs labelled with the simulator's SIM_STATE
     /// truth over the whole flight, GNSS outages included (e.g. closed-loop flights, where the
-    /// vehicle flew on the daemon's dead reckoning: `scripts/sitl/closed-loop-train.sh`).
+    /// vehicle flew on the daemon's dead reckoning: `scripts/sitl/campaign.sh --set train`).
     #[arg(long, value_delimiter = ',')]
     pub tlog_train_truth: Vec<PathBuf>,
     /// tlog dataset: validation flights for early stopping.
