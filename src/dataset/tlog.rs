@@ -22,6 +22,7 @@ use std::path::Path;
 
 use crate::dataset::{wrap_pi, DatasetError, Trajectory};
 use crate::engine::types::{FixType, ImuSource, Input};
+use crate::eval::outages::FcClock;
 use crate::io::tlog::{decode_all, TlogEvent};
 use crate::mav::decode::{decode, Addressing};
 
@@ -80,27 +81,16 @@ struct Streams {
 }
 
 /// SIM_STATE truth on the autopilot's boot clock, as NED metres from its first sample: each
-/// record time is mapped by the two ATTITUDE reports that bracket it (their record and boot
-/// times), so a speed-up of the simulation maps too. Samples outside the reports are dropped.
+/// record time is mapped by the ATTITUDE reports around it ([`FcClock`], which follows a
+/// simulation's speed-up too). Samples outside those reports are dropped.
 fn truth_on_boot_clock(s: &Streams) -> Vec<(u64, [f64; 3])> {
-    let Some(&(_, lat0, lon0, alt0)) = s.truth.first() else {
+    let (Some(&(_, lat0, lon0, alt0)), Some(clock)) = (s.truth.first(), FcClock::new(&s.clock))
+    else {
         return vec![];
     };
     let mut out: Vec<(u64, [f64; 3])> = Vec::with_capacity(s.truth.len());
-    let mut j = 0usize;
-    for &(rec_t, lat, lon, alt) in &s.truth {
-        while j + 1 < s.clock.len() && s.clock[j + 1].0 <= rec_t {
-            j += 1;
-        }
-        let (Some(a), Some(b)) = (s.clock.get(j), s.clock.get(j + 1)) else {
-            continue;
-        };
-        if rec_t < a.0 || b.0 <= a.0 {
-            continue;
-        }
-        let f = (rec_t - a.0) as f64 / (b.0 - a.0) as f64;
-        let boot_t = a.1 as f64 + f * (b.1 as f64 - a.1 as f64);
-        let boot_t = boot_t.round() as u64;
+    for &(rec_t, lat, lon, alt) in s.truth.iter().filter(|t| clock.covers(t.0)) {
+        let boot_t = (clock.fc_s(rec_t) * 1e6).round() as u64;
         if out.last().is_some_and(|l| l.0 >= boot_t) {
             continue;
         }

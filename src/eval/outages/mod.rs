@@ -107,6 +107,12 @@ impl FcClock {
         Self::interp(&self.pairs, t_us as f64, false) * 1e-6
     }
 
+    /// Whether record time `t_us` is inside the pairs kept (no extrapolation needed).
+    pub fn covers(&self, t_us: u64) -> bool {
+        self.pairs.first().is_some_and(|a| a.0 <= t_us)
+            && self.pairs.last().is_some_and(|b| t_us <= b.0)
+    }
+
     /// Record time at FC seconds `fc_s`.
     pub fn record_us(&self, fc_s: f64) -> u64 {
         Self::interp(&self.pairs, fc_s * 1e6, true).max(0.0).round() as u64
