@@ -71,11 +71,13 @@ def load(out, name, baselines=None):
     flights from `baselines` (another campaign's OUT, the same plans) when OUT has none."""
     res = {}
     for v in ("daemon", "stock", "drag"):
-        for root in (out, baselines) if v != "daemon" else (out,):
-            p = os.path.join(root or "", name, "nominal", v, "result.json")
-            if root and os.path.exists(p) and v not in res:
+        roots = [out] + ([baselines] if baselines and v != "daemon" else [])
+        for root in roots:
+            p = os.path.join(root, name, "nominal", v, "result.json")
+            if os.path.exists(p):
                 with open(p) as f:
                     res[v] = json.load(f)
+                break
     return res if "daemon" in res else {}
 
 
@@ -83,8 +85,8 @@ def judge(res):
     """(numbers, failures) of one flight against issue 11's targets."""
     d, s, g = res.get("daemon"), res.get("stock"), res.get("drag")
     bad = []
-    if d is None or "error" in d:
-        return {}, [f"daemon: {d.get('error') if d else 'not flown'}"]
+    if d is None or "error" in d or d.get("end_m") is None:
+        return {}, [f"daemon: {d.get('error', 'no outage scored') if d else 'not flown'}"]
     n = {"end": d.get("end_m"), "sig1": d.get("sigma_cover_1"), "sig2": d.get("sigma_cover_2"),
          "plan": d.get("plan_max_speed_mps"), "speed": d.get("max_speed_mps"),
          "speed_ret": d.get("max_speed_return_mps"), "step": d.get("switch_back_step_m"),
@@ -126,14 +128,15 @@ def pct(v):
 
 
 def report(out, baselines=None):
-    names = [n for n in FLIGHTS if load(out, n)]
+    flown = {n: load(out, n, baselines) for n in FLIGHTS}
+    names = [n for n in FLIGHTS if flown[n]]
     lines = ["| flight | plan | daemon, end | drag fusion | ratio (≤ 0.33) | stock | "
              "max speed / plan: outage, return | σ within 1σ / 2σ | set 1 after healthy | "
              "step | targets |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     w1 = w2 = wn = 0.0
     failed = {}
     for name in names:
-        n, bad = judge(load(out, name, baselines))
+        n, bad = judge(flown[name])
         failed[name] = bad
         plan = " ".join(FLIGHTS[name]) or "(default)"
         if not n:
